@@ -1,0 +1,18 @@
+//! # knotfly-envs — the worlds
+//!
+//! Everything a knotfly agent acts in, with no learning code: clamped B-splines ([`bspline`]),
+//! quadrotor differential flatness ([`flatness`]), Poisson forests and the sector sensor
+//! ([`forest`]), the replanner task of thesis chapter 3 ([`replanner`]: conflict decision, knot
+//! insertion, constraints, reward, presets, closed-loop flight), and the [`env::Env`] trait the
+//! PPO engine vectorises. Equation numbers "(3.30)" refer to the thesis (Hasanzade, ITU 2021).
+
+pub mod bspline;
+pub mod env;
+pub mod flatness;
+pub mod forest;
+pub mod replanner;
+pub mod seeding;
+
+pub use bspline::{BSpline, Point, SplineError, Trajectory};
+pub use env::{Env, EnvError, EnvSpec, Step};
+pub use forest::{Forest, ForestConfig, Obstacle, Sensor};

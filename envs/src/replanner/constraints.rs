@@ -1,0 +1,82 @@
+//! Direct check of a plan against the constraints (3.40)–(3.45) by evaluating the spline itself
+//! (A2.3 at every sample), independent of [`super::Decision`]'s precomputed fast path. The flight
+//! uses it on the whole flown path; tests use it to confirm every accepted relocation.
+
+use super::conflict::span_samples;
+use super::{Limits, Verdict};
+use crate::bspline::{Point, SplineError, Trajectory};
+use crate::flatness::planar_flat_state;
+use crate::forest::Obstacle;
+
+/// Slack allowed by a check: metres on clearance, a relative fraction on the dynamic limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tolerance {
+    pub clearance: f64,
+    pub limits: f64,
+}
+
+impl Tolerance {
+    pub const EXACT: Tolerance = Tolerance {
+        clearance: 0.0,
+        limits: 0.0,
+    };
+}
+
+/// Checks `plan` on [from, to] at `per_span` samples per knot span (plus the end) against the
+/// obstacles and limits, at constant yaw `yaw`. Returns the first broken constraint found.
+pub fn check_plan(
+    plan: &Trajectory,
+    (from, to): (f64, f64),
+    obstacles: &[Obstacle],
+    limits: &Limits,
+    yaw: f64,
+    per_span: usize,
+    tol: Tolerance,
+) -> Result<Verdict, SplineError> {
+    let grow = 1.0 + tol.limits;
+    let mut d = [Point::zeros(); 4];
+    let spans = plan.spline.spans().filter(|&(_, a, b)| b > from && a < to);
+    let mut us: Vec<f64> = spans
+        .flat_map(|(_, a, b)| {
+            let count = span_samples(plan, a, b, per_span);
+            let h = (b - a) / count as f64;
+            (0..count).map(move |s| a + h * s as f64)
+        })
+        .filter(|&u| u >= from && u <= to)
+        .collect();
+    us.push(to);
+    for u in us {
+        plan.state_at(u, &mut d)?;
+        let [pos, vel, acc, jerk] = d;
+        if obstacles
+            .iter()
+            .any(|o| (pos - o.center).norm() < o.radius + limits.clearance - tol.clearance)
+        {
+            return Ok(Verdict::Collision);
+        }
+        let speed = vel.norm();
+        let flat = planar_flat_state(1.0, acc, jerk, yaw);
+        let verdict = if speed * grow < limits.v_min {
+            Verdict::TooSlow
+        } else if speed > limits.v_max * grow {
+            Verdict::TooFast
+        } else if acc.norm() > limits.a_max * grow {
+            Verdict::Acceleration
+        } else if jerk.norm() > limits.j_max * grow {
+            Verdict::Jerk
+        } else if flat.roll.abs().max(flat.pitch.abs()) > limits.tilt_max * grow {
+            Verdict::Tilt
+        } else {
+            continue;
+        };
+        return Ok(verdict);
+    }
+    Ok(Verdict::Accepted)
+}
+
+/// The constant yaw of a plan: the heading of its initial velocity.
+pub fn plan_yaw(plan: &Trajectory) -> Result<f64, SplineError> {
+    let mut s = [Point::zeros(); 2];
+    plan.state_at(0.0, &mut s)?;
+    Ok(s[1].y.atan2(s[1].x))
+}

@@ -1,0 +1,354 @@
+//! Closed-loop forest flight (thesis §3.5): fly start → goal along the plan, sensing every
+//! δ seconds (the latency budget); whenever a newly sensed obstacle conflicts with the remaining
+//! plan, detect → insert → relocate on the current, already-modified spline.
+//!
+//! The vehicle tracks its plan perfectly, and no replan ever changes the plan before u0 + δ
+//! (3.33), so the final plan *is* the flown path. Outcome, in this order:
+//! * `no_feasible_action` — a decision found no relocation that passes every constraint (or no
+//!   control point the safety rule lets move); the thesis would "hold the action", so the flight
+//!   is a failure at that point;
+//! * `timeout` — more than `max_replans_per_flight` replans;
+//! * `collision` — the flown path enters an obstacle's inflated disc (3.40) (an obstacle the sensor
+//!   never saw, or one missed between constraint samples by more than 1 mm);
+//! * `constraint_violation` — the flown path breaks a dynamic limit by more than 1 % somewhere
+//!   between the samples at which every accepted modification was checked;
+//! * otherwise `success`.
+
+use super::conflict::{conflicts, first_conflict_group};
+use super::constraints::{Tolerance, check_plan, plan_yaw};
+use super::{Decision, DecisionError, ReplannerConfig, Verdict, observation};
+use crate::bspline::{BSpline, Point, SplineError, Trajectory};
+use crate::forest::{Forest, Obstacle};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Obstacles whose centres lie within this distance of the first conflicting one are handled
+/// by the same decision (their mean centre is p_so).
+pub const CONFLICT_GROUP_RADIUS: f64 = 1.0;
+/// Tolerance of the final collision check on the flown path, metres.
+pub const CLEARANCE_TOLERANCE: f64 = 1e-3;
+/// Relative tolerance of the final dynamic-limit check on the flown path.
+pub const LIMITS_TOLERANCE: f64 = 0.01;
+
+/// Anything that chooses a relocation for a decision: the learned policy or a baseline.
+pub trait Relocator {
+    /// The action (vehicle frame, components in [−1, 1]; larger values are clipped) for a decision
+    /// and its observation ([`observation::write`]).
+    fn relocate(&mut self, decision: &Decision, observation: &[f32]) -> Vec<f32>;
+}
+
+/// Why a flight failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FailureReason {
+    Collision,
+    NoFeasibleAction,
+    ConstraintViolation,
+    Timeout,
+}
+
+impl FailureReason {
+    pub const ALL: [FailureReason; 4] = [
+        FailureReason::Collision,
+        FailureReason::NoFeasibleAction,
+        FailureReason::ConstraintViolation,
+        FailureReason::Timeout,
+    ];
+    pub fn name(self) -> &'static str {
+        match self {
+            FailureReason::Collision => "collision",
+            FailureReason::NoFeasibleAction => "no_feasible_action",
+            FailureReason::ConstraintViolation => "constraint_violation",
+            FailureReason::Timeout => "timeout",
+        }
+    }
+}
+
+/// How a flight ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    Success,
+    Failure(FailureReason),
+}
+
+/// One replan, with everything needed to re-check it independently (SPEC §10 `--trace`).
+#[derive(Debug, Clone)]
+pub struct ReplanRecord {
+    pub u0: f64,
+    pub u_bar: f64,
+    pub before: Trajectory,
+    /// The new plan when accepted.
+    pub after: Option<Trajectory>,
+    /// Indices of relocated control points in the spline after insertion.
+    pub moved: Vec<usize>,
+    /// The relocator's action (vehicle frame, before clipping).
+    pub action: Vec<f32>,
+    /// Obstacles known when deciding.
+    pub sensed: Vec<Obstacle>,
+    /// "accepted", or why not.
+    pub verdict: String,
+    /// Detection (conflict check) → new spline, microseconds.
+    pub latency_us: f64,
+    /// Agility cost of the accepted modification.
+    pub agility_cost: Option<f64>,
+}
+
+/// A whole flight.
+#[derive(Debug, Clone)]
+pub struct FlightReport {
+    pub initial: Trajectory,
+    /// The final plan = the flown path (up to the failure point, if any).
+    pub flown: Trajectory,
+    pub outcome: Outcome,
+    pub replans: Vec<ReplanRecord>,
+    /// Normalised time reached.
+    pub u_end: f64,
+}
+
+/// The straight, constant-speed initial plan start → goal at the cruise speed (SPEC §5).
+pub fn initial_plan(cfg: &ReplannerConfig, forest: &Forest) -> Result<Trajectory, SplineError> {
+    let spline = BSpline::straight_line(cfg.degree, cfg.control_points, forest.start, forest.goal)?;
+    Trajectory::new(spline, (forest.goal - forest.start).norm() / cfg.v_cruise)
+}
+
+/// The vehicle flying its plan through a forest, sensing every δ seconds.
+pub struct Flight<'a> {
+    cfg: &'a ReplannerConfig,
+    obstacles: &'a [Obstacle],
+    pub plan: Trajectory,
+    /// Current normalised time u0.
+    pub u: f64,
+    known: Vec<bool>,
+    /// The known obstacles changed or the plan changed since the last conflict check.
+    dirty: bool,
+}
+
+/// What the flight meets next.
+pub enum Event {
+    /// A conflict: the known obstacles, and the group (indices into them) to handle.
+    Conflict {
+        sensed: Vec<Obstacle>,
+        group: Vec<usize>,
+        detected_at: Instant,
+    },
+    /// The goal (u = 1) was reached with no conflict pending.
+    Goal,
+}
+
+impl<'a> Flight<'a> {
+    pub fn new(cfg: &'a ReplannerConfig, forest: &'a Forest) -> Result<Self, SplineError> {
+        Ok(Self {
+            cfg,
+            obstacles: &forest.obstacles,
+            plan: initial_plan(cfg, forest)?,
+            u: 0.0,
+            known: vec![false; forest.obstacles.len()],
+            dirty: true,
+        })
+    }
+
+    /// The obstacles sensed so far.
+    pub fn sensed(&self) -> Vec<Obstacle> {
+        self.obstacles
+            .iter()
+            .zip(&self.known)
+            .filter(|(_, k)| **k)
+            .map(|(o, _)| *o)
+            .collect()
+    }
+
+    /// Replaces the plan (after an accepted replan); conflicts are checked again.
+    pub fn set_plan(&mut self, plan: Trajectory) {
+        self.plan = plan;
+        self.dirty = true;
+    }
+
+    /// Flies tick by tick (sensing at each) until a known obstacle conflicts with the remaining
+    /// plan, or the goal is reached.
+    pub fn next_event(&mut self) -> Result<Event, SplineError> {
+        let dt_u = self.cfg.latency_budget_s / self.plan.duration();
+        loop {
+            self.sense()?;
+            if self.dirty {
+                self.dirty = false;
+                let detected_at = Instant::now();
+                let sensed = self.sensed();
+                let found = conflicts(
+                    &self.plan,
+                    self.u,
+                    &sensed,
+                    self.cfg.clearance(),
+                    self.cfg.samples_per_span,
+                )?;
+                let group = first_conflict_group(&found, &sensed, CONFLICT_GROUP_RADIUS);
+                if !group.is_empty() {
+                    return Ok(Event::Conflict {
+                        sensed,
+                        group,
+                        detected_at,
+                    });
+                }
+            }
+            if self.u >= 1.0 {
+                return Ok(Event::Goal);
+            }
+            self.u = (self.u + dt_u).min(1.0);
+        }
+    }
+
+    fn sense(&mut self) -> Result<(), SplineError> {
+        let mut state = [Point::zeros(); 2];
+        self.plan.state_at(self.u, &mut state)?;
+        for (i, o) in self.obstacles.iter().enumerate() {
+            if !self.known[i] && self.cfg.sensor.senses(state[0], state[1], o) {
+                self.known[i] = true;
+                self.dirty = true;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Flies one forest with `relocator`, returning the outcome and every replan.
+pub fn fly(
+    cfg: &ReplannerConfig,
+    forest: &Forest,
+    relocator: &mut dyn Relocator,
+) -> Result<FlightReport, SplineError> {
+    let mut flight = Flight::new(cfg, forest)?;
+    let initial = flight.plan.clone();
+    let mut replans = Vec::new();
+    let mut obs = vec![0.0f32; cfg.observation_dim()];
+    let failure = loop {
+        match flight.next_event()? {
+            Event::Goal => break None,
+            Event::Conflict {
+                sensed,
+                group,
+                detected_at,
+            } => {
+                if replans.len() >= cfg.max_replans_per_flight {
+                    break Some(FailureReason::Timeout);
+                }
+                let record = replan(
+                    cfg,
+                    &flight,
+                    sensed,
+                    &group,
+                    detected_at,
+                    relocator,
+                    &mut obs,
+                );
+                let accepted = record.after.clone();
+                replans.push(record);
+                match accepted {
+                    Some(plan) => flight.set_plan(plan),
+                    None => break Some(FailureReason::NoFeasibleAction),
+                }
+            }
+        }
+    };
+    let outcome = match failure {
+        Some(reason) => Outcome::Failure(reason),
+        None => verify_flown(cfg, &flight.plan, &forest.obstacles)?,
+    };
+    Ok(FlightReport {
+        initial,
+        flown: flight.plan.clone(),
+        outcome,
+        replans,
+        u_end: flight.u,
+    })
+}
+
+/// One detect → insert → relocate → check cycle.
+fn replan(
+    cfg: &ReplannerConfig,
+    flight: &Flight,
+    sensed: Vec<Obstacle>,
+    group: &[usize],
+    detected_at: Instant,
+    relocator: &mut dyn Relocator,
+    obs: &mut [f32],
+) -> ReplanRecord {
+    let mut record = ReplanRecord {
+        u0: flight.u,
+        u_bar: f64::NAN,
+        before: flight.plan.clone(),
+        after: None,
+        moved: Vec::new(),
+        action: Vec::new(),
+        sensed: Vec::new(),
+        verdict: String::new(),
+        latency_us: 0.0,
+        agility_cost: None,
+    };
+    let decision = Decision::new(&flight.plan, flight.u, &sensed, group, cfg);
+    match decision {
+        Err(e) => {
+            record.verdict = match e {
+                DecisionError::NoSafeControlPoint | DecisionError::SafetyRule { .. } => {
+                    "safety_rule".into()
+                }
+                other => other.to_string(),
+            };
+        }
+        Ok(d) => {
+            observation::write(&d, cfg, obs);
+            let action = relocator.relocate(&d, obs);
+            let displacements = d.displacements(&action);
+            let evaluation = d.evaluate(&displacements);
+            record.u_bar = d.u_bar;
+            record.moved = d.moved.clone();
+            record.action = action;
+            record.verdict = evaluation.verdict.name().into();
+            if evaluation.verdict == Verdict::Accepted {
+                record.after = d.apply(&displacements).ok();
+                record.agility_cost = Some(evaluation.agility_cost);
+            }
+        }
+    }
+    record.latency_us = detected_at.elapsed().as_secs_f64() * 1e6;
+    record.sensed = sensed;
+    record
+}
+
+/// Checks the flown path against every obstacle and every dynamic limit, densely (four times
+/// the replan check's sampling), within [`CLEARANCE_TOLERANCE`] and [`LIMITS_TOLERANCE`].
+pub fn verify_flown(
+    cfg: &ReplannerConfig,
+    flown: &Trajectory,
+    obstacles: &[Obstacle],
+) -> Result<Outcome, SplineError> {
+    let dense = 4 * cfg.samples_per_span;
+    let tolerance = Tolerance {
+        clearance: CLEARANCE_TOLERANCE,
+        limits: LIMITS_TOLERANCE,
+    };
+    // Collisions first, over every obstacle of the forest (seen or not); the span prefilter of
+    // `conflicts` keeps this cheap.
+    let hits = conflicts(
+        flown,
+        0.0,
+        obstacles,
+        cfg.clearance() - CLEARANCE_TOLERANCE,
+        dense,
+    )?;
+    if !hits.is_empty() {
+        return Ok(Outcome::Failure(FailureReason::Collision));
+    }
+    let verdict = check_plan(
+        flown,
+        (0.0, 1.0),
+        &[],
+        &cfg.limits(),
+        plan_yaw(flown)?,
+        dense,
+        tolerance,
+    )?;
+    Ok(match verdict {
+        Verdict::Accepted => Outcome::Success,
+        _ => Outcome::Failure(FailureReason::ConstraintViolation),
+    })
+}

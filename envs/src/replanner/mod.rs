@@ -1,0 +1,34 @@
+//! The replanner task (thesis ch. 3, SPEC §5): the world's numbers ([`presets`]), conflict
+//! detection ([`conflict`]), one replanning decision ([`decision`]), the policy's view of it
+//! ([`observation`]), the one-decision training environment ([`env`]) and the closed-loop forest
+//! flight ([`flight`]).
+
+pub mod conflict;
+pub mod constraints;
+pub mod decision;
+pub mod env;
+pub mod flight;
+pub mod observation;
+pub mod presets;
+
+pub use decision::{Decision, DecisionError, Evaluation, MAX_RELOCATED, VehicleFrame, Verdict};
+pub use env::ReplannerEnv;
+pub use flight::{FailureReason, FlightReport, Outcome, Relocator, ReplanRecord, fly};
+pub use presets::{AgilityWeights, ConfigError, Preset, ReplannerConfig, UnknownPreset};
+
+use serde::{Deserialize, Serialize};
+
+/// The constraint set (3.40)–(3.45) and the safety rule's budget (3.33).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Limits {
+    pub v_min: f64,
+    pub v_max: f64,
+    pub a_max: f64,
+    pub j_max: f64,
+    /// Radians.
+    pub tilt_max: f64,
+    /// r_vehicle + d_safe, metres.
+    pub clearance: f64,
+    /// δ, seconds.
+    pub latency_budget_s: f64,
+}

@@ -1,0 +1,323 @@
+//! The replanner's numbers: every limit, size and weight of SPEC §5 in one struct, and the two
+//! presets `thesis` (the thesis's numbers, unchanged) and `default` (the thesis's numbers with
+//! the changes that make the task solvable, each justified by a measurement in the README).
+
+use crate::forest::{ForestConfig, Sensor};
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::str::FromStr;
+
+/// Which preset a configuration came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Preset {
+    Thesis,
+    Default,
+}
+
+impl Preset {
+    pub const ALL: [Preset; 2] = [Preset::Thesis, Preset::Default];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Thesis => "thesis",
+            Preset::Default => "default",
+        }
+    }
+
+    pub fn config(self) -> ReplannerConfig {
+        match self {
+            Preset::Thesis => ReplannerConfig::thesis(),
+            Preset::Default => ReplannerConfig::default_preset(),
+        }
+    }
+}
+
+impl fmt::Display for Preset {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// An unknown preset name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown preset `{0}` (expected `thesis` or `default`)")]
+pub struct UnknownPreset(pub String);
+
+impl FromStr for Preset {
+    type Err = UnknownPreset;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "thesis" => Ok(Preset::Thesis),
+            "default" => Ok(Preset::Default),
+            other => Err(UnknownPreset(other.to_string())),
+        }
+    }
+}
+
+/// Weights of the agility cost (3.39): the time integral over the modified interval of
+/// w_a (‖a‖/a_ref)² + w_j (‖j‖/j_ref)² + w_ω (‖ω‖/ω_ref)², body rates dominant as the thesis asks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AgilityWeights {
+    pub acceleration: f64,
+    pub jerk: f64,
+    pub body_rate: f64,
+    /// Reference acceleration a_ref, m/s².
+    pub acceleration_ref: f64,
+    /// Reference jerk j_ref, m/s³.
+    pub jerk_ref: f64,
+    /// Reference body rate ω_ref, rad/s.
+    pub body_rate_ref: f64,
+}
+
+/// Everything that defines a replanning problem (SPEC §5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReplannerConfig {
+    pub preset: Preset,
+    /// Spline degree p (6: C⁴ and jerk continuity, §3.3.1).
+    pub degree: usize,
+    /// Control points of the initial straight plan.
+    pub control_points: usize,
+    /// Adjacent control points the action relocates (1 in the thesis; SPEC §8).
+    pub relocated_points: usize,
+    /// Speed band [v_min, v_max], m/s (3.41).
+    pub v_min: f64,
+    pub v_max: f64,
+    /// Cruise speed of the initial plan, m/s.
+    pub v_cruise: f64,
+    /// ‖a‖ ≤ a_max, m/s² (3.42).
+    pub a_max: f64,
+    /// ‖j‖ ≤ j_max, m/s³ (3.43).
+    pub j_max: f64,
+    /// |roll|, |pitch| ≤ tilt_max, degrees (3.44)–(3.45).
+    pub tilt_max_deg: f64,
+    pub sensor: Sensor,
+    /// Vehicle radius, m.
+    pub vehicle_radius: f64,
+    /// Safety margin d_safe, m (3.40).
+    pub safety_margin: f64,
+    /// Replan latency budget δ, seconds: the plan's next δ never changes (3.33).
+    pub latency_budget_s: f64,
+    pub forest: ForestConfig,
+    /// Reward when any constraint breaks (3.39).
+    pub infeasible_reward: f64,
+    /// The action's bound: each displacement component is in [−bound, bound] metres.
+    pub action_bound: f64,
+    pub agility: AgilityWeights,
+    /// Constraint samples per knot span of the modified interval.
+    pub samples_per_span: usize,
+    /// Other sensed obstacles in the observation (padded and masked).
+    pub observed_obstacles: usize,
+    /// Replans after which a flight is abandoned as a timeout.
+    pub max_replans_per_flight: usize,
+}
+
+impl ReplannerConfig {
+    /// Every number the thesis states (§3.5.1: v ∈ [8.5, 11] m/s, a ≤ 15 m/s², j ≤ 50 m/s³;
+    /// §3.5: 20° / 4 m sensor; §3.3.1: p = 6; one relocated control point). What it leaves open
+    /// is set once here: tilt 60° (15 m/s² alone needs 57°) and the control-point count
+    /// (calibrated in the README, Fig. 3.9).
+    pub fn thesis() -> Self {
+        Self {
+            preset: Preset::Thesis,
+            degree: 6,
+            control_points: 16,
+            relocated_points: 1,
+            v_min: 8.5,
+            v_max: 11.0,
+            v_cruise: 9.75,
+            a_max: 15.0,
+            j_max: 50.0,
+            tilt_max_deg: 60.0,
+            sensor: Sensor {
+                fov_deg: 20.0,
+                range: 4.0,
+            },
+            vehicle_radius: 0.15,
+            safety_margin: 0.10,
+            latency_budget_s: 0.005,
+            forest: ForestConfig {
+                arena_side: 20.0,
+                density: 0.1,
+                radius_range: (0.15, 0.35),
+                min_start_goal_distance: 16.0,
+                keep_clear: 1.5,
+                start_view: Sensor {
+                    fov_deg: 20.0,
+                    range: 4.0,
+                },
+            },
+            infeasible_reward: -10.0,
+            action_bound: 3.0,
+            agility: AgilityWeights {
+                acceleration: 0.1,
+                jerk: 0.2,
+                body_rate: 0.7,
+                acceleration_ref: 15.0,
+                jerk_ref: 50.0,
+                body_rate_ref: 3.0,
+            },
+            samples_per_span: 32,
+            observed_obstacles: 4,
+            max_replans_per_flight: 64,
+        }
+    }
+
+    /// The thesis preset with the changes that make the forest solvable (README, calibration).
+    pub fn default_preset() -> Self {
+        let mut cfg = Self::thesis();
+        cfg.preset = Preset::Default;
+        cfg.sensor.range = 10.0;
+        cfg.j_max = 200.0;
+        cfg.relocated_points = 3;
+        cfg
+    }
+
+    /// The required distance between a trajectory point and an obstacle's edge:
+    /// r_vehicle + d_safe (3.40).
+    pub fn clearance(&self) -> f64 {
+        self.vehicle_radius + self.safety_margin
+    }
+
+    /// The constraint set (3.40)–(3.45) as the checker uses it.
+    pub fn limits(&self) -> super::Limits {
+        super::Limits {
+            v_min: self.v_min,
+            v_max: self.v_max,
+            a_max: self.a_max,
+            j_max: self.j_max,
+            tilt_max: self.tilt_max_deg.to_radians(),
+            clearance: self.clearance(),
+            latency_budget_s: self.latency_budget_s,
+        }
+    }
+
+    /// Draws a forest and mission for this configuration.
+    pub fn sample_forest(&self, rng: &mut impl rand::Rng) -> crate::forest::Forest {
+        self.forest.sample(rng)
+    }
+
+    /// Observation length: see [`super::observation`].
+    pub fn observation_dim(&self) -> usize {
+        super::observation::dimension(self)
+    }
+
+    /// Action length: a 2-D displacement per relocated control point.
+    pub fn action_dim(&self) -> usize {
+        2 * self.relocated_points
+    }
+
+    /// Checks the numbers a user may have edited; names the first bad field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let positive = [
+            ("v_min", self.v_min),
+            ("v_max", self.v_max),
+            ("v_cruise", self.v_cruise),
+            ("a_max", self.a_max),
+            ("j_max", self.j_max),
+            ("tilt_max_deg", self.tilt_max_deg),
+            ("sensor.fov_deg", self.sensor.fov_deg),
+            ("sensor.range", self.sensor.range),
+            ("latency_budget_s", self.latency_budget_s),
+            ("forest.arena_side", self.forest.arena_side),
+            ("action_bound", self.action_bound),
+        ];
+        for (field, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(ConfigError { field, value });
+            }
+        }
+        let checks = [
+            (
+                "v_cruise",
+                self.v_cruise,
+                self.v_cruise >= self.v_min && self.v_cruise <= self.v_max,
+            ),
+            (
+                "forest.density",
+                self.forest.density,
+                self.forest.density >= 0.0 && self.forest.density.is_finite(),
+            ),
+            (
+                "degree",
+                self.degree as f64,
+                (1..=crate::bspline::MAX_DEGREE).contains(&self.degree),
+            ),
+            (
+                "control_points",
+                self.control_points as f64,
+                self.control_points >= 2 * self.degree + 2,
+            ),
+            (
+                "relocated_points",
+                self.relocated_points as f64,
+                (1..=super::MAX_RELOCATED).contains(&self.relocated_points),
+            ),
+            (
+                "samples_per_span",
+                self.samples_per_span as f64,
+                self.samples_per_span >= 2,
+            ),
+            ("tilt_max_deg", self.tilt_max_deg, self.tilt_max_deg < 90.0),
+            (
+                "sensor.fov_deg",
+                self.sensor.fov_deg,
+                self.sensor.fov_deg < 180.0,
+            ),
+            (
+                "vehicle_radius",
+                self.vehicle_radius,
+                self.vehicle_radius >= 0.0 && self.vehicle_radius.is_finite(),
+            ),
+            (
+                "safety_margin",
+                self.safety_margin,
+                self.safety_margin >= 0.0 && self.safety_margin.is_finite(),
+            ),
+        ];
+        for (field, value, ok) in checks {
+            if !ok {
+                return Err(ConfigError { field, value });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A configuration field with an unusable value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("replanner config field `{field}` has an invalid value {value}")]
+pub struct ConfigError {
+    pub field: &'static str,
+    pub value: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_are_valid_and_differ_only_where_allowed() {
+        let t = ReplannerConfig::thesis();
+        let d = ReplannerConfig::default_preset();
+        t.validate().unwrap();
+        d.validate().unwrap();
+        let mut d_as_t = d.clone();
+        d_as_t.preset = Preset::Thesis;
+        d_as_t.sensor.range = t.sensor.range;
+        d_as_t.j_max = t.j_max;
+        d_as_t.relocated_points = t.relocated_points;
+        assert_eq!(
+            d_as_t, t,
+            "default may change only jerk, sensor range, relocated points"
+        );
+    }
+
+    #[test]
+    fn preset_names_round_trip() {
+        for p in Preset::ALL {
+            assert_eq!(p.name().parse::<Preset>().unwrap(), p);
+        }
+        assert!("fast".parse::<Preset>().is_err());
+    }
+}

@@ -1,0 +1,325 @@
+//! The replanner world (SPEC §5): the one-decision environment, the decision's fast scoring path
+//! against a direct check of the new spline, the safety rule (3.33), local support of the
+//! relocation (3.29), and the closed-loop flight.
+
+use knotfly_envs::bspline::Point;
+use knotfly_envs::env::{Env, EnvError};
+use knotfly_envs::forest::Obstacle;
+use knotfly_envs::replanner::constraints::{Tolerance, check_plan};
+use knotfly_envs::replanner::flight::{Event, Flight};
+use knotfly_envs::replanner::{
+    Decision, DecisionError, Outcome, Relocator, ReplannerConfig, ReplannerEnv, Verdict, fly,
+};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+/// A solvable configuration (long sensor, several points) so that both feasible and infeasible
+/// relocations occur.
+fn roomy() -> ReplannerConfig {
+    let mut cfg = ReplannerConfig::thesis();
+    cfg.sensor.range = 10.0;
+    cfg.j_max = 200.0;
+    cfg.relocated_points = 2;
+    cfg
+}
+
+fn decision_for(cfg: &ReplannerConfig, seed: u64) -> Decision {
+    let mut env = ReplannerEnv::new(cfg.clone(), 0);
+    let mut obs = vec![0.0; cfg.observation_dim()];
+    env.reset(Some(seed), &mut obs).unwrap();
+    env.decision().unwrap().clone()
+}
+
+#[test]
+fn env_is_deterministic_for_a_seed() {
+    let cfg = roomy();
+    let run = |seed| {
+        let mut env = ReplannerEnv::new(cfg.clone(), 99);
+        let mut obs = vec![0.0; cfg.observation_dim()];
+        env.reset(Some(seed), &mut obs).unwrap();
+        let first = obs.clone();
+        let action = vec![0.3f32; cfg.action_dim()];
+        let step = env.step(&action, &mut obs).unwrap();
+        (first, step.reward, step.terminated)
+    };
+    let (a, ra, ta) = run(5);
+    let (b, rb, tb) = run(5);
+    assert_eq!(a, b);
+    assert_eq!(ra.to_bits(), rb.to_bits());
+    assert!(ta && tb, "one decision per episode: the step terminates");
+    let (c, _, _) = run(6);
+    assert_ne!(a, c, "different seeds give different scenarios");
+    assert!(a.iter().all(|x| x.is_finite()));
+}
+
+#[test]
+fn env_continues_its_own_stream_without_a_seed() {
+    let cfg = roomy();
+    let mut env = ReplannerEnv::new(cfg.clone(), 3);
+    let mut first = vec![0.0; cfg.observation_dim()];
+    let mut second = first.clone();
+    env.reset(None, &mut first).unwrap();
+    env.reset(None, &mut second).unwrap();
+    assert_ne!(first, second);
+    let mut again = ReplannerEnv::new(cfg.clone(), 3);
+    let mut replay = vec![0.0; cfg.observation_dim()];
+    again.reset(None, &mut replay).unwrap();
+    assert_eq!(
+        first, replay,
+        "the env's RNG is its own, seeded at construction"
+    );
+}
+
+#[test]
+fn fast_scoring_agrees_with_a_direct_check_of_the_new_spline() {
+    let cfg = roomy();
+    let mut rng = StdRng::seed_from_u64(11);
+    let mut seen = std::collections::HashSet::new();
+    for seed in 0..40 {
+        let d = decision_for(&cfg, seed);
+        // Random actions of several sizes, and a lateral sweep (the same sideways push on every
+        // moved point), which is where feasible relocations live.
+        let random = [0.0f32, 0.002, 0.005, 0.01, 0.03, 0.1, 0.4].map(|scale| {
+            (0..cfg.action_dim())
+                .map(|_| scale * rng.random_range(-1.0f32..1.0))
+                .collect::<Vec<f32>>()
+        });
+        let lateral = (-40..=40).map(|k| {
+            (0..cfg.action_dim())
+                .map(|c| if c % 2 == 1 { k as f32 * 0.005 } else { 0.0 })
+                .collect::<Vec<f32>>()
+        });
+        for action in random.into_iter().chain(lateral) {
+            let disp = d.displacements(&action);
+            let fast = d.evaluate(&disp);
+            let plan = d.apply(&disp).unwrap();
+            let direct = check_plan(
+                &plan,
+                d.modified_interval(),
+                &d.sensed,
+                &d.limits,
+                d.yaw,
+                cfg.samples_per_span,
+                Tolerance::EXACT,
+            )
+            .unwrap();
+            assert_eq!(fast.verdict, direct, "seed {seed}, action {action:?}");
+            seen.insert(fast.verdict);
+        }
+    }
+    assert!(
+        seen.contains(&Verdict::Accepted) && seen.len() >= 2,
+        "verdicts seen: {seen:?}"
+    );
+}
+
+#[test]
+fn insertion_keeps_the_plan_and_relocation_stays_local() {
+    let cfg = roomy();
+    for seed in 0..20 {
+        let d = decision_for(&cfg, seed);
+        assert_eq!(d.inserted.spline.len(), d.before.spline.len() + 1);
+        assert!(d.inserted.spline.knots().contains(&d.u_bar));
+        let disp = d.displacements(&vec![0.5; cfg.action_dim()]);
+        let after = d.apply(&disp).unwrap();
+        let (lo, hi) = d.modified_interval();
+        for k in 0..=2000 {
+            let u = k as f64 / 2000.0;
+            let before = d.before.spline.point(u).unwrap();
+            let inserted = d.inserted.spline.point(u).unwrap();
+            assert!((before - inserted).norm() <= 1e-9 * before.norm().max(1.0));
+            if u < lo || u >= hi {
+                assert_eq!(
+                    after.spline.point(u).unwrap(),
+                    inserted,
+                    "u = {u} outside [{lo}, {hi})"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn moved_points_obey_the_safety_rule_and_violations_are_rejected() {
+    let cfg = roomy();
+    for seed in 0..20 {
+        let d = decision_for(&cfg, seed);
+        let earliest = d.u0 + cfg.latency_budget_s / d.before.duration();
+        for &i in &d.moved {
+            assert!(
+                d.inserted.spline.knots()[i] >= earliest,
+                "seed {seed}: P{i} breaks (3.33)"
+            );
+        }
+        // The control point just before the first safe one has its support starting too early.
+        let early = d.moved[0] - 1;
+        let knots = d.inserted.spline.knots();
+        if knots[early] < earliest && early > 0 {
+            let r = Decision::with_moved(&d.before, d.u0, &d.sensed, &[0], &cfg, vec![early]);
+            assert!(
+                matches!(r, Err(DecisionError::SafetyRule { index, .. }) if index == early),
+                "seed {seed}: {r:?}"
+            );
+        }
+        // The goal's control points never move.
+        let last = d.inserted.spline.len() - 1;
+        let r = Decision::with_moved(&d.before, d.u0, &d.sensed, &[0], &cfg, vec![last]);
+        assert!(matches!(r, Err(DecisionError::NotMovable { .. })));
+    }
+}
+
+#[test]
+fn the_plan_before_u0_plus_delta_never_changes() {
+    let cfg = roomy();
+    for seed in 0..20 {
+        let d = decision_for(&cfg, seed);
+        let after = d
+            .apply(&d.displacements(&vec![1.0; cfg.action_dim()]))
+            .unwrap();
+        let earliest = d.u0 + cfg.latency_budget_s / d.before.duration();
+        for k in 0..=200 {
+            let u = earliest * k as f64 / 200.0;
+            assert_eq!(
+                after.spline.point(u).unwrap(),
+                d.inserted.spline.point(u).unwrap()
+            );
+        }
+    }
+}
+
+struct Zero;
+impl Relocator for Zero {
+    fn relocate(&mut self, d: &Decision, _: &[f32]) -> Vec<f32> {
+        vec![0.0; 2 * d.moved.len()]
+    }
+}
+
+#[test]
+fn flights_are_deterministic_and_a_do_nothing_policy_fails_on_a_blocked_line() {
+    let cfg = roomy();
+    let mut rng = StdRng::seed_from_u64(2);
+    let forest = cfg.sample_forest(&mut rng);
+    let a = fly(&cfg, &forest, &mut Zero).unwrap();
+    let b = fly(&cfg, &forest, &mut Zero).unwrap();
+    assert_eq!(a.outcome, b.outcome);
+    assert_eq!(a.flown, b.flown);
+    // An obstacle dead on the straight line: doing nothing cannot succeed.
+    let mut blocked = forest.clone();
+    blocked.obstacles = vec![Obstacle {
+        center: blocked.start + (blocked.goal - blocked.start) * 0.5,
+        radius: 0.3,
+    }];
+    let r = fly(&cfg, &blocked, &mut Zero).unwrap();
+    assert_ne!(r.outcome, Outcome::Success);
+    // With no obstacles at all the straight plan is flown to the goal.
+    blocked.obstacles.clear();
+    let r = fly(&cfg, &blocked, &mut Zero).unwrap();
+    assert_eq!(r.outcome, Outcome::Success);
+    assert!(r.replans.is_empty());
+}
+
+#[test]
+fn an_unseen_obstacle_on_the_path_is_a_collision() {
+    // Sensor range 0: nothing is ever sensed, so the vehicle flies into the obstacle.
+    let mut cfg = roomy();
+    cfg.sensor.range = 1e-9;
+    let mut rng = StdRng::seed_from_u64(4);
+    let mut forest = cfg.sample_forest(&mut rng);
+    // The line passes 0.1 m from the disc's edge: inside the inflated disc (3.40), but the disc
+    // never reaches the vehicle, so even a zero-range sensor never sees it.
+    let dir = (forest.goal - forest.start).normalize();
+    let side = Point::new(-dir.y, dir.x);
+    forest.obstacles = vec![Obstacle {
+        center: forest.start + (forest.goal - forest.start) * 0.5 + side * 0.4,
+        radius: 0.3,
+    }];
+    let r = fly(&cfg, &forest, &mut Zero).unwrap();
+    assert!(r.replans.is_empty());
+    assert_eq!(
+        r.outcome,
+        Outcome::Failure(knotfly_envs::replanner::FailureReason::Collision)
+    );
+}
+
+#[test]
+fn the_sensor_reveals_the_obstacle_ahead_before_the_flight_reaches_it() {
+    let cfg = roomy();
+    let mut rng = StdRng::seed_from_u64(8);
+    let mut forest = cfg.sample_forest(&mut rng);
+    let dir = (forest.goal - forest.start).normalize();
+    forest.obstacles = vec![Obstacle {
+        center: forest.start + dir * 14.0,
+        radius: 0.2,
+    }];
+    let mut flight = Flight::new(&cfg, &forest).unwrap();
+    match flight.next_event().unwrap() {
+        Event::Conflict { group, sensed, .. } => {
+            assert_eq!(group, vec![0]);
+            let p = flight.plan.spline.point(flight.u).unwrap();
+            let distance = (p - sensed[0].center).norm();
+            // First seen when the disc's edge enters the 10 m range (5 cm steps at 9.75 m/s).
+            assert!(
+                distance <= 10.0 + 0.2 && distance > 10.0 + 0.2 - 0.06,
+                "{distance}"
+            );
+        }
+        Event::Goal => panic!("the obstacle on the line must conflict"),
+    }
+}
+
+#[test]
+fn bad_inputs_give_errors() {
+    let cfg = roomy();
+    let mut env = ReplannerEnv::new(cfg.clone(), 0);
+    let mut obs = vec![0.0; cfg.observation_dim()];
+    assert_eq!(
+        env.step(&vec![0.0; cfg.action_dim()], &mut obs),
+        Err(EnvError::NotReset)
+    );
+    let mut short = vec![0.0; 3];
+    assert!(matches!(
+        env.reset(Some(1), &mut short),
+        Err(EnvError::Dimension { .. })
+    ));
+    env.reset(Some(1), &mut obs).unwrap();
+    assert!(matches!(
+        env.step(&[0.0], &mut obs),
+        Err(EnvError::Dimension { .. })
+    ));
+    // Non-finite actions are treated as zero, never propagated.
+    let step = env
+        .step(&vec![f32::NAN; cfg.action_dim()], &mut obs)
+        .unwrap();
+    assert!(step.reward.is_finite());
+
+    let d = decision_for(&cfg, 1);
+    let nan_obstacle = [Obstacle::new(f64::NAN, 0.0, 0.2)];
+    assert!(matches!(
+        Decision::new(&d.before, d.u0, &nan_obstacle, &[0], &cfg),
+        Err(DecisionError::NonFinite { .. })
+    ));
+    assert!(Decision::new(&d.before, f64::NAN, &d.sensed, &[0], &cfg).is_err());
+    assert!(Decision::new(&d.before, 2.0, &d.sensed, &[0], &cfg).is_err());
+    assert!(matches!(
+        Decision::new(&d.before, d.u0, &d.sensed, &[], &cfg),
+        Err(DecisionError::NoConflict)
+    ));
+    // Too late: the obstacle is behind every control point the safety rule lets move.
+    let late = Decision::new(
+        &d.before,
+        0.999,
+        &[Obstacle {
+            center: d.before.spline.point(1.0).unwrap() + Point::new(0.0, 0.0),
+            radius: 0.2,
+        }],
+        &[0],
+        &cfg,
+    );
+    assert!(
+        matches!(late, Err(DecisionError::NoSafeControlPoint)),
+        "{late:?}"
+    );
+    let mut bad = cfg.clone();
+    bad.sensor.range = -1.0;
+    assert_eq!(bad.validate().unwrap_err().field, "sensor.range");
+}

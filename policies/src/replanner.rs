@@ -1,0 +1,240 @@
+//! Non-learned replanner baselines (SPEC §5).
+//!
+//! * [`Heuristic`]: push the relocated control point(s) straight away from the obstacle by the
+//!   missing clearance. The curve at ū follows a displacement V by V·Σⱼ B_{iⱼ}(ū) (3.29), so the
+//!   push is the missing clearance divided by that basis sum (plus 2 cm), clipped to the bound.
+//! * [`Oracle`]: a real search over the action that maximises the same reward the agent gets
+//!   (3.39). Cross-entropy method from the heuristic and from zero, then a shrinking pattern
+//!   search around the best point. Infeasible candidates are ranked by their summed constraint
+//!   excess ([`Evaluation::violation`]) so the search climbs toward feasibility; among feasible
+//!   ones by agility cost. It defines which scenarios are solvable.
+
+use knotfly_envs::Point;
+use knotfly_envs::replanner::{Decision, Evaluation, Relocator};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
+
+/// Margin added to the heuristic's push, metres.
+const HEURISTIC_MARGIN: f64 = 0.02;
+
+/// The push-away heuristic.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Heuristic;
+
+impl Heuristic {
+    /// The world-frame displacement (the same for every moved point).
+    pub fn displacement(decision: &Decision) -> Point {
+        let spline = &decision.inserted.spline;
+        let at = spline
+            .point(decision.u_bar)
+            .unwrap_or(decision.frame.origin);
+        let away = at - decision.target;
+        let dist = away.norm();
+        let dir = if dist > 1e-9 {
+            away / dist
+        } else {
+            // Dead centre: dodge to the vehicle's left.
+            decision.frame.left()
+        };
+        let needed = decision.target_radius + decision.limits.clearance + HEURISTIC_MARGIN - dist;
+        let basis: f64 = (0..decision.moved.len())
+            .map(|j| decision.basis_at_u_bar(j))
+            .sum();
+        if needed <= 0.0 || basis <= 1e-9 {
+            return Point::zeros();
+        }
+        dir * (needed / basis)
+    }
+}
+
+impl Relocator for Heuristic {
+    fn relocate(&mut self, decision: &Decision, _observation: &[f32]) -> Vec<f32> {
+        let v = Self::displacement(decision);
+        let action = decision.action_for(&vec![v; decision.moved.len()]);
+        action.into_iter().map(|a| a.clamp(-1.0, 1.0)).collect()
+    }
+}
+
+/// Settings of the oracle's search.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OracleConfig {
+    /// CEM population per iteration.
+    pub population: usize,
+    /// Elites kept per iteration.
+    pub elites: usize,
+    /// CEM iterations per start.
+    pub iterations: usize,
+    /// Initial standard deviation of each action component.
+    pub initial_std: f64,
+    /// Pattern-search steps (step halves when no neighbour improves).
+    pub refinement_steps: usize,
+    /// Seed of the search's own RNG (the oracle is deterministic given it).
+    pub seed: u64,
+}
+
+impl Default for OracleConfig {
+    fn default() -> Self {
+        Self {
+            population: 64,
+            elites: 8,
+            iterations: 8,
+            initial_std: 0.35,
+            refinement_steps: 40,
+            seed: 0,
+        }
+    }
+}
+
+/// The search oracle.
+#[derive(Debug, Clone)]
+pub struct Oracle {
+    pub config: OracleConfig,
+    rng: StdRng,
+}
+
+impl Default for Oracle {
+    fn default() -> Self {
+        Self::new(OracleConfig::default())
+    }
+}
+
+/// An action with its search score.
+#[derive(Debug, Clone)]
+struct Candidate {
+    action: Vec<f64>,
+    score: f64,
+}
+
+impl Oracle {
+    pub fn new(config: OracleConfig) -> Self {
+        let rng = StdRng::seed_from_u64(config.seed);
+        Self { config, rng }
+    }
+
+    /// The best action found and its evaluation.
+    pub fn search(&mut self, decision: &Decision) -> (Vec<f32>, Evaluation) {
+        let dim = 2 * decision.moved.len();
+        let score = |a: &[f64]| {
+            let e = evaluate(decision, a);
+            (search_score(&e), e)
+        };
+        let heuristic: Vec<f64> = Heuristic
+            .relocate(decision, &[])
+            .into_iter()
+            .map(f64::from)
+            .collect();
+        let mut best = Candidate {
+            score: score(&heuristic).0,
+            action: heuristic.clone(),
+        };
+        for start in [heuristic, vec![0.0; dim]] {
+            let found = self.cem(&start, &score);
+            if found.score > best.score {
+                best = found;
+            }
+        }
+        let best = refine(best, self.config.refinement_steps, &score);
+        let evaluation = score(&best.action).1;
+        (best.action.iter().map(|&a| a as f32).collect(), evaluation)
+    }
+
+    fn cem(&mut self, start: &[f64], score: &impl Fn(&[f64]) -> (f64, Evaluation)) -> Candidate {
+        let c = &self.config;
+        let dim = start.len();
+        let mut mean = start.to_vec();
+        let mut std = vec![c.initial_std; dim];
+        let mut best = Candidate {
+            action: mean.clone(),
+            score: score(&mean).0,
+        };
+        for _ in 0..c.iterations {
+            let mut pop: Vec<Candidate> = (0..c.population)
+                .map(|_| {
+                    let action: Vec<f64> = (0..dim)
+                        .map(|k| {
+                            let z: f64 = StandardNormal.sample(&mut self.rng);
+                            (mean[k] + std[k] * z).clamp(-1.0, 1.0)
+                        })
+                        .collect();
+                    let s = score(&action).0;
+                    Candidate { action, score: s }
+                })
+                .collect();
+            pop.sort_by(|a, b| b.score.total_cmp(&a.score));
+            let elites = &pop[..c.elites.clamp(1, pop.len())];
+            for k in 0..dim {
+                let m = elites.iter().map(|e| e.action[k]).sum::<f64>() / elites.len() as f64;
+                let v = elites
+                    .iter()
+                    .map(|e| (e.action[k] - m).powi(2))
+                    .sum::<f64>()
+                    / elites.len() as f64;
+                mean[k] = m;
+                std[k] = v.sqrt().max(1e-3);
+            }
+            if pop[0].score > best.score {
+                best = pop[0].clone();
+            }
+            // Keep the mean from drifting onto a random point: the best so far pulls it.
+            if self.rng.random::<f64>() < 0.5 {
+                mean.clone_from(&best.action);
+            }
+        }
+        best
+    }
+}
+
+/// Shrinking pattern search around `best` (each component ±step, step halves on no gain).
+fn refine(
+    mut best: Candidate,
+    steps: usize,
+    score: &impl Fn(&[f64]) -> (f64, Evaluation),
+) -> Candidate {
+    let mut step = 0.05;
+    for _ in 0..steps {
+        let mut improved = false;
+        for k in 0..best.action.len() {
+            for sign in [-1.0, 1.0] {
+                let mut a = best.action.clone();
+                a[k] = (a[k] + sign * step).clamp(-1.0, 1.0);
+                let s = score(&a).0;
+                if s > best.score {
+                    best = Candidate {
+                        action: a,
+                        score: s,
+                    };
+                    improved = true;
+                }
+            }
+        }
+        if !improved {
+            step *= 0.5;
+            if step < 1e-4 {
+                break;
+            }
+        }
+    }
+    best
+}
+
+fn evaluate(decision: &Decision, action: &[f64]) -> Evaluation {
+    let a: Vec<f32> = action.iter().map(|&x| x as f32).collect();
+    decision.evaluate(&decision.displacements(&a))
+}
+
+/// Feasible candidates score −cost (≥ −few); infeasible ones score below every feasible one,
+/// ordered by how much they break the constraints.
+fn search_score(e: &Evaluation) -> f64 {
+    if e.is_feasible() {
+        -e.agility_cost
+    } else {
+        -1e6 - e.violation
+    }
+}
+
+impl Relocator for Oracle {
+    fn relocate(&mut self, decision: &Decision, _observation: &[f32]) -> Vec<f32> {
+        self.search(decision).0
+    }
+}

@@ -1,0 +1,136 @@
+//! The replanner baselines (SPEC §5): the oracle is a real search (it matches or beats a fine
+//! grid over the action), every relocation it calls feasible passes an independent check of the
+//! new spline, and the heuristic pushes away from the obstacle.
+
+use knotfly_envs::env::Env;
+use knotfly_envs::replanner::constraints::{Tolerance, check_plan};
+use knotfly_envs::replanner::{Decision, Relocator, ReplannerConfig, ReplannerEnv, Verdict};
+use knotfly_policies::{Heuristic, Oracle};
+
+fn config(relocated: usize) -> ReplannerConfig {
+    let mut cfg = ReplannerConfig::thesis();
+    cfg.sensor.range = 10.0;
+    cfg.j_max = 200.0;
+    cfg.relocated_points = relocated;
+    cfg
+}
+
+fn decisions(cfg: &ReplannerConfig, count: u64) -> Vec<Decision> {
+    let mut env = ReplannerEnv::new(cfg.clone(), 0);
+    let mut obs = vec![0.0; cfg.observation_dim()];
+    (0..count)
+        .map(|seed| {
+            env.reset(Some(seed), &mut obs).unwrap();
+            env.decision().unwrap().clone()
+        })
+        .collect()
+}
+
+fn score(d: &Decision, action: &[f32]) -> f64 {
+    let e = d.evaluate(&d.displacements(action));
+    if e.is_feasible() {
+        -e.agility_cost
+    } else {
+        f64::NEG_INFINITY
+    }
+}
+
+#[test]
+fn oracle_matches_a_fine_grid_search() {
+    let cfg = config(1);
+    let mut feasible = 0;
+    for d in decisions(&cfg, 40) {
+        // 41 × 41 grid over [−0.3, 0.3]² of the action (4.5 cm steps of the 3 m bound), where
+        // every feasible relocation of these scenarios lies (larger moves break the jerk limit).
+        let n = 20;
+        let mut best_grid = f64::NEG_INFINITY;
+        for i in -n..=n {
+            for j in -n..=n {
+                let a = [0.3 * i as f32 / n as f32, 0.3 * j as f32 / n as f32];
+                best_grid = best_grid.max(score(&d, &a));
+            }
+        }
+        let (action, evaluation) = Oracle::default().search(&d);
+        let oracle = score(&d, &action);
+        assert_eq!(oracle, evaluation.reward(f64::NEG_INFINITY));
+        if best_grid.is_finite() {
+            feasible += 1;
+            assert!(
+                oracle.is_finite(),
+                "grid found a feasible relocation, the oracle did not"
+            );
+            assert!(
+                oracle >= best_grid - 1e-3,
+                "oracle {oracle} vs grid {best_grid}"
+            );
+        }
+    }
+    assert!(
+        feasible >= 3,
+        "too few solvable decisions ({feasible}) for the test to mean much"
+    );
+}
+
+#[test]
+fn oracle_feasible_means_the_new_spline_passes_an_independent_check() {
+    for m in [1, 3] {
+        let cfg = config(m);
+        let mut accepted = 0;
+        for d in decisions(&cfg, 30) {
+            let (action, evaluation) = Oracle::default().search(&d);
+            let disp = d.displacements(&action);
+            let plan = d.apply(&disp).unwrap();
+            let check = |per_span: usize, tol: Tolerance| {
+                let interval = d.modified_interval();
+                check_plan(&plan, interval, &d.sensed, &d.limits, d.yaw, per_span, tol).unwrap()
+            };
+            // The oracle ends on the boundary of the feasible set (clearance margin ≈ 0), where
+            // the fast path and the direct evaluation differ by round-off: allow 1e-9.
+            let round_off = Tolerance {
+                clearance: 1e-9,
+                limits: 1e-9,
+            };
+            if evaluation.is_feasible() {
+                accepted += 1;
+                assert_eq!(check(cfg.samples_per_span, round_off), Verdict::Accepted);
+                // Four times denser, with a 1 mm / 1 % slack for what falls between samples.
+                let between = Tolerance {
+                    clearance: 1e-3,
+                    limits: 0.01,
+                };
+                assert_eq!(check(4 * cfg.samples_per_span, between), Verdict::Accepted);
+            }
+        }
+        assert!(accepted > 0, "m = {m}: no feasible relocation found at all");
+    }
+}
+
+#[test]
+fn oracle_is_deterministic_and_never_worse_than_the_heuristic() {
+    let cfg = config(2);
+    for d in decisions(&cfg, 10) {
+        let (a, _) = Oracle::default().search(&d);
+        let (b, _) = Oracle::default().search(&d);
+        assert_eq!(a, b);
+        let h = Heuristic.relocate(&d, &[]);
+        assert!(score(&d, &a) >= score(&d, &h));
+    }
+}
+
+#[test]
+fn heuristic_pushes_the_curve_away_from_the_obstacle() {
+    let cfg = config(1);
+    for d in decisions(&cfg, 20) {
+        let before = d.inserted.spline.point(d.u_bar).unwrap();
+        let v = Heuristic::displacement(&d);
+        if v.norm() == 0.0 {
+            continue; // already clear at ū
+        }
+        let after = d.apply(&[v]).unwrap().spline.point(d.u_bar).unwrap();
+        let gain = (after - d.target).norm() - (before - d.target).norm();
+        assert!(gain > 0.0, "the curve at ū moved toward the obstacle");
+        // It moves the curve at ū by the missing clearance (+2 cm), up to the push's direction.
+        let needed = d.target_radius + d.limits.clearance + 0.02 - (before - d.target).norm();
+        assert!(((after - before).norm() - needed).abs() < 1e-9);
+    }
+}

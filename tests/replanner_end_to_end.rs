@@ -1,0 +1,198 @@
+//! End to end across the crates: flights evaluated as `eval replanner` does, the SPEC §10 JSON
+//! summary, and every trace line re-checked from its own numbers alone (as another B-spline
+//! library would): the knot vectors, the moved control points, local support, and the
+//! constraints of accepted replans.
+
+use knotfly::envs::bspline::{BSpline, Point, Trajectory};
+use knotfly::envs::forest::Obstacle;
+use knotfly::envs::replanner::constraints::{Tolerance, check_plan, plan_yaw};
+use knotfly::envs::replanner::{Limits, Preset, Verdict};
+use knotfly_training::cli::ReplannerPolicy;
+use knotfly_training::evaluate::evaluate_replanner;
+use knotfly_training::report::{ReplannerSummary, trace_lines};
+use serde_json::Value;
+
+fn numbers(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+fn points(v: &Value) -> Vec<Point> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|p| Point::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
+        .collect()
+}
+
+#[test]
+fn trace_lines_recheck_from_their_own_numbers() {
+    let cfg = Preset::Default.config();
+    let flights = evaluate_replanner(&cfg, ReplannerPolicy::Oracle, 12, 3).unwrap();
+    let lines = trace_lines(&cfg, &flights);
+    assert!(
+        !lines.is_empty(),
+        "12 forests at ρ = 0.1 must need some replans"
+    );
+    let mut accepted = 0;
+    for line in &lines {
+        let v: Value = serde_json::from_str(line).unwrap();
+        let degree = v["degree"].as_u64().unwrap() as usize;
+        let duration = v["duration_s"].as_f64().unwrap();
+        let before = BSpline::new(
+            degree,
+            numbers(&v["knots_before"]),
+            points(&v["control_points_before"]),
+        )
+        .unwrap();
+        let l = &v["limits"];
+        let limits = Limits {
+            v_min: l["v_min"].as_f64().unwrap(),
+            v_max: l["v_max"].as_f64().unwrap(),
+            a_max: l["a_max"].as_f64().unwrap(),
+            j_max: l["j_max"].as_f64().unwrap(),
+            tilt_max: l["tilt_max_deg"].as_f64().unwrap().to_radians(),
+            clearance: l["clearance"].as_f64().unwrap(),
+            latency_budget_s: l["latency_budget_s"].as_f64().unwrap(),
+        };
+        if v["verdict"] != "accepted" {
+            assert!(v["knots_after"].is_null());
+            continue;
+        }
+        accepted += 1;
+        let u0 = v["u0"].as_f64().unwrap();
+        let u_bar = v["u_bar"].as_f64().unwrap();
+        let knots_after = numbers(&v["knots_after"]);
+        // Exactly one knot, ū, was inserted.
+        let mut expected = numbers(&v["knots_before"]);
+        expected.push(u_bar);
+        expected.sort_by(f64::total_cmp);
+        assert_eq!(knots_after, expected);
+        let after = BSpline::new(
+            degree,
+            knots_after.clone(),
+            points(&v["control_points_after"]),
+        )
+        .unwrap();
+        assert_eq!(after.len(), before.len() + 1);
+        let moved: Vec<usize> = v["moved"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|m| m.as_u64().unwrap() as usize)
+            .collect();
+        let lo = knots_after[moved[0]];
+        let hi = knots_after[moved.last().unwrap() + degree + 1];
+        // Safety rule (3.33): nothing before u0 + δ moved.
+        assert!(lo >= u0 + limits.latency_budget_s / duration - 1e-12);
+        // Outside the moved points' supports the plan is the old one (to insertion round-off).
+        for k in 0..=1000 {
+            let u = k as f64 / 1000.0;
+            if u < lo || u >= hi {
+                let (a, b) = (before.point(u).unwrap(), after.point(u).unwrap());
+                assert!((a - b).norm() < 1e-9, "u = {u}: {a:?} vs {b:?}");
+            }
+        }
+        // The accepted modification meets every constraint (3.40)–(3.45).
+        let obstacles: Vec<Obstacle> = v["obstacles"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|o| {
+                Obstacle::new(
+                    o[0].as_f64().unwrap(),
+                    o[1].as_f64().unwrap(),
+                    o[2].as_f64().unwrap(),
+                )
+            })
+            .collect();
+        let plan = Trajectory::new(after, duration).unwrap();
+        let verdict = check_plan(
+            &plan,
+            (lo, hi),
+            &obstacles,
+            &limits,
+            plan_yaw(&plan).unwrap(),
+            4 * cfg.samples_per_span,
+            Tolerance {
+                clearance: 1e-3,
+                limits: 0.01,
+            },
+        )
+        .unwrap();
+        assert_eq!(verdict, Verdict::Accepted);
+    }
+    assert!(accepted > 0);
+}
+
+#[test]
+fn summary_json_has_the_spec_fields_and_adds_up() {
+    let cfg = Preset::Thesis.config();
+    let flights = evaluate_replanner(&cfg, ReplannerPolicy::Heuristic, 40, 1).unwrap();
+    let summary = ReplannerSummary::new(&cfg, "heuristic", 1, &flights);
+    let v: Value = serde_json::to_value(&summary).unwrap();
+    for key in [
+        "task",
+        "policy",
+        "preset",
+        "density",
+        "episodes",
+        "seed",
+        "success_rate",
+        "failures",
+        "replans",
+        "latency_us",
+        "mean_agility_cost",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key}");
+    }
+    for key in [
+        "collision",
+        "no_feasible_action",
+        "constraint_violation",
+        "timeout",
+    ] {
+        assert!(v["failures"].get(key).is_some(), "missing failures.{key}");
+    }
+    for key in ["p50", "p99", "max"] {
+        assert!(
+            v["latency_us"].get(key).is_some(),
+            "missing latency_us.{key}"
+        );
+    }
+    let f = &summary.failures;
+    let failed = f.collision + f.no_feasible_action + f.constraint_violation + f.timeout;
+    let successes = (summary.success_rate * 40.0).round() as u64;
+    assert_eq!(successes + failed, 40);
+    assert_eq!(
+        summary.replans as usize,
+        flights
+            .iter()
+            .map(|f| f.report.replans.len())
+            .sum::<usize>()
+    );
+    assert!(
+        summary.latency_us.p50 <= summary.latency_us.p99
+            && summary.latency_us.p99 <= summary.latency_us.max
+    );
+}
+
+#[test]
+fn evaluation_does_not_depend_on_the_thread_count() {
+    let cfg = Preset::Default.config();
+    let run = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| evaluate_replanner(&cfg, ReplannerPolicy::Oracle, 8, 5).unwrap())
+    };
+    let (one, two) = (run(1), run(2));
+    for (a, b) in one.iter().zip(&two) {
+        assert_eq!(a.report.outcome, b.report.outcome);
+        assert_eq!(a.report.flown, b.report.flown);
+    }
+}

@@ -1,0 +1,120 @@
+//! Calibration of the replanner presets (README, "Calibration"): oracle flight success as the
+//! thesis's open choices (control-point count) and the three values the `default` preset may
+//! change (sensor range, jerk limit, relocated control points) vary.
+//!
+//!     cargo run --release --example calibrate -- <count|default> [flights] [seed]
+
+use knotfly_envs::replanner::ReplannerConfig;
+use knotfly_training::cli::ReplannerPolicy;
+use knotfly_training::evaluate::evaluate_replanner;
+use knotfly_training::report::ReplannerSummary;
+
+fn run(cfg: &ReplannerConfig, flights: u64, seed: u64) -> ReplannerSummary {
+    let results = match evaluate_replanner(cfg, ReplannerPolicy::Oracle, flights, seed) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("calibrate: simulation failed: {e}");
+            std::process::exit(1);
+        }
+    };
+    ReplannerSummary::new(cfg, "oracle", seed, &results)
+}
+
+fn row(label: &str, s: &ReplannerSummary) {
+    let f = &s.failures;
+    println!(
+        "| {label} | {:.1} % | {} | {} | {} | {} | {:.3} |",
+        100.0 * s.success_rate,
+        f.collision,
+        f.no_feasible_action,
+        f.constraint_violation,
+        f.timeout,
+        s.mean_agility_cost
+    );
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let mode = args.get(1).map(String::as_str).unwrap_or("count");
+    let flights = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(200);
+    let seed = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(1);
+    println!(
+        "| setting | oracle success | collision | no feasible | violation | timeout | mean cost |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    match mode {
+        "count" => {
+            for density in [0.05, 0.1] {
+                for count in [8, 10, 12, 14, 16, 20, 24, 32] {
+                    let mut cfg = ReplannerConfig::thesis();
+                    cfg.control_points = count;
+                    cfg.forest.density = density;
+                    row(
+                        &format!("thesis, ρ {density}, {count} control points"),
+                        &run(&cfg, flights, seed),
+                    );
+                }
+            }
+        }
+        "default" => {
+            for range in [4.0, 6.0, 8.0, 10.0] {
+                for j_max in [50.0, 100.0, 200.0] {
+                    for m in [1, 2, 3] {
+                        let mut cfg = ReplannerConfig::thesis();
+                        cfg.sensor.range = range;
+                        cfg.j_max = j_max;
+                        cfg.relocated_points = m;
+                        row(
+                            &format!("range {range} m, j_max {j_max}, m = {m}"),
+                            &run(&cfg, flights, seed),
+                        );
+                    }
+                }
+            }
+        }
+        "grid" => {
+            let counts: Vec<usize> = args
+                .get(4)
+                .map(|s| s.split(',').filter_map(|c| c.parse().ok()).collect())
+                .unwrap_or_else(|| vec![10, 12, 16]);
+            for count in counts {
+                for range in [4.0, 6.0, 8.0, 10.0] {
+                    for j_max in [50.0, 100.0, 200.0] {
+                        for m in [1, 2, 3] {
+                            let mut cfg = ReplannerConfig::thesis();
+                            cfg.control_points = count;
+                            cfg.sensor.range = range;
+                            cfg.j_max = j_max;
+                            cfg.relocated_points = m;
+                            let label =
+                                format!("{count} points, range {range} m, j_max {j_max}, m = {m}");
+                            row(&label, &run(&cfg, flights, seed));
+                        }
+                    }
+                }
+            }
+        }
+        "focus" => {
+            for count in [12, 14, 16, 20, 24] {
+                for (range, j_max, m) in [
+                    (10.0, 200.0, 3),
+                    (8.0, 100.0, 3),
+                    (10.0, 200.0, 1),
+                    (6.0, 200.0, 3),
+                ] {
+                    let mut cfg = ReplannerConfig::thesis();
+                    cfg.control_points = count;
+                    cfg.sensor.range = range;
+                    cfg.j_max = j_max;
+                    cfg.relocated_points = m;
+                    let label = format!("{count} points, range {range} m, j_max {j_max}, m = {m}");
+                    row(&label, &run(&cfg, flights, seed));
+                }
+            }
+        }
+        other => {
+            eprintln!("calibrate: unknown mode `{other}` (count | default)");
+            std::process::exit(2);
+        }
+    }
+}

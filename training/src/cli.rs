@@ -1,0 +1,81 @@
+//! The `eval` command line (SPEC §10). Every error exits with code 2 and a message on stderr.
+
+use clap::{Parser, Subcommand, ValueEnum};
+use knotfly_envs::replanner::Preset;
+use std::path::PathBuf;
+
+/// Evaluate knotfly policies and baselines.
+#[derive(Debug, Parser)]
+#[command(name = "eval", version, about)]
+pub struct EvalCli {
+    #[command(subcommand)]
+    pub task: EvalTask,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum EvalTask {
+    /// Closed-loop forest flights with a replanning policy (thesis §3.5).
+    Replanner(ReplannerArgs),
+}
+
+/// A replanner baseline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ReplannerPolicy {
+    /// Push the new control point away from the obstacle by the missing clearance.
+    Heuristic,
+    /// Search (CEM + pattern search) for the best feasible relocation.
+    Oracle,
+}
+
+impl ReplannerPolicy {
+    pub fn name(self) -> &'static str {
+        match self {
+            ReplannerPolicy::Heuristic => "heuristic",
+            ReplannerPolicy::Oracle => "oracle",
+        }
+    }
+}
+
+#[derive(Debug, clap::Args)]
+pub struct ReplannerArgs {
+    /// Baseline to evaluate.
+    #[arg(long, value_enum, default_value = "oracle")]
+    pub policy: ReplannerPolicy,
+    /// World preset.
+    #[arg(long, default_value = "default", value_parser = parse_preset)]
+    pub preset: Preset,
+    /// Obstacle density ρ, obstacles/m² (default: the preset's, 0.1).
+    #[arg(long, value_parser = parse_density)]
+    pub density: Option<f64>,
+    /// Number of flights (one random forest each).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
+    pub episodes: u64,
+    /// Run seed: flight i uses a forest drawn from (seed, i).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Write the SPEC §10 summary object to this file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write every replan as one JSON line to this file.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    /// Draw one flight (the first episode, or the one given by --plot-episode) as SVG.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Which episode --plot draws.
+    #[arg(long, default_value_t = 0)]
+    pub plot_episode: u64,
+}
+
+fn parse_preset(s: &str) -> Result<Preset, String> {
+    s.parse::<Preset>().map_err(|e| e.to_string())
+}
+
+fn parse_density(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if v.is_finite() && (0.0..=2.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("density {v} must be in [0, 2] obstacles/m²"))
+    }
+}

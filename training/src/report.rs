@@ -1,0 +1,197 @@
+//! What `eval replanner` reports: the SPEC §10 summary (printed as a table, written as JSON)
+//! and the per-replan trace lines.
+
+use crate::evaluate::EvaluatedFlight;
+use knotfly_envs::bspline::Trajectory;
+use knotfly_envs::replanner::{FailureReason, Outcome, ReplannerConfig};
+use serde::Serialize;
+use serde_json::{Value, json};
+use std::fmt::Write as _;
+
+/// Failure counts by reason.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Failures {
+    pub collision: u64,
+    pub no_feasible_action: u64,
+    pub constraint_violation: u64,
+    pub timeout: u64,
+}
+
+/// Replan latency percentiles, microseconds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Latency {
+    pub p50: f64,
+    pub p99: f64,
+    pub max: f64,
+}
+
+/// The SPEC §10 replanner summary object.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReplannerSummary {
+    pub task: &'static str,
+    pub policy: String,
+    pub preset: String,
+    pub density: f64,
+    pub episodes: u64,
+    pub seed: u64,
+    /// Successful flights / episodes.
+    pub success_rate: f64,
+    pub failures: Failures,
+    /// Replans over all flights (accepted or not).
+    pub replans: u64,
+    pub latency_us: Latency,
+    /// Mean agility cost (3.39) of the accepted modifications; 0 when there were none.
+    pub mean_agility_cost: f64,
+}
+
+impl ReplannerSummary {
+    pub fn new(
+        cfg: &ReplannerConfig,
+        policy: &str,
+        seed: u64,
+        flights: &[EvaluatedFlight],
+    ) -> Self {
+        let mut failures = Failures::default();
+        let mut successes = 0u64;
+        for f in flights {
+            match f.report.outcome {
+                Outcome::Success => successes += 1,
+                Outcome::Failure(FailureReason::Collision) => failures.collision += 1,
+                Outcome::Failure(FailureReason::NoFeasibleAction) => {
+                    failures.no_feasible_action += 1
+                }
+                Outcome::Failure(FailureReason::ConstraintViolation) => {
+                    failures.constraint_violation += 1
+                }
+                Outcome::Failure(FailureReason::Timeout) => failures.timeout += 1,
+            }
+        }
+        let records = flights.iter().flat_map(|f| &f.report.replans);
+        let mut latencies: Vec<f64> = records.clone().map(|r| r.latency_us).collect();
+        latencies.sort_by(f64::total_cmp);
+        let costs: Vec<f64> = records.filter_map(|r| r.agility_cost).collect();
+        let episodes = flights.len() as u64;
+        Self {
+            task: "replanner",
+            policy: policy.to_string(),
+            preset: cfg.preset.name().to_string(),
+            density: cfg.forest.density,
+            episodes,
+            seed,
+            success_rate: if episodes > 0 {
+                successes as f64 / episodes as f64
+            } else {
+                0.0
+            },
+            failures,
+            replans: latencies.len() as u64,
+            latency_us: Latency {
+                p50: percentile(&latencies, 0.50),
+                p99: percentile(&latencies, 0.99),
+                max: latencies.last().copied().unwrap_or(0.0),
+            },
+            mean_agility_cost: if costs.is_empty() {
+                0.0
+            } else {
+                costs.iter().sum::<f64>() / costs.len() as f64
+            },
+        }
+    }
+
+    /// A table for people.
+    pub fn table(&self) -> String {
+        let f = &self.failures;
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "replanner · policy {} · preset {} · ρ = {} obstacles/m² · {} flights · seed {}",
+            self.policy, self.preset, self.density, self.episodes, self.seed
+        );
+        let rows = [
+            (
+                "success rate",
+                format!("{:.1} %", 100.0 * self.success_rate),
+            ),
+            ("collision", f.collision.to_string()),
+            ("no feasible action", f.no_feasible_action.to_string()),
+            ("constraint violation", f.constraint_violation.to_string()),
+            ("timeout", f.timeout.to_string()),
+            ("replans", self.replans.to_string()),
+            (
+                "replan latency p50 / p99 / max",
+                format!(
+                    "{:.1} / {:.1} / {:.1} µs",
+                    self.latency_us.p50, self.latency_us.p99, self.latency_us.max
+                ),
+            ),
+            (
+                "mean agility cost",
+                format!("{:.4}", self.mean_agility_cost),
+            ),
+        ];
+        for (k, v) in rows {
+            let _ = writeln!(s, "  {k:<32} {v}");
+        }
+        s
+    }
+}
+
+/// Nearest-rank percentile of sorted values (0 when empty).
+pub fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    let rank = (q * sorted.len() as f64).ceil() as usize;
+    sorted[rank.clamp(1, sorted.len()) - 1]
+}
+
+/// The trace lines (SPEC §10 `--trace`): one JSON object per replan.
+pub fn trace_lines(cfg: &ReplannerConfig, flights: &[EvaluatedFlight]) -> Vec<String> {
+    let limits = cfg.limits();
+    let limits = json!({
+        "v_min": limits.v_min,
+        "v_max": limits.v_max,
+        "a_max": limits.a_max,
+        "j_max": limits.j_max,
+        "tilt_max_deg": cfg.tilt_max_deg,
+        "clearance": limits.clearance,
+        "latency_budget_s": limits.latency_budget_s,
+    });
+    let mut lines = Vec::new();
+    for f in flights {
+        for r in &f.report.replans {
+            let (knots_after, points_after) = match &r.after {
+                Some(t) => (json!(t.spline.knots()), points_json(t)),
+                None => (Value::Null, Value::Null),
+            };
+            let line = json!({
+                "episode": f.episode,
+                "degree": r.before.spline.degree(),
+                "duration_s": r.before.duration(),
+                "knots_before": r.before.spline.knots(),
+                "control_points_before": points_json(&r.before),
+                "knots_after": knots_after,
+                "control_points_after": points_after,
+                "u0": r.u0,
+                "u_bar": if r.u_bar.is_finite() { json!(r.u_bar) } else { Value::Null },
+                "moved": r.moved,
+                "action": r.action,
+                "obstacles": r.sensed.iter().map(|o| [o.center.x, o.center.y, o.radius]).collect::<Vec<_>>(),
+                "limits": limits,
+                "verdict": r.verdict,
+            });
+            lines.push(line.to_string());
+        }
+    }
+    lines
+}
+
+fn points_json(t: &Trajectory) -> Value {
+    json!(
+        t.spline
+            .control_points()
+            .iter()
+            .map(|p| [p.x, p.y])
+            .collect::<Vec<_>>()
+    )
+}
