@@ -7,7 +7,7 @@ use knotfly::envs::bspline::{BSpline, Point, Trajectory};
 use knotfly::envs::forest::Obstacle;
 use knotfly::envs::replanner::constraints::{Tolerance, check_plan, plan_yaw};
 use knotfly::envs::replanner::{Limits, Preset, Verdict};
-use knotfly_training::cli::ReplannerPolicy;
+use knotfly_training::evaluate::ReplannerAgent;
 use knotfly_training::evaluate::evaluate_replanner;
 use knotfly_training::report::{ReplannerSummary, trace_lines};
 use serde_json::Value;
@@ -31,7 +31,7 @@ fn points(v: &Value) -> Vec<Point> {
 #[test]
 fn trace_lines_recheck_from_their_own_numbers() {
     let cfg = Preset::Default.config();
-    let flights = evaluate_replanner(&cfg, ReplannerPolicy::Oracle, 12, 3).unwrap();
+    let flights = evaluate_replanner(&cfg, ReplannerAgent::Oracle, 12, 3).unwrap();
     let lines = trace_lines(&cfg, &flights);
     assert!(
         !lines.is_empty(),
@@ -131,7 +131,7 @@ fn trace_lines_recheck_from_their_own_numbers() {
 #[test]
 fn summary_json_has_the_spec_fields_and_adds_up() {
     let cfg = Preset::Thesis.config();
-    let flights = evaluate_replanner(&cfg, ReplannerPolicy::Heuristic, 40, 1).unwrap();
+    let flights = evaluate_replanner(&cfg, ReplannerAgent::Heuristic, 40, 1).unwrap();
     let summary = ReplannerSummary::new(&cfg, "heuristic", 1, &flights);
     let v: Value = serde_json::to_value(&summary).unwrap();
     for key in [
@@ -188,7 +188,7 @@ fn evaluation_does_not_depend_on_the_thread_count() {
             .num_threads(threads)
             .build()
             .unwrap();
-        pool.install(|| evaluate_replanner(&cfg, ReplannerPolicy::Oracle, 8, 5).unwrap())
+        pool.install(|| evaluate_replanner(&cfg, ReplannerAgent::Oracle, 8, 5).unwrap())
     };
     let (one, two) = (run(1), run(2));
     for (a, b) in one.iter().zip(&two) {

@@ -1,8 +1,15 @@
 //! # knotfly-agents — how it learns
 //!
-//! Placeholder: PPO (clipped objective, GAE, running normalisation, global grad-norm clipping,
-//! SPEC §7) arrives with the PPO issue. The crate exists now so the workspace has its final
-//! shape and the dependency direction envs ← policies ← agents ← training is fixed.
+//! PPO with the clipped objective (thesis eq. 3.36) in Burn, CleanRL's `ppo_continuous_action`
+//! detail for detail: [`ppo`] is the algorithm, readable top to bottom; [`rollout`] the storage
+//! and GAE; [`grad_clip`] the global gradient-norm clip; [`normalize`] reward scaling;
+//! [`config`] the hyper-parameters.
 
-pub use knotfly_envs as envs;
-pub use knotfly_policies as policies;
+pub mod config;
+pub mod grad_clip;
+pub mod normalize;
+pub mod ppo;
+pub mod rollout;
+
+pub use config::{ConfigError, PpoConfig};
+pub use ppo::{Ppo, PpoError, UpdateReport};

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 /// Sizes and bounds of an environment's observation and action.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct EnvSpec {
     pub observation_dim: usize,
     pub action_dim: usize,
@@ -40,6 +41,8 @@ pub enum EnvError {
     },
     #[error("step called before reset")]
     NotReset,
+    #[error("{what}[{index}] is not finite")]
+    NonFinite { what: &'static str, index: usize },
 }
 
 /// A reinforcement-learning environment with its own RNG.

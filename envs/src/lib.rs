@@ -3,16 +3,21 @@
 //! Everything a knotfly agent acts in, with no learning code: clamped B-splines ([`bspline`]),
 //! quadrotor differential flatness ([`flatness`]), Poisson forests and the sector sensor
 //! ([`forest`]), the replanner task of thesis chapter 3 ([`replanner`]: conflict decision, knot
-//! insertion, constraints, reward, presets, closed-loop flight), and the [`env::Env`] trait the
-//! PPO engine vectorises. Equation numbers "(3.30)" refer to the thesis (Hasanzade, ITU 2021).
+//! insertion, constraints, reward, presets, closed-loop flight), Gymnasium's Pendulum-v1
+//! ([`pendulum`], the sanity task), the [`env::Env`] trait, and the rayon vector environment the
+//! PPO engine steps ([`vec_env`]). Equation numbers "(3.30)" refer to the thesis (Hasanzade, ITU 2021).
 
 pub mod bspline;
 pub mod env;
 pub mod flatness;
 pub mod forest;
+pub mod pendulum;
 pub mod replanner;
 pub mod seeding;
+pub mod vec_env;
 
 pub use bspline::{BSpline, Point, SplineError, Trajectory};
 pub use env::{Env, EnvError, EnvSpec, Step};
 pub use forest::{Forest, ForestConfig, Obstacle, Sensor};
+pub use pendulum::Pendulum;
+pub use vec_env::{EpisodeStats, VecEnv};

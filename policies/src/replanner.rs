@@ -238,3 +238,13 @@ impl Relocator for Oracle {
         self.search(decision).0
     }
 }
+
+/// A trained policy relocates with its deterministic action. The observation is built by the
+/// flight exactly as in training; an observation the policy rejects (non-finite) gets the zero
+/// action — P_new stays where knot insertion put it — which the constraint check then judges.
+impl Relocator for crate::Policy {
+    fn relocate(&mut self, decision: &Decision, observation: &[f32]) -> Vec<f32> {
+        self.act(observation)
+            .unwrap_or_else(|_| vec![0.0; decision.moved.len() * 2])
+    }
+}

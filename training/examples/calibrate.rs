@@ -5,12 +5,12 @@
 //!     cargo run --release --example calibrate -- <count|default> [flights] [seed]
 
 use knotfly_envs::replanner::ReplannerConfig;
-use knotfly_training::cli::ReplannerPolicy;
+use knotfly_training::evaluate::ReplannerAgent;
 use knotfly_training::evaluate::evaluate_replanner;
 use knotfly_training::report::ReplannerSummary;
 
 fn run(cfg: &ReplannerConfig, flights: u64, seed: u64) -> ReplannerSummary {
-    let results = match evaluate_replanner(cfg, ReplannerPolicy::Oracle, flights, seed) {
+    let results = match evaluate_replanner(cfg, ReplannerAgent::Oracle, flights, seed) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("calibrate: simulation failed: {e}");

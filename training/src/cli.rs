@@ -29,9 +29,13 @@ pub enum ReplannerPolicy {
 
 impl ReplannerPolicy {
     pub fn name(self) -> &'static str {
+        self.agent().name()
+    }
+
+    pub fn agent(self) -> crate::evaluate::ReplannerAgent<'static> {
         match self {
-            ReplannerPolicy::Heuristic => "heuristic",
-            ReplannerPolicy::Oracle => "oracle",
+            ReplannerPolicy::Heuristic => crate::evaluate::ReplannerAgent::Heuristic,
+            ReplannerPolicy::Oracle => crate::evaluate::ReplannerAgent::Oracle,
         }
     }
 }
@@ -78,4 +82,31 @@ fn parse_density(s: &str) -> Result<f64, String> {
     } else {
         Err(format!("density {v} must be in [0, 2] obstacles/m²"))
     }
+}
+
+/// Train a PPO agent (SPEC §10).
+#[derive(Debug, Parser)]
+#[command(name = "train", version, about)]
+pub struct TrainCli {
+    /// What to train.
+    #[arg(value_enum)]
+    pub task: crate::tasks::Task,
+    /// World preset (replanner).
+    #[arg(long, default_value = "default", value_parser = parse_preset)]
+    pub preset: Preset,
+    /// Environment steps to train for (overrides the config).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub steps: Option<u64>,
+    /// Parallel environments (overrides the config).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=4096))]
+    pub envs: Option<u64>,
+    /// Run seed (overrides the config).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Run directory (default: runs/<task>-<unix time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// TOML file overriding the task's default hyper-parameters.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
 }

@@ -1,10 +1,14 @@
 //! # knotfly-training — the binaries and their reports
 //!
-//! `eval` (and, with the PPO issue, `train`): the command-line contract of SPEC §10, parallel
-//! Monte-Carlo evaluation ([`evaluate`]), the tables and JSON it prints and writes ([`report`]),
-//! per-replan traces, and SVG plots of a flight ([`plot`]).
+//! `train` and `eval`: the command-line contract of SPEC §10 ([`cli`]), the tasks and their
+//! tuned defaults ([`tasks`]), the training run ([`train`]) with its TensorBoard logging and
+//! progress ([`logging`]), parallel Monte-Carlo evaluation ([`evaluate`]), the tables and JSON it
+//! prints and writes ([`report`]), per-replan traces, and SVG plots of a flight ([`plot`]).
 
 pub mod cli;
 pub mod evaluate;
+pub mod logging;
 pub mod plot;
 pub mod report;
+pub mod tasks;
+pub mod train;

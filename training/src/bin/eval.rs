@@ -60,7 +60,7 @@ fn eval_replanner(args: ReplannerArgs) -> Result<(), EvalError> {
     }
     cfg.validate()?;
     let started = std::time::Instant::now();
-    let flights = evaluate_replanner(&cfg, args.policy, args.episodes, args.seed)?;
+    let flights = evaluate_replanner(&cfg, args.policy.agent(), args.episodes, args.seed)?;
     let summary = ReplannerSummary::new(&cfg, args.policy.name(), args.seed, &flights);
     print!("{}", summary.table());
     println!(

@@ -1,0 +1,521 @@
+//! Proximal Policy Optimisation with the clipped objective (Schulman et al. 2017; thesis §2.3,
+//! eq. 3.36), following CleanRL's `ppo_continuous_action` detail for detail. One call of
+//! [`Ppo::update`] is one iteration, top to bottom:
+//!
+//! 1. **Learning rate**, annealed linearly from `learning_rate` towards 0.
+//! 2. **Rollout**: `num_steps` steps of every environment. Observations are normalised by the
+//!    running statistics (updated first); the policy runs batched on the plain NdArray device;
+//!    actions are sampled from N(μ, σ²), stored unclipped with their log-probabilities, and
+//!    clipped by the vector env when applied. Rewards are scaled (optional) and a truncated
+//!    episode's reward gets + γ·V(final observation).
+//! 3. **GAE** over the rollout ([`crate::rollout::gae`]).
+//! 4. **Epochs** over shuffled minibatches; per minibatch: advantage normalisation, the clipped
+//!    surrogate, the clipped value loss, the entropy bonus, backward, the *global* gradient-norm
+//!    clip, an Adam step. Optional early stop when the approximate KL exceeds `target_kl`.
+//! 5. **Statistics** CleanRL logs: losses, entropy, approximate KL (both estimators), clip
+//!    fraction, explained variance, σ, and the episodes that finished.
+//!
+//! All Burn work must run inside one rayon pool's `install` (the training binary does this):
+//! Burn hands every small op to rayon, and calls from outside the pool block on each.
+
+use crate::config::{ConfigError, PpoConfig};
+use crate::grad_clip::clip_global_norm;
+use crate::normalize::RewardScaler;
+use crate::rollout::{Rollout, explained_variance, gae};
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Tensor, TensorData};
+use knotfly_envs::{Env, EnvError, EpisodeStats, VecEnv};
+use knotfly_policies::network::{
+    ActorCritic, NetworkConfig, NetworkError, gaussian_entropy, gaussian_log_prob,
+};
+use knotfly_policies::{Checkpoint, CheckpointMeta, RunningMeanStd};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use rand::seq::SliceRandom;
+use rand_distr::{Distribution, StandardNormal};
+use std::time::Instant;
+
+/// Why training cannot go on.
+#[derive(Debug, thiserror::Error)]
+pub enum PpoError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Network(#[from] NetworkError),
+    #[error("environment: {0}")]
+    Env(#[from] EnvError),
+}
+
+/// What one update measured (CleanRL's logged quantities).
+#[derive(Debug, Clone, PartialEq)]
+pub struct UpdateReport {
+    /// Environment steps after this update.
+    pub global_step: u64,
+    /// 1-based index of this update.
+    pub update: u64,
+    pub learning_rate: f64,
+    pub policy_loss: f64,
+    pub value_loss: f64,
+    pub entropy: f64,
+    pub old_approx_kl: f64,
+    pub approx_kl: f64,
+    pub clip_fraction: f64,
+    pub explained_variance: f64,
+    /// Mean σ of the policy after the update.
+    pub std: f64,
+    /// Global gradient norm before clipping, averaged over minibatches.
+    pub grad_norm: f64,
+    /// Epochs run (fewer than `update_epochs` after a KL early stop).
+    pub epochs: usize,
+    pub episodes: Vec<EpisodeStats>,
+    pub rollout_seconds: f64,
+    pub update_seconds: f64,
+}
+
+/// Running means of the per-minibatch statistics.
+#[derive(Default)]
+struct LossStats {
+    n: f64,
+    policy_loss: f64,
+    value_loss: f64,
+    entropy: f64,
+    old_approx_kl: f64,
+    approx_kl: f64,
+    clip_fraction: f64,
+    grad_norm: f64,
+}
+
+/// A PPO learner over a vector of environments.
+pub struct Ppo<E: Env> {
+    config: PpoConfig,
+    envs: VecEnv<E>,
+    /// The network on the autodiff device.
+    model: ActorCritic,
+    optimizer: ModuleOptimizer,
+    device: Device,
+    observation_stats: RunningMeanStd,
+    reward_scaler: Option<RewardScaler>,
+    /// Action noise and minibatch order.
+    rng: StdRng,
+    rollout: Rollout,
+    global_step: u64,
+    updates: u64,
+}
+
+/// The training device: NdArray with autodiff.
+#[allow(deprecated)]
+pub fn training_device() -> Device {
+    Device::ndarray().autodiff()
+}
+
+impl<E: Env> Ppo<E> {
+    /// A fresh learner: `envs` (`config.num_envs` of them) are reset with seeds from
+    /// `config.seed`, the network is initialised from it.
+    pub fn new(config: PpoConfig, envs: Vec<E>) -> Result<Self, PpoError> {
+        config.validate()?;
+        if envs.len() != config.num_envs {
+            return Err(ConfigError {
+                field: "num_envs",
+                message: format!(
+                    "{} environments given, config says {}",
+                    envs.len(),
+                    config.num_envs
+                ),
+            }
+            .into());
+        }
+        let device = training_device();
+        device.seed(config.seed);
+        let envs = VecEnv::new(envs, config.seed)?;
+        let spec = envs.spec().clone();
+        let network = NetworkConfig {
+            hidden: config.hidden.clone(),
+            log_std_init: config.log_std_init,
+            ..NetworkConfig::cleanrl(spec.observation_dim, spec.action_dim)
+        };
+        let model = ActorCritic::new(&network, config.seed, &device)?;
+        let optimizer = AdamConfig::new()
+            .with_epsilon(config.adam_eps as f32)
+            .init();
+        let observation_stats = if config.normalize_observations {
+            RunningMeanStd::new(spec.observation_dim, config.observation_clip)
+        } else {
+            RunningMeanStd::identity(spec.observation_dim)
+        };
+        let reward_scaler = config
+            .normalize_rewards
+            .then(|| RewardScaler::new(config.num_envs, config.gamma, config.reward_clip));
+        let rollout = Rollout::new(
+            config.num_steps,
+            config.num_envs,
+            spec.observation_dim,
+            spec.action_dim,
+        );
+        Ok(Self {
+            rng: StdRng::seed_from_u64(knotfly_envs::seeding::derive(config.seed, u64::MAX)),
+            config,
+            envs,
+            model,
+            optimizer,
+            device,
+            observation_stats,
+            reward_scaler,
+            rollout,
+            global_step: 0,
+            updates: 0,
+        })
+    }
+
+    pub fn config(&self) -> &PpoConfig {
+        &self.config
+    }
+
+    pub fn global_step(&self) -> u64 {
+        self.global_step
+    }
+
+    pub fn updates_done(&self) -> u64 {
+        self.updates
+    }
+
+    /// Whether the configured number of steps has been trained.
+    pub fn finished(&self) -> bool {
+        self.updates >= self.config.num_updates()
+    }
+
+    /// The network on the autodiff device.
+    pub fn model(&self) -> &ActorCritic {
+        &self.model
+    }
+
+    pub fn observation_stats(&self) -> &RunningMeanStd {
+        &self.observation_stats
+    }
+
+    pub fn envs(&self) -> &VecEnv<E> {
+        &self.envs
+    }
+
+    /// The current policy as a checkpoint (network on the inference device, frozen statistics).
+    pub fn checkpoint(&self, task: &str, preset: Option<&str>) -> Checkpoint {
+        let spec = self.envs.spec().clone();
+        let network = NetworkConfig {
+            hidden: self.config.hidden.clone(),
+            log_std_init: self.config.log_std_init,
+            ..NetworkConfig::cleanrl(spec.observation_dim, spec.action_dim)
+        };
+        Checkpoint {
+            meta: CheckpointMeta {
+                format_version: knotfly_policies::checkpoint::FORMAT_VERSION,
+                task: task.into(),
+                preset: preset.map(str::to_string),
+                env: spec,
+                network,
+                observation_normalization: self.observation_stats.clone(),
+                training: serde_json::to_value(&self.config).unwrap_or_default(),
+                steps: self.global_step,
+                seed: self.config.seed,
+                crate_version: env!("CARGO_PKG_VERSION").into(),
+                git_commit: option_env!("KNOTFLY_GIT_COMMIT").map(str::to_string),
+            },
+            model: self.model.valid(),
+        }
+    }
+
+    /// One PPO iteration: rollout, GAE, optimisation (module docs, steps 1–5).
+    pub fn update(&mut self) -> Result<UpdateReport, PpoError> {
+        // 1. Learning rate, annealed linearly (CleanRL: frac = 1 − (iteration − 1)/iterations).
+        let frac = if self.config.anneal_lr {
+            1.0 - self.updates as f64 / self.config.num_updates() as f64
+        } else {
+            1.0
+        };
+        let learning_rate = frac * self.config.learning_rate;
+
+        // 2. Rollout.
+        let started = Instant::now();
+        let next_values = self.collect_rollout()?;
+        let episodes = self.envs.drain_finished();
+        let rollout_seconds = started.elapsed().as_secs_f64();
+
+        // 3. GAE.
+        let started = Instant::now();
+        let r = &self.rollout;
+        let (advantages, returns) = gae(
+            &r.rewards,
+            &r.values,
+            &r.episode_ended,
+            &next_values,
+            self.config.gamma,
+            self.config.gae_lambda,
+        );
+
+        // 4. Epochs over shuffled minibatches.
+        let mut stats = LossStats::default();
+        let mut order: Vec<usize> = (0..self.rollout.len()).collect();
+        let minibatch = self.config.minibatch_size();
+        let mut epochs = 0;
+        for _ in 0..self.config.update_epochs {
+            epochs += 1;
+            order.shuffle(&mut self.rng);
+            let mut epoch_kl = 0.0;
+            for indices in order.chunks_exact(minibatch) {
+                epoch_kl =
+                    self.minibatch_step(indices, &advantages, &returns, learning_rate, &mut stats);
+            }
+            if self
+                .config
+                .target_kl
+                .is_some_and(|target| epoch_kl > target)
+            {
+                break;
+            }
+        }
+
+        // 5. Statistics.
+        let std = self
+            .model
+            .clamped_log_std()
+            .exp()
+            .mean()
+            .into_scalar::<f32>();
+        self.updates += 1;
+        let n = stats.n.max(1.0);
+        Ok(UpdateReport {
+            global_step: self.global_step,
+            update: self.updates,
+            learning_rate,
+            policy_loss: stats.policy_loss / n,
+            value_loss: stats.value_loss / n,
+            entropy: stats.entropy / n,
+            old_approx_kl: stats.old_approx_kl / n,
+            approx_kl: stats.approx_kl / n,
+            clip_fraction: stats.clip_fraction / n,
+            explained_variance: explained_variance(&self.rollout.values, &returns),
+            std: f64::from(std),
+            grad_norm: stats.grad_norm / n,
+            epochs,
+            episodes,
+            rollout_seconds,
+            update_seconds: started.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// Fills the rollout buffer; returns V of the observations after its last step.
+    fn collect_rollout(&mut self) -> Result<Vec<f32>, PpoError> {
+        let policy = self.model.valid();
+        let device = knotfly_policies::policy::inference_device();
+        let (n, d, a) = (
+            self.config.num_envs,
+            self.rollout.observation_dim,
+            self.rollout.action_dim,
+        );
+        let log_std = policy.clamped_log_std();
+        let std: Vec<f32> = log_std
+            .clone()
+            .exp()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap_or_default();
+        for t in 0..self.config.num_steps {
+            let mut obs = self.envs.observations().to_vec();
+            if self.config.normalize_observations {
+                self.observation_stats.update(&obs);
+            }
+            self.observation_stats.normalize_batch(&mut obs);
+            let x = Tensor::<2>::from_data(TensorData::new(obs.clone(), [n, d]), &device);
+            let mean = policy.mean(x.clone());
+            let values = to_vec(policy.value(x));
+            let mean_values = to_vec(mean.clone());
+            let actions: Vec<f32> = mean_values
+                .iter()
+                .enumerate()
+                .map(|(k, &m)| {
+                    let noise: f32 = StandardNormal.sample(&mut self.rng);
+                    m + std[k % a] * noise
+                })
+                .collect();
+            let action_tensor =
+                Tensor::<2>::from_data(TensorData::new(actions.clone(), [n, a]), &device);
+            let log_probs = to_vec(gaussian_log_prob(action_tensor, mean, log_std.clone()));
+
+            self.envs.step(&actions)?;
+            self.global_step += n as u64;
+
+            let ended: Vec<bool> = (0..n)
+                .map(|i| self.envs.terminated()[i] || self.envs.truncated()[i])
+                .collect();
+            let mut rewards = self.envs.rewards().to_vec();
+            if let Some(scaler) = &mut self.reward_scaler {
+                scaler.scale(&mut rewards, &ended);
+            }
+            for (i, v) in self.truncated_final_values(&policy, &device)? {
+                rewards[i] += self.config.gamma * f64::from(v);
+            }
+
+            let r = &mut self.rollout;
+            let k = t * n;
+            r.observations[k * d..(k + n) * d].copy_from_slice(&obs);
+            r.actions[k * a..(k + n) * a].copy_from_slice(&actions);
+            r.log_probs[k..k + n].copy_from_slice(&log_probs);
+            r.values[k..k + n].copy_from_slice(&values);
+            r.episode_ended[k..k + n].copy_from_slice(&ended);
+            for (dst, src) in r.rewards[k..k + n].iter_mut().zip(&rewards) {
+                *dst = *src as f32;
+            }
+        }
+        let mut obs = self.envs.observations().to_vec();
+        self.observation_stats.normalize_batch(&mut obs);
+        Ok(to_vec(policy.value(Tensor::<2>::from_data(
+            TensorData::new(obs, [n, d]),
+            &device,
+        ))))
+    }
+
+    /// V(final observation) of every environment truncated at the last step.
+    fn truncated_final_values(
+        &self,
+        policy: &ActorCritic,
+        device: &Device,
+    ) -> Result<Vec<(usize, f32)>, PpoError> {
+        let d = self.rollout.observation_dim;
+        let truncated: Vec<usize> = (0..self.config.num_envs)
+            .filter(|&i| self.envs.truncated()[i])
+            .collect();
+        if truncated.is_empty() {
+            return Ok(Vec::new());
+        }
+        let mut obs: Vec<f32> = truncated
+            .iter()
+            .flat_map(|&i| {
+                self.envs
+                    .final_observation(i)
+                    .unwrap_or_default()
+                    .iter()
+                    .copied()
+            })
+            .collect();
+        self.observation_stats.normalize_batch(&mut obs);
+        let x = Tensor::<2>::from_data(TensorData::new(obs, [truncated.len(), d]), device);
+        Ok(truncated.into_iter().zip(to_vec(policy.value(x))).collect())
+    }
+
+    /// One gradient step on the minibatch `indices`; returns its approximate KL.
+    fn minibatch_step(
+        &mut self,
+        indices: &[usize],
+        advantages: &[f32],
+        returns: &[f32],
+        learning_rate: f64,
+        stats: &mut LossStats,
+    ) -> f64 {
+        let (m, d, a) = (
+            indices.len(),
+            self.rollout.observation_dim,
+            self.rollout.action_dim,
+        );
+        let r = &self.rollout;
+        let rows = |src: &[f32], width: usize| -> Vec<f32> {
+            indices
+                .iter()
+                .flat_map(|&k| src[k * width..(k + 1) * width].iter().copied())
+                .collect()
+        };
+        let mut adv = rows(advantages, 1);
+        if self.config.norm_adv {
+            normalize_advantages(&mut adv);
+        }
+        let dev = &self.device;
+        let tensor1 = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [m]), dev);
+        let observations =
+            Tensor::<2>::from_data(TensorData::new(rows(&r.observations, d), [m, d]), dev);
+        let actions = Tensor::<2>::from_data(TensorData::new(rows(&r.actions, a), [m, a]), dev);
+        let old_log_probs = tensor1(rows(&r.log_probs, 1));
+        let old_values = tensor1(rows(&r.values, 1));
+        let returns = tensor1(rows(returns, 1));
+        let adv = tensor1(adv);
+
+        let model = &self.model;
+        let log_std = model.clamped_log_std();
+        let new_log_probs =
+            gaussian_log_prob(actions, model.mean(observations.clone()), log_std.clone());
+        let new_values = model.value(observations);
+        let entropy = gaussian_entropy(log_std);
+
+        let log_ratio = new_log_probs - old_log_probs;
+        let ratio = log_ratio.clone().exp();
+        let (old_approx_kl, approx_kl, clip_fraction) =
+            kl_and_clip_fraction(&to_vec(log_ratio), self.config.clip_coef);
+
+        // Clipped surrogate (3.36): max(−Â·ρ, −Â·clip(ρ, 1 − ε, 1 + ε)), averaged.
+        let eps = self.config.clip_coef as f32;
+        let pg_loss1 = adv.clone().neg() * ratio.clone();
+        let pg_loss2 = adv.neg() * ratio.clamp(1.0 - eps, 1.0 + eps);
+        let policy_loss = pg_loss1.max_pair(pg_loss2).mean();
+
+        // Value loss, clipped around the rollout's values: ½·max((V − R)², (V_clip − R)²).
+        let value_loss = if self.config.clip_vloss {
+            let unclipped = (new_values.clone() - returns.clone()).square();
+            let clipped = old_values.clone() + (new_values - old_values).clamp(-eps, eps);
+            let clipped = (clipped - returns).square();
+            unclipped.max_pair(clipped).mean().mul_scalar(0.5)
+        } else {
+            (new_values - returns).square().mean().mul_scalar(0.5)
+        };
+
+        let loss = policy_loss.clone() - entropy.clone().mul_scalar(self.config.ent_coef)
+            + value_loss.clone().mul_scalar(self.config.vf_coef);
+        let mut grads = GradientsParams::from_grads(loss.backward(), model);
+        let grad_norm = clip_global_norm(model, &mut grads, self.config.max_grad_norm);
+        let model = self.model.clone();
+        self.model = self.optimizer.step(learning_rate, model, grads);
+
+        stats.n += 1.0;
+        stats.policy_loss += f64::from(policy_loss.into_scalar::<f32>());
+        stats.value_loss += f64::from(value_loss.into_scalar::<f32>());
+        stats.entropy += f64::from(entropy.into_scalar::<f32>());
+        stats.old_approx_kl += old_approx_kl;
+        stats.approx_kl += approx_kl;
+        stats.clip_fraction += clip_fraction;
+        stats.grad_norm += grad_norm;
+        approx_kl
+    }
+}
+
+/// A tensor's values.
+fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data().try_to_vec::<f32>().unwrap_or_default()
+}
+
+/// (x − mean)/(std + 1e-8) with the unbiased std, as `torch.Tensor.std` computes it.
+pub fn normalize_advantages(adv: &mut [f32]) {
+    let n = adv.len() as f64;
+    let mean = adv.iter().map(|&x| f64::from(x)).sum::<f64>() / n;
+    let var = adv
+        .iter()
+        .map(|&x| (f64::from(x) - mean).powi(2))
+        .sum::<f64>()
+        / (n - 1.0).max(1.0);
+    let std = var.sqrt();
+    for x in adv {
+        *x = ((f64::from(*x) - mean) / (std + 1e-8)) as f32;
+    }
+}
+
+/// CleanRL's diagnostics from log ρ: old_approx_kl = mean(−log ρ), approx_kl = mean((ρ − 1) −
+/// log ρ) (Schulman's low-variance estimator), clip fraction = share of |ρ − 1| > ε.
+pub fn kl_and_clip_fraction(log_ratio: &[f32], clip_coef: f64) -> (f64, f64, f64) {
+    let n = log_ratio.len().max(1) as f64;
+    let (mut old_kl, mut kl, mut clipped) = (0.0, 0.0, 0.0);
+    for &lr in log_ratio {
+        let lr = f64::from(lr);
+        let ratio = lr.exp();
+        old_kl -= lr;
+        kl += (ratio - 1.0) - lr;
+        if (ratio - 1.0).abs() > clip_coef {
+            clipped += 1.0;
+        }
+    }
+    (old_kl / n, kl / n, clipped / n)
+}

@@ -1,0 +1,229 @@
+//! N environments in one contiguous structure, stepped in parallel with rayon (SPEC §7).
+//!
+//! * **Seeding.** Episode k of environment i starts from `reset(Some(derive(derive(seed, i), k)))`,
+//!   so every episode is a pure function of (run seed, env index, episode index): results do not
+//!   depend on `RAYON_NUM_THREADS` or on scheduling, and a run can be resumed from counters alone.
+//! * **Auto-reset.** When a step ends an episode (terminated or truncated) the environment is
+//!   reset at once; [`VecEnv::observations`] then holds the new episode's first observation and
+//!   [`VecEnv::final_observation`] the observation the episode ended in, which PPO needs to
+//!   bootstrap a truncated episode with V(final observation).
+//! * **Actions** are clipped to the spec's bounds before they reach an environment (the caller
+//!   keeps the unclipped ones for the log-probability); a non-finite action is an error.
+//! * **Episode statistics** (return, length) are collected per environment and handed out in
+//!   env-index order by [`VecEnv::drain_finished`].
+
+use crate::env::{Env, EnvError, EnvSpec, Step, check_len};
+use crate::seeding::derive;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// One finished episode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeStats {
+    pub env: usize,
+    /// Undiscounted sum of the environment's rewards.
+    pub episode_return: f64,
+    pub length: u64,
+    /// Whether it ended by termination (true) or by a time limit (false).
+    pub terminated: bool,
+}
+
+/// Per-environment bookkeeping.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct EnvCounters {
+    /// Episodes started so far (the next reset uses this index).
+    pub episodes: u64,
+    pub episode_return: f64,
+    pub episode_length: u64,
+}
+
+/// A vector of environments of one kind.
+pub struct VecEnv<E: Env> {
+    envs: Vec<E>,
+    spec: EnvSpec,
+    seed: u64,
+    counters: Vec<EnvCounters>,
+    observations: Vec<f32>,
+    final_observations: Vec<f32>,
+    rewards: Vec<f64>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    finished: Vec<EpisodeStats>,
+}
+
+impl<E: Env> VecEnv<E> {
+    /// Wraps `envs` (at least one, all with the same spec) and resets each for its first episode.
+    pub fn new(envs: Vec<E>, seed: u64) -> Result<Self, EnvError> {
+        let Some(first) = envs.first() else {
+            return Err(EnvError::Dimension {
+                what: "number of environments",
+                expected: 1,
+                got: 0,
+            });
+        };
+        let spec = first.spec();
+        for env in &envs {
+            let other = env.spec();
+            check_len(
+                "observation_dim",
+                spec.observation_dim,
+                other.observation_dim,
+            )?;
+            check_len("action_dim", spec.action_dim, other.action_dim)?;
+        }
+        let n = envs.len();
+        let d = spec.observation_dim;
+        let mut vec_env = Self {
+            envs,
+            spec,
+            seed,
+            counters: vec![EnvCounters::default(); n],
+            observations: vec![0.0; n * d],
+            final_observations: vec![0.0; n * d],
+            rewards: vec![0.0; n],
+            terminated: vec![false; n],
+            truncated: vec![false; n],
+            finished: Vec::new(),
+        };
+        vec_env.reset_all()?;
+        Ok(vec_env)
+    }
+
+    /// Resets every environment to a fresh episode (continuing each one's episode index).
+    pub fn reset_all(&mut self) -> Result<(), EnvError> {
+        let d = self.spec.observation_dim;
+        let seed = self.seed;
+        self.envs
+            .par_iter_mut()
+            .zip(self.observations.par_chunks_mut(d))
+            .zip(self.counters.par_iter_mut())
+            .enumerate()
+            .try_for_each(|(i, ((env, obs), counters))| start_episode(env, seed, i, counters, obs))
+    }
+
+    pub fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    pub fn num_envs(&self) -> usize {
+        self.envs.len()
+    }
+
+    /// The current observations, `num_envs × observation_dim`, row-major.
+    pub fn observations(&self) -> &[f32] {
+        &self.observations
+    }
+
+    /// The rewards of the last step.
+    pub fn rewards(&self) -> &[f64] {
+        &self.rewards
+    }
+
+    /// Which environments terminated at the last step.
+    pub fn terminated(&self) -> &[bool] {
+        &self.terminated
+    }
+
+    /// Which environments were truncated (time limit) at the last step.
+    pub fn truncated(&self) -> &[bool] {
+        &self.truncated
+    }
+
+    /// The observation environment `i` ended its episode in, if its last step ended one.
+    pub fn final_observation(&self, i: usize) -> Option<&[f32]> {
+        let d = self.spec.observation_dim;
+        (self.terminated[i] || self.truncated[i])
+            .then(|| &self.final_observations[i * d..(i + 1) * d])
+    }
+
+    /// The episodes finished since the last call, in step then env-index order.
+    pub fn drain_finished(&mut self) -> Vec<EpisodeStats> {
+        std::mem::take(&mut self.finished)
+    }
+
+    /// Per-environment counters (episode index, running return and length): with the run seed
+    /// they say exactly where every environment is.
+    pub fn counters(&self) -> &[EnvCounters] {
+        &self.counters
+    }
+
+    /// Borrows the environments (e.g. to read task-specific state).
+    pub fn envs(&self) -> &[E] {
+        &self.envs
+    }
+
+    /// Steps every environment with its row of `actions` (`num_envs × action_dim`).
+    pub fn step(&mut self, actions: &[f32]) -> Result<(), EnvError> {
+        let (n, d, a) = (
+            self.envs.len(),
+            self.spec.observation_dim,
+            self.spec.action_dim,
+        );
+        check_len("actions", n * a, actions.len())?;
+        if let Some(index) = actions.iter().position(|x| !x.is_finite()) {
+            return Err(EnvError::NonFinite {
+                what: "action",
+                index,
+            });
+        }
+        let (low, high, seed) = (&self.spec.action_low, &self.spec.action_high, self.seed);
+        let outcomes: Vec<Option<EpisodeStats>> = self
+            .envs
+            .par_iter_mut()
+            .zip(self.observations.par_chunks_mut(d))
+            .zip(self.final_observations.par_chunks_mut(d))
+            .zip(actions.par_chunks(a))
+            .zip(self.counters.par_iter_mut())
+            .enumerate()
+            .map(|(i, ((((env, obs), final_obs), action), counters))| {
+                let clipped: Vec<f32> = action
+                    .iter()
+                    .zip(low.iter().zip(high))
+                    .map(|(&x, (&lo, &hi))| x.clamp(lo, hi))
+                    .collect();
+                let step: Step = env.step(&clipped, obs)?;
+                counters.episode_return += step.reward;
+                counters.episode_length += 1;
+                if !(step.terminated || step.truncated) {
+                    return Ok((step, None));
+                }
+                final_obs.copy_from_slice(obs);
+                let stats = EpisodeStats {
+                    env: i,
+                    episode_return: counters.episode_return,
+                    length: counters.episode_length,
+                    terminated: step.terminated,
+                };
+                start_episode(env, seed, i, counters, obs)?;
+                Ok((step, Some(stats)))
+            })
+            .collect::<Result<Vec<(Step, Option<EpisodeStats>)>, EnvError>>()?
+            .into_iter()
+            .enumerate()
+            .map(|(i, (step, stats))| {
+                self.rewards[i] = step.reward;
+                self.terminated[i] = step.terminated;
+                self.truncated[i] = step.truncated && !step.terminated;
+                stats
+            })
+            .collect();
+        self.finished.extend(outcomes.into_iter().flatten());
+        Ok(())
+    }
+}
+
+/// Resets `env` for its next episode, seeded from (run seed, env index, episode index).
+fn start_episode<E: Env>(
+    env: &mut E,
+    seed: u64,
+    index: usize,
+    counters: &mut EnvCounters,
+    observation: &mut [f32],
+) -> Result<(), EnvError> {
+    let episode_seed = derive(derive(seed, index as u64), counters.episodes);
+    env.reset(Some(episode_seed), observation)?;
+    counters.episodes += 1;
+    counters.episode_return = 0.0;
+    counters.episode_length = 0;
+    Ok(())
+}

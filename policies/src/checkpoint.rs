@@ -1,0 +1,465 @@
+//! The checkpoint format of SPEC §9: a directory with
+//!
+//! * `policy.safetensors` — every parameter as an f32 tensor under a stable name:
+//!   `actor.{i}.weight` `[d_in, d_out]` and `actor.{i}.bias` `[d_out]` for layer i (y = x·W + b,
+//!   Burn's layout: transpose W for PyTorch's `nn.Linear`), the same for `critic.{i}.*`, and
+//!   `log_std` `[action_dim]` (unclamped);
+//! * `policy.json` — [`CheckpointMeta`]: format version, task, preset, observation/action spec
+//!   and bounds, network config, observation-normalisation statistics, training config, steps,
+//!   seed, crate version and git commit.
+//!
+//! Writing is atomic: both files go to a temporary sibling directory, are fsynced, and the
+//! directory is renamed into place, so a reader sees the old checkpoint or the new one, never a
+//! mixture. Loading validates everything — version, fields, dimensions, tensor names, shapes,
+//! dtypes, finiteness — and returns a [`CheckpointError`] naming the file and what is wrong.
+//! The files load in Python with `safetensors.numpy.load_file` and `json.load`.
+
+use crate::network::{ActorCritic, Mlp, NetworkConfig, linear};
+use crate::normalization::RunningMeanStd;
+use burn::module::Param;
+use burn::tensor::{Device, Tensor, TensorData};
+use knotfly_envs::EnvSpec;
+use safetensors::{Dtype, SafeTensors, tensor::TensorView};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The version this code writes and reads.
+pub const FORMAT_VERSION: u32 = 1;
+/// The weights file inside a checkpoint directory.
+pub const WEIGHTS_FILE: &str = "policy.safetensors";
+/// The metadata file inside a checkpoint directory.
+pub const META_FILE: &str = "policy.json";
+
+/// Everything in `policy.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CheckpointMeta {
+    pub format_version: u32,
+    /// `pendulum`, `replanner` or `tracker`.
+    pub task: String,
+    /// The world preset (`thesis`, `default`), where the task has presets.
+    pub preset: Option<String>,
+    pub env: EnvSpec,
+    pub network: NetworkConfig,
+    /// Applied, frozen, to every observation before the network sees it.
+    pub observation_normalization: RunningMeanStd,
+    /// The training configuration that produced the weights, as it was given.
+    pub training: serde_json::Value,
+    /// Environment steps trained.
+    pub steps: u64,
+    pub seed: u64,
+    pub crate_version: String,
+    pub git_commit: Option<String>,
+}
+
+/// A loaded (or about to be saved) policy: metadata plus the network.
+#[derive(Debug, Clone)]
+pub struct Checkpoint {
+    pub meta: CheckpointMeta,
+    pub model: ActorCritic,
+}
+
+/// What can be wrong with a checkpoint directory.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: invalid JSON: {message}")]
+    Json { path: PathBuf, message: String },
+    #[error("{path}: format_version {found} is not supported (this build reads {expected})")]
+    Version {
+        path: PathBuf,
+        found: u32,
+        expected: u32,
+    },
+    #[error("{path}: checkpoint is for task `{found}`, expected `{expected}`")]
+    WrongTask {
+        path: PathBuf,
+        expected: String,
+        found: String,
+    },
+    #[error("{path}: field `{field}`: {message}")]
+    Invalid {
+        path: PathBuf,
+        field: String,
+        message: String,
+    },
+    #[error("{path}: not a valid safetensors file: {message}")]
+    Safetensors { path: PathBuf, message: String },
+    #[error("{path}: tensor `{name}` is missing")]
+    MissingTensor { path: PathBuf, name: String },
+    #[error("{path}: unexpected tensor `{name}`")]
+    UnexpectedTensor { path: PathBuf, name: String },
+    #[error("{path}: tensor `{name}` has shape {found:?}, expected {expected:?}")]
+    Shape {
+        path: PathBuf,
+        name: String,
+        expected: Vec<usize>,
+        found: Vec<usize>,
+    },
+    #[error("{path}: tensor `{name}` has dtype {found}, expected F32")]
+    Dtype {
+        path: PathBuf,
+        name: String,
+        found: String,
+    },
+    #[error("{path}: tensor `{name}` element {index} is not finite")]
+    NonFinite {
+        path: PathBuf,
+        name: String,
+        index: usize,
+    },
+}
+
+/// One named parameter tensor.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NamedTensor {
+    pub name: String,
+    pub shape: Vec<usize>,
+    pub values: Vec<f32>,
+}
+
+/// The names and shapes every checkpoint of this network must hold, in a fixed order.
+pub fn expected_tensors(cfg: &NetworkConfig) -> Vec<(String, Vec<usize>)> {
+    let mut out = Vec::new();
+    for (part, value) in [("actor", false), ("critic", true)] {
+        for (i, w) in cfg.layer_sizes(value).windows(2).enumerate() {
+            out.push((format!("{part}.{i}.weight"), vec![w[0], w[1]]));
+            out.push((format!("{part}.{i}.bias"), vec![w[1]]));
+        }
+    }
+    out.push(("log_std".to_string(), vec![cfg.action_dim]));
+    out
+}
+
+fn values<const D: usize>(p: &Param<Tensor<D>>) -> Vec<f32> {
+    p.val().into_data().try_to_vec::<f32>().unwrap_or_default()
+}
+
+/// The network's parameters by their stable names, in [`expected_tensors`] order.
+pub fn named_tensors(model: &ActorCritic) -> Vec<NamedTensor> {
+    let mut out = Vec::new();
+    for (part, mlp) in [("actor", &model.actor), ("critic", &model.critic)] {
+        for (i, layer) in mlp.layers.iter().enumerate() {
+            out.push(NamedTensor {
+                name: format!("{part}.{i}.weight"),
+                shape: layer.weight.val().dims().to_vec(),
+                values: values(&layer.weight),
+            });
+            let bias = layer.bias.as_ref().map(values).unwrap_or_default();
+            out.push(NamedTensor {
+                name: format!("{part}.{i}.bias"),
+                shape: vec![bias.len()],
+                values: bias,
+            });
+        }
+    }
+    out.push(NamedTensor {
+        name: "log_std".into(),
+        shape: model.log_std.val().dims().to_vec(),
+        values: values(&model.log_std),
+    });
+    out
+}
+
+/// Rebuilds a network from named tensors that [`validate_tensors`] accepted.
+fn model_from_tensors(
+    cfg: &NetworkConfig,
+    mut tensors: BTreeMap<String, Vec<f32>>,
+    device: &Device,
+) -> ActorCritic {
+    let mut take = |name: String| tensors.remove(&name).unwrap_or_default();
+    let mut mlp = |part: &str, value: bool| Mlp {
+        layers: cfg
+            .layer_sizes(value)
+            .windows(2)
+            .enumerate()
+            .map(|(i, w)| {
+                let weight = take(format!("{part}.{i}.weight"));
+                let bias = take(format!("{part}.{i}.bias"));
+                linear(weight, bias, w[0], w[1], device)
+            })
+            .collect(),
+    };
+    let actor = mlp("actor", false);
+    let critic = mlp("critic", true);
+    let log_std = take("log_std".into());
+    ActorCritic::from_parts(
+        cfg,
+        actor,
+        critic,
+        Tensor::from_data(TensorData::new(log_std, [cfg.action_dim]), device),
+    )
+}
+
+impl Checkpoint {
+    /// Writes the checkpoint to `dir` atomically (replacing what is there).
+    pub fn save(&self, dir: &Path) -> Result<(), CheckpointError> {
+        let json = serde_json::to_string_pretty(&self.meta).map_err(|e| CheckpointError::Json {
+            path: dir.join(META_FILE),
+            message: e.to_string(),
+        })?;
+        let weights = serialize_tensors(&named_tensors(&self.model)).map_err(|message| {
+            CheckpointError::Safetensors {
+                path: dir.join(WEIGHTS_FILE),
+                message,
+            }
+        })?;
+        write_dir_atomically(
+            dir,
+            &[
+                (WEIGHTS_FILE, weights.as_slice()),
+                (META_FILE, json.as_bytes()),
+            ],
+        )
+    }
+
+    /// Loads and validates the checkpoint in `dir`.
+    pub fn load(dir: &Path, device: &Device) -> Result<Self, CheckpointError> {
+        let meta_path = dir.join(META_FILE);
+        let text = std::fs::read_to_string(&meta_path).map_err(|source| CheckpointError::Io {
+            path: meta_path.clone(),
+            source,
+        })?;
+        let meta = parse_meta(&meta_path, &text)?;
+        let weights_path = dir.join(WEIGHTS_FILE);
+        let bytes = std::fs::read(&weights_path).map_err(|source| CheckpointError::Io {
+            path: weights_path.clone(),
+            source,
+        })?;
+        let tensors = validate_tensors(&weights_path, &bytes, &meta.network)?;
+        let model = model_from_tensors(&meta.network, tensors, device);
+        Ok(Self { meta, model })
+    }
+
+    /// Loads `dir` and checks that it holds a policy for `task`.
+    pub fn load_for_task(dir: &Path, task: &str, device: &Device) -> Result<Self, CheckpointError> {
+        let checkpoint = Self::load(dir, device)?;
+        if checkpoint.meta.task != task {
+            return Err(CheckpointError::WrongTask {
+                path: dir.join(META_FILE),
+                expected: task.into(),
+                found: checkpoint.meta.task,
+            });
+        }
+        Ok(checkpoint)
+    }
+}
+
+/// Parses and validates `policy.json`.
+pub fn parse_meta(path: &Path, text: &str) -> Result<CheckpointMeta, CheckpointError> {
+    // Read the version first, so an old or future file gets a version error, not a field error.
+    let version = serde_json::from_str::<serde_json::Value>(text)
+        .map_err(|e| CheckpointError::Json {
+            path: path.into(),
+            message: e.to_string(),
+        })?
+        .get("format_version")
+        .and_then(serde_json::Value::as_u64);
+    if let Some(found) = version
+        && found != u64::from(FORMAT_VERSION)
+    {
+        return Err(CheckpointError::Version {
+            path: path.into(),
+            found: u32::try_from(found).unwrap_or(u32::MAX),
+            expected: FORMAT_VERSION,
+        });
+    }
+    let meta: CheckpointMeta = serde_json::from_str(text).map_err(|e| CheckpointError::Json {
+        path: path.into(),
+        message: e.to_string(),
+    })?;
+    let invalid = |field: &str, message: String| CheckpointError::Invalid {
+        path: path.into(),
+        field: field.into(),
+        message,
+    };
+    meta.network
+        .validate()
+        .map_err(|e| invalid("network", e.to_string()))?;
+    let (net, env) = (&meta.network, &meta.env);
+    if env.observation_dim != net.observation_dim {
+        let message = format!(
+            "{} ≠ network.observation_dim {}",
+            env.observation_dim, net.observation_dim
+        );
+        return Err(invalid("env.observation_dim", message));
+    }
+    if env.action_dim != net.action_dim {
+        return Err(invalid(
+            "env.action_dim",
+            format!("{} ≠ network.action_dim {}", env.action_dim, net.action_dim),
+        ));
+    }
+    for (field, bound) in [
+        ("env.action_low", &env.action_low),
+        ("env.action_high", &env.action_high),
+    ] {
+        if bound.len() != env.action_dim || bound.iter().any(|x| !x.is_finite()) {
+            return Err(invalid(
+                field,
+                format!("{bound:?}: need {} finite numbers", env.action_dim),
+            ));
+        }
+    }
+    if env
+        .action_low
+        .iter()
+        .zip(&env.action_high)
+        .any(|(lo, hi)| lo > hi)
+    {
+        return Err(invalid(
+            "env.action_low",
+            "a lower bound exceeds its upper bound".into(),
+        ));
+    }
+    let norm = &meta.observation_normalization;
+    if norm.dim() != env.observation_dim || !norm.is_valid() {
+        let message = format!(
+            "need {} finite means, non-negative variances, positive count and clip",
+            env.observation_dim
+        );
+        return Err(invalid("observation_normalization", message));
+    }
+    Ok(meta)
+}
+
+/// Parses the safetensors bytes and checks them against the network's expected tensors.
+pub fn validate_tensors(
+    path: &Path,
+    bytes: &[u8],
+    cfg: &NetworkConfig,
+) -> Result<BTreeMap<String, Vec<f32>>, CheckpointError> {
+    let file = SafeTensors::deserialize(bytes).map_err(|e| CheckpointError::Safetensors {
+        path: path.into(),
+        message: e.to_string(),
+    })?;
+    let expected = expected_tensors(cfg);
+    for name in file.names() {
+        if !expected.iter().any(|(n, _)| n == name) {
+            return Err(CheckpointError::UnexpectedTensor {
+                path: path.into(),
+                name: name.into(),
+            });
+        }
+    }
+    let mut out = BTreeMap::new();
+    for (name, shape) in expected {
+        let view = file
+            .tensor(&name)
+            .map_err(|_| CheckpointError::MissingTensor {
+                path: path.into(),
+                name: name.clone(),
+            })?;
+        if view.dtype() != Dtype::F32 {
+            let found = format!("{:?}", view.dtype());
+            return Err(CheckpointError::Dtype {
+                path: path.into(),
+                name,
+                found,
+            });
+        }
+        if view.shape() != shape.as_slice() {
+            let found = view.shape().to_vec();
+            return Err(CheckpointError::Shape {
+                path: path.into(),
+                name,
+                expected: shape,
+                found,
+            });
+        }
+        let values: Vec<f32> = view
+            .data()
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect();
+        if let Some(index) = values.iter().position(|x| !x.is_finite()) {
+            return Err(CheckpointError::NonFinite {
+                path: path.into(),
+                name,
+                index,
+            });
+        }
+        out.insert(name, values);
+    }
+    Ok(out)
+}
+
+/// Serialises named f32 tensors (little-endian) to safetensors bytes.
+pub fn serialize_tensors(tensors: &[NamedTensor]) -> Result<Vec<u8>, String> {
+    let bytes: Vec<(String, Vec<usize>, Vec<u8>)> = tensors
+        .iter()
+        .map(|t| {
+            (
+                t.name.clone(),
+                t.shape.clone(),
+                t.values.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            )
+        })
+        .collect();
+    let views = bytes
+        .iter()
+        .map(|(name, shape, data)| {
+            Ok((
+                name.as_str(),
+                TensorView::new(Dtype::F32, shape.clone(), data)?,
+            ))
+        })
+        .collect::<Result<Vec<_>, safetensors::SafeTensorError>>()
+        .map_err(|e| e.to_string())?;
+    safetensors::serialize(views, None).map_err(|e| e.to_string())
+}
+
+/// Writes `files` into a fresh sibling of `dir`, fsyncs them, and renames the sibling to `dir`
+/// (the previous `dir`, if any, is moved aside first and removed after).
+pub fn write_dir_atomically(dir: &Path, files: &[(&str, &[u8])]) -> Result<(), CheckpointError> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| CheckpointError::Io { path, source }
+    };
+    let parent = match dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    std::fs::create_dir_all(&parent).map_err(io(&parent))?;
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "checkpoint".into());
+    let unique = format!("{}-{}", std::process::id(), unique_suffix());
+    let tmp = parent.join(format!(".{name}.tmp-{unique}"));
+    let old = parent.join(format!(".{name}.old-{unique}"));
+    std::fs::create_dir(&tmp).map_err(io(&tmp))?;
+    for (file, contents) in files {
+        let path = tmp.join(file);
+        let mut f = std::fs::File::create(&path).map_err(io(&path))?;
+        std::io::Write::write_all(&mut f, contents).map_err(io(&path))?;
+        f.sync_all().map_err(io(&path))?;
+    }
+    sync_dir(&tmp).map_err(io(&tmp))?;
+    let had_old = dir.exists();
+    if had_old {
+        std::fs::rename(dir, &old).map_err(io(dir))?;
+    }
+    std::fs::rename(&tmp, dir).map_err(io(dir))?;
+    sync_dir(&parent).map_err(io(&parent))?;
+    if had_old {
+        std::fs::remove_dir_all(&old).map_err(io(&old))?;
+    }
+    Ok(())
+}
+
+fn sync_dir(dir: &Path) -> std::io::Result<()> {
+    std::fs::File::open(dir)?.sync_all()
+}
+
+fn unique_suffix() -> u128 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0)
+}

@@ -1,0 +1,262 @@
+//! The actor-critic network of SPEC §7 (CleanRL `ppo_continuous_action`), one Burn module used
+//! for training (on an autodiff device) and for inference (on the plain NdArray device).
+//!
+//! * Actor: MLP obs → 64 → 64 → action mean, tanh hidden activations.
+//! * Critic: a separate MLP of the same shape ending in one value.
+//! * A state-independent log standard deviation, initialised to `log_std_init` (0) and clamped
+//!   to `[log_std_min, log_std_max]` ([−5, 2]) wherever it is used, so σ never underflows.
+//! * Orthogonal initialisation with biases 0: gain √2 for hidden layers, 0.01 for the actor's
+//!   head (near-zero initial means), 1 for the critic's head. The weights are drawn from our own
+//!   seeded RNG, so a seed gives the same network on every machine.
+//!
+//! The policy is the diagonal Gaussian π(a|s) = N(μ(s), diag σ²) of thesis §3.4 (PPO, 3.36);
+//! [`gaussian_log_prob`] and [`gaussian_entropy`] are its closed forms.
+
+use burn::module::{Module, Param};
+use burn::nn::Linear;
+use burn::tensor::{Device, Tensor, TensorData};
+use nalgebra::DMatrix;
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+/// ln(2π).
+pub const LN_2PI: f32 = 1.837_877_1;
+
+/// The shape of an actor-critic network.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetworkConfig {
+    pub observation_dim: usize,
+    pub action_dim: usize,
+    /// Hidden layer widths, shared by actor and critic (CleanRL: [64, 64]).
+    pub hidden: Vec<usize>,
+    pub log_std_init: f32,
+    pub log_std_min: f32,
+    pub log_std_max: f32,
+}
+
+impl NetworkConfig {
+    /// CleanRL's network for the given dimensions.
+    pub fn cleanrl(observation_dim: usize, action_dim: usize) -> Self {
+        Self {
+            observation_dim,
+            action_dim,
+            hidden: vec![64, 64],
+            log_std_init: 0.0,
+            log_std_min: -5.0,
+            log_std_max: 2.0,
+        }
+    }
+
+    /// Checks the sizes and bounds.
+    pub fn validate(&self) -> Result<(), NetworkError> {
+        let bad =
+            |field: &'static str, message: String| Err(NetworkError::Config { field, message });
+        if self.observation_dim == 0 {
+            return bad("observation_dim", "must be at least 1".into());
+        }
+        if self.action_dim == 0 {
+            return bad("action_dim", "must be at least 1".into());
+        }
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
+            return bad(
+                "hidden",
+                format!(
+                    "{:?}: need at least one layer, none of width 0",
+                    self.hidden
+                ),
+            );
+        }
+        let finite = [self.log_std_init, self.log_std_min, self.log_std_max]
+            .iter()
+            .all(|x| x.is_finite());
+        if !finite || self.log_std_min > self.log_std_max {
+            return bad(
+                "log_std_min/log_std_max",
+                format!(
+                    "[{}, {}] is not a finite interval",
+                    self.log_std_min, self.log_std_max
+                ),
+            );
+        }
+        Ok(())
+    }
+
+    /// The layer sizes of the actor (`value = false`) or the critic, input first.
+    pub fn layer_sizes(&self, value: bool) -> Vec<usize> {
+        let out = if value { 1 } else { self.action_dim };
+        std::iter::once(self.observation_dim)
+            .chain(self.hidden.iter().copied())
+            .chain(std::iter::once(out))
+            .collect()
+    }
+
+    /// Number of scalar parameters.
+    pub fn parameter_count(&self) -> usize {
+        let mlp = |sizes: Vec<usize>| sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum::<usize>();
+        mlp(self.layer_sizes(false)) + mlp(self.layer_sizes(true)) + self.action_dim
+    }
+}
+
+/// An invalid network configuration.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NetworkError {
+    #[error("network config field `{field}`: {message}")]
+    Config {
+        field: &'static str,
+        message: String,
+    },
+}
+
+/// A tanh MLP; the last layer is linear.
+#[derive(Module, Debug)]
+pub struct Mlp {
+    pub layers: Vec<Linear>,
+}
+
+impl Mlp {
+    pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        let last = self.layers.len() - 1;
+        self.layers.iter().enumerate().fold(x, |x, (i, layer)| {
+            let y = layer.forward(x);
+            if i < last { y.tanh() } else { y }
+        })
+    }
+}
+
+/// The actor-critic of SPEC §7.
+#[derive(Module, Debug)]
+pub struct ActorCritic {
+    pub actor: Mlp,
+    pub critic: Mlp,
+    /// Unclamped log σ, one per action component.
+    pub log_std: Param<Tensor<1>>,
+    log_std_min: f32,
+    log_std_max: f32,
+}
+
+impl ActorCritic {
+    /// A freshly initialised network (orthogonal weights from `seed`, zero biases).
+    pub fn new(cfg: &NetworkConfig, seed: u64, device: &Device) -> Result<Self, NetworkError> {
+        cfg.validate()?;
+        let mut rng = StdRng::seed_from_u64(seed);
+        let mut mlp = |value: bool, head_gain: f64| {
+            let sizes = cfg.layer_sizes(value);
+            let last = sizes.len() - 2;
+            let layers = sizes
+                .windows(2)
+                .enumerate()
+                .map(|(i, w)| {
+                    let gain = if i == last {
+                        head_gain
+                    } else {
+                        std::f64::consts::SQRT_2
+                    };
+                    let weight = orthogonal(w[0], w[1], gain, &mut rng);
+                    linear(weight, vec![0.0; w[1]], w[0], w[1], device)
+                })
+                .collect();
+            Mlp { layers }
+        };
+        let actor = mlp(false, 0.01);
+        let critic = mlp(true, 1.0);
+        let log_std = vec![cfg.log_std_init; cfg.action_dim];
+        Ok(Self {
+            actor,
+            critic,
+            log_std: Param::from_tensor(Tensor::from_data(
+                TensorData::new(log_std, [cfg.action_dim]),
+                device,
+            )),
+            log_std_min: cfg.log_std_min,
+            log_std_max: cfg.log_std_max,
+        })
+    }
+
+    /// Assembles a network from its parts (checkpoint loading).
+    pub fn from_parts(cfg: &NetworkConfig, actor: Mlp, critic: Mlp, log_std: Tensor<1>) -> Self {
+        Self {
+            actor,
+            critic,
+            log_std: Param::from_tensor(log_std),
+            log_std_min: cfg.log_std_min,
+            log_std_max: cfg.log_std_max,
+        }
+    }
+
+    /// The action means, `[batch, action_dim]`.
+    pub fn mean(&self, observations: Tensor<2>) -> Tensor<2> {
+        self.actor.forward(observations)
+    }
+
+    /// The state values, `[batch]`.
+    pub fn value(&self, observations: Tensor<2>) -> Tensor<1> {
+        self.critic.forward(observations).squeeze_dim::<1>(1)
+    }
+
+    /// log σ clamped to its bounds, `[action_dim]`.
+    pub fn clamped_log_std(&self) -> Tensor<1> {
+        self.log_std.val().clamp(self.log_std_min, self.log_std_max)
+    }
+}
+
+/// Builds a Linear layer from row-major `[d_in, d_out]` weights (Burn's layout: y = x·W + b).
+pub fn linear(
+    weight: Vec<f32>,
+    bias: Vec<f32>,
+    d_in: usize,
+    d_out: usize,
+    device: &Device,
+) -> Linear {
+    Linear {
+        weight: Param::from_tensor(Tensor::from_data(
+            TensorData::new(weight, [d_in, d_out]),
+            device,
+        )),
+        bias: Some(Param::from_tensor(Tensor::from_data(
+            TensorData::new(bias, [d_out]),
+            device,
+        ))),
+    }
+}
+
+/// A `[d_in, d_out]` matrix with orthonormal rows or columns scaled by `gain` — the transpose of
+/// what PyTorch's `orthogonal_` fills into its `[d_out, d_in]` weight: QR of a Gaussian matrix,
+/// with Q's columns signed by diag(R) so the result is uniformly (Haar) distributed.
+fn orthogonal(d_in: usize, d_out: usize, gain: f64, rng: &mut StdRng) -> Vec<f32> {
+    let (tall, short) = (d_in.max(d_out), d_in.min(d_out));
+    let gaussian = DMatrix::<f64>::from_fn(tall, short, |_, _| StandardNormal.sample(rng));
+    let qr = gaussian.qr();
+    let (mut q, r) = (qr.q(), qr.r());
+    for j in 0..short {
+        if r[(j, j)] < 0.0 {
+            q.column_mut(j).neg_mut();
+        }
+    }
+    // q is tall × short with orthonormal columns; lay it out as [d_in, d_out].
+    let mut w = Vec::with_capacity(d_in * d_out);
+    for i in 0..d_in {
+        for j in 0..d_out {
+            let x = if d_in >= d_out { q[(i, j)] } else { q[(j, i)] };
+            w.push((gain * x) as f32);
+        }
+    }
+    w
+}
+
+/// log N(a; μ, diag σ²) summed over action components, `[batch]`:
+/// Σᵢ −½((aᵢ − μᵢ)/σᵢ)² − log σᵢ − ½ ln 2π.
+pub fn gaussian_log_prob(actions: Tensor<2>, mean: Tensor<2>, log_std: Tensor<1>) -> Tensor<1> {
+    let log_std = log_std.unsqueeze::<2>();
+    let z = (actions - mean) / log_std.clone().exp();
+    (z.square().mul_scalar(-0.5) - log_std - 0.5 * LN_2PI)
+        .sum_dim(1)
+        .squeeze_dim::<1>(1)
+}
+
+/// Entropy of the diagonal Gaussian: Σᵢ log σᵢ + ½(1 + ln 2π), a one-element tensor.
+pub fn gaussian_entropy(log_std: Tensor<1>) -> Tensor<1> {
+    (log_std + 0.5 * (1.0 + LN_2PI)).sum()
+}

@@ -1,0 +1,90 @@
+//! `train`: train a PPO agent on a knotfly task (SPEC §10). Bad input exits with code 2.
+
+use clap::Parser;
+use knotfly_training::cli::TrainCli;
+use knotfly_training::tasks::{ConfigFileError, TrainConfig};
+use knotfly_training::train::{TrainError, TrainRun, default_out_dir, train};
+use std::process::ExitCode;
+
+/// What can go wrong before or during training.
+#[derive(Debug, thiserror::Error)]
+enum Error {
+    #[error("{0}")]
+    ConfigFile(#[from] ConfigFileError),
+    #[error("{0}")]
+    Config(#[from] knotfly_agents::ConfigError),
+    #[error("{0}")]
+    Train(#[from] TrainError),
+    #[error("cannot start the thread pool: {0}")]
+    Pool(#[from] rayon::ThreadPoolBuildError),
+}
+
+impl Error {
+    fn exit_code(&self) -> u8 {
+        match self {
+            Error::ConfigFile(_) | Error::Config(_) => 2,
+            Error::Train(TrainError::Ppo(knotfly_agents::PpoError::Config(_))) => 2,
+            Error::Train(TrainError::World(_)) => 2,
+            _ => 1,
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = TrainCli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("train: error: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
+}
+
+fn run(cli: TrainCli) -> Result<(), Error> {
+    let defaults = cli.task.default_config(cli.preset);
+    let mut config = match &cli.config {
+        Some(path) => TrainConfig::from_file(&defaults, path)?,
+        None => defaults,
+    };
+    if let Some(steps) = cli.steps {
+        config.ppo.total_steps = steps;
+    }
+    if let Some(envs) = cli.envs {
+        config.ppo.num_envs = envs as usize;
+    }
+    if let Some(seed) = cli.seed {
+        config.ppo.seed = seed;
+    }
+    config.ppo.validate()?;
+    let out = cli.out.unwrap_or_else(|| default_out_dir(cli.task));
+    let run = TrainRun {
+        task: cli.task,
+        preset: cli.preset,
+        config,
+        out,
+    };
+    println!(
+        "training {} for {} steps ({} envs, seed {}) into {}",
+        run.task.name(),
+        run.config.ppo.total_steps,
+        run.config.ppo.num_envs,
+        run.config.ppo.seed,
+        run.out.display()
+    );
+    // All Burn work runs inside one rayon pool (burn-0.22 notes: 8× faster small ops).
+    let pool = rayon::ThreadPoolBuilder::new().build()?;
+    let summary = pool.install(|| train(&run))?;
+    println!(
+        "done: {} steps in {:.1} s ({:.0} steps/s; rollout {:.1} s, update {:.1} s); last score {:.4}, best {:.4}; checkpoints in {}",
+        summary.steps,
+        summary.seconds,
+        summary.steps as f64 / summary.seconds.max(1e-9),
+        summary.rollout_seconds,
+        summary.update_seconds,
+        summary.last_score,
+        summary.best_score,
+        summary.checkpoints.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,200 @@
+//! The tasks `train` and `eval` know, with each task's tuned training defaults.
+//!
+//! A training configuration ([`TrainConfig`]) is the PPO hyper-parameters plus how often and on
+//! how many held-out episodes to evaluate during training. A TOML file (`--config`) overrides
+//! the task's defaults field by field:
+//!
+//! ```toml
+//! [ppo]
+//! learning_rate = 1e-3
+//! num_envs = 8
+//! [evaluation]
+//! every_steps = 20000
+//! episodes = 100
+//! ```
+
+use clap::ValueEnum;
+use knotfly_agents::PpoConfig;
+use knotfly_envs::replanner::Preset;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A trainable task.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Task {
+    /// Gymnasium's Pendulum-v1: the sanity task.
+    Pendulum,
+    /// Relocate the new control point after knot insertion (thesis ch. 3).
+    Replanner,
+}
+
+impl Task {
+    pub fn name(self) -> &'static str {
+        match self {
+            Task::Pendulum => "pendulum",
+            Task::Replanner => "replanner",
+        }
+    }
+
+    /// Whether the task has world presets.
+    pub fn has_presets(self) -> bool {
+        matches!(self, Task::Replanner)
+    }
+
+    /// The shipped defaults for this task (and preset).
+    pub fn default_config(self, preset: Preset) -> TrainConfig {
+        match self {
+            Task::Pendulum => TrainConfig {
+                ppo: PpoConfig {
+                    total_steps: 200_000,
+                    num_envs: 8,
+                    num_steps: 256,
+                    num_minibatches: 8,
+                    update_epochs: 10,
+                    learning_rate: 1e-3,
+                    gamma: 0.95,
+                    gae_lambda: 0.95,
+                    ent_coef: 0.0,
+                    ..PpoConfig::default()
+                },
+                evaluation: EvaluationConfig {
+                    every_steps: 20_480,
+                    episodes: 100,
+                    seed: VALIDATION_SEED,
+                },
+            },
+            Task::Replanner => {
+                let _ = preset;
+                TrainConfig {
+                    ppo: PpoConfig {
+                        total_steps: 200_000,
+                        num_envs: 16,
+                        num_steps: 64,
+                        num_minibatches: 4,
+                        update_epochs: 10,
+                        learning_rate: 3e-4,
+                        gamma: 0.99,
+                        gae_lambda: 0.95,
+                        ent_coef: 0.0,
+                        ..PpoConfig::default()
+                    },
+                    evaluation: EvaluationConfig {
+                        every_steps: 20_480,
+                        episodes: 100,
+                        seed: VALIDATION_SEED,
+                    },
+                }
+            }
+        }
+    }
+}
+
+/// The seed of the held-out episodes `train` evaluates on to pick its best checkpoint. It differs
+/// from `eval`'s default seed (1), so the reported numbers are not the ones the selection saw.
+pub const VALIDATION_SEED: u64 = 1_000_003;
+
+/// Evaluation during training.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvaluationConfig {
+    /// Evaluate (and write `checkpoints/last`) every this many environment steps.
+    pub every_steps: u64,
+    /// Held-out episodes per evaluation (forest flights for the replanner).
+    pub episodes: u64,
+    /// Their seed.
+    pub seed: u64,
+}
+
+impl Default for EvaluationConfig {
+    fn default() -> Self {
+        Self {
+            every_steps: 20_480,
+            episodes: 100,
+            seed: VALIDATION_SEED,
+        }
+    }
+}
+
+/// Everything `train` is configured by.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    pub ppo: PpoConfig,
+    pub evaluation: EvaluationConfig,
+}
+
+/// A configuration file that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigFileError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Toml { path: PathBuf, message: String },
+}
+
+impl TrainConfig {
+    /// The task defaults overridden by the TOML file at `path`: fields the file names replace the
+    /// defaults, the others stay. Syntax errors, unknown fields and wrong types are reported with
+    /// the file's line and column.
+    pub fn from_file(defaults: &TrainConfig, path: &Path) -> Result<TrainConfig, ConfigFileError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigFileError::Io {
+            path: path.into(),
+            source,
+        })?;
+        Self::from_toml(defaults, &text).map_err(|message| ConfigFileError::Toml {
+            path: path.into(),
+            message,
+        })
+    }
+
+    /// [`TrainConfig::from_file`] on a string.
+    pub fn from_toml(defaults: &TrainConfig, text: &str) -> Result<TrainConfig, String> {
+        // Deserialising the text alone finds every error with its position.
+        toml::from_str::<TrainConfig>(text).map_err(|e| e.to_string())?;
+        let overrides: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+        let mut merged = toml::Table::try_from(defaults).map_err(|e| e.to_string())?;
+        merge(&mut merged, overrides);
+        toml::Value::Table(merged)
+            .try_into()
+            .map_err(|e: toml::de::Error| e.to_string())
+    }
+}
+
+/// Overlays `overrides` onto `base`, table by table.
+fn merge(base: &mut toml::Table, overrides: toml::Table) {
+    for (key, value) in overrides {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn toml_overrides_only_the_fields_it_names() {
+        let defaults = Task::Pendulum.default_config(Preset::Default);
+        let cfg = TrainConfig::from_toml(&defaults, "[ppo]\nlearning_rate = 0.01\n").unwrap();
+        assert_eq!(cfg.ppo.learning_rate, 0.01);
+        assert_eq!(cfg.ppo.gamma, defaults.ppo.gamma);
+        assert_eq!(cfg.evaluation, defaults.evaluation);
+    }
+
+    #[test]
+    fn toml_errors_name_the_line() {
+        let defaults = TrainConfig::default();
+        let err = TrainConfig::from_toml(&defaults, "[ppo]\nlearning_rate = 0.01\nbogus = 3\n")
+            .unwrap_err();
+        assert!(err.contains("line 3") && err.contains("bogus"), "{err}");
+        let err = TrainConfig::from_toml(&defaults, "[ppo]\nnum_envs = \"four\"\n").unwrap_err();
+        assert!(err.contains("line 2"), "{err}");
+    }
+}

@@ -1,0 +1,177 @@
+//! The training run behind `train` (SPEC §10): PPO updates, logging, periodic held-out
+//! evaluation, and the `checkpoints/last` and `checkpoints/best` directories.
+
+use crate::evaluate::{ReplannerAgent, evaluate_episodes, evaluate_replanner};
+use crate::logging::RunLog;
+use crate::tasks::{Task, TrainConfig};
+use knotfly_agents::{Ppo, PpoError};
+use knotfly_envs::pendulum::{MAX_EPISODE_STEPS, Pendulum};
+use knotfly_envs::replanner::{Outcome, Preset, ReplannerConfig, ReplannerEnv};
+use knotfly_envs::{Env, EnvError};
+use knotfly_policies::{CheckpointError, Policy};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What to train.
+#[derive(Debug, Clone)]
+pub struct TrainRun {
+    pub task: Task,
+    pub preset: Preset,
+    pub config: TrainConfig,
+    /// The run directory (TensorBoard files, `evaluations.csv`, `checkpoints/`).
+    pub out: PathBuf,
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainSummary {
+    pub steps: u64,
+    pub seconds: f64,
+    pub best_score: f64,
+    pub last_score: f64,
+    /// Seconds spent collecting rollouts and in PPO updates.
+    pub rollout_seconds: f64,
+    pub update_seconds: f64,
+    pub checkpoints: PathBuf,
+}
+
+/// Why a run stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error(transparent)]
+    Ppo(#[from] PpoError),
+    #[error("invalid world configuration: {0}")]
+    World(#[from] knotfly_envs::replanner::ConfigError),
+    #[error("checkpoint: {0}")]
+    Checkpoint(#[from] CheckpointError),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("evaluation failed: {0}")]
+    Evaluation(String),
+}
+
+/// The preset's replanner world (density from the preset).
+fn replanner_world(preset: Preset) -> Result<ReplannerConfig, TrainError> {
+    let cfg = preset.config();
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+/// Trains `run.task` to completion.
+pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
+    match run.task {
+        Task::Pendulum => {
+            let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
+                let returns = evaluate_episodes(
+                    || Pendulum::new(0),
+                    policy,
+                    episodes,
+                    seed,
+                    u64::from(MAX_EPISODE_STEPS),
+                )
+                .map_err(|e: EnvError| TrainError::Evaluation(e.to_string()))?;
+                Ok(returns.iter().sum::<f64>() / returns.len().max(1) as f64)
+            };
+            train_on(run, || Pendulum::new(0), "mean_return", &evaluate)
+        }
+        Task::Replanner => {
+            let world = replanner_world(run.preset)?;
+            let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
+                let flights =
+                    evaluate_replanner(&world, ReplannerAgent::Trained(policy), episodes, seed)
+                        .map_err(|e| TrainError::Evaluation(e.to_string()))?;
+                let successes = flights
+                    .iter()
+                    .filter(|f| f.report.outcome == Outcome::Success)
+                    .count();
+                Ok(successes as f64 / flights.len().max(1) as f64)
+            };
+            train_on(
+                run,
+                || ReplannerEnv::new(world.clone(), 0),
+                "success_rate",
+                &evaluate,
+            )
+        }
+    }
+}
+
+type Evaluator<'a> = dyn Fn(&Policy, u64, u64) -> Result<f64, TrainError> + 'a;
+
+fn train_on<E: Env>(
+    run: &TrainRun,
+    make_env: impl Fn() -> E,
+    score_name: &str,
+    evaluate: &Evaluator<'_>,
+) -> Result<TrainSummary, TrainError> {
+    let ppo_cfg = run.config.ppo.clone();
+    let envs = (0..ppo_cfg.num_envs).map(|_| make_env()).collect();
+    let mut ppo = Ppo::new(ppo_cfg.clone(), envs)?;
+    let checkpoints = run.out.join("checkpoints");
+    let mut log = RunLog::open(
+        &run.out,
+        ppo_cfg.num_updates() * ppo_cfg.batch_size() as u64,
+        0,
+    )
+    .map_err(|source| TrainError::Io {
+        path: run.out.clone(),
+        source,
+    })?;
+    let preset = run.task.has_presets().then(|| run.preset.name());
+    let started = Instant::now();
+    let (mut best, mut last_score) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+    let (mut rollout_seconds, mut update_seconds) = (0.0, 0.0);
+    let mut next_eval = run.config.evaluation.every_steps;
+    while !ppo.finished() {
+        let report = ppo.update()?;
+        rollout_seconds += report.rollout_seconds;
+        update_seconds += report.update_seconds;
+        let sps = report.global_step as f64 / (rollout_seconds + update_seconds).max(1e-9);
+        log.update(&report, sps);
+        if report.global_step >= next_eval || ppo.finished() {
+            next_eval += run.config.evaluation.every_steps;
+            let checkpoint = ppo.checkpoint(run.task.name(), preset);
+            let policy = Policy::new(checkpoint.clone());
+            let eval = &run.config.evaluation;
+            last_score = evaluate(&policy, eval.episodes, eval.seed)?;
+            checkpoint.save(&checkpoints.join("last"))?;
+            if last_score >= best {
+                best = last_score;
+                checkpoint.save(&checkpoints.join("best"))?;
+            }
+            log.evaluation(
+                report.global_step,
+                started.elapsed().as_secs_f64(),
+                last_score,
+                best,
+                score_name,
+            )
+            .map_err(|source| TrainError::Io {
+                path: log.curve_path().to_path_buf(),
+                source,
+            })?;
+        }
+    }
+    log.finish();
+    Ok(TrainSummary {
+        steps: ppo.global_step(),
+        seconds: started.elapsed().as_secs_f64(),
+        best_score: best,
+        last_score,
+        rollout_seconds,
+        update_seconds,
+        checkpoints,
+    })
+}
+
+/// The default run directory: `runs/<task>-<unix seconds>`.
+pub fn default_out_dir(task: Task) -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    Path::new("runs").join(format!("{}-{secs}", task.name()))
+}
