@@ -3,7 +3,9 @@
 //! Everything a knotfly agent acts in, with no learning code: clamped B-splines ([`bspline`]),
 //! quadrotor differential flatness ([`flatness`]), Poisson forests and the sector sensor
 //! ([`forest`]), the replanner task of thesis chapter 3 ([`replanner`]: conflict decision, knot
-//! insertion, constraints, reward, presets, closed-loop flight), and the [`env::Env`] trait the
+//! insertion, constraints, reward, presets, closed-loop flight), the tracker task of chapter 4
+//! ([`tracker`]: Crazyflie dynamics, firmware inner loops, feasible random trajectories, the
+//! 100 Hz roll/pitch environment), and the [`env::Env`] trait the
 //! PPO engine vectorises. Equation numbers "(3.30)" refer to the thesis (Hasanzade, ITU 2021).
 
 pub mod bspline;
@@ -12,6 +14,7 @@ pub mod flatness;
 pub mod forest;
 pub mod replanner;
 pub mod seeding;
+pub mod tracker;
 
 pub use bspline::{BSpline, Point, SplineError, Trajectory};
 pub use env::{Env, EnvError, EnvSpec, Step};

@@ -1,0 +1,283 @@
+//! The tracking environment (thesis §4.4, SPEC §6): every 10 ms the agent commands roll and
+//! pitch; the firmware loops ([`super::firmware`]) and the rigid body ([`super::dynamics`]) run
+//! at 1 kHz in between; the vehicle must follow a random feasible trajectory
+//! ([`super::trajectories`]) at 1 m.
+//!
+//! **Observation (4.20)–(4.21)**, 9 numbers in SI units (the PPO engine's running normalisation
+//! scales them for the network):
+//! `[Pₓ−x, P_y−y, Ṗₓ−ẋ, Ṗ_y−ẏ, Δφ_cmd, Δθ_cmd, x, y, z]` — position errors (m), world-frame
+//! velocity errors (m/s; the thesis writes the body velocities u, v, which at yaw 0 and small tilt
+//! are the same), the difference of the last two actions A(t−1) − A(t−2) (rad), and the position.
+//!
+//! **Action** `[φ_cmd, θ_cmd]` in radians, clipped to ±[`TrackerConfig::action_limit`]
+//! (non-finite components count as 0); yaw-rate command 0, altitude command the trajectory's.
+//!
+//! **Reward (4.22)** as SPEC §6 fixes it: r = Σᵢ (2 exp(−αᵢ |Ωᵢ|) − 1), αᵢ = ln 2 / thresholdᵢ,
+//! over the four errors and the action rate ‖A(t) − A(t−1)‖/Δt in deg/s: each term is in (−1, 1]
+//! and positive exactly when its error is below Table 4.2's threshold.
+//!
+//! **Termination.** Leaving 0 < x < 4, 0 < y < 4, 0 < z < 2 m (or a tilt beyond
+//! [`TrackerConfig::max_tilt`], or a non-finite state) gives reward −100 for that step and ends
+//! the episode (`terminated`). **Truncation**: the step on which t reaches the trajectory's
+//! duration T is `truncated` (the agent is then bootstrapped with V(final observation)).
+//!
+//! Everything is a function of the seed passed to [`Env::reset`].
+
+use nalgebra::{Vector2, Vector3};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+
+use super::dynamics::{RigidBodyState, rk4_step};
+use super::firmware::{Firmware, Setpoint, TICK_HZ};
+use super::trajectories::{FlightEnvelope, Reference, TrackerTrajectory, random_trajectory};
+use super::{TrackerConfig, TrackerConfigError};
+use crate::env::{Env, EnvError, EnvSpec, Step, check_len};
+
+/// Length of the observation vector.
+pub const OBSERVATION_DIM: usize = 9;
+/// Length of the action vector.
+pub const ACTION_DIM: usize = 2;
+
+/// The full state of the simulation at an agent step, for classical controllers and reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackerSnapshot {
+    /// Time since the start of the episode, s.
+    pub time: f64,
+    pub body: RigidBodyState,
+    /// World-frame velocity, m/s.
+    pub velocity: Vector3<f64>,
+    /// The reference at `time`.
+    pub reference: Reference,
+    /// The last applied (clipped) action A(t−1), rad.
+    pub last_action: [f64; 2],
+}
+
+impl TrackerSnapshot {
+    /// The four tracked errors (Pₓ−x, P_y−y, Ṗₓ−ẋ, Ṗ_y−ẏ) of (4.20).
+    pub fn errors(&self) -> [f64; 4] {
+        [
+            self.reference.position.x - self.body.position.x,
+            self.reference.position.y - self.body.position.y,
+            self.reference.velocity.x - self.velocity.x,
+            self.reference.velocity.y - self.velocity.y,
+        ]
+    }
+}
+
+struct Episode {
+    trajectory: TrackerTrajectory,
+    body: RigidBodyState,
+    firmware: Firmware,
+    tick: u64,
+    step: u64,
+    last_steps: u64,
+    /// A(t−1) and A(t−2).
+    actions: [[f64; 2]; 2],
+    over: bool,
+}
+
+/// The tracker as an RL environment.
+pub struct TrackerEnv {
+    cfg: TrackerConfig,
+    envelope: FlightEnvelope,
+    rng: StdRng,
+    episode: Option<Episode>,
+}
+
+impl TrackerEnv {
+    /// A validated environment whose RNG starts from `seed`.
+    pub fn new(cfg: TrackerConfig, seed: u64) -> Result<Self, TrackerConfigError> {
+        cfg.validate()?;
+        Ok(Self {
+            envelope: FlightEnvelope::of(&cfg.vehicle),
+            cfg,
+            rng: StdRng::seed_from_u64(seed),
+            episode: None,
+        })
+    }
+
+    pub fn config(&self) -> &TrackerConfig {
+        &self.cfg
+    }
+
+    /// The current episode's trajectory (after a reset).
+    pub fn trajectory(&self) -> Option<&TrackerTrajectory> {
+        self.episode.as_ref().map(|e| &e.trajectory)
+    }
+
+    /// Agent steps in the current episode: ⌈T / Δt⌉.
+    pub fn episode_steps(&self) -> Option<u64> {
+        self.episode.as_ref().map(|e| e.last_steps)
+    }
+
+    /// The state at the current step (after a reset).
+    pub fn snapshot(&self) -> Option<TrackerSnapshot> {
+        let e = self.episode.as_ref()?;
+        let time = e.step as f64 * self.cfg.step_dt();
+        let reference = e.trajectory.reference(time).ok()?;
+        Some(TrackerSnapshot {
+            time,
+            body: e.body,
+            velocity: e.body.world_velocity(),
+            reference,
+            last_action: e.actions[0],
+        })
+    }
+
+    /// Starts an episode on a given trajectory from a given vehicle state, the firmware at rest
+    /// at hover and the action history zero. Writes the first observation.
+    pub fn reset_with(
+        &mut self,
+        trajectory: TrackerTrajectory,
+        body: RigidBodyState,
+        observation: &mut [f32],
+    ) -> Result<(), EnvError> {
+        check_len("observation", OBSERVATION_DIM, observation.len())?;
+        let dt = self.cfg.step_dt();
+        let last_steps = ((trajectory.duration() / dt - 1e-9).ceil() as u64).max(1);
+        self.episode = Some(Episode {
+            trajectory,
+            body,
+            firmware: Firmware::new(self.cfg.vehicle.clone(), self.cfg.firmware.clone()),
+            tick: 0,
+            step: 0,
+            last_steps,
+            actions: [[0.0; 2]; 2],
+            over: false,
+        });
+        self.write_observation(observation);
+        Ok(())
+    }
+
+    fn write_observation(&self, out: &mut [f32]) {
+        let Some(s) = self.snapshot() else { return };
+        let Some(e) = self.episode.as_ref() else {
+            return;
+        };
+        let [ex, ey, evx, evy] = s.errors();
+        let da = [
+            e.actions[0][0] - e.actions[1][0],
+            e.actions[0][1] - e.actions[1][1],
+        ];
+        let p = s.body.position;
+        let values = [ex, ey, evx, evy, da[0], da[1], p.x, p.y, p.z];
+        for (o, v) in out.iter_mut().zip(values) {
+            // A diverged state (which terminates the episode) must not feed NaN to a network.
+            *o = if v.is_finite() { v as f32 } else { 0.0 };
+        }
+    }
+
+    /// Reward (4.22) of errors `errors` and action rate `action_rate_deg_s` (module docs).
+    pub fn reward(&self, errors: &[f64; 4], action_rate_deg_s: f64) -> f64 {
+        let t = &self.cfg.thresholds;
+        let thresholds = [t.position, t.position, t.velocity, t.velocity];
+        errors
+            .iter()
+            .zip(thresholds)
+            .map(|(e, th)| reward_term(*e, th))
+            .sum::<f64>()
+            + reward_term(action_rate_deg_s, t.action_rate_deg_s)
+    }
+
+    /// Whether `position` is strictly inside the box 0 < x < 4, 0 < y < 4, 0 < z < 2.
+    pub fn in_arena(&self, position: &Vector3<f64>) -> bool {
+        (0..3).all(|i| position[i] > 0.0 && position[i] < self.cfg.arena[i])
+    }
+}
+
+/// One term of (4.22): 2 exp(−α |Ω|) − 1 with α = ln 2 / threshold; positive exactly when
+/// |Ω| < threshold.
+pub fn reward_term(value: f64, threshold: f64) -> f64 {
+    let alpha = std::f64::consts::LN_2 / threshold;
+    2.0 * (-alpha * value.abs()).exp() - 1.0
+}
+
+impl Env for TrackerEnv {
+    fn spec(&self) -> EnvSpec {
+        let a = self.cfg.action_limit as f32;
+        EnvSpec {
+            observation_dim: OBSERVATION_DIM,
+            action_dim: ACTION_DIM,
+            action_low: vec![-a; ACTION_DIM],
+            action_high: vec![a; ACTION_DIM],
+        }
+    }
+
+    fn reset(&mut self, seed: Option<u64>, observation: &mut [f32]) -> Result<(), EnvError> {
+        check_len("observation", OBSERVATION_DIM, observation.len())?;
+        if let Some(seed) = seed {
+            self.rng = StdRng::seed_from_u64(seed);
+        }
+        // A validated configuration always yields a valid spline; redraw on the (unreachable)
+        // error rather than panic.
+        let trajectory = loop {
+            if let Ok(t) = random_trajectory(&self.cfg.trajectory, &self.envelope, &mut self.rng) {
+                break t;
+            }
+        };
+        let start = trajectory
+            .reference(0.0)
+            .map(|r| r.position)
+            .unwrap_or_else(|_| Vector3::new(0.0, 0.0, trajectory.altitude));
+        self.reset_with(trajectory, RigidBodyState::at_rest(start), observation)
+    }
+
+    fn step(&mut self, action: &[f32], observation: &mut [f32]) -> Result<Step, EnvError> {
+        check_len("action", ACTION_DIM, action.len())?;
+        check_len("observation", OBSERVATION_DIM, observation.len())?;
+        let limit = self.cfg.action_limit;
+        let dt = self.cfg.step_dt();
+        let applied = [0, 1].map(|i| {
+            let a = f64::from(action[i]);
+            if a.is_finite() {
+                a.clamp(-limit, limit)
+            } else {
+                0.0
+            }
+        });
+        let cfg = &self.cfg;
+        let e = match self.episode.as_mut() {
+            Some(e) if !e.over => e,
+            _ => return Err(EnvError::NotReset),
+        };
+        let setpoint = Setpoint {
+            roll: applied[0],
+            pitch: applied[1],
+            yaw_rate: 0.0,
+            altitude: e.trajectory.altitude,
+        };
+        let h = 1.0 / TICK_HZ as f64;
+        for _ in 0..cfg.ticks_per_step {
+            let pwm = e.firmware.tick(e.tick, &e.body, &setpoint);
+            e.body = rk4_step(&cfg.vehicle, &e.body, &pwm, h);
+            e.tick += 1;
+        }
+        e.step += 1;
+        e.actions = [applied, e.actions[0]];
+        let rate = Vector2::new(applied[0] - e.actions[1][0], applied[1] - e.actions[1][1])
+            .norm()
+            .to_degrees()
+            / dt;
+        let body = e.body;
+        let truncated = e.step >= e.last_steps;
+        let lost = !body.is_finite()
+            || body.euler.x.abs() > cfg.max_tilt
+            || body.euler.y.abs() > cfg.max_tilt;
+        let terminated = lost || !self.in_arena(&body.position);
+        let reward = if terminated {
+            self.cfg.termination_reward
+        } else {
+            let errors = self.snapshot().map(|s| s.errors()).unwrap_or([f64::MAX; 4]);
+            self.reward(&errors, rate)
+        };
+        if let Some(e) = self.episode.as_mut() {
+            e.over = terminated || truncated;
+        }
+        self.write_observation(observation);
+        Ok(Step {
+            reward,
+            terminated,
+            truncated: truncated && !terminated,
+        })
+    }
+}
