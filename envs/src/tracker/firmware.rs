@@ -133,6 +133,8 @@ impl Firmware {
 
     /// Runs the loops due at 1 kHz tick `tick` and returns the motor PWMs to hold until the next
     /// tick.
+    // `u64::is_multiple_of` needs Rust 1.87; the workspace's MSRV is 1.85.
+    #[allow(clippy::manual_is_multiple_of)]
     pub fn tick(&mut self, tick: u64, state: &RigidBodyState, setpoint: &Setpoint) -> [f64; 4] {
         let dt_att = ATTITUDE_DIVIDER as f64 / TICK_HZ as f64;
         let dt_rate = RATE_DIVIDER as f64 / TICK_HZ as f64;
