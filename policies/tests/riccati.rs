@@ -1,0 +1,100 @@
+//! knotfly's Riccati solver against scipy (SPEC §6): ZOH discretisation, DARE and CARE must match
+//! `tests/fixtures/riccati_fixtures.json` (written by `riccati_fixtures.py`) to 1e-8 relative.
+
+use knotfly_policies::riccati::{dlqr, lqr, solve_care, solve_dare, zoh};
+use nalgebra::DMatrix;
+use serde_json::Value;
+
+fn matrix(v: &Value) -> DMatrix<f64> {
+    let rows: Vec<Vec<f64>> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            r.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        })
+        .collect();
+    let (n, m) = (rows.len(), rows[0].len());
+    DMatrix::from_fn(n, m, |i, j| rows[i][j])
+}
+
+fn relative(got: &DMatrix<f64>, want: &DMatrix<f64>) -> f64 {
+    (got - want).norm() / want.norm()
+}
+
+fn cases() -> Vec<Value> {
+    let text = include_str!("fixtures/riccati_fixtures.json");
+    let v: Value = serde_json::from_str(text).unwrap();
+    v["cases"].as_array().unwrap().clone()
+}
+
+#[test]
+fn matches_scipy_to_1e_8() {
+    let cases = cases();
+    assert!(cases.len() >= 6);
+    for c in cases {
+        let name = c["name"].as_str().unwrap();
+        let (a, b, q, r) = (
+            matrix(&c["a"]),
+            matrix(&c["b"]),
+            matrix(&c["q"]),
+            matrix(&c["r"]),
+        );
+        let dt = c["dt"].as_f64().unwrap();
+        let (ad, bd) = zoh(&a, &b, dt).unwrap();
+        assert!(relative(&ad, &matrix(&c["ad"])) < 1e-8, "{name}: A_d");
+        assert!(relative(&bd, &matrix(&c["bd"])) < 1e-8, "{name}: B_d");
+        let x = solve_dare(&ad, &bd, &q, &r).unwrap();
+        let e = relative(&x, &matrix(&c["x_dare"]));
+        assert!(e < 1e-8, "{name}: DARE relative error {e:e}");
+        let x = solve_care(&a, &b, &q, &r).unwrap();
+        let e = relative(&x, &matrix(&c["x_care"]));
+        assert!(e < 1e-8, "{name}: CARE relative error {e:e}");
+    }
+}
+
+#[test]
+fn gains_satisfy_their_riccati_equations() {
+    for c in cases() {
+        let name = c["name"].as_str().unwrap();
+        let (a, b, q, r) = (
+            matrix(&c["a"]),
+            matrix(&c["b"]),
+            matrix(&c["q"]),
+            matrix(&c["r"]),
+        );
+        let (ad, bd) = (matrix(&c["ad"]), matrix(&c["bd"]));
+        // DARE residual and stable closed loop.
+        let (k, x) = dlqr(&ad, &bd, &q, &r).unwrap();
+        let res = ad.transpose() * &x * &ad - &x - ad.transpose() * &x * &bd * &k + &q;
+        assert!(
+            res.norm() < 1e-8 * x.norm(),
+            "{name}: DARE residual {}",
+            res.norm()
+        );
+        let radius = (&ad - &bd * &k)
+            .complex_eigenvalues()
+            .iter()
+            .map(|e| e.norm())
+            .fold(0.0, f64::max);
+        assert!(radius < 1.0, "{name}: discrete closed loop radius {radius}");
+        // CARE residual and Hurwitz closed loop.
+        let (k, x) = lqr(&a, &b, &q, &r).unwrap();
+        let res = a.transpose() * &x + &x * &a - &x * &b * &k + &q;
+        assert!(
+            res.norm() < 1e-8 * x.norm(),
+            "{name}: CARE residual {}",
+            res.norm()
+        );
+        let max_real = (&a - &b * &k)
+            .complex_eigenvalues()
+            .iter()
+            .map(|e| e.re)
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert!(max_real < 0.0, "{name}: continuous closed loop {max_real}");
+    }
+}
