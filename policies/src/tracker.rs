@@ -122,8 +122,10 @@ impl FlatnessConfig {
     /// (README "Tracker").
     pub fn lqr_tuned() -> Self {
         Self {
-            lead: 0.0,
-            drag_feedforward: true,
+            q_position: 3.2f64.powi(-2),
+            q_velocity: 2.0f64.powi(-2),
+            lead: 0.3,
+            drag_feedforward: false,
             ..Self::lqr_bryson()
         }
     }
@@ -131,8 +133,11 @@ impl FlatnessConfig {
     /// The shipped LQI (README "Tracker").
     pub fn lqi_tuned() -> Self {
         Self {
-            lead: 0.0,
-            drag_feedforward: true,
+            q_position: 3.2f64.powi(-2),
+            q_velocity: 2.5f64.powi(-2),
+            q_integral: Some(12.8f64.powi(-2)),
+            lead: 0.3,
+            drag_feedforward: false,
             ..Self::lqi_bryson()
         }
     }

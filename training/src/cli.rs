@@ -16,6 +16,8 @@ pub struct EvalCli {
 pub enum EvalTask {
     /// Closed-loop forest flights with a replanning policy (thesis §3.5).
     Replanner(ReplannerArgs),
+    /// Monte-Carlo trajectory tracking by LQR/LQI baselines (thesis §4.5, Table 4.3).
+    Tracker(crate::tracker_eval::TrackerArgs),
 }
 
 /// A replanner baseline.

@@ -2,9 +2,12 @@
 //!
 //! `eval` (and, with the PPO issue, `train`): the command-line contract of SPEC §10, parallel
 //! Monte-Carlo evaluation ([`evaluate`]), the tables and JSON it prints and writes ([`report`]),
-//! per-replan traces, and SVG plots of a flight ([`plot`]).
+//! per-replan traces, and SVG plots of a flight ([`plot`]); the tracker's evaluation and
+//! Table 4.3 ([`tracker_eval`]) and its plot ([`tracker_plot`]).
 
 pub mod cli;
 pub mod evaluate;
 pub mod plot;
 pub mod report;
+pub mod tracker_eval;
+pub mod tracker_plot;

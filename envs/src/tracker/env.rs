@@ -10,7 +10,7 @@
 //! are the same), the difference of the last two actions A(t−1) − A(t−2) (rad), and the position.
 //!
 //! **Action** `[φ_cmd, θ_cmd]` in radians, clipped to ±[`TrackerConfig::action_limit`]
-//! (non-finite components count as 0); yaw-rate command 0, altitude command the trajectory's.
+//! (non-finite components count as 0); yaw command 0 (§4.1), altitude command the trajectory's.
 //!
 //! **Reward (4.22)** as SPEC §6 fixes it: r = Σᵢ (2 exp(−αᵢ |Ωᵢ|) − 1), αᵢ = ln 2 / thresholdᵢ,
 //! over the four errors and the action rate ‖A(t) − A(t−1)‖/Δt in deg/s: each term is in (−1, 1]
@@ -243,7 +243,7 @@ impl Env for TrackerEnv {
         let setpoint = Setpoint {
             roll: applied[0],
             pitch: applied[1],
-            yaw_rate: 0.0,
+            yaw: 0.0,
             altitude: e.trajectory.altitude,
         };
         let h = 1.0 / TICK_HZ as f64;

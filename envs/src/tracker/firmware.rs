@@ -5,8 +5,11 @@
 //! * attitude PI at 250 Hz (3.54)–(3.55): K_P = 3.5, K_I = 2.0 (integral limited to ±20 deg·s as
 //!   in the legacy `pid.h`) → roll/pitch rate setpoints p_d, q_d in deg/s;
 //! * rate P at 500 Hz (3.56)–(3.57): K_P = 70 → Δφ, Δθ in PWM counts;
-//! * yaw-rate PI at 500 Hz (3.58): K_P = 70, K_I = 16.7 (integral limited to ±166.7) on the body
-//!   yaw-rate error r_d − r, with r_d the commanded body yaw rate of (4.23) (0 in the tracker);
+//! * yaw: §4.1 keeps "the desired yaw angle fixed as zero", so a yaw attitude PI at 250 Hz with
+//!   the legacy firmware's yaw gains (K_P = 6, K_I = 1, integral limit ±360 deg·s; the thesis
+//!   quotes only the roll/pitch ones) turns the yaw error into r_d, and the yaw-rate PI at 500 Hz
+//!   (3.58): K_P = 70, K_I = 16.7 (integral limited to ±166.7) acts on r_d − r. Without the angle
+//!   loop, torque left over when the mixer saturates makes the yaw drift by tens of degrees;
 //! * each rate output saturated to the firmware's signed 16-bit range;
 //! * the X mixer (3.59) around the base PWM ω_base, every motor clipped to [0, 65535];
 //! * altitude: a PID on the altitude error giving a vertical acceleration command, turned into
@@ -40,6 +43,10 @@ pub struct FirmwareGains {
     pub attitude_ki: f64,
     /// Bound on the attitude integral, deg·s.
     pub attitude_integral_limit: f64,
+    /// Yaw attitude K_P, (deg/s)/deg, K_I, (deg/s)/(deg·s), and integral bound, deg·s.
+    pub yaw_kp: f64,
+    pub yaw_ki: f64,
+    pub yaw_integral_limit: f64,
     /// Roll/pitch rate K_P, PWM/(deg/s) (3.56)–(3.57).
     pub rate_kp: f64,
     /// Yaw rate K_P, PWM/(deg/s) (3.58).
@@ -63,6 +70,9 @@ impl FirmwareGains {
             attitude_kp: 3.5,
             attitude_ki: 2.0,
             attitude_integral_limit: 20.0,
+            yaw_kp: 6.0,
+            yaw_ki: 1.0,
+            yaw_integral_limit: 360.0,
             rate_kp: 70.0,
             yaw_rate_kp: 70.0,
             yaw_rate_ki: 16.7,
@@ -83,8 +93,8 @@ pub struct Setpoint {
     pub roll: f64,
     /// Pitch command θ_cmd, rad.
     pub pitch: f64,
-    /// Body yaw-rate command r_d, rad/s.
-    pub yaw_rate: f64,
+    /// Yaw command ψ_cmd, rad.
+    pub yaw: f64,
     /// Altitude, m.
     pub altitude: f64,
 }
@@ -94,11 +104,11 @@ pub struct Setpoint {
 pub struct Firmware {
     gains: FirmwareGains,
     params: VehicleParams,
-    attitude_integral: [f64; 2],
+    attitude_integral: [f64; 3],
     yaw_rate_integral: f64,
     altitude_integral: f64,
-    /// Held roll/pitch rate setpoints, deg/s.
-    rate_setpoint: [f64; 2],
+    /// Held roll/pitch/yaw rate setpoints, deg/s.
+    rate_setpoint: [f64; 3],
     /// Held ω_base, PWM.
     base_pwm: f64,
     /// Held motor commands, PWM.
@@ -112,10 +122,10 @@ impl Firmware {
         Self {
             gains,
             params,
-            attitude_integral: [0.0; 2],
+            attitude_integral: [0.0; 3],
             yaw_rate_integral: 0.0,
             altitude_integral: 0.0,
-            rate_setpoint: [0.0; 2],
+            rate_setpoint: [0.0; 3],
             base_pwm: hover,
             pwm: [hover; 4],
         }
@@ -143,23 +153,30 @@ impl Firmware {
             self.altitude_loop(state, setpoint, dt_att);
         }
         if tick % RATE_DIVIDER == 0 {
-            self.rate_loop_and_mixer(state, setpoint, dt_rate);
+            self.rate_loop_and_mixer(state, dt_rate);
         }
         self.pwm
     }
 
-    /// (3.54)–(3.55): p_d, q_d = K_P e + K_I ∫e on the roll and pitch errors in degrees.
+    /// (3.54)–(3.55): p_d, q_d = K_P e + K_I ∫e on the roll and pitch errors in degrees; r_d
+    /// likewise from the yaw error (wrapped to ±180°) with the yaw gains.
     fn attitude_loop(&mut self, state: &RigidBodyState, sp: &Setpoint, dt: f64) {
         let g = &self.gains;
+        let yaw_error = (sp.yaw - state.euler.z).to_degrees();
         let errors = [
             (sp.roll - state.euler.x).to_degrees(),
             (sp.pitch - state.euler.y).to_degrees(),
+            yaw_error - 360.0 * (yaw_error / 360.0).round(),
         ];
-        for (axis, e) in errors.into_iter().enumerate() {
-            let i = (self.attitude_integral[axis] + e * dt)
-                .clamp(-g.attitude_integral_limit, g.attitude_integral_limit);
+        let gains = [
+            (g.attitude_kp, g.attitude_ki, g.attitude_integral_limit),
+            (g.attitude_kp, g.attitude_ki, g.attitude_integral_limit),
+            (g.yaw_kp, g.yaw_ki, g.yaw_integral_limit),
+        ];
+        for (axis, (e, (kp, ki, limit))) in errors.into_iter().zip(gains).enumerate() {
+            let i = (self.attitude_integral[axis] + e * dt).clamp(-limit, limit);
             self.attitude_integral[axis] = i;
-            self.rate_setpoint[axis] = g.attitude_kp * e + g.attitude_ki * i;
+            self.rate_setpoint[axis] = kp * e + ki * i;
         }
     }
 
@@ -178,12 +195,12 @@ impl Firmware {
     }
 
     /// (3.56)–(3.58) and the mixer (3.59).
-    fn rate_loop_and_mixer(&mut self, state: &RigidBodyState, sp: &Setpoint, dt: f64) {
+    fn rate_loop_and_mixer(&mut self, state: &RigidBodyState, dt: f64) {
         let g = &self.gains;
         let rates: Vector3<f64> = state.body_rates.map(f64::to_degrees);
         let d_roll = saturate_i16(g.rate_kp * (self.rate_setpoint[0] - rates.x));
         let d_pitch = saturate_i16(g.rate_kp * (self.rate_setpoint[1] - rates.y));
-        let e_yaw = sp.yaw_rate.to_degrees() - rates.z;
+        let e_yaw = self.rate_setpoint[2] - rates.z;
         self.yaw_rate_integral = (self.yaw_rate_integral + e_yaw * dt)
             .clamp(-g.yaw_rate_integral_limit, g.yaw_rate_integral_limit);
         let d_yaw = saturate_i16(g.yaw_rate_kp * e_yaw + g.yaw_rate_ki * self.yaw_rate_integral);
@@ -234,7 +251,7 @@ mod tests {
         let sp = Setpoint {
             roll: 0.0,
             pitch: 0.0,
-            yaw_rate: 0.0,
+            yaw: 0.0,
             altitude: 1.0,
         };
         let s = fly(sp, 2.0, |_, _| {});
@@ -249,7 +266,7 @@ mod tests {
             let sp = Setpoint {
                 roll: if axis == 0 { target } else { 0.0 },
                 pitch: if axis == 1 { target } else { 0.0 },
-                yaw_rate: 0.0,
+                yaw: 0.0,
                 altitude: 1.0,
             };
             let mut trace = Vec::new();

@@ -11,6 +11,9 @@ fn main() -> ExitCode {
     let cli = EvalCli::parse();
     let result = match cli.task {
         EvalTask::Replanner(args) => eval_replanner(args),
+        EvalTask::Tracker(args) => {
+            knotfly_training::tracker_eval::run(args).map_err(EvalError::from)
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -35,12 +38,15 @@ enum EvalError {
     Plot { path: String, message: String },
     #[error("simulation failed: {0}")]
     Simulation(#[from] knotfly_envs::SplineError),
+    #[error("{0}")]
+    Tracker(#[from] knotfly_training::tracker_eval::TrackerEvalError),
 }
 
 impl EvalError {
     fn exit_code(&self) -> u8 {
         match self {
             EvalError::Simulation(_) => 1,
+            EvalError::Tracker(e) => e.exit_code(),
             _ => 2,
         }
     }

@@ -1,0 +1,129 @@
+//! The tracker baselines' tuning search (README "Tracker"): Bryson's rule gives the starting
+//! weights; this searches the acceptable values behind them (Q = 1/p², 1/v², 1/i²; R = 1/a² with
+//! a = 7 m/s² fixed, since K only depends on the ratios), the feed-forward lead and the drag
+//! feed-forward, on *tuning* seeds disjoint from the evaluation's (seed 1).
+//!
+//! Objective (lexicographic): fewest terminated episodes, then the smallest RMS position error
+//! √(x² + y²) in cm.
+//!
+//!     cargo run --release -p knotfly-training --example tune_tracker -- [episodes] [seed]
+//!
+//! (defaults 100 trajectories, tuning seed 1000).
+
+use knotfly_envs::tracker::TrackerConfig;
+use knotfly_policies::tracker::{FlatnessConfig, FlatnessController, TrackerController};
+use knotfly_training::tracker_eval::{TrackerSummary, evaluate_tracker};
+
+fn score(cfg: &TrackerConfig, fc: &FlatnessConfig, episodes: u64, seed: u64) -> (u64, f64) {
+    let make = || {
+        FlatnessController::new("tune", fc.clone(), cfg)
+            .map(|c| Box::new(c) as Box<dyn TrackerController>)
+    };
+    match evaluate_tracker(cfg, make, episodes, seed, None) {
+        Ok(r) => {
+            let s = TrackerSummary::new("tune", seed, &r);
+            (s.terminated, s.position_cm())
+        }
+        Err(_) => (u64::MAX, f64::INFINITY),
+    }
+}
+
+fn weights(p: f64, v: f64, i: Option<f64>, lead: f64, drag: bool) -> FlatnessConfig {
+    FlatnessConfig {
+        q_position: p.powi(-2),
+        q_velocity: v.powi(-2),
+        q_integral: i.map(|i| i.powi(-2)),
+        r_acceleration: 7f64.powi(-2),
+        lead,
+        drag_feedforward: drag,
+        integral_limit: 0.5,
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let episodes = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(100);
+    let seed = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1000);
+    let cfg = TrackerConfig::thesis();
+    let better = |a: (u64, f64), b: (u64, f64)| a.0 < b.0 || (a.0 == b.0 && a.1 < b.1);
+    println!("tuning on {episodes} trajectories, seed {seed}");
+    for (name, bryson) in [
+        ("lqr-bryson", FlatnessConfig::lqr_bryson()),
+        ("lqi-bryson", FlatnessConfig::lqi_bryson()),
+    ] {
+        let (t, e) = score(&cfg, &bryson, episodes, seed);
+        println!("{name}: terminated {t}, position {e:.2} cm");
+    }
+    // Stage 1: LQR grid.
+    let mut best = ((u64::MAX, f64::INFINITY), (0.0, 0.0, 0.0, false));
+    for p in [0.4, 0.8, 1.6, 3.2, 6.4, 12.8] {
+        for v in [0.5, 1.0, 2.0, 4.0, 8.0] {
+            for lead in [0.0, 0.1, 0.2, 0.3, 0.4, 0.5] {
+                for drag in [false, true] {
+                    let s = score(&cfg, &weights(p, v, None, lead, drag), episodes, seed);
+                    if better(s, best.0) {
+                        best = (s, (p, v, lead, drag));
+                        println!(
+                            "lqr p {p} v {v} lead {lead} drag {drag}: terminated {} position {:.2} cm",
+                            s.0, s.1
+                        );
+                    }
+                }
+            }
+        }
+    }
+    // Stage 2: coordinate refinement around the best (factors 0.8, 1.25 on p, v; ±0.05 s lead).
+    let (mut bs, (mut p, mut v, mut lead, drag)) = best;
+    for _ in 0..3 {
+        for cand in [
+            (p * 0.8, v, lead),
+            (p * 1.25, v, lead),
+            (p, v * 0.8, lead),
+            (p, v * 1.25, lead),
+            (p, v, (lead - 0.05_f64).max(0.0)),
+            (p, v, lead + 0.05),
+        ] {
+            let s = score(
+                &cfg,
+                &weights(cand.0, cand.1, None, cand.2, drag),
+                episodes,
+                seed,
+            );
+            if better(s, bs) {
+                bs = s;
+                (p, v, lead) = cand;
+                println!(
+                    "lqr refine p {p:.4} v {v:.4} lead {lead:.3}: terminated {} position {:.2} cm",
+                    s.0, s.1
+                );
+            }
+        }
+    }
+    println!("LQR best: p {p:.4} v {v:.4} lead {lead:.3} drag {drag}: {bs:?}");
+    // Stage 3: LQI — integral weight and the neighbourhood of the LQR's best.
+    let mut lbest = ((u64::MAX, f64::INFINITY), (p, v, 0.0, lead));
+    for i in [0.2, 0.4, 0.8, 1.6, 3.2, 6.4, 12.8] {
+        for (fp, fv) in [(1.0, 1.0), (0.8, 1.0), (1.25, 1.0), (1.0, 0.8), (1.0, 1.25)] {
+            for dl in [-0.05, 0.0, 0.05] {
+                let l = (lead + dl).max(0.0);
+                let s = score(
+                    &cfg,
+                    &weights(p * fp, v * fv, Some(i), l, drag),
+                    episodes,
+                    seed,
+                );
+                if better(s, lbest.0) {
+                    lbest = (s, (p * fp, v * fv, i, l));
+                    println!(
+                        "lqi p {:.4} v {:.4} i {i} lead {l:.3}: terminated {} position {:.2} cm",
+                        p * fp,
+                        v * fv,
+                        s.0,
+                        s.1
+                    );
+                }
+            }
+        }
+    }
+    println!("LQI best: {:?} drag {drag}", lbest);
+}

@@ -1,0 +1,358 @@
+//! `eval tracker` (SPEC §10, thesis §4.5.3): Monte-Carlo tracking of random feasible
+//! trajectories by one or more controllers, and the Table 4.3 summary.
+//!
+//! Episode i of run seed S flies the trajectory drawn by `TrackerEnv::reset(Some(derive(S, i)))`,
+//! so every controller meets the same trajectories, and the episodes run in parallel (rayon)
+//! with results collected in episode order: the numbers do not depend on the thread count.
+//! RMS values are over all agent steps (after each step) of all episodes, terminated ones
+//! included up to their last step.
+
+use crate::tracker_plot;
+use clap::ValueEnum;
+use knotfly_envs::env::{Env, EnvError};
+use knotfly_envs::seeding::derive;
+use knotfly_envs::tracker::{OBSERVATION_DIM, TrackerConfig, TrackerConfigError, TrackerEnv};
+use knotfly_policies::tracker::{
+    ControllerError, ControllerInput, FlatnessConfig, FlatnessController, TrackerController,
+};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+/// A tracker controller `eval tracker` can build by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TrackerControllerKind {
+    /// Flatness-based LQR, tuned (the shipped baseline).
+    Lqr,
+    /// Flatness-based LQI, tuned (the shipped baseline).
+    Lqi,
+    /// The thesis's LQR: Bryson's rule, acceleration feed-forward only.
+    LqrBryson,
+    /// The thesis's LQI: Bryson's rule, acceleration feed-forward only.
+    LqiBryson,
+}
+
+impl TrackerControllerKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Lqr => "lqr",
+            Self::Lqi => "lqi",
+            Self::LqrBryson => "lqr-bryson",
+            Self::LqiBryson => "lqi-bryson",
+        }
+    }
+
+    pub fn flatness_config(self) -> FlatnessConfig {
+        match self {
+            Self::Lqr => FlatnessConfig::lqr_tuned(),
+            Self::Lqi => FlatnessConfig::lqi_tuned(),
+            Self::LqrBryson => FlatnessConfig::lqr_bryson(),
+            Self::LqiBryson => FlatnessConfig::lqi_bryson(),
+        }
+    }
+
+    /// A fresh controller for task `cfg`.
+    pub fn build(self, cfg: &TrackerConfig) -> Result<Box<dyn TrackerController>, ControllerError> {
+        Ok(Box::new(FlatnessController::new(
+            self.name(),
+            self.flatness_config(),
+            cfg,
+        )?))
+    }
+}
+
+/// `eval tracker` options.
+#[derive(Debug, clap::Args)]
+pub struct TrackerArgs {
+    /// Controllers to compare on the same trajectories (repeat, or a comma list).
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [TrackerControllerKind::Lqr, TrackerControllerKind::Lqi])]
+    pub controller: Vec<TrackerControllerKind>,
+    // `--checkpoint DIR` (a trained PPO tracker, SPEC §10) goes here with the PPO engine: it
+    // loads into another `TrackerController` and joins `controllers()` below.
+    /// Number of random trajectories.
+    #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u64).range(1..))]
+    pub episodes: u64,
+    /// Run seed: trajectory i is drawn from (seed, i).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Write the SPEC §10 summary: one object for one controller, an array of them for several.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Draw one trajectory (reference vs flown, and the error over time) as SVG.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Which episode --plot draws.
+    #[arg(long, default_value_t = 0)]
+    pub plot_episode: u64,
+}
+
+/// What can go wrong in `eval tracker`.
+#[derive(Debug, thiserror::Error)]
+pub enum TrackerEvalError {
+    #[error("invalid tracker configuration: {0}")]
+    Config(#[from] TrackerConfigError),
+    #[error("controller: {0}")]
+    Controller(#[from] ControllerError),
+    #[error("environment: {0}")]
+    Env(#[from] EnvError),
+    #[error("cannot write {path}: {source}")]
+    Write {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("cannot draw {path}: {message}")]
+    Plot { path: String, message: String },
+}
+
+impl TrackerEvalError {
+    /// 2 for bad input (SPEC §10), 1 for a failure during the simulation.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::Controller(_) | Self::Env(_) => 1,
+            _ => 2,
+        }
+    }
+}
+
+/// One sample of a recorded episode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TracePoint {
+    pub time: f64,
+    pub reference: [f64; 2],
+    pub position: [f64; 2],
+    /// (Pₓ−x, P_y−y, Ṗₓ−ẋ, Ṗ_y−ẏ).
+    pub errors: [f64; 4],
+}
+
+/// One flown trajectory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeResult {
+    pub episode: u64,
+    /// Σ over steps of each squared error (Pₓ−x, P_y−y, Ṗₓ−ẋ, Ṗ_y−ẏ).
+    pub sum_squares: [f64; 4],
+    pub steps: u64,
+    pub terminated: bool,
+    pub total_reward: f64,
+    /// Every step, when recorded.
+    pub trace: Option<Vec<TracePoint>>,
+}
+
+/// Flies episode `episode` of run `seed` with `controller`.
+pub fn run_episode(
+    cfg: &TrackerConfig,
+    controller: &mut dyn TrackerController,
+    seed: u64,
+    episode: u64,
+    record: bool,
+) -> Result<EpisodeResult, TrackerEvalError> {
+    let mut env = TrackerEnv::new(cfg.clone(), 0)?;
+    let mut obs = [0f32; OBSERVATION_DIM];
+    env.reset(Some(derive(seed, episode)), &mut obs)?;
+    controller.reset();
+    let trajectory = env.trajectory().cloned().ok_or(EnvError::NotReset)?;
+    let mut result = EpisodeResult {
+        episode,
+        sum_squares: [0.0; 4],
+        steps: 0,
+        terminated: false,
+        total_reward: 0.0,
+        trace: record.then(Vec::new),
+    };
+    loop {
+        let state = env.snapshot().ok_or(EnvError::NotReset)?;
+        let input = ControllerInput {
+            observation: &obs,
+            state: &state,
+            trajectory: &trajectory,
+        };
+        let [roll, pitch] = controller.command(&input)?;
+        let step = env.step(&[roll as f32, pitch as f32], &mut obs)?;
+        let after = env.snapshot().ok_or(EnvError::NotReset)?;
+        let errors = after.errors();
+        for (s, e) in result.sum_squares.iter_mut().zip(errors) {
+            *s += e * e;
+        }
+        result.steps += 1;
+        result.total_reward += step.reward;
+        if let Some(trace) = result.trace.as_mut() {
+            trace.push(TracePoint {
+                time: after.time,
+                reference: [after.reference.position.x, after.reference.position.y],
+                position: [after.body.position.x, after.body.position.y],
+                errors,
+            });
+        }
+        if step.terminated || step.truncated {
+            result.terminated = step.terminated;
+            return Ok(result);
+        }
+    }
+}
+
+/// Flies `episodes` trajectories in parallel, each with a fresh controller from `make`;
+/// records the trace of `record_episode`.
+pub fn evaluate_tracker<F>(
+    cfg: &TrackerConfig,
+    make: F,
+    episodes: u64,
+    seed: u64,
+    record_episode: Option<u64>,
+) -> Result<Vec<EpisodeResult>, TrackerEvalError>
+where
+    F: Fn() -> Result<Box<dyn TrackerController>, ControllerError> + Sync,
+{
+    cfg.validate()?;
+    (0..episodes)
+        .into_par_iter()
+        .map(|episode| {
+            let mut controller = make()?;
+            run_episode(
+                cfg,
+                controller.as_mut(),
+                seed,
+                episode,
+                record_episode == Some(episode),
+            )
+        })
+        .collect()
+}
+
+/// RMS errors of Table 4.3.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Rms {
+    pub x_cm: f64,
+    pub y_cm: f64,
+    pub vx_mps: f64,
+    pub vy_mps: f64,
+}
+
+/// The SPEC §10 tracker summary object.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrackerSummary {
+    pub task: &'static str,
+    pub controller: String,
+    pub episodes: u64,
+    pub seed: u64,
+    pub rms: Rms,
+    /// Episodes that left the box (or lost attitude).
+    pub terminated: u64,
+}
+
+impl TrackerSummary {
+    pub fn new(controller: &str, seed: u64, results: &[EpisodeResult]) -> Self {
+        let mut sums = [0.0; 4];
+        let mut steps = 0u64;
+        for r in results {
+            for (s, v) in sums.iter_mut().zip(r.sum_squares) {
+                *s += v;
+            }
+            steps += r.steps;
+        }
+        let rms = sums.map(|s| (s / steps.max(1) as f64).sqrt());
+        Self {
+            task: "tracker",
+            controller: controller.to_string(),
+            episodes: results.len() as u64,
+            seed,
+            rms: Rms {
+                x_cm: rms[0] * 100.0,
+                y_cm: rms[1] * 100.0,
+                vx_mps: rms[2],
+                vy_mps: rms[3],
+            },
+            terminated: results.iter().filter(|r| r.terminated).count() as u64,
+        }
+    }
+
+    /// One number to minimise when tuning: the RMS position error √(x² + y²) in cm.
+    pub fn position_cm(&self) -> f64 {
+        self.rms.x_cm.hypot(self.rms.y_cm)
+    }
+}
+
+/// Thesis Table 4.3's layout: one row per error, one column per controller.
+pub fn table(summaries: &[TrackerSummary]) -> String {
+    let mut out = String::new();
+    if let Some(first) = summaries.first() {
+        let _ = writeln!(
+            out,
+            "tracker: RMS errors over {} random trajectories (seed {})",
+            first.episodes, first.seed
+        );
+    }
+    let _ = write!(out, "  {:<18}", "RMS value");
+    for s in summaries {
+        let _ = write!(out, " {:>12}", s.controller);
+    }
+    out.push('\n');
+    let rows: [(&str, fn(&TrackerSummary) -> String); 5] = [
+        ("|Px - x| [cm]", |s| format!("{:.2}", s.rms.x_cm)),
+        ("|Py - y| [cm]", |s| format!("{:.2}", s.rms.y_cm)),
+        ("|dPx - vx| [m/s]", |s| format!("{:.3}", s.rms.vx_mps)),
+        ("|dPy - vy| [m/s]", |s| format!("{:.3}", s.rms.vy_mps)),
+        ("terminated", |s| s.terminated.to_string()),
+    ];
+    for (label, cell) in rows {
+        let _ = write!(out, "  {label:<18}");
+        for s in summaries {
+            let _ = write!(out, " {:>12}", cell(s));
+        }
+        out.push('\n');
+    }
+    out
+}
+
+fn write_file(path: &std::path::Path, contents: &str) -> Result<(), TrackerEvalError> {
+    std::fs::write(path, contents).map_err(|source| TrackerEvalError::Write {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// `eval tracker`: evaluates every requested controller on the same trajectories, prints the
+/// table, writes `--json` and `--plot`.
+pub fn run(args: TrackerArgs) -> Result<(), TrackerEvalError> {
+    let cfg = TrackerConfig::thesis();
+    cfg.validate()?;
+    let started = std::time::Instant::now();
+    let record = args.plot.as_ref().map(|_| args.plot_episode);
+    let mut summaries = Vec::new();
+    let mut traces = Vec::new();
+    let mut kinds: Vec<TrackerControllerKind> = Vec::new();
+    for kind in &args.controller {
+        if !kinds.contains(kind) {
+            kinds.push(*kind);
+        }
+    }
+    for kind in kinds {
+        let results =
+            evaluate_tracker(&cfg, || kind.build(&cfg), args.episodes, args.seed, record)?;
+        summaries.push(TrackerSummary::new(kind.name(), args.seed, &results));
+        if let Some(r) = results.into_iter().find(|r| r.trace.is_some()) {
+            traces.push((kind.name().to_string(), r));
+        }
+    }
+    print!("{}", table(&summaries));
+    println!(
+        "  {:<18} {:.1} s",
+        "wall time",
+        started.elapsed().as_secs_f64()
+    );
+    if let Some(path) = &args.json {
+        let text = if let [one] = summaries.as_slice() {
+            serde_json::to_string_pretty(one)
+        } else {
+            serde_json::to_string_pretty(&summaries)
+        }
+        .unwrap_or_default();
+        write_file(path, &(text + "\n"))?;
+    }
+    if let Some(path) = &args.plot {
+        tracker_plot::plot_tracking(&traces, path).map_err(|e| TrackerEvalError::Plot {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+    }
+    Ok(())
+}
