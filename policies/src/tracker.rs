@@ -133,9 +133,9 @@ impl FlatnessConfig {
     /// The shipped LQI (README "Tracker").
     pub fn lqi_tuned() -> Self {
         Self {
-            q_position: 3.2f64.powi(-2),
-            q_velocity: 2.5f64.powi(-2),
-            q_integral: Some(12.8f64.powi(-2)),
+            q_position: 3.0118f64.powi(-2),
+            q_velocity: 3.0f64.powi(-2),
+            q_integral: Some(6.4f64.powi(-2)),
             lead: 0.3,
             drag_feedforward: false,
             ..Self::lqi_bryson()

@@ -72,58 +72,79 @@ fn main() {
             }
         }
     }
-    // Stage 2: coordinate refinement around the best (factors 0.8, 1.25 on p, v; ±0.05 s lead).
-    let (mut bs, (mut p, mut v, mut lead, drag)) = best;
-    for _ in 0..3 {
-        for cand in [
-            (p * 0.8, v, lead),
-            (p * 1.25, v, lead),
-            (p, v * 0.8, lead),
-            (p, v * 1.25, lead),
-            (p, v, (lead - 0.05_f64).max(0.0)),
-            (p, v, lead + 0.05),
-        ] {
-            let s = score(
-                &cfg,
-                &weights(cand.0, cand.1, None, cand.2, drag),
-                episodes,
-                seed,
-            );
-            if better(s, bs) {
-                bs = s;
-                (p, v, lead) = cand;
-                println!(
-                    "lqr refine p {p:.4} v {v:.4} lead {lead:.3}: terminated {} position {:.2} cm",
-                    s.0, s.1
-                );
-            }
-        }
-    }
+    // Stage 2: pattern search on (p, v, lead) from the grid's best: try ×/÷ (1 + h) on p and v
+    // and ± h/2 s on the lead, h halving from 0.5 to 0.0625 whenever no move improves.
+    let (bs, (p, v, lead, drag)) = best;
+    let ((p, v, _, lead), bs) = refine(&cfg, (p, v, None, lead), drag, bs, episodes, seed);
     println!("LQR best: p {p:.4} v {v:.4} lead {lead:.3} drag {drag}: {bs:?}");
-    // Stage 3: LQI — integral weight and the neighbourhood of the LQR's best.
-    let mut lbest = ((u64::MAX, f64::INFINITY), (p, v, 0.0, lead));
-    for i in [0.2, 0.4, 0.8, 1.6, 3.2, 6.4, 12.8] {
-        for (fp, fv) in [(1.0, 1.0), (0.8, 1.0), (1.25, 1.0), (1.0, 0.8), (1.0, 1.25)] {
-            for dl in [-0.05, 0.0, 0.05] {
-                let l = (lead + dl).max(0.0);
-                let s = score(
-                    &cfg,
-                    &weights(p * fp, v * fv, Some(i), l, drag),
-                    episodes,
-                    seed,
-                );
-                if better(s, lbest.0) {
-                    lbest = (s, (p * fp, v * fv, i, l));
-                    println!(
-                        "lqi p {:.4} v {:.4} i {i} lead {l:.3}: terminated {} position {:.2} cm",
-                        p * fp,
-                        v * fv,
-                        s.0,
-                        s.1
-                    );
-                }
-            }
+    // Stage 3: LQI — a grid on the integral's acceptable value from the LQR's best, then the same
+    // pattern search on all four.
+    let mut lbest = ((u64::MAX, f64::INFINITY), 0.0);
+    for i in [0.2, 0.4, 0.8, 1.6, 3.2, 6.4, 12.8, 25.6] {
+        let s = score(&cfg, &weights(p, v, Some(i), lead, drag), episodes, seed);
+        println!("lqi i {i}: terminated {} position {:.2} cm", s.0, s.1);
+        if better(s, lbest.0) {
+            lbest = (s, i);
         }
     }
-    println!("LQI best: {:?} drag {drag}", lbest);
+    let ((p, v, i, lead), ls) = refine(
+        &cfg,
+        (p, v, Some(lbest.1), lead),
+        drag,
+        lbest.0,
+        episodes,
+        seed,
+    );
+    println!(
+        "LQI best: p {p:.4} v {v:.4} i {:.4} lead {lead:.3} drag {drag}: {ls:?}",
+        i.unwrap_or(0.0)
+    );
+}
+
+type Point = (f64, f64, Option<f64>, f64);
+
+fn refine(
+    cfg: &TrackerConfig,
+    start: Point,
+    drag: bool,
+    start_score: (u64, f64),
+    episodes: u64,
+    seed: u64,
+) -> (Point, (u64, f64)) {
+    let better = |a: (u64, f64), b: (u64, f64)| a.0 < b.0 || (a.0 == b.0 && a.1 < b.1);
+    let (mut x, mut best) = (start, start_score);
+    let mut h = 0.5;
+    while h > 0.06 {
+        let (p, v, i, lead) = x;
+        let f = 1.0 + h;
+        let mut candidates = vec![
+            (p * f, v, i, lead),
+            (p / f, v, i, lead),
+            (p, v * f, i, lead),
+            (p, v / f, i, lead),
+            (p, v, i, lead + h / 2.0),
+            (p, v, i, (lead - h / 2.0).max(0.0)),
+        ];
+        if let Some(i) = i {
+            candidates.push((p, v, Some(i * f), lead));
+            candidates.push((p, v, Some(i / f), lead));
+        }
+        let mut moved = false;
+        for c in candidates {
+            let s = score(cfg, &weights(c.0, c.1, c.2, c.3, drag), episodes, seed);
+            if better(s, best) {
+                best = s;
+                x = c;
+                moved = true;
+                println!(
+                    "  refine p {:.4} v {:.4} i {:?} lead {:.3}: terminated {} position {:.2} cm",
+                    c.0, c.1, c.2, c.3, s.0, s.1
+                );
+            }
+        }
+        if !moved {
+            h /= 2.0;
+        }
+    }
+    (x, best)
 }

@@ -271,6 +271,9 @@ impl TrackerSummary {
     }
 }
 
+/// Formats one cell of the table.
+type Cell = fn(&TrackerSummary) -> String;
+
 /// Thesis Table 4.3's layout: one row per error, one column per controller.
 pub fn table(summaries: &[TrackerSummary]) -> String {
     let mut out = String::new();
@@ -286,7 +289,7 @@ pub fn table(summaries: &[TrackerSummary]) -> String {
         let _ = write!(out, " {:>12}", s.controller);
     }
     out.push('\n');
-    let rows: [(&str, fn(&TrackerSummary) -> String); 5] = [
+    let rows: [(&str, Cell); 5] = [
         ("|Px - x| [cm]", |s| format!("{:.2}", s.rms.x_cm)),
         ("|Py - y| [cm]", |s| format!("{:.2}", s.rms.y_cm)),
         ("|dPx - vx| [m/s]", |s| format!("{:.3}", s.rms.vx_mps)),
