@@ -13,7 +13,7 @@
 //!
 //! **PWM → thrust.** Per motor f(pwm) = s · (2.130295e-11 pwm² + 1.032633e-6 pwm + 5.484560e-4) N
 //! for pwm ∈ [0, 65535]: the quadratic is the Crazyflie 2.0 system identification of Förster
-//! (ETH 2015) as reported by Luis & Le Ny (2016, Polytechnique Montréal, thesis ref. [63]); the
+//! (ETH 2015) as reported by Luis & Le Ny (2016, Polytechnique Montréal, thesis ref. 63); the
 //! scale s makes 4 f(65535) equal Table 4.1's T_max = 0.41202 N (the 42 g Bitcraze quote the
 //! thesis uses for its feasibility limits (4.15)–(4.17)), so the simulator and the trajectory
 //! limits agree about the vehicle. Thrust responds to PWM instantly (no motor lag).

@@ -1,6 +1,6 @@
 //! The tracker task (thesis ch. 4, SPEC §6): the Crazyflie 2.1 rigid body ([`dynamics`]), its
 //! on-board inner loops ([`firmware`]), random feasible trajectories ([`trajectories`]) and the
-//! 100 Hz roll/pitch tracking environment ([`env`]). This module holds the task's numbers,
+//! 100 Hz roll/pitch tracking environment ([`env`](mod@env)). This module holds the task's numbers,
 //! [`TrackerConfig`], validated into a typed [`TrackerConfigError`].
 
 pub mod dynamics;
@@ -39,7 +39,7 @@ pub struct TrackerConfig {
     pub thresholds: RewardThresholds,
     /// Reward of the step that leaves the box (−100).
     pub termination_reward: f64,
-    /// The box 0 < x < box[0], 0 < y < box[1], 0 < z < box[2], m.
+    /// The box 0 < x < `arena[0]`, 0 < y < `arena[1]`, 0 < z < `arena[2]`, m.
     pub arena: [f64; 3],
     /// A roll or pitch beyond this ends the episode like leaving the box (the Euler kinematics
     /// (4.6) are singular at ±90°), rad.
