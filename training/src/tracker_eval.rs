@@ -65,8 +65,9 @@ impl TrackerControllerKind {
 /// `eval tracker` options.
 #[derive(Debug, clap::Args)]
 pub struct TrackerArgs {
-    /// Controllers to compare on the same trajectories (repeat, or a comma list).
-    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [TrackerControllerKind::Lqr, TrackerControllerKind::Lqi])]
+    /// Controllers to compare on the same trajectories (repeat, or a comma list; `--policy` is
+    /// SPEC §10's name for it).
+    #[arg(long, visible_alias = "policy", value_enum, value_delimiter = ',', default_values_t = [TrackerControllerKind::Lqr, TrackerControllerKind::Lqi])]
     pub controller: Vec<TrackerControllerKind>,
     // `--checkpoint DIR` (a trained PPO tracker, SPEC §10) goes here with the PPO engine: it
     // loads into another `TrackerController` and joins `controllers()` below.
@@ -85,6 +86,10 @@ pub struct TrackerArgs {
     /// Which episode --plot draws.
     #[arg(long, default_value_t = 0)]
     pub plot_episode: u64,
+    /// Fraction in (0, 1] of the drag-limited acceleration a_max(v) (4.15) the trajectories use
+    /// (1 = the thesis's limit).
+    #[arg(long, default_value_t = 1.0)]
+    pub limit_fraction: f64,
 }
 
 /// What can go wrong in `eval tracker`.
@@ -316,7 +321,8 @@ fn write_file(path: &std::path::Path, contents: &str) -> Result<(), TrackerEvalE
 /// `eval tracker`: evaluates every requested controller on the same trajectories, prints the
 /// table, writes `--json` and `--plot`.
 pub fn run(args: TrackerArgs) -> Result<(), TrackerEvalError> {
-    let cfg = TrackerConfig::thesis();
+    let mut cfg = TrackerConfig::thesis();
+    cfg.trajectory.limit_fraction = args.limit_fraction;
     cfg.validate()?;
     let started = std::time::Instant::now();
     let record = args.plot.as_ref().map(|_| args.plot_episode);

@@ -70,7 +70,7 @@ fn several_controllers_give_an_array_and_a_plot() {
             "tracker",
             "--controller",
             "lqr,lqi",
-            "--controller",
+            "--policy",
             "lqr-bryson",
             "--episodes",
             "3",
@@ -107,6 +107,9 @@ fn bad_input_exits_with_2() {
         vec!["tracker", "--controller", "psychic"],
         vec!["tracker", "--episodes", "0"],
         vec!["tracker", "--seed", "-1"],
+        vec!["tracker", "--episodes", "1", "--limit-fraction", "0"],
+        vec!["tracker", "--episodes", "1", "--limit-fraction", "1.5"],
+        vec!["tracker", "--episodes", "1", "--limit-fraction", "nan"],
         vec![
             "tracker",
             "--episodes",
