@@ -29,8 +29,11 @@ use rand::rngs::StdRng;
 
 use super::dynamics::{RigidBodyState, rk4_step};
 use super::firmware::{Firmware, Setpoint, TICK_HZ};
-use super::trajectories::{FlightEnvelope, Reference, TrackerTrajectory, random_trajectory};
+use super::trajectories::{
+    FlightEnvelope, Reference, TrackerTrajectory, feasible_duration, random_trajectory,
+};
 use super::{TrackerConfig, TrackerConfigError};
+use crate::bspline::{BSpline, Point, Trajectory};
 use crate::env::{Env, EnvError, EnvSpec, Step, check_len};
 
 /// Length of the observation vector.
@@ -167,6 +170,21 @@ impl TrackerEnv {
         }
     }
 
+    /// The area's diagonal at the feasible speed: the trajectory of last resort.
+    fn fallback_trajectory(&self) -> Option<TrackerTrajectory> {
+        let t = &self.cfg.trajectory;
+        let (lo, hi) = (
+            Point::new(t.area_min, t.area_min),
+            Point::new(t.area_max, t.area_max),
+        );
+        let spline = BSpline::straight_line(t.degree, t.degree + 1, lo, hi).ok()?;
+        let duration = feasible_duration(&spline, &self.envelope, t.limit_fraction).ok()?;
+        Some(TrackerTrajectory {
+            path: Trajectory::new(spline, duration).ok()?,
+            altitude: t.altitude,
+        })
+    }
+
     /// Reward (4.22) of errors `errors` and action rate `action_rate_deg_s` (module docs).
     pub fn reward(&self, errors: &[f64; 4], action_rate_deg_s: f64) -> f64 {
         let t = &self.cfg.thresholds;
@@ -208,12 +226,18 @@ impl Env for TrackerEnv {
         if let Some(seed) = seed {
             self.rng = StdRng::seed_from_u64(seed);
         }
-        // A validated configuration always yields a valid spline; redraw on the (unreachable)
-        // error rather than panic.
-        let trajectory = loop {
+        // A validated configuration always yields a valid spline; should a draw fail anyway,
+        // redraw a few times and then fly the diagonal of the area rather than panic.
+        let mut drawn = None;
+        for _ in 0..16 {
             if let Ok(t) = random_trajectory(&self.cfg.trajectory, &self.envelope, &mut self.rng) {
-                break t;
+                drawn = Some(t);
+                break;
             }
+        }
+        let trajectory = match drawn {
+            Some(t) => t,
+            None => self.fallback_trajectory().ok_or(EnvError::NotReset)?,
         };
         let start = trajectory
             .reference(0.0)
