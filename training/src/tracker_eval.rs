@@ -70,7 +70,7 @@ pub struct TrackerArgs {
     #[arg(long, visible_alias = "policy", value_enum, value_delimiter = ',', default_values_t = [TrackerControllerKind::Lqr, TrackerControllerKind::Lqi])]
     pub controller: Vec<TrackerControllerKind>,
     // `--checkpoint DIR` (a trained PPO tracker, SPEC §10) goes here with the PPO engine: it
-    // loads into another `TrackerController` and joins `controllers()` below.
+    // loads into another `TrackerController` and is pushed onto `controllers` in `run`.
     /// Number of random trajectories.
     #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u64).range(1..))]
     pub episodes: u64,
@@ -318,6 +318,10 @@ fn write_file(path: &std::path::Path, contents: &str) -> Result<(), TrackerEvalE
     })
 }
 
+/// Builds a fresh controller for one episode.
+pub type Factory<'a> =
+    Box<dyn Fn() -> Result<Box<dyn TrackerController>, ControllerError> + Sync + 'a>;
+
 /// `eval tracker`: evaluates every requested controller on the same trajectories, prints the
 /// table, writes `--json` and `--plot`.
 pub fn run(args: TrackerArgs) -> Result<(), TrackerEvalError> {
@@ -328,18 +332,20 @@ pub fn run(args: TrackerArgs) -> Result<(), TrackerEvalError> {
     let record = args.plot.as_ref().map(|_| args.plot_episode);
     let mut summaries = Vec::new();
     let mut traces = Vec::new();
-    let mut kinds: Vec<TrackerControllerKind> = Vec::new();
+    let mut controllers: Vec<(String, Factory<'_>)> = Vec::new();
     for kind in &args.controller {
-        if !kinds.contains(kind) {
-            kinds.push(*kind);
+        if !controllers.iter().any(|(name, _)| name == kind.name()) {
+            let kind = *kind;
+            let cfg = &cfg;
+            controllers.push((kind.name().to_string(), Box::new(move || kind.build(cfg))));
         }
     }
-    for kind in kinds {
-        let results =
-            evaluate_tracker(&cfg, || kind.build(&cfg), args.episodes, args.seed, record)?;
-        summaries.push(TrackerSummary::new(kind.name(), args.seed, &results));
+    // With the PPO engine: `if let Some(dir) = &args.checkpoint { controllers.push(("ppo", …)) }`.
+    for (name, make) in &controllers {
+        let results = evaluate_tracker(&cfg, make, args.episodes, args.seed, record)?;
+        summaries.push(TrackerSummary::new(name, args.seed, &results));
         if let Some(r) = results.into_iter().find(|r| r.trace.is_some()) {
-            traces.push((kind.name().to_string(), r));
+            traces.push((name.clone(), r));
         }
     }
     print!("{}", table(&summaries));
