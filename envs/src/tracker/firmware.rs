@@ -1,4 +1,4 @@
-//! The Crazyflie's on-board low-level control as the thesis uses it (§3.5.x, Fig. 3.23; §4.1),
+//! The Crazyflie's on-board low-level control as the thesis uses it (§3.6, Fig. 3.23; §4.1),
 //! in the legacy firmware's units: angles in degrees, rates in deg/s, motor commands in 16-bit
 //! PWM counts.
 //!
