@@ -3,9 +3,11 @@
 //! Everything a knotfly agent acts in, with no learning code: clamped B-splines ([`bspline`]),
 //! quadrotor differential flatness ([`flatness`]), Poisson forests and the sector sensor
 //! ([`forest`]), the replanner task of thesis chapter 3 ([`replanner`]: conflict decision, knot
-//! insertion, constraints, reward, presets, closed-loop flight), Gymnasium's Pendulum-v1
-//! ([`pendulum`], the sanity task), the [`env::Env`] trait, and the rayon vector environment the
-//! PPO engine steps ([`vec_env`]). Equation numbers "(3.30)" refer to the thesis (Hasanzade, ITU 2021).
+//! insertion, constraints, reward, presets, closed-loop flight), the tracker task of chapter 4
+//! ([`tracker`]: Crazyflie dynamics, firmware inner loops, feasible random trajectories, the
+//! 100 Hz roll/pitch environment), Gymnasium's Pendulum-v1 ([`pendulum`], the sanity task), the
+//! [`env::Env`] trait, and the rayon vector environment the PPO engine steps ([`vec_env`]).
+//! Equation numbers "(3.30)" refer to the thesis (Hasanzade, ITU 2021).
 
 pub mod bspline;
 pub mod env;
@@ -14,6 +16,7 @@ pub mod forest;
 pub mod pendulum;
 pub mod replanner;
 pub mod seeding;
+pub mod tracker;
 pub mod vec_env;
 
 pub use bspline::{BSpline, Point, SplineError, Trajectory};

@@ -1,0 +1,150 @@
+//! The tracker baselines' tuning search (README "Tracker"): Bryson's rule gives the starting
+//! weights; this searches the acceptable values behind them (Q = 1/p², 1/v², 1/i²; R = 1/a² with
+//! a = 7 m/s² fixed, since K only depends on the ratios), the feed-forward lead and the drag
+//! feed-forward, on *tuning* seeds disjoint from the evaluation's (seed 1).
+//!
+//! Objective (lexicographic): fewest terminated episodes, then the smallest RMS position error
+//! √(x² + y²) in cm.
+//!
+//!     cargo run --release -p knotfly-training --example tune_tracker -- [episodes] [seed]
+//!
+//! (defaults 100 trajectories, tuning seed 1000).
+
+use knotfly_envs::tracker::TrackerConfig;
+use knotfly_policies::tracker::{FlatnessConfig, FlatnessController, TrackerController};
+use knotfly_training::tracker_eval::{TrackerSummary, evaluate_tracker};
+
+fn score(cfg: &TrackerConfig, fc: &FlatnessConfig, episodes: u64, seed: u64) -> (u64, f64) {
+    let make = || {
+        FlatnessController::new("tune", fc.clone(), cfg)
+            .map(|c| Box::new(c) as Box<dyn TrackerController>)
+    };
+    match evaluate_tracker(cfg, make, episodes, seed, None) {
+        Ok(r) => {
+            let s = TrackerSummary::new("tune", seed, &r);
+            (s.terminated, s.position_cm())
+        }
+        Err(_) => (u64::MAX, f64::INFINITY),
+    }
+}
+
+fn weights(p: f64, v: f64, i: Option<f64>, lead: f64, drag: bool) -> FlatnessConfig {
+    FlatnessConfig {
+        q_position: p.powi(-2),
+        q_velocity: v.powi(-2),
+        q_integral: i.map(|i| i.powi(-2)),
+        r_acceleration: 7f64.powi(-2),
+        lead,
+        drag_feedforward: drag,
+        integral_limit: 0.5,
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let episodes = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(100);
+    let seed = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1000);
+    let cfg = TrackerConfig::thesis();
+    let better = |a: (u64, f64), b: (u64, f64)| a.0 < b.0 || (a.0 == b.0 && a.1 < b.1);
+    println!("tuning on {episodes} trajectories, seed {seed}");
+    for (name, bryson) in [
+        ("lqr-bryson", FlatnessConfig::lqr_bryson()),
+        ("lqi-bryson", FlatnessConfig::lqi_bryson()),
+    ] {
+        let (t, e) = score(&cfg, &bryson, episodes, seed);
+        println!("{name}: terminated {t}, position {e:.2} cm");
+    }
+    // Stage 1: LQR grid.
+    let mut best = ((u64::MAX, f64::INFINITY), (0.0, 0.0, 0.0, false));
+    for p in [0.4, 0.8, 1.6, 3.2, 6.4, 12.8] {
+        for v in [0.5, 1.0, 2.0, 4.0, 8.0] {
+            for lead in [0.0, 0.1, 0.2, 0.3, 0.4, 0.5] {
+                for drag in [false, true] {
+                    let s = score(&cfg, &weights(p, v, None, lead, drag), episodes, seed);
+                    if better(s, best.0) {
+                        best = (s, (p, v, lead, drag));
+                        println!(
+                            "lqr p {p} v {v} lead {lead} drag {drag}: terminated {} position {:.2} cm",
+                            s.0, s.1
+                        );
+                    }
+                }
+            }
+        }
+    }
+    // Stage 2: pattern search on (p, v, lead) from the grid's best: try ×/÷ (1 + h) on p and v
+    // and ± h/2 s on the lead, h halving from 0.5 to 0.0625 whenever no move improves.
+    let (bs, (p, v, lead, drag)) = best;
+    let ((p, v, _, lead), bs) = refine(&cfg, (p, v, None, lead), drag, bs, episodes, seed);
+    println!("LQR best: p {p:.4} v {v:.4} lead {lead:.3} drag {drag}: {bs:?}");
+    // Stage 3: LQI — a grid on the integral's acceptable value from the LQR's best, then the same
+    // pattern search on all four.
+    let mut lbest = ((u64::MAX, f64::INFINITY), 0.0);
+    for i in [0.2, 0.4, 0.8, 1.6, 3.2, 6.4, 12.8, 25.6] {
+        let s = score(&cfg, &weights(p, v, Some(i), lead, drag), episodes, seed);
+        println!("lqi i {i}: terminated {} position {:.2} cm", s.0, s.1);
+        if better(s, lbest.0) {
+            lbest = (s, i);
+        }
+    }
+    let ((p, v, i, lead), ls) = refine(
+        &cfg,
+        (p, v, Some(lbest.1), lead),
+        drag,
+        lbest.0,
+        episodes,
+        seed,
+    );
+    println!(
+        "LQI best: p {p:.4} v {v:.4} i {:.4} lead {lead:.3} drag {drag}: {ls:?}",
+        i.unwrap_or(0.0)
+    );
+}
+
+type Point = (f64, f64, Option<f64>, f64);
+
+fn refine(
+    cfg: &TrackerConfig,
+    start: Point,
+    drag: bool,
+    start_score: (u64, f64),
+    episodes: u64,
+    seed: u64,
+) -> (Point, (u64, f64)) {
+    let better = |a: (u64, f64), b: (u64, f64)| a.0 < b.0 || (a.0 == b.0 && a.1 < b.1);
+    let (mut x, mut best) = (start, start_score);
+    let mut h = 0.5;
+    while h > 0.06 {
+        let (p, v, i, lead) = x;
+        let f = 1.0 + h;
+        let mut candidates = vec![
+            (p * f, v, i, lead),
+            (p / f, v, i, lead),
+            (p, v * f, i, lead),
+            (p, v / f, i, lead),
+            (p, v, i, lead + h / 2.0),
+            (p, v, i, (lead - h / 2.0).max(0.0)),
+        ];
+        if let Some(i) = i {
+            candidates.push((p, v, Some(i * f), lead));
+            candidates.push((p, v, Some(i / f), lead));
+        }
+        let mut moved = false;
+        for c in candidates {
+            let s = score(cfg, &weights(c.0, c.1, c.2, c.3, drag), episodes, seed);
+            if better(s, best) {
+                best = s;
+                x = c;
+                moved = true;
+                println!(
+                    "  refine p {:.4} v {:.4} i {:?} lead {:.3}: terminated {} position {:.2} cm",
+                    c.0, c.1, c.2, c.3, s.0, s.1
+                );
+            }
+        }
+        if !moved {
+            h /= 2.0;
+        }
+    }
+    (x, best)
+}
