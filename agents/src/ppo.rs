@@ -68,6 +68,9 @@ pub struct UpdateReport {
     pub grad_norm: f64,
     /// Epochs run (fewer than `update_epochs` after a KL early stop).
     pub epochs: usize,
+    /// max |ρ − 1| on the update's first minibatch, where the policy has not moved yet: 0 exactly
+    /// when rollout and update compute log-probabilities identically.
+    pub initial_ratio_error: f64,
     pub episodes: Vec<EpisodeStats>,
     pub rollout_seconds: f64,
     pub update_seconds: f64,
@@ -256,13 +259,16 @@ impl<E: Env> Ppo<E> {
         let mut order: Vec<usize> = (0..self.rollout.len()).collect();
         let minibatch = self.config.minibatch_size();
         let mut epochs = 0;
+        let mut initial_ratio_error = None;
         for _ in 0..self.config.update_epochs {
             epochs += 1;
             order.shuffle(&mut self.rng);
             let mut epoch_kl = 0.0;
             for indices in order.chunks_exact(minibatch) {
-                epoch_kl =
+                let (kl, ratio_error) =
                     self.minibatch_step(indices, &advantages, &returns, learning_rate, &mut stats);
+                epoch_kl = kl;
+                initial_ratio_error.get_or_insert(ratio_error);
             }
             if self
                 .config
@@ -296,6 +302,7 @@ impl<E: Env> Ppo<E> {
             std: f64::from(std),
             grad_norm: stats.grad_norm / n,
             epochs,
+            initial_ratio_error: initial_ratio_error.unwrap_or(0.0),
             episodes,
             rollout_seconds,
             update_seconds: started.elapsed().as_secs_f64(),
@@ -401,7 +408,7 @@ impl<E: Env> Ppo<E> {
         Ok(truncated.into_iter().zip(to_vec(policy.value(x))).collect())
     }
 
-    /// One gradient step on the minibatch `indices`; returns its approximate KL.
+    /// One gradient step on the minibatch `indices`; returns its approximate KL and max |ρ − 1|.
     fn minibatch_step(
         &mut self,
         indices: &[usize],
@@ -409,7 +416,7 @@ impl<E: Env> Ppo<E> {
         returns: &[f32],
         learning_rate: f64,
         stats: &mut LossStats,
-    ) -> f64 {
+    ) -> (f64, f64) {
         let (m, d, a) = (
             indices.len(),
             self.rollout.observation_dim,
@@ -445,8 +452,10 @@ impl<E: Env> Ppo<E> {
 
         let log_ratio = new_log_probs - old_log_probs;
         let ratio = log_ratio.clone().exp();
+        let log_ratio_values = to_vec(log_ratio);
         let (old_approx_kl, approx_kl, clip_fraction) =
-            kl_and_clip_fraction(&to_vec(log_ratio), self.config.clip_coef);
+            kl_and_clip_fraction(&log_ratio_values, self.config.clip_coef);
+        let ratio_error = log_ratio_values.iter().map(|&x| (f64::from(x).exp() - 1.0).abs()).fold(0.0, f64::max);
 
         // Clipped surrogate (3.36): max(−Â·ρ, −Â·clip(ρ, 1 − ε, 1 + ε)), averaged.
         let eps = self.config.clip_coef as f32;
@@ -479,7 +488,7 @@ impl<E: Env> Ppo<E> {
         stats.approx_kl += approx_kl;
         stats.clip_fraction += clip_fraction;
         stats.grad_norm += grad_norm;
-        approx_kl
+        (approx_kl, ratio_error)
     }
 }
 
