@@ -455,7 +455,10 @@ impl<E: Env> Ppo<E> {
         let log_ratio_values = to_vec(log_ratio);
         let (old_approx_kl, approx_kl, clip_fraction) =
             kl_and_clip_fraction(&log_ratio_values, self.config.clip_coef);
-        let ratio_error = log_ratio_values.iter().map(|&x| (f64::from(x).exp() - 1.0).abs()).fold(0.0, f64::max);
+        let ratio_error = log_ratio_values
+            .iter()
+            .map(|&x| (f64::from(x).exp() - 1.0).abs())
+            .fold(0.0, f64::max);
 
         // Clipped surrogate (3.36): max(−Â·ρ, −Â·clip(ρ, 1 − ε, 1 + ε)), averaged.
         let eps = self.config.clip_coef as f32;

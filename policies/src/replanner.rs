@@ -1,56 +1,27 @@
 //! Non-learned replanner baselines (SPEC §5).
 //!
 //! * [`Heuristic`]: push the relocated control point(s) straight away from the obstacle by the
-//!   missing clearance. The curve at ū follows a displacement V by V·Σⱼ B_{iⱼ}(ū) (3.29), so the
-//!   push is the missing clearance divided by that basis sum (plus 2 cm), clipped to the bound.
+//!   missing clearance ([`Decision::push_away`]). The curve at ū follows a displacement V by
+//!   V·Σⱼ B_{iⱼ}(ū) (3.29), so the push is the missing clearance divided by that basis sum (plus
+//!   2 cm), clipped to the bound.
 //! * [`Oracle`]: a real search over the action that maximises the same reward the agent gets
 //!   (3.39). Cross-entropy method from the heuristic and from zero, then a shrinking pattern
 //!   search around the best point. Infeasible candidates are ranked by their summed constraint
 //!   excess ([`Evaluation::violation`]) so the search climbs toward feasibility; among feasible
 //!   ones by agility cost. It defines which scenarios are solvable.
 
-use knotfly_envs::Point;
 use knotfly_envs::replanner::{Decision, Evaluation, Relocator};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 
-/// Margin added to the heuristic's push, metres.
-const HEURISTIC_MARGIN: f64 = 0.02;
-
 /// The push-away heuristic.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Heuristic;
 
-impl Heuristic {
-    /// The world-frame displacement (the same for every moved point).
-    pub fn displacement(decision: &Decision) -> Point {
-        let spline = &decision.inserted.spline;
-        let at = spline
-            .point(decision.u_bar)
-            .unwrap_or(decision.frame.origin);
-        let away = at - decision.target;
-        let dist = away.norm();
-        let dir = if dist > 1e-9 {
-            away / dist
-        } else {
-            // Dead centre: dodge to the vehicle's left.
-            decision.frame.left()
-        };
-        let needed = decision.target_radius + decision.limits.clearance + HEURISTIC_MARGIN - dist;
-        let basis: f64 = (0..decision.moved.len())
-            .map(|j| decision.basis_at_u_bar(j))
-            .sum();
-        if needed <= 0.0 || basis <= 1e-9 {
-            return Point::zeros();
-        }
-        dir * (needed / basis)
-    }
-}
-
 impl Relocator for Heuristic {
     fn relocate(&mut self, decision: &Decision, _observation: &[f32]) -> Vec<f32> {
-        let v = Self::displacement(decision);
+        let v = decision.push_away();
         let action = decision.action_for(&vec![v; decision.moved.len()]);
         action.into_iter().map(|a| a.clamp(-1.0, 1.0)).collect()
     }

@@ -122,7 +122,7 @@ fn heuristic_pushes_the_curve_away_from_the_obstacle() {
     let cfg = config(1);
     for d in decisions(&cfg, 20) {
         let before = d.inserted.spline.point(d.u_bar).unwrap();
-        let v = Heuristic::displacement(&d);
+        let v = d.push_away();
         if v.norm() == 0.0 {
             continue; // already clear at ū
         }

@@ -18,6 +18,41 @@ pub enum EvalTask {
     Replanner(ReplannerArgs),
     /// Monte-Carlo trajectory tracking by LQR/LQI baselines (thesis §4.5, Table 4.3).
     Tracker(crate::tracker_eval::TrackerArgs),
+    /// Pendulum-v1 episodes under a trained policy's deterministic actions.
+    Pendulum(PendulumArgs),
+    /// Print a checkpoint's deterministic action for one observation.
+    Act(ActArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct PendulumArgs {
+    /// A checkpoint directory written by `train pendulum`.
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// Number of episodes.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
+    pub episodes: u64,
+    /// Run seed: episode i starts from the state drawn with seed (seed, i).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Write the SPEC §10 summary object to this file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct ActArgs {
+    /// A checkpoint directory.
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// The raw (unnormalised) observation, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_negative_numbers = true,
+        required = true
+    )]
+    pub obs: Vec<f32>,
 }
 
 /// A replanner baseline.
@@ -44,12 +79,20 @@ impl ReplannerPolicy {
 
 #[derive(Debug, clap::Args)]
 pub struct ReplannerArgs {
-    /// Baseline to evaluate.
-    #[arg(long, value_enum, default_value = "oracle")]
+    /// Baseline to evaluate (when no --checkpoint is given).
+    #[arg(
+        long,
+        value_enum,
+        default_value = "oracle",
+        conflicts_with = "checkpoint"
+    )]
     pub policy: ReplannerPolicy,
-    /// World preset.
-    #[arg(long, default_value = "default", value_parser = parse_preset)]
-    pub preset: Preset,
+    /// A checkpoint directory written by `train replanner`.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// World preset (default: the checkpoint's, else `default`).
+    #[arg(long, value_parser = parse_preset)]
+    pub preset: Option<Preset>,
     /// Obstacle density ρ, obstacles/m² (default: the preset's, 0.1).
     #[arg(long, value_parser = parse_density)]
     pub density: Option<f64>,

@@ -84,6 +84,11 @@ impl RunLog {
             .set_message(format!("SPS {sps:.0}  mean return {mean:.2}"));
     }
 
+    /// Mean return of the last 100 training episodes.
+    fn mean_recent_return(&self) -> f64 {
+        self.recent_returns.iter().sum::<f64>() / self.recent_returns.len().max(1) as f64
+    }
+
     /// Records a held-out evaluation.
     pub fn evaluation(
         &mut self,
@@ -96,8 +101,10 @@ impl RunLog {
         self.tensorboard
             .add_scalar(&format!("eval/{label}"), score as f32, step as usize);
         writeln!(self.curve, "{step},{seconds:.2},{score}")?;
-        let line =
-            format!("step {step:>9}  {seconds:>7.1} s  eval {label} {score:.4}  (best {best:.4})");
+        let line = format!(
+            "step {step:>9}  {seconds:>7.1} s  train return {:.3}  eval {label} {score:.4}  (best {best:.4})",
+            self.mean_recent_return()
+        );
         if self.progress.is_hidden() {
             println!("{line}");
         } else {

@@ -195,3 +195,39 @@ fn points_json(t: &Trajectory) -> Value {
             .collect::<Vec<_>>()
     )
 }
+
+/// The SPEC §10 summary of `eval pendulum`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PendulumSummary {
+    pub task: &'static str,
+    pub policy: String,
+    pub episodes: u64,
+    pub seed: u64,
+    pub mean_return: f64,
+    /// Population standard deviation of the episode returns.
+    pub std_return: f64,
+}
+
+impl PendulumSummary {
+    pub fn new(policy: &str, seed: u64, returns: &[f64]) -> Self {
+        let n = returns.len().max(1) as f64;
+        let mean = returns.iter().sum::<f64>() / n;
+        let var = returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n;
+        Self {
+            task: "pendulum",
+            policy: policy.into(),
+            episodes: returns.len() as u64,
+            seed,
+            mean_return: mean,
+            std_return: var.sqrt(),
+        }
+    }
+
+    /// The table people read.
+    pub fn table(&self) -> String {
+        format!(
+            "pendulum, policy {}, {} episodes, seed {}\n  {:<32} {:.2} ± {:.2}\n",
+            self.policy, self.episodes, self.seed, "mean return", self.mean_return, self.std_return
+        )
+    }
+}

@@ -176,6 +176,8 @@ pub struct Decision {
     nearby: Vec<Obstacle>,
     weights: super::AgilityWeights,
     action_bound: f64,
+    /// World-frame displacement a zero action means (zero, or [`Decision::push_away`]).
+    action_origin: Point,
 }
 
 impl Decision {
@@ -260,7 +262,21 @@ impl Decision {
         let samples = sample_interval(&inserted, &moved, cfg.samples_per_span)?;
         // Prefilter: an obstacle is relevant if a relocation within the action bound could
         // bring any sample of the modified interval within its inflated radius.
-        let reach = cfg.action_bound * std::f64::consts::SQRT_2 * moved.len() as f64;
+        let push = push_away(
+            frame.left(),
+            &inserted,
+            u_bar,
+            target,
+            target_radius,
+            cfg.clearance(),
+            &moved,
+        );
+        let action_origin = match cfg.action_origin {
+            super::ActionOrigin::Zero => Point::zeros(),
+            super::ActionOrigin::PushAway => push,
+        };
+        let reach = (cfg.action_bound * std::f64::consts::SQRT_2 + action_origin.norm())
+            * moved.len() as f64;
         let (lo, hi) = bounding_box(samples.iter().map(|s| s.base[0]));
         let nearby = sensed
             .iter()
@@ -290,12 +306,13 @@ impl Decision {
             nearby,
             weights: cfg.agility.clone(),
             action_bound: cfg.action_bound,
+            action_origin,
         })
     }
 
     /// World-frame displacements of the moved control points for an action in the vehicle frame:
-    /// each component clipped to [−1, 1] and scaled by the action bound. Non-finite components
-    /// count as zero.
+    /// the action origin plus each component clipped to [−1, 1] and scaled by the action bound.
+    /// Non-finite components count as zero.
     pub fn displacements(&self, action: &[f32]) -> Vec<Point> {
         let c = |k: usize| {
             let a = action.get(k).copied().unwrap_or(0.0) as f64;
@@ -307,10 +324,33 @@ impl Decision {
         };
         (0..self.moved.len())
             .map(|j| {
-                self.frame
-                    .vector_to_world(Point::new(c(2 * j), c(2 * j + 1)))
+                self.action_origin
+                    + self
+                        .frame
+                        .vector_to_world(Point::new(c(2 * j), c(2 * j + 1)))
             })
             .collect()
+    }
+
+    /// The world-frame displacement a zero action means.
+    pub fn action_origin(&self) -> Point {
+        self.action_origin
+    }
+
+    /// The push-away displacement (the same for every moved point): straight away from the
+    /// obstacle by the missing clearance at ū, divided by Σⱼ B_{iⱼ}(ū) because the curve at ū
+    /// follows a displacement V by V·Σⱼ B_{iⱼ}(ū) (3.29), plus a 2 cm margin. Zero when the
+    /// clearance at ū already holds.
+    pub fn push_away(&self) -> Point {
+        push_away(
+            self.frame.left(),
+            &self.inserted,
+            self.u_bar,
+            self.target,
+            self.target_radius,
+            self.limits.clearance,
+            &self.moved,
+        )
     }
 
     /// The action (vehicle frame, in [−1, 1] before clipping) that produces world displacements.
@@ -318,7 +358,7 @@ impl Decision {
         displacements
             .iter()
             .flat_map(|d| {
-                let l = self.frame.vector_to_local(*d) / self.action_bound;
+                let l = self.frame.vector_to_local(*d - self.action_origin) / self.action_bound;
                 [l.x as f32, l.y as f32]
             })
             .collect()
@@ -326,23 +366,7 @@ impl Decision {
 
     /// Value of the j-th moved basis function at ū (how far the curve follows Vⱼ there).
     pub fn basis_at_u_bar(&self, j: usize) -> f64 {
-        let mut out = [[0.0; MAX_DEGREE + 1]; MAX_DEGREE + 1];
-        match self
-            .inserted
-            .spline
-            .basis_derivatives(self.u_bar, 0, &mut out)
-        {
-            Ok(span) => {
-                let p = self.inserted.spline.degree();
-                let i = self.moved[j];
-                if i + p >= span && i <= span {
-                    out[0][i + p - span]
-                } else {
-                    0.0
-                }
-            }
-            Err(_) => 0.0,
-        }
+        basis_value(&self.inserted.spline, self.moved[j], self.u_bar)
     }
 
     /// Scores the plan with the moved control points displaced by `displacements` (world frame,
@@ -423,6 +447,55 @@ impl Decision {
         let last = *self.moved.last().unwrap_or(&first);
         (k[first], k[last + p + 1])
     }
+}
+
+/// B_i(u) of `spline` (0 outside its support or on error).
+fn basis_value(spline: &BSpline, i: usize, u: f64) -> f64 {
+    let mut out = [[0.0; MAX_DEGREE + 1]; MAX_DEGREE + 1];
+    match spline.basis_derivatives(u, 0, &mut out) {
+        Ok(span) => {
+            let p = spline.degree();
+            if i + p >= span && i <= span {
+                out[0][i + p - span]
+            } else {
+                0.0
+            }
+        }
+        Err(_) => 0.0,
+    }
+}
+
+/// Margin added to the push-away displacement, metres.
+pub const PUSH_AWAY_MARGIN: f64 = 0.02;
+
+/// See [`Decision::push_away`].
+fn push_away(
+    left: Point,
+    inserted: &Trajectory,
+    u_bar: f64,
+    target: Point,
+    target_radius: f64,
+    clearance: f64,
+    moved: &[usize],
+) -> Point {
+    let spline = &inserted.spline;
+    let Ok(at) = spline.point(u_bar) else {
+        return Point::zeros();
+    };
+    let away = at - target;
+    let dist = away.norm();
+    let dir = if dist > 1e-9 {
+        away / dist
+    } else {
+        // Dead centre: dodge to the vehicle's left.
+        left
+    };
+    let needed = target_radius + clearance + PUSH_AWAY_MARGIN - dist;
+    let basis: f64 = moved.iter().map(|&i| basis_value(spline, i, u_bar)).sum();
+    if needed <= 0.0 || basis <= 1e-9 {
+        return Point::zeros();
+    }
+    dir * (needed / basis)
 }
 
 /// ū = argmin_{u ∈ [u0, 1]} ‖p(u) − target‖: a coarse scan of the remaining plan, then a

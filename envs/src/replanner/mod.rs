@@ -14,7 +14,9 @@ pub mod presets;
 pub use decision::{Decision, DecisionError, Evaluation, MAX_RELOCATED, VehicleFrame, Verdict};
 pub use env::ReplannerEnv;
 pub use flight::{FailureReason, FlightReport, Outcome, Relocator, ReplanRecord, fly};
-pub use presets::{AgilityWeights, ConfigError, Preset, ReplannerConfig, UnknownPreset};
+pub use presets::{
+    ActionOrigin, AgilityWeights, ConfigError, Preset, ReplannerConfig, UnknownPreset,
+};
 
 use serde::{Deserialize, Serialize};
 

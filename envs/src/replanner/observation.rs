@@ -8,16 +8,20 @@
 //! | 3–4 | p_so, the conflicting obstacle(s)' centre | / sensor range |
 //! | 5 | its radius plus the clearance r_vehicle + d_safe | / 1 m |
 //! | 6 | time to ū, (ū − u0)·T | / (range / v_cruise) |
-//! | 7 + 3j … | per relocated control point j: position, then support start time − t0 | / range, / (range / v_cruise) |
+//! | 7–8 | the action's origin (zero, or the push-away displacement) | / 1 m |
+//! | 9 + 3j … | per relocated control point j: position, then support start time − t0 | / range, / (range / v_cruise) |
 //! | then 4 per slot | the other sensed obstacles nearest the vehicle: x, y, radius + clearance, mask (1 = present) | / range, / range, / 1 m |
 //!
 //! p(u0) is the frame's origin, so it is not repeated. Missing obstacles are zero with mask 0.
 
 use super::{Decision, ReplannerConfig};
 
+/// Slots before the per-point entries.
+const HEAD: usize = 9;
+
 /// Observation length for a configuration.
 pub fn dimension(cfg: &ReplannerConfig) -> usize {
-    7 + 3 * cfg.relocated_points + 4 * cfg.observed_obstacles
+    HEAD + 3 * cfg.relocated_points + 4 * cfg.observed_obstacles
 }
 
 /// Writes the observation of `decision` into `out` (length [`dimension`]).
@@ -29,7 +33,8 @@ pub fn write(decision: &Decision, cfg: &ReplannerConfig, out: &mut [f32]) {
     let t = decision.inserted.duration();
     let acc = f.vector_to_local(decision.state[2]);
     let target = f.to_local(decision.target);
-    let head = [
+    let origin = f.vector_to_local(decision.action_origin());
+    let head: [f64; HEAD] = [
         decision.state[1].norm() / cfg.v_max,
         acc.x / cfg.a_max,
         acc.y / cfg.a_max,
@@ -37,6 +42,8 @@ pub fn write(decision: &Decision, cfg: &ReplannerConfig, out: &mut [f32]) {
         target.y / range,
         decision.target_radius + cfg.clearance(),
         (decision.u_bar - decision.u0) * t / horizon,
+        origin.x,
+        origin.y,
     ];
     let mut k = 0;
     let mut push = |v: f64, out: &mut [f32]| {

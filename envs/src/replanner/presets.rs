@@ -70,6 +70,23 @@ pub struct AgilityWeights {
     pub body_rate_ref: f64,
 }
 
+/// Where the action's displacement is measured from (beyond the thesis, README "Replanner
+/// action").
+///
+/// * `Zero`: the thesis's action, V itself: a zero action leaves P_new where knot insertion put
+///   it — on the obstacle.
+/// * `PushAway`: V = push-away + bound·a, where push-away ([`super::Decision::push_away`]) is the
+///   displacement that restores the clearance at ū by (3.29) — what the `heuristic` baseline does.
+///   The policy learns the correction (residual learning): a freshly initialised policy (mean ≈ 0)
+///   starts at the heuristic instead of on the obstacle, where almost every sampled action is
+///   infeasible and the reward (3.39) is the same constant, so PPO gets no signal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionOrigin {
+    Zero,
+    PushAway,
+}
+
 /// Everything that defines a replanning problem (SPEC §5).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReplannerConfig {
@@ -101,8 +118,11 @@ pub struct ReplannerConfig {
     pub forest: ForestConfig,
     /// Reward when any constraint breaks (3.39).
     pub infeasible_reward: f64,
-    /// The action's bound: each displacement component is in [−bound, bound] metres.
+    /// The action's bound: each displacement component is in [−bound, bound] metres around the
+    /// action's origin.
     pub action_bound: f64,
+    /// What a zero action means (see [`ActionOrigin`]).
+    pub action_origin: ActionOrigin,
     pub agility: AgilityWeights,
     /// Constraint samples per knot span of the modified interval.
     pub samples_per_span: usize,
@@ -149,6 +169,7 @@ impl ReplannerConfig {
             },
             infeasible_reward: -10.0,
             action_bound: 3.0,
+            action_origin: ActionOrigin::PushAway,
             agility: AgilityWeights {
                 acceleration: 0.1,
                 jerk: 0.2,

@@ -1,9 +1,14 @@
 //! `eval`: evaluate knotfly policies and baselines (SPEC §10). Bad input exits with code 2.
 
 use clap::Parser;
-use knotfly_training::cli::{EvalCli, EvalTask, ReplannerArgs};
-use knotfly_training::evaluate::evaluate_replanner;
+use knotfly_envs::Env;
+use knotfly_envs::pendulum::{MAX_EPISODE_STEPS, Pendulum};
+use knotfly_envs::replanner::{Preset, ReplannerEnv};
+use knotfly_policies::{CheckpointError, Policy};
+use knotfly_training::cli::{ActArgs, EvalCli, EvalTask, PendulumArgs, ReplannerArgs};
+use knotfly_training::evaluate::{ReplannerAgent, evaluate_episodes, evaluate_replanner};
 use knotfly_training::plot::plot_flight;
+use knotfly_training::report::PendulumSummary;
 use knotfly_training::report::{ReplannerSummary, trace_lines};
 use std::process::ExitCode;
 
@@ -14,6 +19,8 @@ fn main() -> ExitCode {
         EvalTask::Tracker(args) => {
             knotfly_training::tracker_eval::run(args).map_err(EvalError::from)
         }
+        EvalTask::Pendulum(args) => eval_pendulum(args),
+        EvalTask::Act(args) => eval_act(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -40,12 +47,20 @@ enum EvalError {
     Simulation(#[from] knotfly_envs::SplineError),
     #[error("{0}")]
     Tracker(#[from] knotfly_training::tracker_eval::TrackerEvalError),
+    #[error("checkpoint: {0}")]
+    Checkpoint(#[from] CheckpointError),
+    #[error("{0}")]
+    Mismatch(String),
+    #[error("episode failed: {0}")]
+    Env(#[from] knotfly_envs::EnvError),
+    #[error("observation: {0}")]
+    Observation(#[from] knotfly_policies::PolicyError),
 }
 
 impl EvalError {
     fn exit_code(&self) -> u8 {
         match self {
-            EvalError::Simulation(_) => 1,
+            EvalError::Simulation(_) | EvalError::Env(_) => 1,
             EvalError::Tracker(e) => e.exit_code(),
             _ => 2,
         }
@@ -59,15 +74,52 @@ fn write_file(path: &std::path::Path, contents: &str) -> Result<(), EvalError> {
     })
 }
 
+/// Checks that `policy` acts in an environment with `env`'s observation and action sizes.
+fn check_dims(policy: &Policy, env: &impl Env) -> Result<(), EvalError> {
+    let (spec, meta) = (env.spec(), &policy.meta.env);
+    if spec.observation_dim != meta.observation_dim || spec.action_dim != meta.action_dim {
+        return Err(EvalError::Mismatch(format!(
+            "the checkpoint observes {} and acts in {} dimensions, this world has {} and {}",
+            meta.observation_dim, meta.action_dim, spec.observation_dim, spec.action_dim
+        )));
+    }
+    Ok(())
+}
+
 fn eval_replanner(args: ReplannerArgs) -> Result<(), EvalError> {
-    let mut cfg = args.preset.config();
+    let policy = match &args.checkpoint {
+        Some(dir) => Some(Policy::load(dir, "replanner")?),
+        None => None,
+    };
+    let trained_preset = policy.as_ref().and_then(|p| p.meta.preset.as_deref());
+    let trained_preset: Option<Preset> = trained_preset.and_then(|name| name.parse().ok());
+    let preset = match (args.preset, trained_preset) {
+        (Some(asked), Some(trained)) if asked != trained => {
+            return Err(EvalError::Mismatch(format!(
+                "the checkpoint was trained on preset `{}`, not `{}`",
+                trained.name(),
+                asked.name()
+            )));
+        }
+        (Some(asked), _) => asked,
+        (None, Some(trained)) => trained,
+        (None, None) => Preset::Default,
+    };
+    let mut cfg = preset.config();
     if let Some(rho) = args.density {
         cfg.forest.density = rho;
     }
     cfg.validate()?;
+    let agent = match &policy {
+        Some(policy) => {
+            check_dims(policy, &ReplannerEnv::new(cfg.clone(), 0))?;
+            ReplannerAgent::Trained(policy)
+        }
+        None => args.policy.agent(),
+    };
     let started = std::time::Instant::now();
-    let flights = evaluate_replanner(&cfg, args.policy.agent(), args.episodes, args.seed)?;
-    let summary = ReplannerSummary::new(&cfg, args.policy.name(), args.seed, &flights);
+    let flights = evaluate_replanner(&cfg, agent, args.episodes, args.seed)?;
+    let summary = ReplannerSummary::new(&cfg, agent.name(), args.seed, &flights);
     print!("{}", summary.table());
     println!(
         "  {:<32} {:.1} s",
@@ -95,5 +147,50 @@ fn eval_replanner(args: ReplannerArgs) -> Result<(), EvalError> {
             })?;
         }
     }
+    Ok(())
+}
+
+fn eval_pendulum(args: PendulumArgs) -> Result<(), EvalError> {
+    let policy = Policy::load(&args.checkpoint, "pendulum")?;
+    check_dims(&policy, &Pendulum::new(0))?;
+    let started = std::time::Instant::now();
+    let returns = evaluate_episodes(
+        || Pendulum::new(0),
+        &policy,
+        args.episodes,
+        args.seed,
+        u64::from(MAX_EPISODE_STEPS),
+    )?;
+    let summary = PendulumSummary::new("checkpoint", args.seed, &returns);
+    print!("{}", summary.table());
+    println!(
+        "  {:<32} {:.1} s",
+        "wall time",
+        started.elapsed().as_secs_f64()
+    );
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&summary).unwrap_or_default();
+        write_file(path, &(text + "\n"))?;
+    }
+    Ok(())
+}
+
+fn eval_act(args: ActArgs) -> Result<(), EvalError> {
+    let policy = knotfly_policies::Checkpoint::load(
+        &args.checkpoint,
+        &knotfly_policies::policy::inference_device(),
+    )
+    .map(Policy::new)?;
+    let d = policy.meta.env.observation_dim;
+    if args.obs.len() != d {
+        return Err(EvalError::Mismatch(format!(
+            "--obs has {} numbers, the checkpoint's task `{}` observes {d}",
+            args.obs.len(),
+            policy.meta.task
+        )));
+    }
+    let action = policy.act(&args.obs)?;
+    let text: Vec<String> = action.iter().map(|a| a.to_string()).collect();
+    println!("{}", text.join(","));
     Ok(())
 }
