@@ -3,12 +3,14 @@
 //! PPO with the clipped objective (thesis eq. 3.36) in Burn, CleanRL's `ppo_continuous_action`
 //! detail for detail: [`ppo`] is the algorithm, readable top to bottom; [`rollout`] the storage
 //! and GAE; [`grad_clip`] the global gradient-norm clip; [`normalize`] reward scaling;
-//! [`config`] the hyper-parameters.
+//! [`config`] the hyper-parameters; [`resume`] the training state a checkpoint keeps for an
+//! exact resume.
 
 pub mod config;
 pub mod grad_clip;
 pub mod normalize;
 pub mod ppo;
+pub mod resume;
 pub mod rollout;
 
 pub use config::{ConfigError, PpoConfig};

@@ -21,6 +21,9 @@
 use crate::config::{ConfigError, PpoConfig};
 use crate::grad_clip::clip_global_norm;
 use crate::normalize::RewardScaler;
+use crate::resume::{
+    OPTIMIZER_FILE, ResumeError, TRAINER_FILE, TRAINER_FORMAT_VERSION, TrainerState,
+};
 use crate::rollout::{Rollout, explained_variance, gae};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
@@ -34,6 +37,7 @@ use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use rand_distr::{Distribution, StandardNormal};
+use std::path::Path;
 use std::time::Instant;
 
 /// Why training cannot go on.
@@ -45,6 +49,10 @@ pub enum PpoError {
     Network(#[from] NetworkError),
     #[error("environment: {0}")]
     Env(#[from] EnvError),
+    #[error("checkpoint: {0}")]
+    Checkpoint(#[from] knotfly_policies::CheckpointError),
+    #[error("resume: {0}")]
+    Resume(#[from] ResumeError),
 }
 
 /// What one update measured (CleanRL's logged quantities).
@@ -156,7 +164,7 @@ impl<E: Env> Ppo<E> {
             spec.action_dim,
         );
         Ok(Self {
-            rng: StdRng::seed_from_u64(knotfly_envs::seeding::derive(config.seed, u64::MAX)),
+            rng: update_rng(config.seed, 0),
             config,
             envs,
             model,
@@ -180,6 +188,12 @@ impl<E: Env> Ppo<E> {
 
     pub fn updates_done(&self) -> u64 {
         self.updates
+    }
+
+    /// Changes the run's total steps (a resumed run may be extended; the learning-rate
+    /// schedule follows the new total).
+    pub fn set_total_steps(&mut self, total_steps: u64) {
+        self.config.total_steps = total_steps.max(1);
     }
 
     /// Whether the configured number of steps has been trained.
@@ -226,6 +240,112 @@ impl<E: Env> Ppo<E> {
         }
     }
 
+    /// Writes the policy checkpoint plus everything an exact resume needs ([`crate::resume`])
+    /// to `dir`, atomically. `run` is the caller's own state, handed back by [`Ppo::resume`].
+    pub fn save(
+        &self,
+        dir: &Path,
+        task: &str,
+        preset: Option<&str>,
+        run: serde_json::Value,
+    ) -> Result<(), PpoError> {
+        let state = TrainerState {
+            format_version: TRAINER_FORMAT_VERSION,
+            config: self.config.clone(),
+            global_step: self.global_step,
+            updates: self.updates,
+            envs: self.envs.counters().to_vec(),
+            reward_scaler: self.reward_scaler.clone(),
+            run,
+        };
+        let trainer = serde_json::to_vec_pretty(&state).map_err(|e| ResumeError::Json {
+            path: dir.join(TRAINER_FILE),
+            message: e.to_string(),
+        })?;
+        let optimizer =
+            self.optimizer
+                .to_record()
+                .into_bytes()
+                .map_err(|e| ResumeError::Optimizer {
+                    path: dir.join(OPTIMIZER_FILE),
+                    message: format!("{e:?}"),
+                })?;
+        let files: [(&str, &[u8]); 2] = [(TRAINER_FILE, &trainer), (OPTIMIZER_FILE, &optimizer)];
+        self.checkpoint(task, preset).save_with(dir, &files)?;
+        Ok(())
+    }
+
+    /// Continues the run saved in `dir` by [`Ppo::save`] on `envs` (fresh environments of the
+    /// same task): weights, statistics, optimizer, counters and every environment's position
+    /// come back, so the run goes on bit-identically. Returns the caller's run state too.
+    pub fn resume(
+        envs: Vec<E>,
+        dir: &Path,
+        task: &str,
+    ) -> Result<(Self, serde_json::Value), PpoError> {
+        let state = TrainerState::load(dir)?;
+        let device = training_device();
+        let checkpoint = Checkpoint::load_for_task(dir, task, &device)?;
+        let config = state.config.clone();
+        config.validate()?;
+        let mismatch = |message: String| ResumeError::Mismatch {
+            path: dir.join(TRAINER_FILE),
+            message,
+        };
+        if envs.len() != config.num_envs || state.envs.len() != config.num_envs {
+            let message = format!(
+                "{} environments given, {} saved, config says {}",
+                envs.len(),
+                state.envs.len(),
+                config.num_envs
+            );
+            return Err(mismatch(message).into());
+        }
+        let optimizer_path = dir.join(OPTIMIZER_FILE);
+        let bytes = std::fs::read(&optimizer_path).map_err(|source| ResumeError::Io {
+            path: optimizer_path.clone(),
+            source,
+        })?;
+        let record =
+            burn::optim::OptimizerRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes))
+                .map_err(|e| ResumeError::Optimizer {
+                    path: optimizer_path,
+                    message: format!("{e:?}"),
+                })?;
+        let optimizer = AdamConfig::new()
+            .with_epsilon(config.adam_eps as f32)
+            .init()
+            .load_record(record);
+        let envs = VecEnv::restore(envs, config.seed, state.envs)?;
+        let spec = envs.spec().clone();
+        if spec != checkpoint.meta.env {
+            return Err(mismatch(format!(
+                "the environments' spec {spec:?} differs from the checkpoint's"
+            ))
+            .into());
+        }
+        let rollout = Rollout::new(
+            config.num_steps,
+            config.num_envs,
+            spec.observation_dim,
+            spec.action_dim,
+        );
+        let ppo = Self {
+            rng: update_rng(config.seed, state.updates),
+            envs,
+            model: checkpoint.model,
+            optimizer,
+            device,
+            observation_stats: checkpoint.meta.observation_normalization,
+            reward_scaler: state.reward_scaler,
+            rollout,
+            global_step: state.global_step,
+            updates: state.updates,
+            config,
+        };
+        Ok((ppo, state.run))
+    }
+
     /// One PPO iteration: rollout, GAE, optimisation (module docs, steps 1–5).
     pub fn update(&mut self) -> Result<UpdateReport, PpoError> {
         // 1. Learning rate, annealed linearly (CleanRL: frac = 1 − (iteration − 1)/iterations).
@@ -235,6 +355,7 @@ impl<E: Env> Ppo<E> {
             1.0
         };
         let learning_rate = frac * self.config.learning_rate;
+        self.rng = update_rng(self.config.seed, self.updates);
 
         // 2. Rollout.
         let started = Instant::now();
@@ -493,6 +614,12 @@ impl<E: Env> Ppo<E> {
         stats.grad_norm += grad_norm;
         (approx_kl, ratio_error)
     }
+}
+
+/// The generator of update `update`'s action noise and minibatch order.
+fn update_rng(seed: u64, update: u64) -> StdRng {
+    let stream = knotfly_envs::seeding::derive(seed, u64::MAX);
+    StdRng::seed_from_u64(knotfly_envs::seeding::derive(stream, update))
 }
 
 /// A tensor's values.

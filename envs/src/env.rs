@@ -41,6 +41,10 @@ pub enum EnvError {
     },
     #[error("step called before reset")]
     NotReset,
+    #[error(
+        "environment {env}: replaying its saved episode ended the episode early (the saved state is not from this run)"
+    )]
+    ReplayMismatch { env: usize },
     #[error("{what}[{index}] is not finite")]
     NonFinite { what: &'static str, index: usize },
 }

@@ -28,13 +28,18 @@ pub struct EpisodeStats {
     pub terminated: bool,
 }
 
-/// Per-environment bookkeeping.
+/// Per-environment bookkeeping: with the run seed, exactly where the environment is.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
 pub struct EnvCounters {
     /// Episodes started so far (the next reset uses this index).
     pub episodes: u64,
     pub episode_return: f64,
     pub episode_length: u64,
+    /// The (clipped) actions applied since the current episode began: replaying them after a
+    /// reset with the episode's seed restores the environment exactly (environments are
+    /// deterministic given their seed), which is how a resumed run continues mid-episode.
+    pub episode_actions: Vec<f32>,
 }
 
 /// A vector of environments of one kind.
@@ -86,6 +91,28 @@ impl<E: Env> VecEnv<E> {
             finished: Vec::new(),
         };
         vec_env.reset_all()?;
+        Ok(vec_env)
+    }
+
+    /// Rebuilds a vector env at a saved position: each environment is reset with its current
+    /// episode's seed and its episode's actions are replayed, so stepping on is bit-identical to
+    /// never having stopped.
+    pub fn restore(envs: Vec<E>, seed: u64, counters: Vec<EnvCounters>) -> Result<Self, EnvError> {
+        let mut vec_env = Self::new(envs, seed)?;
+        check_len(
+            "saved environment counters",
+            vec_env.envs.len(),
+            counters.len(),
+        )?;
+        let (d, a) = (vec_env.spec.observation_dim, vec_env.spec.action_dim);
+        vec_env
+            .envs
+            .par_iter_mut()
+            .zip(vec_env.observations.par_chunks_mut(d))
+            .zip(counters.par_iter())
+            .enumerate()
+            .try_for_each(|(i, ((env, obs), c))| replay_episode(env, seed, i, c, a, obs))?;
+        vec_env.counters = counters;
         Ok(vec_env)
     }
 
@@ -182,6 +209,7 @@ impl<E: Env> VecEnv<E> {
                     .map(|(&x, (&lo, &hi))| x.clamp(lo, hi))
                     .collect();
                 let step: Step = env.step(&clipped, obs)?;
+                counters.episode_actions.extend_from_slice(&clipped);
                 counters.episode_return += step.reward;
                 counters.episode_length += 1;
                 if !(step.terminated || step.truncated) {
@@ -225,5 +253,31 @@ fn start_episode<E: Env>(
     counters.episodes += 1;
     counters.episode_return = 0.0;
     counters.episode_length = 0;
+    counters.episode_actions.clear();
+    Ok(())
+}
+
+/// Brings `env` back to where `counters` says it is: reset with the current episode's seed, then
+/// replay the episode's actions. Fails if the replay ends the episode (the counters do not
+/// belong to this environment or seed).
+fn replay_episode<E: Env>(
+    env: &mut E,
+    seed: u64,
+    index: usize,
+    counters: &EnvCounters,
+    action_dim: usize,
+    observation: &mut [f32],
+) -> Result<(), EnvError> {
+    let episode = counters.episodes.checked_sub(1).ok_or(EnvError::NotReset)?;
+    env.reset(
+        Some(derive(derive(seed, index as u64), episode)),
+        observation,
+    )?;
+    for action in counters.episode_actions.chunks(action_dim.max(1)) {
+        let step = env.step(action, observation)?;
+        if step.terminated || step.truncated {
+            return Err(EnvError::ReplayMismatch { env: index });
+        }
+    }
     Ok(())
 }

@@ -199,6 +199,11 @@ fn model_from_tensors(
 impl Checkpoint {
     /// Writes the checkpoint to `dir` atomically (replacing what is there).
     pub fn save(&self, dir: &Path) -> Result<(), CheckpointError> {
+        self.save_with(dir, &[])
+    }
+
+    /// Writes the checkpoint plus `extra` files (e.g. training state) to `dir` atomically.
+    pub fn save_with(&self, dir: &Path, extra: &[(&str, &[u8])]) -> Result<(), CheckpointError> {
         let json = serde_json::to_string_pretty(&self.meta).map_err(|e| CheckpointError::Json {
             path: dir.join(META_FILE),
             message: e.to_string(),
@@ -209,13 +214,12 @@ impl Checkpoint {
                 message,
             }
         })?;
-        write_dir_atomically(
-            dir,
-            &[
-                (WEIGHTS_FILE, weights.as_slice()),
-                (META_FILE, json.as_bytes()),
-            ],
-        )
+        let mut files = vec![
+            (WEIGHTS_FILE, weights.as_slice()),
+            (META_FILE, json.as_bytes()),
+        ];
+        files.extend_from_slice(extra);
+        write_dir_atomically(dir, &files)
     }
 
     /// Loads and validates the checkpoint in `dir`.

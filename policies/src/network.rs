@@ -12,7 +12,7 @@
 //! The policy is the diagonal Gaussian π(a|s) = N(μ(s), diag σ²) of thesis §3.4 (PPO, 3.36);
 //! [`gaussian_log_prob`] and [`gaussian_entropy`] are its closed forms.
 
-use burn::module::{Module, Param};
+use burn::module::{Module, Param, ParamId};
 use burn::nn::Linear;
 use burn::tensor::{Device, Tensor, TensorData};
 use nalgebra::DMatrix;
@@ -163,7 +163,7 @@ impl ActorCritic {
         let actor = mlp(false, 0.01);
         let critic = mlp(true, 1.0);
         let log_std = vec![cfg.log_std_init; cfg.action_dim];
-        Ok(Self {
+        Ok(Self::with_stable_ids(Self {
             actor,
             critic,
             log_std: Param::from_tensor(Tensor::from_data(
@@ -172,18 +172,41 @@ impl ActorCritic {
             )),
             log_std_min: cfg.log_std_min,
             log_std_max: cfg.log_std_max,
-        })
+        }))
+    }
+
+    /// Gives every parameter a fixed id by its place in the network (actor layers, critic layers,
+    /// log σ), so an optimizer state saved with one instance applies to a reloaded one (resume).
+    fn with_stable_ids(mut self) -> Self {
+        let mut next = 0u64;
+        let mut id = || {
+            next += 1;
+            ParamId::from(next)
+        };
+        for layer in self
+            .actor
+            .layers
+            .iter_mut()
+            .chain(self.critic.layers.iter_mut())
+        {
+            layer.weight.id = id();
+            if let Some(bias) = layer.bias.as_mut() {
+                bias.id = id();
+            }
+        }
+        self.log_std.id = id();
+        self
     }
 
     /// Assembles a network from its parts (checkpoint loading).
     pub fn from_parts(cfg: &NetworkConfig, actor: Mlp, critic: Mlp, log_std: Tensor<1>) -> Self {
-        Self {
+        Self::with_stable_ids(Self {
             actor,
             critic,
             log_std: Param::from_tensor(log_std),
             log_std_min: cfg.log_std_min,
             log_std_max: cfg.log_std_max,
-        }
+        })
     }
 
     /// The action means, `[batch, action_dim]`.

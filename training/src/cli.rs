@@ -136,9 +136,9 @@ pub struct TrainCli {
     /// What to train.
     #[arg(value_enum)]
     pub task: crate::tasks::Task,
-    /// World preset (replanner).
-    #[arg(long, default_value = "default", value_parser = parse_preset)]
-    pub preset: Preset,
+    /// World preset (replanner; default `default`, or the resumed checkpoint's).
+    #[arg(long, value_parser = parse_preset)]
+    pub preset: Option<Preset>,
     /// Environment steps to train for (overrides the config).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub steps: Option<u64>,
@@ -152,6 +152,11 @@ pub struct TrainCli {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// TOML file overriding the task's default hyper-parameters.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     pub config: Option<PathBuf>,
+    /// Continue the run saved in this checkpoint directory (e.g. runs/X/checkpoints/last), with
+    /// its saved configuration; --steps may raise the total (the learning-rate schedule then
+    /// follows the new total).
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
 }

@@ -4,6 +4,7 @@
 use crate::evaluate::{ReplannerAgent, evaluate_episodes, evaluate_replanner};
 use crate::logging::RunLog;
 use crate::tasks::{Task, TrainConfig};
+use knotfly_agents::resume::TrainerState;
 use knotfly_agents::{Ppo, PpoError};
 use knotfly_envs::pendulum::{MAX_EPISODE_STEPS, Pendulum};
 use knotfly_envs::replanner::{Outcome, Preset, ReplannerConfig, ReplannerEnv};
@@ -20,6 +21,20 @@ pub struct TrainRun {
     pub config: TrainConfig,
     /// The run directory (TensorBoard files, `evaluations.csv`, `checkpoints/`).
     pub out: PathBuf,
+    /// Continue the run saved in this checkpoint directory instead of starting afresh.
+    pub resume: Option<PathBuf>,
+    /// Stop (after writing `checkpoints/last`) once this many steps are trained, as if the run
+    /// had been interrupted there; a later `resume` continues it.
+    pub stop_after: Option<u64>,
+}
+
+/// The training loop's own state, saved in every checkpoint for `--resume`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+struct LoopState {
+    best: Option<f64>,
+    next_eval: u64,
+    rollout_seconds: f64,
+    update_seconds: f64,
 }
 
 /// What a finished run reports.
@@ -107,41 +122,67 @@ fn train_on<E: Env>(
     score_name: &str,
     evaluate: &Evaluator<'_>,
 ) -> Result<TrainSummary, TrainError> {
-    let ppo_cfg = run.config.ppo.clone();
-    let envs = (0..ppo_cfg.num_envs).map(|_| make_env()).collect();
-    let mut ppo = Ppo::new(ppo_cfg.clone(), envs)?;
+    let task = run.task.name();
+    let fresh_envs = |n: usize| (0..n).map(|_| make_env()).collect::<Vec<E>>();
+    let (mut ppo, mut state) = match &run.resume {
+        None => {
+            let ppo = Ppo::new(run.config.ppo.clone(), fresh_envs(run.config.ppo.num_envs))?;
+            let state = LoopState {
+                best: None,
+                next_eval: run.config.evaluation.every_steps,
+                rollout_seconds: 0.0,
+                update_seconds: 0.0,
+            };
+            (ppo, state)
+        }
+        Some(dir) => {
+            let saved = TrainerState::load(dir).map_err(PpoError::from)?;
+            let (mut ppo, run_state) = Ppo::resume(fresh_envs(saved.config.num_envs), dir, task)?;
+            ppo.set_total_steps(run.config.ppo.total_steps);
+            let state = serde_json::from_value(run_state).map_err(|e| TrainError::Io {
+                path: dir.join(knotfly_agents::resume::TRAINER_FILE),
+                source: std::io::Error::new(
+                    std::io::ErrorKind::InvalidData,
+                    format!("field `run`: {e}"),
+                ),
+            })?;
+            (ppo, state)
+        }
+    };
+    let cfg = ppo.config().clone();
     let checkpoints = run.out.join("checkpoints");
-    let mut log = RunLog::open(
-        &run.out,
-        ppo_cfg.num_updates() * ppo_cfg.batch_size() as u64,
-        0,
-    )
-    .map_err(|source| TrainError::Io {
-        path: run.out.clone(),
-        source,
-    })?;
+    let total = cfg.num_updates() * cfg.batch_size() as u64;
+    let mut log =
+        RunLog::open(&run.out, total, ppo.global_step()).map_err(|source| TrainError::Io {
+            path: run.out.clone(),
+            source,
+        })?;
     let preset = run.task.has_presets().then(|| run.preset.name());
     let started = Instant::now();
-    let (mut best, mut last_score) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
-    let (mut rollout_seconds, mut update_seconds) = (0.0, 0.0);
-    let mut next_eval = run.config.evaluation.every_steps;
+    let mut last_score = f64::NEG_INFINITY;
     while !ppo.finished() {
         let report = ppo.update()?;
-        rollout_seconds += report.rollout_seconds;
-        update_seconds += report.update_seconds;
-        let sps = report.global_step as f64 / (rollout_seconds + update_seconds).max(1e-9);
+        state.rollout_seconds += report.rollout_seconds;
+        state.update_seconds += report.update_seconds;
+        let sps =
+            report.global_step as f64 / (state.rollout_seconds + state.update_seconds).max(1e-9);
         log.update(&report, sps);
-        if report.global_step >= next_eval || ppo.finished() {
-            next_eval += run.config.evaluation.every_steps;
-            let checkpoint = ppo.checkpoint(run.task.name(), preset);
-            let policy = Policy::new(checkpoint.clone());
+        let stopping = run.stop_after.is_some_and(|s| report.global_step >= s);
+        if report.global_step >= state.next_eval || ppo.finished() || stopping {
+            state.next_eval += run.config.evaluation.every_steps;
+            let policy = Policy::new(ppo.checkpoint(task, preset));
             let eval = &run.config.evaluation;
             last_score = evaluate(&policy, eval.episodes, eval.seed)?;
-            checkpoint.save(&checkpoints.join("last"))?;
-            if last_score >= best {
-                best = last_score;
-                checkpoint.save(&checkpoints.join("best"))?;
+            let improved = state.best.is_none_or(|b| last_score >= b);
+            if improved {
+                state.best = Some(last_score);
             }
+            let saved = serde_json::to_value(state).unwrap_or_default();
+            ppo.save(&checkpoints.join("last"), task, preset, saved.clone())?;
+            if improved {
+                ppo.save(&checkpoints.join("best"), task, preset, saved)?;
+            }
+            let best = state.best.unwrap_or(last_score);
             log.evaluation(
                 report.global_step,
                 started.elapsed().as_secs_f64(),
@@ -154,15 +195,18 @@ fn train_on<E: Env>(
                 source,
             })?;
         }
+        if stopping {
+            break;
+        }
     }
     log.finish();
     Ok(TrainSummary {
         steps: ppo.global_step(),
         seconds: started.elapsed().as_secs_f64(),
-        best_score: best,
+        best_score: state.best.unwrap_or(last_score),
         last_score,
-        rollout_seconds,
-        update_seconds,
+        rollout_seconds: state.rollout_seconds,
+        update_seconds: state.update_seconds,
         checkpoints,
     })
 }

@@ -168,7 +168,7 @@ impl ReplannerConfig {
                 },
             },
             infeasible_reward: -10.0,
-            action_bound: 3.0,
+            action_bound: 0.5,
             action_origin: ActionOrigin::PushAway,
             agility: AgilityWeights {
                 acceleration: 0.1,

@@ -1,6 +1,7 @@
 //! `train`: train a PPO agent on a knotfly task (SPEC §10). Bad input exits with code 2.
 
 use clap::Parser;
+use knotfly_envs::replanner::Preset;
 use knotfly_training::cli::TrainCli;
 use knotfly_training::tasks::{ConfigFileError, TrainConfig};
 use knotfly_training::train::{TrainError, TrainRun, default_out_dir, train};
@@ -25,6 +26,8 @@ impl Error {
             Error::ConfigFile(_) | Error::Config(_) => 2,
             Error::Train(TrainError::Ppo(knotfly_agents::PpoError::Config(_))) => 2,
             Error::Train(TrainError::World(_)) => 2,
+            Error::Train(TrainError::Ppo(knotfly_agents::PpoError::Resume(_))) => 2,
+            Error::Train(TrainError::Ppo(knotfly_agents::PpoError::Checkpoint(_))) => 2,
             _ => 1,
         }
     }
@@ -41,8 +44,20 @@ fn main() -> ExitCode {
     }
 }
 
+/// The world preset a checkpoint was trained on.
+fn saved_preset(dir: &std::path::Path) -> Result<Option<Preset>, Error> {
+    let device = knotfly_policies::policy::inference_device();
+    let checkpoint = knotfly_policies::Checkpoint::load(dir, &device)
+        .map_err(|e| TrainError::Ppo(knotfly_agents::PpoError::Checkpoint(e)))?;
+    Ok(checkpoint.meta.preset.and_then(|name| name.parse().ok()))
+}
+
 fn run(cli: TrainCli) -> Result<(), Error> {
-    let defaults = cli.task.default_config(cli.preset);
+    let preset = match &cli.resume {
+        Some(dir) => saved_preset(dir)?.or(cli.preset).unwrap_or(Preset::Default),
+        None => cli.preset.unwrap_or(Preset::Default),
+    };
+    let defaults = cli.task.default_config(preset);
     let mut config = match &cli.config {
         Some(path) => TrainConfig::from_file(&defaults, path)?,
         None => defaults,
@@ -57,12 +72,32 @@ fn run(cli: TrainCli) -> Result<(), Error> {
         config.ppo.seed = seed;
     }
     config.ppo.validate()?;
-    let out = cli.out.unwrap_or_else(|| default_out_dir(cli.task));
+    if let Some(dir) = &cli.resume {
+        // The saved configuration wins; only --steps may change (it raises the total).
+        let saved = knotfly_agents::resume::TrainerState::load(dir)
+            .map_err(|e| TrainError::Ppo(knotfly_agents::PpoError::Resume(e)))?;
+        config.ppo = saved.config;
+        if let Some(steps) = cli.steps {
+            config.ppo.total_steps = steps;
+        }
+    }
+    let out = match (&cli.out, &cli.resume) {
+        (Some(out), _) => out.clone(),
+        // runs/X/checkpoints/last → runs/X
+        (None, Some(dir)) => dir
+            .parent()
+            .and_then(|p| p.parent())
+            .map(|p| p.to_path_buf())
+            .unwrap_or_default(),
+        (None, None) => default_out_dir(cli.task),
+    };
     let run = TrainRun {
         task: cli.task,
-        preset: cli.preset,
+        preset,
         config,
         out,
+        resume: cli.resume.clone(),
+        stop_after: None,
     };
     println!(
         "training {} for {} steps ({} envs, seed {}) into {}",

@@ -1,0 +1,80 @@
+//! What a checkpoint holds beyond the policy, so a run resumes exactly (SPEC §9 + issue
+//! "Reliability"): `trainer.json` ([`TrainerState`]: config, step counters, every environment's
+//! position, reward-scaling statistics, the caller's run state) and `optimizer.bpk` (Adam's
+//! moments and step counts, Burn's burnpack format). Random streams need no saving: action noise
+//! and minibatch order are drawn from a generator reseeded from (seed, update index) at every
+//! update, and environment episodes from (seed, env, episode).
+
+use crate::config::PpoConfig;
+use crate::normalize::RewardScaler;
+use knotfly_envs::vec_env::EnvCounters;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The trainer-state file inside a checkpoint directory.
+pub const TRAINER_FILE: &str = "trainer.json";
+/// The optimizer-state file inside a checkpoint directory.
+pub const OPTIMIZER_FILE: &str = "optimizer.bpk";
+/// The trainer-state format this code writes and reads.
+pub const TRAINER_FORMAT_VERSION: u32 = 1;
+
+/// Everything but the weights, the observation statistics and the optimizer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainerState {
+    pub format_version: u32,
+    pub config: PpoConfig,
+    pub global_step: u64,
+    pub updates: u64,
+    pub envs: Vec<EnvCounters>,
+    pub reward_scaler: Option<RewardScaler>,
+    /// The caller's own state (the training loop's best score, next evaluation, …).
+    pub run: serde_json::Value,
+}
+
+/// A checkpoint that cannot be resumed from.
+#[derive(Debug, thiserror::Error)]
+pub enum ResumeError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: invalid trainer state: {message}")]
+    Json { path: PathBuf, message: String },
+    #[error(
+        "{path}: trainer format_version {found} is not supported (this build reads {expected})"
+    )]
+    Version {
+        path: PathBuf,
+        found: u32,
+        expected: u32,
+    },
+    #[error("{path}: invalid optimizer state: {message}")]
+    Optimizer { path: PathBuf, message: String },
+    #[error("{path}: {message}")]
+    Mismatch { path: PathBuf, message: String },
+}
+
+impl TrainerState {
+    /// Reads `trainer.json` from a checkpoint directory.
+    pub fn load(dir: &Path) -> Result<Self, ResumeError> {
+        let path = dir.join(TRAINER_FILE);
+        let text = std::fs::read_to_string(&path).map_err(|source| ResumeError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        let state: TrainerState = serde_json::from_str(&text).map_err(|e| ResumeError::Json {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        if state.format_version != TRAINER_FORMAT_VERSION {
+            return Err(ResumeError::Version {
+                path,
+                found: state.format_version,
+                expected: TRAINER_FORMAT_VERSION,
+            });
+        }
+        Ok(state)
+    }
+}

@@ -1,0 +1,109 @@
+//! Exact resume: "train 2N steps" and "train N, stop, resume to 2N" give bit-identical
+//! checkpoints (weights, statistics and trainer state), also when N falls in the middle of the
+//! environments' episodes. `optimizer.bpk` is not compared byte for byte — Burn writes its
+//! parameter states in hash-map order — but the weights after N further Adam steps can only be
+//! bit-identical if the restored moments and step counts are.
+
+use knotfly_envs::replanner::Preset;
+use knotfly_training::tasks::{EvaluationConfig, Task, TrainConfig};
+use knotfly_training::train::{TrainRun, train};
+use std::path::{Path, PathBuf};
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("knotfly-resume-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn small_run(out: PathBuf) -> TrainRun {
+    let mut config: TrainConfig = Task::Pendulum.default_config(Preset::Default);
+    config.ppo.num_envs = 4;
+    config.ppo.num_steps = 64;
+    config.ppo.num_minibatches = 4;
+    config.ppo.update_epochs = 2;
+    config.ppo.total_steps = 2 * 1280;
+    config.evaluation = EvaluationConfig {
+        every_steps: 1280,
+        episodes: 4,
+        seed: 7,
+    };
+    TrainRun {
+        task: Task::Pendulum,
+        preset: Preset::Default,
+        config,
+        out,
+        resume: None,
+        stop_after: None,
+    }
+}
+
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    ["policy.safetensors", "policy.json", "trainer.json"]
+        .iter()
+        .map(|f| (f.to_string(), std::fs::read(dir.join(f)).unwrap()))
+        .collect()
+}
+
+#[test]
+fn stop_and_resume_equals_one_run() {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    pool.install(|| {
+        let straight = scratch("straight");
+        train(&small_run(straight.clone())).unwrap();
+
+        let split = scratch("split");
+        let mut first = small_run(split.clone());
+        first.stop_after = Some(1280);
+        let summary = train(&first).unwrap();
+        assert_eq!(summary.steps, 1280);
+        let mut second = small_run(split.clone());
+        second.resume = Some(split.join("checkpoints/last"));
+        let summary = train(&second).unwrap();
+        assert_eq!(summary.steps, 2560);
+
+        let a = files(&straight.join("checkpoints/last"));
+        let b = files(&split.join("checkpoints/last"));
+        for ((name, x), (_, y)) in a.iter().zip(&b) {
+            if name == "trainer.json" {
+                // The loop's wall-clock timings differ; everything else must not.
+                let strip = |bytes: &[u8]| {
+                    let mut v: serde_json::Value = serde_json::from_slice(bytes).unwrap();
+                    v["run"]["rollout_seconds"] = 0.into();
+                    v["run"]["update_seconds"] = 0.into();
+                    v
+                };
+                assert_eq!(strip(x), strip(y), "{name} differs");
+            } else {
+                assert!(x == y, "{name} differs after resume");
+            }
+        }
+        let _ = std::fs::remove_dir_all(&straight);
+        let _ = std::fs::remove_dir_all(&split);
+    });
+}
+
+#[test]
+fn resuming_a_checkpoint_of_another_task_is_a_typed_error() {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    pool.install(|| {
+        let out = scratch("wrong-task");
+        let mut run = small_run(out.clone());
+        run.config.ppo.total_steps = 256;
+        train(&run).unwrap();
+        let mut resumed = small_run(out.clone());
+        resumed.task = Task::Replanner;
+        resumed.resume = Some(out.join("checkpoints/last"));
+        let err = train(&resumed).unwrap_err().to_string();
+        assert!(
+            err.contains("pendulum") && err.contains("policy.json"),
+            "{err}"
+        );
+        let _ = std::fs::remove_dir_all(&out);
+    });
+}
