@@ -308,6 +308,29 @@ impl TrackerController for FlatnessController {
     }
 }
 
+/// A trained PPO tracker commands with its deterministic action on the environment's
+/// observation (4.21), normalised inside exactly as in training.
+impl TrackerController for crate::Policy {
+    fn name(&self) -> &str {
+        "ppo"
+    }
+
+    fn reset(&mut self) {}
+
+    fn command(&mut self, input: &ControllerInput<'_>) -> Result<[f64; 2], ControllerError> {
+        let action = self
+            .act(input.observation)
+            .map_err(|e| ControllerError::Policy(e.to_string()))?;
+        match action.as_slice() {
+            [roll, pitch] => Ok([f64::from(*roll), f64::from(*pitch)]),
+            _ => Err(ControllerError::Policy(format!(
+                "the policy acts in {} dimensions, the tracker needs 2",
+                action.len()
+            ))),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -15,7 +15,7 @@
 
 use clap::ValueEnum;
 use knotfly_agents::PpoConfig;
-use knotfly_envs::replanner::Preset;
+use knotfly_envs::replanner::{EpisodeKind, Preset};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -26,6 +26,8 @@ pub enum Task {
     Pendulum,
     /// Relocate the new control point after knot insertion (thesis ch. 3).
     Replanner,
+    /// Command roll and pitch to a Crazyflie following a random trajectory (thesis ch. 4).
+    Tracker,
 }
 
 impl Task {
@@ -33,6 +35,7 @@ impl Task {
         match self {
             Task::Pendulum => "pendulum",
             Task::Replanner => "replanner",
+            Task::Tracker => "tracker",
         }
     }
 
@@ -41,50 +44,55 @@ impl Task {
         matches!(self, Task::Replanner)
     }
 
-    /// The shipped defaults for this task (and preset).
-    pub fn default_config(self, preset: Preset) -> TrainConfig {
-        match self {
-            Task::Pendulum => TrainConfig {
-                ppo: PpoConfig {
+    /// The shipped defaults for this task (the same for both replanner presets). How they were
+    /// chosen is in the README ("Training").
+    pub fn default_config(self, _preset: Preset) -> TrainConfig {
+        let evaluation = EvaluationConfig::default();
+        let (ppo, evaluation) = match self {
+            Task::Pendulum => (
+                PpoConfig {
                     total_steps: 200_000,
                     num_envs: 8,
                     num_steps: 256,
                     num_minibatches: 8,
-                    update_epochs: 10,
                     learning_rate: 1e-3,
                     gamma: 0.95,
-                    gae_lambda: 0.95,
-                    ent_coef: 0.0,
                     ..PpoConfig::default()
                 },
-                evaluation: EvaluationConfig {
-                    every_steps: 20_480,
-                    episodes: 100,
-                    seed: VALIDATION_SEED,
+                evaluation,
+            ),
+            Task::Replanner => (
+                PpoConfig {
+                    total_steps: 307_200,
+                    num_envs: 32,
+                    num_steps: 64,
+                    num_minibatches: 4,
+                    // σ = e⁻⁴ ≈ 0.018 of the 0.5 m action bound (≈ 1 cm): feasible relocations
+                    // are centimetre-precise, and wider exploration makes most samples infeasible.
+                    log_std_init: -4.0,
+                    ..PpoConfig::default()
                 },
-            },
-            Task::Replanner => {
-                let _ = preset;
-                TrainConfig {
-                    ppo: PpoConfig {
-                        total_steps: 200_000,
-                        num_envs: 16,
-                        num_steps: 64,
-                        num_minibatches: 4,
-                        update_epochs: 10,
-                        learning_rate: 3e-4,
-                        gamma: 0.99,
-                        gae_lambda: 0.95,
-                        ent_coef: 0.0,
-                        ..PpoConfig::default()
-                    },
-                    evaluation: EvaluationConfig {
-                        every_steps: 20_480,
-                        episodes: 100,
-                        seed: VALIDATION_SEED,
-                    },
-                }
-            }
+                evaluation,
+            ),
+            Task::Tracker => (
+                PpoConfig {
+                    total_steps: 2_000_000,
+                    num_envs: 16,
+                    num_steps: 256,
+                    num_minibatches: 8,
+                    ..PpoConfig::default()
+                },
+                EvaluationConfig {
+                    every_steps: 200_000,
+                    episodes: 50,
+                    ..evaluation
+                },
+            ),
+        };
+        TrainConfig {
+            ppo,
+            evaluation,
+            env: EnvOptions::default(),
         }
     }
 }
@@ -115,12 +123,30 @@ impl Default for EvaluationConfig {
     }
 }
 
+/// Task options that shape the training environment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvOptions {
+    /// Replanner episodes: `one_decision` (the thesis) or `flight` (a whole flight, one step per
+    /// replan).
+    pub replanner_episodes: EpisodeKind,
+}
+
+impl Default for EnvOptions {
+    fn default() -> Self {
+        Self {
+            replanner_episodes: EpisodeKind::OneDecision,
+        }
+    }
+}
+
 /// Everything `train` is configured by.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
     pub ppo: PpoConfig,
     pub evaluation: EvaluationConfig,
+    pub env: EnvOptions,
 }
 
 /// A configuration file that cannot be used.
@@ -186,6 +212,14 @@ mod tests {
         assert_eq!(cfg.ppo.learning_rate, 0.01);
         assert_eq!(cfg.ppo.gamma, defaults.ppo.gamma);
         assert_eq!(cfg.evaluation, defaults.evaluation);
+    }
+
+    #[test]
+    fn toml_sets_the_replanner_episode_kind() {
+        let defaults = Task::Replanner.default_config(Preset::Default);
+        let cfg =
+            TrainConfig::from_toml(&defaults, "[env]\nreplanner_episodes = \"flight\"\n").unwrap();
+        assert_eq!(cfg.env.replanner_episodes, EpisodeKind::Flight);
     }
 
     #[test]

@@ -69,8 +69,10 @@ pub struct TrackerArgs {
     /// SPEC §10's name for it).
     #[arg(long, visible_alias = "policy", value_enum, value_delimiter = ',', default_values_t = [TrackerControllerKind::Lqr, TrackerControllerKind::Lqi])]
     pub controller: Vec<TrackerControllerKind>,
-    // `--checkpoint DIR` (a trained PPO tracker, SPEC §10) goes here with the PPO engine: it
-    // loads into another `TrackerController` and is pushed onto `controllers` in `run`.
+    /// A checkpoint written by `train tracker`, flown on the same trajectories as the
+    /// controllers (row `ppo` of the table).
+    #[arg(long)]
+    pub checkpoint: Option<std::path::PathBuf>,
     /// Number of random trajectories.
     #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u64).range(1..))]
     pub episodes: u64,
@@ -95,6 +97,8 @@ pub struct TrackerArgs {
 /// What can go wrong in `eval tracker`.
 #[derive(Debug, thiserror::Error)]
 pub enum TrackerEvalError {
+    #[error("checkpoint: {0}")]
+    Checkpoint(String),
     #[error("invalid tracker configuration: {0}")]
     Config(#[from] TrackerConfigError),
     #[error("controller: {0}")]
@@ -332,6 +336,13 @@ pub fn run(args: TrackerArgs) -> Result<(), TrackerEvalError> {
     let record = args.plot.as_ref().map(|_| args.plot_episode);
     let mut summaries = Vec::new();
     let mut traces = Vec::new();
+    let policy = match &args.checkpoint {
+        Some(dir) => Some(
+            knotfly_policies::Policy::load(dir, "tracker")
+                .map_err(|e| TrackerEvalError::Checkpoint(e.to_string()))?,
+        ),
+        None => None,
+    };
     let mut controllers: Vec<(String, Factory<'_>)> = Vec::new();
     for kind in &args.controller {
         if !controllers.iter().any(|(name, _)| name == kind.name()) {
@@ -340,7 +351,11 @@ pub fn run(args: TrackerArgs) -> Result<(), TrackerEvalError> {
             controllers.push((kind.name().to_string(), Box::new(move || kind.build(cfg))));
         }
     }
-    // With the PPO engine: `if let Some(dir) = &args.checkpoint { controllers.push(("ppo", …)) }`.
+    if let Some(policy) = &policy {
+        let make: Factory<'_> =
+            Box::new(move || Ok(Box::new(policy.clone()) as Box<dyn TrackerController>));
+        controllers.push(("ppo".to_string(), make));
+    }
     for (name, make) in &controllers {
         let results = evaluate_tracker(&cfg, make, args.episodes, args.seed, record)?;
         summaries.push(TrackerSummary::new(name, args.seed, &results));

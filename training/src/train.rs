@@ -4,12 +4,15 @@
 use crate::evaluate::{ReplannerAgent, evaluate_episodes, evaluate_replanner};
 use crate::logging::RunLog;
 use crate::tasks::{Task, TrainConfig};
+use crate::tracker_eval::{TrackerSummary, evaluate_tracker};
 use knotfly_agents::resume::TrainerState;
 use knotfly_agents::{Ppo, PpoError};
 use knotfly_envs::pendulum::{MAX_EPISODE_STEPS, Pendulum};
 use knotfly_envs::replanner::{Outcome, Preset, ReplannerConfig, ReplannerEnv};
+use knotfly_envs::tracker::{TrackerConfig, TrackerEnv};
 use knotfly_envs::{Env, EnvError};
 use knotfly_policies::{CheckpointError, Policy};
+use knotfly_policies::{ControllerError, TrackerController};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -104,12 +107,27 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                     .count();
                 Ok(successes as f64 / flights.len().max(1) as f64)
             };
-            train_on(
-                run,
-                || ReplannerEnv::new(world.clone(), 0),
-                "success_rate",
-                &evaluate,
-            )
+            let episodes = run.config.env.replanner_episodes;
+            let make_env = || ReplannerEnv::with_episodes(world.clone(), episodes, 0);
+            train_on(run, make_env, "success_rate", &evaluate)
+        }
+        Task::Tracker => {
+            let world = TrackerConfig::thesis();
+            world
+                .validate()
+                .map_err(|e| TrainError::Evaluation(e.to_string()))?;
+            let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
+                let make = || -> Result<Box<dyn TrackerController>, ControllerError> {
+                    Ok(Box::new(policy.clone()))
+                };
+                let results = evaluate_tracker(&world, make, episodes, seed, None)
+                    .map_err(|e| TrainError::Evaluation(e.to_string()))?;
+                let rms = TrackerSummary::new("ppo", seed, &results).rms;
+                // Score: minus the RMS position error in cm (x and y averaged).
+                Ok(-(rms.x_cm + rms.y_cm) / 2.0)
+            };
+            let make_env = || TrackerEnv::new(world.clone(), 0).expect("validated above");
+            train_on(run, make_env, "minus_rms_position_cm", &evaluate)
         }
     }
 }

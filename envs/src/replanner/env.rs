@@ -1,11 +1,21 @@
-//! The one-decision training environment (thesis §3.4.1: "we only produce one collision
-//! situation in each scenario"). `reset` draws a forest and a mission, flies the straight plan
-//! until the sensor reveals the first conflict, and sets up that [`Decision`]; `step` applies the
-//! relocation, scores it (3.39) and ends the episode (terminated). Forests whose first conflict
-//! leaves no control point the safety rule lets move are redrawn: no action could matter there.
-//! With density 0 (or after 64 forests with no usable conflict) one obstacle is placed on the
-//! straight plan, 60–90 % of the sensor range ahead of the point where it is first seen, so
-//! `reset` always returns a decision.
+//! The replanner as a training environment, with two kinds of episode ([`EpisodeKind`]):
+//!
+//! * **One decision** (the thesis, §3.4.1: "we only produce one collision situation in each
+//!   scenario"): `reset` draws a forest and a mission, flies the straight plan until the sensor
+//!   reveals the first conflict, and sets up that [`Decision`]; `step` applies the relocation,
+//!   scores it (3.39) and ends the episode (terminated).
+//! * **Flight** (beyond the thesis): the episode is a whole forest flight, one step per replan.
+//!   A feasible relocation is applied and the flight goes on to its next conflict (reward
+//!   −agility cost); an infeasible one ends the episode (the infeasible reward), as does a next
+//!   conflict that leaves no movable control point (the infeasible reward again: the previous
+//!   relocation led there) or reaching the goal. More than `max_replans_per_flight` replans is a
+//!   truncation. The policy then also sees the decisions its own earlier replans create, which
+//!   is the distribution closed-loop evaluation flies.
+//!
+//! Forests whose first conflict leaves no control point the safety rule lets move are redrawn: no
+//! action could matter there. With density 0 (or after 64 forests with no usable conflict) one
+//! obstacle is placed on the straight plan, 60–90 % of the sensor range ahead of the point where
+//! it is first seen, so `reset` always returns a decision.
 
 use super::flight::{Event, Flight};
 use super::{Decision, Evaluation, ReplannerConfig, observation};
@@ -14,20 +24,41 @@ use crate::forest::{Forest, Obstacle};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
-/// The replanner as an RL environment: one decision per episode.
+/// What an episode is (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EpisodeKind {
+    OneDecision,
+    Flight,
+}
+
+/// The replanner as an RL environment.
 pub struct ReplannerEnv {
     cfg: ReplannerConfig,
+    kind: EpisodeKind,
     rng: StdRng,
     decision: Option<Decision>,
+    /// The flight in progress (flight episodes).
+    flight: Option<Flight>,
+    replans: usize,
     last: Option<Evaluation>,
 }
 
 impl ReplannerEnv {
+    /// One decision per episode, as in the thesis.
     pub fn new(cfg: ReplannerConfig, seed: u64) -> Self {
+        Self::with_episodes(cfg, EpisodeKind::OneDecision, seed)
+    }
+
+    /// Episodes of the given kind.
+    pub fn with_episodes(cfg: ReplannerConfig, kind: EpisodeKind, seed: u64) -> Self {
         Self {
             cfg,
+            kind,
             rng: StdRng::seed_from_u64(seed),
             decision: None,
+            flight: None,
+            replans: 0,
             last: None,
         }
     }
@@ -46,7 +77,7 @@ impl ReplannerEnv {
         self.last.as_ref()
     }
 
-    fn draw_decision(&mut self) -> Decision {
+    fn draw_decision(&mut self) -> (Flight, Decision) {
         for _ in 0..64 {
             let forest = self.cfg.sample_forest(&mut self.rng);
             if let Some(d) = first_decision(&self.cfg, &forest) {
@@ -72,13 +103,23 @@ impl ReplannerEnv {
     }
 }
 
-/// The first decision a flight through `forest` meets, if it can be set up.
-pub fn first_decision(cfg: &ReplannerConfig, forest: &Forest) -> Option<Decision> {
+/// The first decision a flight through `forest` meets, if it can be set up, with the flight
+/// stopped there.
+pub fn first_decision(cfg: &ReplannerConfig, forest: &Forest) -> Option<(Flight, Decision)> {
     let mut flight = Flight::new(cfg, forest).ok()?;
-    match flight.next_event().ok()? {
-        Event::Goal => None,
+    let decision = next_decision(cfg, &mut flight).ok()??;
+    Some((flight, decision))
+}
+
+/// Flies on to the next conflict: `Ok(None)` at the goal, `Err(())` when the conflict leaves no
+/// control point to move (or the plan cannot be evaluated).
+fn next_decision(cfg: &ReplannerConfig, flight: &mut Flight) -> Result<Option<Decision>, ()> {
+    match flight.next_event().map_err(|_| ())? {
+        Event::Goal => Ok(None),
         Event::Conflict { sensed, group, .. } => {
-            Decision::new(&flight.plan, flight.u, &sensed, &group, cfg).ok()
+            Decision::new(&flight.plan, flight.u, &sensed, &group, cfg)
+                .map(Some)
+                .map_err(|_| ())
         }
     }
 }
@@ -99,9 +140,11 @@ impl Env for ReplannerEnv {
         if let Some(seed) = seed {
             self.rng = StdRng::seed_from_u64(seed);
         }
-        let d = self.draw_decision();
+        let (flight, d) = self.draw_decision();
         observation::write(&d, &self.cfg, obs);
         self.decision = Some(d);
+        self.flight = (self.kind == EpisodeKind::Flight).then_some(flight);
+        self.replans = 0;
         self.last = None;
         Ok(())
     }
@@ -110,13 +153,41 @@ impl Env for ReplannerEnv {
         check_len("action", self.cfg.action_dim(), action.len())?;
         check_len("observation", self.cfg.observation_dim(), obs.len())?;
         let d = self.decision.as_ref().ok_or(EnvError::NotReset)?;
-        let evaluation = d.evaluate(&d.displacements(action));
+        let displacements = d.displacements(action);
+        let evaluation = d.evaluate(&displacements);
         observation::write(d, &self.cfg, obs);
         self.last = Some(evaluation);
-        Ok(Step {
-            reward: evaluation.reward(self.cfg.infeasible_reward),
+        let reward = evaluation.reward(self.cfg.infeasible_reward);
+        let end = Step {
+            reward,
             terminated: true,
             truncated: false,
-        })
+        };
+        let Some(flight) = self.flight.as_mut() else {
+            return Ok(end);
+        };
+        // Flight episodes: apply the accepted relocation and fly on to the next decision.
+        let plan = match (evaluation.is_feasible(), d.apply(&displacements)) {
+            (true, Ok(plan)) => plan,
+            _ => return Ok(end),
+        };
+        flight.set_plan(plan);
+        self.replans += 1;
+        match next_decision(&self.cfg, flight) {
+            Ok(None) => Ok(end),
+            Err(()) => Ok(Step {
+                reward: reward + self.cfg.infeasible_reward,
+                ..end
+            }),
+            Ok(Some(next)) => {
+                observation::write(&next, &self.cfg, obs);
+                self.decision = Some(next);
+                Ok(Step {
+                    reward,
+                    terminated: false,
+                    truncated: self.replans >= self.cfg.max_replans_per_flight,
+                })
+            }
+        }
     }
 }

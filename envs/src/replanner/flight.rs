@@ -113,9 +113,9 @@ pub fn initial_plan(cfg: &ReplannerConfig, forest: &Forest) -> Result<Trajectory
 }
 
 /// The vehicle flying its plan through a forest, sensing every δ seconds.
-pub struct Flight<'a> {
-    cfg: &'a ReplannerConfig,
-    obstacles: &'a [Obstacle],
+pub struct Flight {
+    cfg: ReplannerConfig,
+    obstacles: Vec<Obstacle>,
     pub plan: Trajectory,
     /// Current normalised time u0.
     pub u: f64,
@@ -136,11 +136,11 @@ pub enum Event {
     Goal,
 }
 
-impl<'a> Flight<'a> {
-    pub fn new(cfg: &'a ReplannerConfig, forest: &'a Forest) -> Result<Self, SplineError> {
+impl Flight {
+    pub fn new(cfg: &ReplannerConfig, forest: &Forest) -> Result<Self, SplineError> {
         Ok(Self {
-            cfg,
-            obstacles: &forest.obstacles,
+            cfg: cfg.clone(),
+            obstacles: forest.obstacles.clone(),
             plan: initial_plan(cfg, forest)?,
             u: 0.0,
             known: vec![false; forest.obstacles.len()],

@@ -12,7 +12,7 @@ pub mod observation;
 pub mod presets;
 
 pub use decision::{Decision, DecisionError, Evaluation, MAX_RELOCATED, VehicleFrame, Verdict};
-pub use env::ReplannerEnv;
+pub use env::{EpisodeKind, ReplannerEnv};
 pub use flight::{FailureReason, FlightReport, Outcome, Relocator, ReplanRecord, fly};
 pub use presets::{
     ActionOrigin, AgilityWeights, ConfigError, Preset, ReplannerConfig, UnknownPreset,

@@ -86,6 +86,23 @@ fn check_dims(policy: &Policy, env: &impl Env) -> Result<(), EvalError> {
     Ok(())
 }
 
+/// Prints the table and the wall time, and writes the summary object to `json` if asked.
+fn report(
+    table: &str,
+    started: std::time::Instant,
+    json: Option<&std::path::Path>,
+    summary: &impl serde::Serialize,
+) -> Result<(), EvalError> {
+    print!("{table}");
+    let seconds = started.elapsed().as_secs_f64();
+    println!("  {:<32} {seconds:.1} s", "wall time");
+    if let Some(path) = json {
+        let text = serde_json::to_string_pretty(summary).unwrap_or_default();
+        write_file(path, &(text + "\n"))?;
+    }
+    Ok(())
+}
+
 fn eval_replanner(args: ReplannerArgs) -> Result<(), EvalError> {
     let policy = match &args.checkpoint {
         Some(dir) => Some(Policy::load(dir, "replanner")?),
@@ -120,16 +137,7 @@ fn eval_replanner(args: ReplannerArgs) -> Result<(), EvalError> {
     let started = std::time::Instant::now();
     let flights = evaluate_replanner(&cfg, agent, args.episodes, args.seed)?;
     let summary = ReplannerSummary::new(&cfg, agent.name(), args.seed, &flights);
-    print!("{}", summary.table());
-    println!(
-        "  {:<32} {:.1} s",
-        "wall time",
-        started.elapsed().as_secs_f64()
-    );
-    if let Some(path) = &args.json {
-        let text = serde_json::to_string_pretty(&summary).unwrap_or_default();
-        write_file(path, &(text + "\n"))?;
-    }
+    report(&summary.table(), started, args.json.as_deref(), &summary)?;
     if let Some(path) = &args.trace {
         let mut text = trace_lines(&cfg, &flights).join("\n");
         text.push('\n');
@@ -162,16 +170,7 @@ fn eval_pendulum(args: PendulumArgs) -> Result<(), EvalError> {
         u64::from(MAX_EPISODE_STEPS),
     )?;
     let summary = PendulumSummary::new("checkpoint", args.seed, &returns);
-    print!("{}", summary.table());
-    println!(
-        "  {:<32} {:.1} s",
-        "wall time",
-        started.elapsed().as_secs_f64()
-    );
-    if let Some(path) = &args.json {
-        let text = serde_json::to_string_pretty(&summary).unwrap_or_default();
-        write_file(path, &(text + "\n"))?;
-    }
+    report(&summary.table(), started, args.json.as_deref(), &summary)?;
     Ok(())
 }
 
