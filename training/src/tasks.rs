@@ -130,12 +130,16 @@ pub struct EnvOptions {
     /// Replanner episodes: `one_decision` (the thesis) or `flight` (a whole flight, one step per
     /// replan).
     pub replanner_episodes: EpisodeKind,
+    /// Replanner: an infeasible relocation scores −10 − this × min(constraint excess, 5)
+    /// (0 = the thesis's constant −10).
+    pub replanner_infeasible_shaping: f64,
 }
 
 impl Default for EnvOptions {
     fn default() -> Self {
         Self {
             replanner_episodes: EpisodeKind::OneDecision,
+            replanner_infeasible_shaping: 0.0,
         }
     }
 }

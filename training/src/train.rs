@@ -108,7 +108,11 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                 Ok(successes as f64 / flights.len().max(1) as f64)
             };
             let episodes = run.config.env.replanner_episodes;
-            let make_env = || ReplannerEnv::with_episodes(world.clone(), episodes, 0);
+            let shaping = run.config.env.replanner_infeasible_shaping;
+            let make_env = || {
+                ReplannerEnv::with_episodes(world.clone(), episodes, 0)
+                    .with_infeasible_shaping(shaping)
+            };
             train_on(run, make_env, "success_rate", &evaluate)
         }
         Task::Tracker => {

@@ -32,10 +32,17 @@ pub enum EpisodeKind {
     Flight,
 }
 
+/// Most constraint excess the shaped infeasible reward counts (normalised units).
+pub const MAX_SHAPED_VIOLATION: f64 = 5.0;
+
 /// The replanner as an RL environment.
 pub struct ReplannerEnv {
     cfg: ReplannerConfig,
     kind: EpisodeKind,
+    /// Beyond the thesis: an infeasible relocation scores infeasible_reward − shaping ×
+    /// min(violation, [`MAX_SHAPED_VIOLATION`]) instead of the constant, so the policy is pulled
+    /// toward feasibility by how far it missed (0 = the thesis's constant reward).
+    infeasible_shaping: f64,
     rng: StdRng,
     decision: Option<Decision>,
     /// The flight in progress (flight episodes).
@@ -55,12 +62,23 @@ impl ReplannerEnv {
         Self {
             cfg,
             kind,
+            infeasible_shaping: 0.0,
             rng: StdRng::seed_from_u64(seed),
             decision: None,
             flight: None,
             replans: 0,
             last: None,
         }
+    }
+
+    /// Shapes the infeasible reward by the constraint excess (see the field's docs).
+    pub fn with_infeasible_shaping(mut self, shaping: f64) -> Self {
+        self.infeasible_shaping = if shaping.is_finite() {
+            shaping.max(0.0)
+        } else {
+            0.0
+        };
+        self
     }
 
     pub fn config(&self) -> &ReplannerConfig {
@@ -157,7 +175,12 @@ impl Env for ReplannerEnv {
         let evaluation = d.evaluate(&displacements);
         observation::write(d, &self.cfg, obs);
         self.last = Some(evaluation);
-        let reward = evaluation.reward(self.cfg.infeasible_reward);
+        let reward = if evaluation.is_feasible() {
+            evaluation.reward(self.cfg.infeasible_reward)
+        } else {
+            self.cfg.infeasible_reward
+                - self.infeasible_shaping * evaluation.violation.clamp(0.0, MAX_SHAPED_VIOLATION)
+        };
         let end = Step {
             reward,
             terminated: true,
