@@ -121,9 +121,21 @@ impl Mlp {
         let last = self.layers.len() - 1;
         self.layers.iter().enumerate().fold(x, |x, (i, layer)| {
             let y = layer.forward(x);
-            if i < last { y.tanh() } else { y }
+            if i < last { tanh(y) } else { y }
         })
     }
+}
+
+/// tanh(x) = 1 − 2/(exp(2x) + 1), written with f32 `exp`: burn-ndarray evaluates `Tensor::tanh`
+/// element by element in f64 (≈ 10 ns each, most of a PPO minibatch's forward pass), `exp` in
+/// f32 (≈ 2 ns). Saturates correctly: exp(2x) = ∞ gives 1, exp(2x) = 0 gives −1.
+pub fn tanh(x: Tensor<2>) -> Tensor<2> {
+    (x.mul_scalar(2.0)
+        .exp()
+        .add_scalar(1.0)
+        .recip()
+        .mul_scalar(-2.0))
+    .add_scalar(1.0)
 }
 
 /// The actor-critic of SPEC §7.
@@ -282,4 +294,28 @@ pub fn gaussian_log_prob(actions: Tensor<2>, mean: Tensor<2>, log_std: Tensor<1>
 /// Entropy of the diagonal Gaussian: Σᵢ log σᵢ + ½(1 + ln 2π), a one-element tensor.
 pub fn gaussian_entropy(log_std: Tensor<1>) -> Tensor<1> {
     (log_std + 0.5 * (1.0 + LN_2PI)).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tanh_matches_the_f64_reference_and_saturates() {
+        let device = crate::policy::inference_device();
+        let xs: Vec<f32> = (0..2001)
+            .map(|i| (i as f32 - 1000.0) / 100.0)
+            .chain([-1e30, -100.0, 100.0, 1e30, 0.0])
+            .collect();
+        let n = xs.len();
+        let t = Tensor::<2>::from_data(TensorData::new(xs.clone(), [1, n]), &device);
+        let ys = tanh(t).into_data().try_to_vec::<f32>().unwrap();
+        for (x, y) in xs.iter().zip(ys) {
+            let want = f64::from(*x).tanh();
+            assert!(
+                (f64::from(y) - want).abs() < 1e-6,
+                "tanh({x}) = {y}, want {want}"
+            );
+        }
+    }
 }
