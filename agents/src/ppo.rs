@@ -53,6 +53,9 @@ pub enum PpoError {
     Checkpoint(#[from] knotfly_policies::CheckpointError),
     #[error("resume: {0}")]
     Resume(#[from] ResumeError),
+    /// A NaN or infinity appeared; nothing was updated with it (the last checkpoint is good).
+    #[error("non-finite value: {0}")]
+    NonFinite(String),
 }
 
 /// What one update measured (CleanRL's logged quantities).
@@ -387,7 +390,7 @@ impl<E: Env> Ppo<E> {
             let mut epoch_kl = 0.0;
             for indices in order.chunks_exact(minibatch) {
                 let (kl, ratio_error) =
-                    self.minibatch_step(indices, &advantages, &returns, learning_rate, &mut stats);
+                    self.minibatch_step(indices, &advantages, &returns, learning_rate, &mut stats)?;
                 epoch_kl = kl;
                 initial_ratio_error.get_or_insert(ratio_error);
             }
@@ -474,7 +477,14 @@ impl<E: Env> Ppo<E> {
             let ended: Vec<bool> = (0..n)
                 .map(|i| self.envs.terminated()[i] || self.envs.truncated()[i])
                 .collect();
+            check_finite("observation", self.envs.observations(), self.global_step)?;
             let mut rewards = self.envs.rewards().to_vec();
+            if let Some(i) = rewards.iter().position(|r| !r.is_finite()) {
+                return Err(PpoError::NonFinite(format!(
+                    "reward of env {i} at step {}",
+                    self.global_step
+                )));
+            }
             if let Some(scaler) = &mut self.reward_scaler {
                 scaler.scale(&mut rewards, &ended);
             }
@@ -537,7 +547,7 @@ impl<E: Env> Ppo<E> {
         returns: &[f32],
         learning_rate: f64,
         stats: &mut LossStats,
-    ) -> (f64, f64) {
+    ) -> Result<(f64, f64), PpoError> {
         let (m, d, a) = (
             indices.len(),
             self.rollout.observation_dim,
@@ -601,6 +611,13 @@ impl<E: Env> Ppo<E> {
             + value_loss.clone().mul_scalar(self.config.vf_coef);
         let mut grads = GradientsParams::from_grads(loss.backward(), model);
         let grad_norm = clip_global_norm(model, &mut grads, self.config.max_grad_norm);
+        if !grad_norm.is_finite() {
+            return Err(PpoError::NonFinite(format!(
+                "loss or gradient at update {}, step {} (gradient norm {grad_norm})",
+                self.updates + 1,
+                self.global_step
+            )));
+        }
         let model = self.model.clone();
         self.model = self.optimizer.step(learning_rate, model, grads);
 
@@ -612,7 +629,15 @@ impl<E: Env> Ppo<E> {
         stats.approx_kl += approx_kl;
         stats.clip_fraction += clip_fraction;
         stats.grad_norm += grad_norm;
-        (approx_kl, ratio_error)
+        Ok((approx_kl, ratio_error))
+    }
+}
+
+/// Fails on the first non-finite number of `values` (an environment's output).
+fn check_finite(what: &str, values: &[f32], step: u64) -> Result<(), PpoError> {
+    match values.iter().position(|x| !x.is_finite()) {
+        Some(i) => Err(PpoError::NonFinite(format!("{what}[{i}] at step {step}"))),
+        None => Ok(()),
     }
 }
 
