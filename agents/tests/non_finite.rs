@@ -41,7 +41,7 @@ impl Env for Faulty {
         Ok(Step {
             reward,
             terminated: false,
-            truncated: self.t % 10 == 0,
+            truncated: self.t.is_multiple_of(10),
         })
     }
 }
