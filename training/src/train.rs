@@ -60,6 +60,8 @@ pub enum TrainError {
     Ppo(#[from] PpoError),
     #[error("invalid world configuration: {0}")]
     World(#[from] knotfly_envs::replanner::ConfigError),
+    #[error("invalid tracker configuration: {0}")]
+    TrackerWorld(#[from] knotfly_envs::tracker::TrackerConfigError),
     #[error("checkpoint: {0}")]
     Checkpoint(#[from] CheckpointError),
     #[error("{path}: {source}")]
@@ -93,7 +95,7 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                 .map_err(|e: EnvError| TrainError::Evaluation(e.to_string()))?;
                 Ok(returns.iter().sum::<f64>() / returns.len().max(1) as f64)
             };
-            train_on(run, || Pendulum::new(0), "mean_return", &evaluate)
+            train_on(run, || Ok(Pendulum::new(0)), "mean_return", &evaluate)
         }
         Task::Replanner => {
             let world = replanner_world(run.preset)?;
@@ -110,16 +112,13 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
             let episodes = run.config.env.replanner_episodes;
             let shaping = run.config.env.replanner_infeasible_shaping;
             let make_env = || {
-                ReplannerEnv::with_episodes(world.clone(), episodes, 0)
-                    .with_infeasible_shaping(shaping)
+                Ok(ReplannerEnv::with_episodes(world.clone(), episodes, 0)
+                    .with_infeasible_shaping(shaping))
             };
             train_on(run, make_env, "success_rate", &evaluate)
         }
         Task::Tracker => {
             let world = TrackerConfig::thesis();
-            world
-                .validate()
-                .map_err(|e| TrainError::Evaluation(e.to_string()))?;
             let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
                 let make = || -> Result<Box<dyn TrackerController>, ControllerError> {
                     Ok(Box::new(policy.clone()))
@@ -130,7 +129,7 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                 // Score: minus the RMS position error in cm (x and y averaged).
                 Ok(-(rms.x_cm + rms.y_cm) / 2.0)
             };
-            let make_env = || TrackerEnv::new(world.clone(), 0).expect("validated above");
+            let make_env = || TrackerEnv::new(world.clone(), 0).map_err(TrainError::from);
             train_on(run, make_env, "minus_rms_position_cm", &evaluate)
         }
     }
@@ -140,15 +139,15 @@ type Evaluator<'a> = dyn Fn(&Policy, u64, u64) -> Result<f64, TrainError> + 'a;
 
 fn train_on<E: Env>(
     run: &TrainRun,
-    make_env: impl Fn() -> E,
+    make_env: impl Fn() -> Result<E, TrainError>,
     score_name: &str,
     evaluate: &Evaluator<'_>,
 ) -> Result<TrainSummary, TrainError> {
     let task = run.task.name();
-    let fresh_envs = |n: usize| (0..n).map(|_| make_env()).collect::<Vec<E>>();
+    let fresh_envs = |n: usize| (0..n).map(|_| make_env()).collect::<Result<Vec<E>, _>>();
     let (mut ppo, mut state) = match &run.resume {
         None => {
-            let ppo = Ppo::new(run.config.ppo.clone(), fresh_envs(run.config.ppo.num_envs))?;
+            let ppo = Ppo::new(run.config.ppo.clone(), fresh_envs(run.config.ppo.num_envs)?)?;
             let state = LoopState {
                 best: None,
                 next_eval: run.config.evaluation.every_steps,
@@ -159,7 +158,7 @@ fn train_on<E: Env>(
         }
         Some(dir) => {
             let saved = TrainerState::load(dir).map_err(PpoError::from)?;
-            let (mut ppo, run_state) = Ppo::resume(fresh_envs(saved.config.num_envs), dir, task)?;
+            let (mut ppo, run_state) = Ppo::resume(fresh_envs(saved.config.num_envs)?, dir, task)?;
             ppo.set_total_steps(run.config.ppo.total_steps);
             let state = serde_json::from_value(run_state).map_err(|e| TrainError::Io {
                 path: dir.join(knotfly_agents::resume::TRAINER_FILE),

@@ -25,7 +25,7 @@ impl Error {
         match self {
             Error::ConfigFile(_) | Error::Config(_) => 2,
             Error::Train(TrainError::Ppo(knotfly_agents::PpoError::Config(_))) => 2,
-            Error::Train(TrainError::World(_)) => 2,
+            Error::Train(TrainError::World(_) | TrainError::TrackerWorld(_)) => 2,
             Error::Train(TrainError::Ppo(knotfly_agents::PpoError::Resume(_))) => 2,
             Error::Train(TrainError::Ppo(knotfly_agents::PpoError::Checkpoint(_))) => 2,
             _ => 1,
