@@ -14,6 +14,8 @@ use knotfly_envs::{Env, EnvError};
 use knotfly_policies::{CheckpointError, Policy};
 use knotfly_policies::{ControllerError, TrackerController};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 /// What to train.
@@ -29,6 +31,9 @@ pub struct TrainRun {
     /// Stop (after writing `checkpoints/last`) once this many steps are trained, as if the run
     /// had been interrupted there; a later `resume` continues it.
     pub stop_after: Option<u64>,
+    /// Set from outside (the binary's Ctrl-C handler) to stop after the current update, writing
+    /// `checkpoints/last` first.
+    pub interrupt: Option<Arc<AtomicBool>>,
 }
 
 /// The training loop's own state, saved in every checkpoint for `--resume`.
@@ -51,6 +56,8 @@ pub struct TrainSummary {
     pub rollout_seconds: f64,
     pub update_seconds: f64,
     pub checkpoints: PathBuf,
+    /// The run stopped early on an interrupt (its `last` checkpoint is where it stopped).
+    pub interrupted: bool,
 }
 
 /// Why a run stopped.
@@ -188,7 +195,11 @@ fn train_on<E: Env>(
         let sps =
             report.global_step as f64 / (state.rollout_seconds + state.update_seconds).max(1e-9);
         log.update(&report, sps);
-        let stopping = run.stop_after.is_some_and(|s| report.global_step >= s);
+        let interrupted = run
+            .interrupt
+            .as_ref()
+            .is_some_and(|f| f.load(Ordering::SeqCst));
+        let stopping = interrupted || run.stop_after.is_some_and(|s| report.global_step >= s);
         if report.global_step >= state.next_eval || ppo.finished() || stopping {
             state.next_eval += run.config.evaluation.every_steps;
             let policy = Policy::new(ppo.checkpoint(task, preset));
@@ -221,6 +232,10 @@ fn train_on<E: Env>(
         }
     }
     log.finish();
+    let interrupted = run
+        .interrupt
+        .as_ref()
+        .is_some_and(|f| f.load(Ordering::SeqCst));
     Ok(TrainSummary {
         steps: ppo.global_step(),
         seconds: started.elapsed().as_secs_f64(),
@@ -229,6 +244,7 @@ fn train_on<E: Env>(
         rollout_seconds: state.rollout_seconds,
         update_seconds: state.update_seconds,
         checkpoints,
+        interrupted,
     })
 }
 

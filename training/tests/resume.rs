@@ -34,6 +34,7 @@ fn small_run(out: PathBuf) -> TrainRun {
         out,
         resume: None,
         stop_after: None,
+        interrupt: None,
     }
 }
 

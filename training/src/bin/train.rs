@@ -6,6 +6,8 @@ use knotfly_training::cli::TrainCli;
 use knotfly_training::tasks::{ConfigFileError, TrainConfig};
 use knotfly_training::train::{TrainError, TrainRun, default_out_dir, train};
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// What can go wrong before or during training.
 #[derive(Debug, thiserror::Error)]
@@ -18,6 +20,8 @@ enum Error {
     Train(#[from] TrainError),
     #[error("cannot start the thread pool: {0}")]
     Pool(#[from] rayon::ThreadPoolBuildError),
+    #[error("cannot install the Ctrl-C handler: {0}")]
+    Signal(#[from] ctrlc::Error),
 }
 
 impl Error {
@@ -36,7 +40,8 @@ impl Error {
 fn main() -> ExitCode {
     let cli = TrainCli::parse();
     match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(false) => ExitCode::SUCCESS,
+        Ok(true) => ExitCode::from(130),
         Err(e) => {
             eprintln!("train: error: {e}");
             ExitCode::from(e.exit_code())
@@ -52,7 +57,11 @@ fn saved_preset(dir: &std::path::Path) -> Result<Option<Preset>, Error> {
     Ok(checkpoint.meta.preset.and_then(|name| name.parse().ok()))
 }
 
-fn run(cli: TrainCli) -> Result<(), Error> {
+fn run(cli: TrainCli) -> Result<bool, Error> {
+    // Ctrl-C finishes the current update, writes checkpoints/last, flushes TensorBoard, exits 130.
+    let interrupt = Arc::new(AtomicBool::new(false));
+    let flag = interrupt.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))?;
     let preset = match &cli.resume {
         Some(dir) => saved_preset(dir)?.or(cli.preset).unwrap_or(Preset::Default),
         None => cli.preset.unwrap_or(Preset::Default),
@@ -98,6 +107,7 @@ fn run(cli: TrainCli) -> Result<(), Error> {
         out,
         resume: cli.resume.clone(),
         stop_after: None,
+        interrupt: Some(interrupt.clone()),
     };
     println!(
         "training {} for {} steps ({} envs, seed {}) into {}",
@@ -121,5 +131,11 @@ fn run(cli: TrainCli) -> Result<(), Error> {
         summary.best_score,
         summary.checkpoints.display()
     );
-    Ok(())
+    if summary.interrupted {
+        eprintln!(
+            "train: interrupted; resume with --resume {}",
+            summary.checkpoints.join("last").display()
+        );
+    }
+    Ok(summary.interrupted)
 }

@@ -1,0 +1,90 @@
+//! The `train` command line: bad input exits with code 2; Ctrl-C (SIGINT) finishes the current
+//! update, writes a loadable `checkpoints/last`, and exits with 130; `--resume` continues it.
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("knotfly-train-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+#[test]
+fn bad_input_exits_with_2() {
+    let bad_toml = scratch("bad.toml");
+    std::fs::write(&bad_toml, "[ppo]\nlearning_rate = 0.1\nnot_a_field = 1\n").unwrap();
+    let bad_toml = bad_toml.to_string_lossy().into_owned();
+    for args in [
+        vec!["flyer"],
+        vec!["pendulum", "--steps", "0"],
+        vec!["pendulum", "--envs", "0"],
+        vec!["replanner", "--preset", "fast"],
+        vec!["pendulum", "--config", "/nonexistent/config.toml"],
+        vec!["pendulum", "--config", bad_toml.as_str()],
+        vec!["pendulum", "--resume", "/nonexistent/checkpoint"],
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_train"))
+            .args(&args)
+            .output()
+            .unwrap();
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["pendulum", "--config", bad_toml.as_str()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("line 3") && stderr.contains("not_a_field"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn sigint_writes_a_checkpoint_and_exits_130() {
+    let out = scratch("sigint");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["pendulum", "--steps", "100000000", "--out"])
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait until training is under way (the run directory exists), then interrupt.
+    let started = Instant::now();
+    while !out.join("evaluations.csv").exists() && started.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let killed = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130));
+    let last = out.join("checkpoints/last");
+    let device = knotfly_policies::policy::inference_device();
+    let checkpoint = knotfly_policies::Checkpoint::load(&last, &device).unwrap();
+    assert!(checkpoint.meta.steps > 0);
+    // The interrupted run resumes (here: to a total just past where it stopped).
+    let steps = (checkpoint.meta.steps + 2048).to_string();
+    let resumed = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["pendulum", "--steps", steps.as_str(), "--resume"])
+        .arg(&last)
+        .output()
+        .unwrap();
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    let after = knotfly_policies::Checkpoint::load(&last, &device).unwrap();
+    assert!(after.meta.steps > checkpoint.meta.steps);
+    let _ = std::fs::remove_dir_all(&out);
+}
