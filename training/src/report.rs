@@ -231,3 +231,31 @@ impl PendulumSummary {
         )
     }
 }
+
+/// A report file that could not be written or drawn.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    #[error("cannot write {path}: {source}")]
+    Write {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("cannot draw {path}: {message}")]
+    Plot { path: String, message: String },
+}
+
+/// Writes `contents` to `path`.
+pub fn write_file(path: &std::path::Path, contents: &str) -> Result<(), OutputError> {
+    std::fs::write(path, contents).map_err(|source| OutputError::Write {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// The error of a failed plot of `path`.
+pub fn plot_error(path: &std::path::Path, error: impl std::fmt::Display) -> OutputError {
+    OutputError::Plot {
+        path: path.display().to_string(),
+        message: error.to_string(),
+    }
+}

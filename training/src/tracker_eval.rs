@@ -7,6 +7,7 @@
 //! RMS values are over all agent steps (after each step) of all episodes, terminated ones
 //! included up to their last step.
 
+use crate::report::{plot_error, write_file};
 use crate::tracker_plot;
 use clap::ValueEnum;
 use knotfly_envs::env::{Env, EnvError};
@@ -105,13 +106,8 @@ pub enum TrackerEvalError {
     Controller(#[from] ControllerError),
     #[error("environment: {0}")]
     Env(#[from] EnvError),
-    #[error("cannot write {path}: {source}")]
-    Write {
-        path: String,
-        source: std::io::Error,
-    },
-    #[error("cannot draw {path}: {message}")]
-    Plot { path: String, message: String },
+    #[error(transparent)]
+    Output(#[from] crate::report::OutputError),
 }
 
 impl TrackerEvalError {
@@ -315,13 +311,6 @@ pub fn table(summaries: &[TrackerSummary]) -> String {
     out
 }
 
-fn write_file(path: &std::path::Path, contents: &str) -> Result<(), TrackerEvalError> {
-    std::fs::write(path, contents).map_err(|source| TrackerEvalError::Write {
-        path: path.display().to_string(),
-        source,
-    })
-}
-
 /// Builds a fresh controller for one episode.
 pub type Factory<'a> =
     Box<dyn Fn() -> Result<Box<dyn TrackerController>, ControllerError> + Sync + 'a>;
@@ -379,10 +368,7 @@ pub fn run(args: TrackerArgs) -> Result<(), TrackerEvalError> {
         write_file(path, &(text + "\n"))?;
     }
     if let Some(path) = &args.plot {
-        tracker_plot::plot_tracking(&traces, path).map_err(|e| TrackerEvalError::Plot {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
+        tracker_plot::plot_tracking(&traces, path).map_err(|e| plot_error(path, e))?;
     }
     Ok(())
 }

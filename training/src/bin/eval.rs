@@ -8,7 +8,7 @@ use knotfly_policies::{CheckpointError, Policy};
 use knotfly_training::cli::{ActArgs, EvalCli, EvalTask, PendulumArgs, ReplannerArgs};
 use knotfly_training::evaluate::{ReplannerAgent, evaluate_episodes, evaluate_replanner};
 use knotfly_training::plot::plot_flight;
-use knotfly_training::report::PendulumSummary;
+use knotfly_training::report::{PendulumSummary, plot_error, write_file};
 use knotfly_training::report::{ReplannerSummary, trace_lines};
 use std::process::ExitCode;
 
@@ -36,13 +36,8 @@ fn main() -> ExitCode {
 enum EvalError {
     #[error("invalid configuration: {0}")]
     Config(#[from] knotfly_envs::replanner::ConfigError),
-    #[error("cannot write {path}: {source}")]
-    Write {
-        path: String,
-        source: std::io::Error,
-    },
-    #[error("cannot draw {path}: {message}")]
-    Plot { path: String, message: String },
+    #[error(transparent)]
+    Output(#[from] knotfly_training::report::OutputError),
     #[error("simulation failed: {0}")]
     Simulation(#[from] knotfly_envs::SplineError),
     #[error("{0}")]
@@ -65,13 +60,6 @@ impl EvalError {
             _ => 2,
         }
     }
-}
-
-fn write_file(path: &std::path::Path, contents: &str) -> Result<(), EvalError> {
-    std::fs::write(path, contents).map_err(|source| EvalError::Write {
-        path: path.display().to_string(),
-        source,
-    })
 }
 
 /// Checks that `policy` acts in an environment with `env`'s observation and action sizes.
@@ -149,10 +137,7 @@ fn eval_replanner(args: ReplannerArgs) -> Result<(), EvalError> {
             .find(|f| f.episode == args.plot_episode)
             .or(flights.first());
         if let Some(flight) = flight {
-            plot_flight(&cfg, flight, path).map_err(|e| EvalError::Plot {
-                path: path.display().to_string(),
-                message: e.to_string(),
-            })?;
+            plot_flight(&cfg, flight, path).map_err(|e| plot_error(path, e))?;
         }
     }
     Ok(())
