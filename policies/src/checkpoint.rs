@@ -229,28 +229,44 @@ impl Checkpoint {
             path: meta_path.clone(),
             source,
         })?;
-        let meta = parse_meta(&meta_path, &text)?;
         let weights_path = dir.join(WEIGHTS_FILE);
         let bytes = std::fs::read(&weights_path).map_err(|source| CheckpointError::Io {
             path: weights_path.clone(),
             source,
         })?;
-        let tensors = validate_tensors(&weights_path, &bytes, &meta.network)?;
+        Self::from_bytes(dir, &text, &bytes, device)
+    }
+
+    /// Validates and loads a checkpoint from the contents of its two files (`policy.json` text
+    /// and `policy.safetensors` bytes); `dir` only names them in errors. The shipped policies
+    /// ([`crate::pretrained`]) are compiled in and loaded this way.
+    pub fn from_bytes(
+        dir: &Path,
+        meta_text: &str,
+        weights: &[u8],
+        device: &Device,
+    ) -> Result<Self, CheckpointError> {
+        let meta = parse_meta(&dir.join(META_FILE), meta_text)?;
+        let tensors = validate_tensors(&dir.join(WEIGHTS_FILE), weights, &meta.network)?;
         let model = model_from_tensors(&meta.network, tensors, device);
         Ok(Self { meta, model })
     }
 
     /// Loads `dir` and checks that it holds a policy for `task`.
     pub fn load_for_task(dir: &Path, task: &str, device: &Device) -> Result<Self, CheckpointError> {
-        let checkpoint = Self::load(dir, device)?;
-        if checkpoint.meta.task != task {
+        Self::load(dir, device)?.for_task(dir, task)
+    }
+
+    /// This checkpoint if it holds a policy for `task` (`dir` names it in the error).
+    pub fn for_task(self, dir: &Path, task: &str) -> Result<Self, CheckpointError> {
+        if self.meta.task != task {
             return Err(CheckpointError::WrongTask {
                 path: dir.join(META_FILE),
                 expected: task.into(),
-                found: checkpoint.meta.task,
+                found: self.meta.task,
             });
         }
-        Ok(checkpoint)
+        Ok(self)
     }
 }
 

@@ -11,9 +11,11 @@
 //! doubling).
 
 pub mod checkpoint;
+pub mod fast_mlp;
 pub mod network;
 pub mod normalization;
 pub mod policy;
+pub mod pretrained;
 pub mod replanner;
 pub mod riccati;
 pub mod tracker;
@@ -23,7 +25,9 @@ pub use network::{ActorCritic, NetworkConfig};
 pub use normalization::RunningMeanStd;
 pub use policy::{Policy, PolicyError};
 
-pub use replanner::{Heuristic, Oracle, OracleConfig};
+pub use fast_mlp::FastPolicy;
+pub use replanner::{Heuristic, Oracle, OracleConfig, Replanner, ReplannerError};
 pub use tracker::{
-    ControllerError, ControllerInput, FlatnessConfig, FlatnessController, TrackerController,
+    ControllerError, ControllerInput, FlatnessConfig, FlatnessController, Tracker,
+    TrackerController, TrackerError,
 };

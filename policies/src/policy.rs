@@ -12,6 +12,8 @@ use std::path::Path;
 pub enum PolicyError {
     #[error("observation batch has {got} numbers, expected a multiple of {dim}")]
     ObservationLength { dim: usize, got: usize },
+    #[error("action buffer has {got} numbers, the policy acts in {dim}")]
+    ActionLength { dim: usize, got: usize },
     #[error("observation element {index} is not finite")]
     NonFinite { index: usize },
 }

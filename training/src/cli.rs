@@ -79,18 +79,14 @@ impl ReplannerPolicy {
 
 #[derive(Debug, clap::Args)]
 pub struct ReplannerArgs {
-    /// Baseline to evaluate (when no --checkpoint is given).
-    #[arg(
-        long,
-        value_enum,
-        default_value = "oracle",
-        conflicts_with = "checkpoint"
-    )]
-    pub policy: ReplannerPolicy,
+    /// Baseline to evaluate instead of a trained policy. With neither --policy nor
+    /// --checkpoint, the shipped default policy of the preset (policies/pretrained/) flies.
+    #[arg(long, value_enum, conflicts_with = "checkpoint")]
+    pub policy: Option<ReplannerPolicy>,
     /// A checkpoint directory written by `train replanner`.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
-    /// World preset (default: the checkpoint's, else `default`).
+    /// World preset (default: the checkpoint's, else `default`; also picks the shipped policy).
     #[arg(long, value_parser = parse_preset)]
     pub preset: Option<Preset>,
     /// Obstacle density ρ, obstacles/m² (default: the preset's, 0.1).

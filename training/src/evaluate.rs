@@ -16,14 +16,15 @@ use rand::rngs::StdRng;
 use rayon::prelude::*;
 
 use knotfly_envs::{Env, EnvError};
-use knotfly_policies::Policy;
+use knotfly_policies::{FastPolicy, Policy};
 
 /// Who relocates in an evaluated flight.
 #[derive(Debug, Clone, Copy)]
 pub enum ReplannerAgent<'a> {
     Heuristic,
     Oracle,
-    Trained(&'a Policy),
+    /// A trained policy, on the fast inference path the embedding API uses.
+    Trained(&'a FastPolicy),
 }
 
 impl ReplannerAgent<'_> {

@@ -13,6 +13,7 @@ use clap::ValueEnum;
 use knotfly_envs::env::{Env, EnvError};
 use knotfly_envs::seeding::derive;
 use knotfly_envs::tracker::{OBSERVATION_DIM, TrackerConfig, TrackerConfigError, TrackerEnv};
+use knotfly_policies::FastPolicy;
 use knotfly_policies::tracker::{
     ControllerError, ControllerInput, FlatnessConfig, FlatnessController, TrackerController,
 };
@@ -67,8 +68,9 @@ impl TrackerControllerKind {
 #[derive(Debug, clap::Args)]
 pub struct TrackerArgs {
     /// Controllers to compare on the same trajectories (repeat, or a comma list; `--policy` is
-    /// SPEC §10's name for it).
-    #[arg(long, visible_alias = "policy", value_enum, value_delimiter = ',', default_values_t = [TrackerControllerKind::Lqr, TrackerControllerKind::Lqi])]
+    /// SPEC §10's name for it). Default: lqr and lqi, plus the shipped default policy
+    /// (policies/pretrained/tracker) when no --checkpoint is given.
+    #[arg(long, visible_alias = "policy", value_enum, value_delimiter = ',')]
     pub controller: Vec<TrackerControllerKind>,
     /// A checkpoint written by `train tracker`, flown on the same trajectories as the
     /// controllers (row `ppo` of the table).
@@ -325,25 +327,38 @@ pub fn run(args: TrackerArgs) -> Result<(), TrackerEvalError> {
     let record = args.plot.as_ref().map(|_| args.plot_episode);
     let mut summaries = Vec::new();
     let mut traces = Vec::new();
+    let checkpoint_error = |e: knotfly_policies::CheckpointError| {
+        TrackerEvalError::Checkpoint(e.to_string())
+    };
+    let kinds = if args.controller.is_empty() {
+        vec![TrackerControllerKind::Lqr, TrackerControllerKind::Lqi]
+    } else {
+        args.controller.clone()
+    };
     let policy = match &args.checkpoint {
-        Some(dir) => Some(
-            knotfly_policies::Policy::load(dir, "tracker")
-                .map_err(|e| TrackerEvalError::Checkpoint(e.to_string()))?,
-        ),
+        Some(dir) => Some((
+            FastPolicy::load(dir, "tracker").map_err(checkpoint_error)?,
+            "ppo".to_string(),
+        )),
+        None if args.controller.is_empty() => {
+            let shipped = knotfly_policies::pretrained::TRACKER;
+            let policy = FastPolicy::new(&shipped.checkpoint().map_err(checkpoint_error)?);
+            Some((policy, format!("ppo ({})", shipped.name)))
+        }
         None => None,
     };
     let mut controllers: Vec<(String, Factory<'_>)> = Vec::new();
-    for kind in &args.controller {
+    for kind in &kinds {
         if !controllers.iter().any(|(name, _)| name == kind.name()) {
             let kind = *kind;
             let cfg = &cfg;
             controllers.push((kind.name().to_string(), Box::new(move || kind.build(cfg))));
         }
     }
-    if let Some(policy) = &policy {
+    if let Some((policy, name)) = &policy {
         let make: Factory<'_> =
             Box::new(move || Ok(Box::new(policy.clone()) as Box<dyn TrackerController>));
-        controllers.push(("ppo".to_string(), make));
+        controllers.push((name.clone(), make));
     }
     for (name, make) in &controllers {
         let results = evaluate_tracker(&cfg, make, args.episodes, args.seed, record)?;

@@ -11,7 +11,7 @@ use knotfly_envs::pendulum::{MAX_EPISODE_STEPS, Pendulum};
 use knotfly_envs::replanner::{Outcome, Preset, ReplannerConfig, ReplannerEnv};
 use knotfly_envs::tracker::{TrackerConfig, TrackerEnv};
 use knotfly_envs::{Env, EnvError};
-use knotfly_policies::{CheckpointError, Policy};
+use knotfly_policies::{CheckpointError, FastPolicy, Policy};
 use knotfly_policies::{ControllerError, TrackerController};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -107,8 +107,9 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
         Task::Replanner => {
             let world = replanner_world(run.preset)?;
             let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
+                let policy = FastPolicy::from(policy);
                 let flights =
-                    evaluate_replanner(&world, ReplannerAgent::Trained(policy), episodes, seed)
+                    evaluate_replanner(&world, ReplannerAgent::Trained(&policy), episodes, seed)
                         .map_err(|e| TrainError::Evaluation(e.to_string()))?;
                 let successes = flights
                     .iter()

@@ -16,7 +16,8 @@
 
 use super::conflict::{conflicts, first_conflict_group};
 use super::constraints::{Tolerance, check_plan, plan_yaw};
-use super::{Decision, DecisionError, ReplannerConfig, Verdict, observation};
+use super::replan::{Relocation, ReplanError, ReplanOutcome, replan};
+use super::{Decision, ReplannerConfig, Verdict};
 use crate::bspline::{BSpline, Point, SplineError, Trajectory};
 use crate::forest::{Forest, Obstacle};
 use serde::{Deserialize, Serialize};
@@ -219,27 +220,20 @@ pub fn fly(
     let mut flight = Flight::new(cfg, forest)?;
     let initial = flight.plan.clone();
     let mut replans = Vec::new();
-    let mut obs = vec![0.0f32; cfg.observation_dim()];
+    let mut obs = Vec::new();
     let failure = loop {
         match flight.next_event()? {
             Event::Goal => break None,
             Event::Conflict {
                 sensed,
-                group,
                 detected_at,
+                ..
             } => {
                 if replans.len() >= cfg.max_replans_per_flight {
                     break Some(FailureReason::Timeout);
                 }
-                let record = replan(
-                    cfg,
-                    &flight,
-                    sensed,
-                    &group,
-                    detected_at,
-                    relocator,
-                    &mut obs,
-                );
+                let record =
+                    replan_recorded(cfg, &flight, sensed, detected_at, relocator, &mut obs)?;
                 let accepted = record.after.clone();
                 replans.push(record);
                 match accepted {
@@ -262,16 +256,17 @@ pub fn fly(
     })
 }
 
-/// One detect → insert → relocate → check cycle.
-fn replan(
+/// One detect → insert → relocate → check cycle ([`replan`]), recorded.
+fn replan_recorded(
     cfg: &ReplannerConfig,
     flight: &Flight,
     sensed: Vec<Obstacle>,
-    group: &[usize],
     detected_at: Instant,
     relocator: &mut dyn Relocator,
-    obs: &mut [f32],
-) -> ReplanRecord {
+    obs: &mut Vec<f32>,
+) -> Result<ReplanRecord, SplineError> {
+    let outcome = replan(cfg, &flight.plan, flight.u, &sensed, relocator, obs);
+    let latency_us = detected_at.elapsed().as_secs_f64() * 1e6;
     let mut record = ReplanRecord {
         u0: flight.u,
         u_bar: f64::NAN,
@@ -281,37 +276,38 @@ fn replan(
         action: Vec::new(),
         sensed: Vec::new(),
         verdict: String::new(),
-        latency_us: 0.0,
+        latency_us,
         agility_cost: None,
     };
-    let decision = Decision::new(&flight.plan, flight.u, &sensed, group, cfg);
-    match decision {
-        Err(e) => {
-            record.verdict = match e {
-                DecisionError::NoSafeControlPoint | DecisionError::SafetyRule { .. } => {
-                    "safety_rule".into()
-                }
-                other => other.to_string(),
-            };
+    let describe = |r: Relocation, record: &mut ReplanRecord| {
+        record.u_bar = r.inserted_knot;
+        record.moved = r.moved;
+        record.action = r.action;
+    };
+    match outcome {
+        Err(ReplanError::Spline(e)) => return Err(e),
+        Err(other) => record.verdict = other.to_string(),
+        // The flight only replans when it found a conflict, so this does not happen.
+        Ok(ReplanOutcome::Clear) => record.verdict = "clear".into(),
+        Ok(ReplanOutcome::Replanned { plan, relocation }) => {
+            record.verdict = Verdict::Accepted.name().into();
+            record.agility_cost = Some(relocation.evaluation.agility_cost);
+            record.after = Some(plan);
+            describe(relocation, &mut record);
         }
-        Ok(d) => {
-            observation::write(&d, cfg, obs);
-            let action = relocator.relocate(&d, obs);
-            let displacements = d.displacements(&action);
-            let evaluation = d.evaluate(&displacements);
-            record.u_bar = d.u_bar;
-            record.moved = d.moved.clone();
-            record.action = action;
-            record.verdict = evaluation.verdict.name().into();
-            if evaluation.verdict == Verdict::Accepted {
-                record.after = d.apply(&displacements).ok();
-                record.agility_cost = Some(evaluation.agility_cost);
+        Ok(ReplanOutcome::NoFeasibleRelocation {
+            rejection,
+            relocation,
+            ..
+        }) => {
+            record.verdict = rejection.name().into();
+            if let Some(r) = relocation {
+                describe(r, &mut record);
             }
         }
     }
-    record.latency_us = detected_at.elapsed().as_secs_f64() * 1e6;
     record.sensed = sensed;
-    record
+    Ok(record)
 }
 
 /// Checks the flown path against every obstacle and every dynamic limit, densely (four times

@@ -1,6 +1,6 @@
 //! The replanner task (thesis ch. 3, SPEC §5): the world's numbers ([`presets`]), conflict
 //! detection ([`conflict`]), one replanning decision ([`decision`]), the policy's view of it
-//! ([`observation`]), the one-decision training environment ([`env`]) and the closed-loop forest
+//! ([`observation`]), one replan as a flight stack runs it ([`replan`]), the one-decision training environment ([`env`]) and the closed-loop forest
 //! flight ([`flight`]).
 
 pub mod conflict;
@@ -10,10 +10,14 @@ pub mod env;
 pub mod flight;
 pub mod observation;
 pub mod presets;
+pub mod replan;
 
 pub use decision::{Decision, DecisionError, Evaluation, MAX_RELOCATED, VehicleFrame, Verdict};
 pub use env::{EpisodeKind, ReplannerEnv};
 pub use flight::{FailureReason, FlightReport, Outcome, Relocator, ReplanRecord, fly};
+pub use replan::{
+    MAX_PLAN_DURATION_S, Rejection, Relocation, ReplanError, ReplanOutcome, replan,
+};
 pub use presets::{
     ActionOrigin, AgilityWeights, ConfigError, Preset, ReplannerConfig, UnknownPreset,
 };

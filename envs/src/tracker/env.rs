@@ -67,6 +67,37 @@ impl TrackerSnapshot {
     }
 }
 
+/// The observation (4.21) of a state (module docs): `snapshot.last_action` is A(t−1),
+/// `action_before_last` is A(t−2). Non-finite values (a diverged state, which terminates the
+/// episode) are written as 0 so a network never sees NaN. The environment and the embedding
+/// API (`knotfly_policies::Tracker`) both build their observations here.
+pub fn observation(
+    snapshot: &TrackerSnapshot,
+    action_before_last: [f64; 2],
+) -> [f32; OBSERVATION_DIM] {
+    let [ex, ey, evx, evy] = snapshot.errors();
+    let a = snapshot.last_action;
+    let p = snapshot.body.position;
+    let values = [
+        ex,
+        ey,
+        evx,
+        evy,
+        a[0] - action_before_last[0],
+        a[1] - action_before_last[1],
+        p.x,
+        p.y,
+        p.z,
+    ];
+    values.map(|v| if v.is_finite() { v as f32 } else { 0.0 })
+}
+
+/// The action the vehicle receives for a commanded one: each component clipped to ±`limit`,
+/// a non-finite component replaced by 0 (level).
+pub fn applied_action(action: [f64; 2], limit: f64) -> [f64; 2] {
+    action.map(|a| if a.is_finite() { a.clamp(-limit, limit) } else { 0.0 })
+}
+
 struct Episode {
     trajectory: TrackerTrajectory,
     body: RigidBodyState,
@@ -153,21 +184,10 @@ impl TrackerEnv {
     }
 
     fn write_observation(&self, out: &mut [f32]) {
-        let Some(s) = self.snapshot() else { return };
-        let Some(e) = self.episode.as_ref() else {
+        let (Some(s), Some(e)) = (self.snapshot(), self.episode.as_ref()) else {
             return;
         };
-        let [ex, ey, evx, evy] = s.errors();
-        let da = [
-            e.actions[0][0] - e.actions[1][0],
-            e.actions[0][1] - e.actions[1][1],
-        ];
-        let p = s.body.position;
-        let values = [ex, ey, evx, evy, da[0], da[1], p.x, p.y, p.z];
-        for (o, v) in out.iter_mut().zip(values) {
-            // A diverged state (which terminates the episode) must not feed NaN to a network.
-            *o = if v.is_finite() { v as f32 } else { 0.0 };
-        }
+        out.copy_from_slice(&observation(&s, e.actions[1]));
     }
 
     /// The area's diagonal at the feasible speed: the trajectory of last resort.
@@ -251,14 +271,7 @@ impl Env for TrackerEnv {
         check_len("observation", OBSERVATION_DIM, observation.len())?;
         let limit = self.cfg.action_limit;
         let dt = self.cfg.step_dt();
-        let applied = [0, 1].map(|i| {
-            let a = f64::from(action[i]);
-            if a.is_finite() {
-                a.clamp(-limit, limit)
-            } else {
-                0.0
-            }
-        });
+        let applied = applied_action([f64::from(action[0]), f64::from(action[1])], limit);
         let cfg = &self.cfg;
         let e = match self.episode.as_mut() {
             Some(e) if !e.over => e,

@@ -9,7 +9,7 @@ pub mod firmware;
 pub mod trajectories;
 
 pub use dynamics::{RigidBodyState, VehicleParams};
-pub use env::{OBSERVATION_DIM, TrackerEnv, TrackerSnapshot};
+pub use env::{OBSERVATION_DIM, TrackerEnv, TrackerSnapshot, applied_action, observation};
 pub use firmware::{Firmware, FirmwareGains, Setpoint};
 pub use trajectories::{FlightEnvelope, Reference, TrackerTrajectory, TrajectoryConfig};
 

@@ -4,8 +4,10 @@ use clap::Parser;
 use knotfly_envs::Env;
 use knotfly_envs::pendulum::{MAX_EPISODE_STEPS, Pendulum};
 use knotfly_envs::replanner::{Preset, ReplannerEnv};
-use knotfly_policies::{CheckpointError, Policy};
-use knotfly_training::cli::{ActArgs, EvalCli, EvalTask, PendulumArgs, ReplannerArgs};
+use knotfly_policies::{CheckpointError, FastPolicy, Policy, pretrained};
+use knotfly_training::cli::{
+    ActArgs, EvalCli, EvalTask, PendulumArgs, ReplannerArgs, ReplannerPolicy,
+};
 use knotfly_training::evaluate::{ReplannerAgent, evaluate_episodes, evaluate_replanner};
 use knotfly_training::plot::plot_flight;
 use knotfly_training::report::{PendulumSummary, plot_error, write_file};
@@ -91,12 +93,19 @@ fn report(
     Ok(())
 }
 
+/// What flies the replanner evaluation.
+enum Choice {
+    Baseline(ReplannerPolicy),
+    /// A trained policy and the name reports give it.
+    Trained(Policy, String),
+}
+
 fn eval_replanner(args: ReplannerArgs) -> Result<(), EvalError> {
-    let policy = match &args.checkpoint {
-        Some(dir) => Some(Policy::load(dir, "replanner")?),
+    let checkpoint = match &args.checkpoint {
+        Some(dir) => Some((Policy::load(dir, "replanner")?, "checkpoint".to_string())),
         None => None,
     };
-    let trained_preset = policy.as_ref().and_then(|p| p.meta.preset.as_deref());
+    let trained_preset = checkpoint.as_ref().and_then(|(p, _)| p.meta.preset.as_deref());
     let trained_preset: Option<Preset> = trained_preset.and_then(|name| name.parse().ok());
     let preset = match (args.preset, trained_preset) {
         (Some(asked), Some(trained)) if asked != trained => {
@@ -115,16 +124,28 @@ fn eval_replanner(args: ReplannerArgs) -> Result<(), EvalError> {
         cfg.forest.density = rho;
     }
     cfg.validate()?;
-    let agent = match &policy {
-        Some(policy) => {
-            check_dims(policy, &ReplannerEnv::new(cfg.clone(), 0))?;
-            ReplannerAgent::Trained(policy)
+    let choice = match (checkpoint, args.policy) {
+        (Some((policy, name)), _) => Choice::Trained(policy, name),
+        (None, Some(baseline)) => Choice::Baseline(baseline),
+        // Neither --checkpoint nor --policy: the shipped default policy of the preset.
+        (None, None) => {
+            let shipped = pretrained::replanner(preset);
+            let name = format!("default ({})", shipped.name);
+            Choice::Trained(Policy::new(shipped.checkpoint()?), name)
         }
-        None => args.policy.agent(),
+    };
+    let fast;
+    let (agent, name) = match &choice {
+        Choice::Baseline(baseline) => (baseline.agent(), baseline.name().to_string()),
+        Choice::Trained(policy, name) => {
+            check_dims(policy, &ReplannerEnv::new(cfg.clone(), 0))?;
+            fast = FastPolicy::from(policy);
+            (ReplannerAgent::Trained(&fast), name.clone())
+        }
     };
     let started = std::time::Instant::now();
     let flights = evaluate_replanner(&cfg, agent, args.episodes, args.seed)?;
-    let summary = ReplannerSummary::new(&cfg, agent.name(), args.seed, &flights);
+    let summary = ReplannerSummary::new(&cfg, &name, args.seed, &flights);
     report(&summary.table(), started, args.json.as_deref(), &summary)?;
     if let Some(path) = &args.trace {
         let mut text = trace_lines(&cfg, &flights).join("\n");

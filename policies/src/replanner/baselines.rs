@@ -1,4 +1,5 @@
-//! Non-learned replanner baselines (SPEC §5).
+//! The replanner's non-learned baselines (SPEC §5), and the [`Relocator`] impls of the trained
+//! policy (Burn path and fast path).
 //!
 //! * [`Heuristic`]: push the relocated control point(s) straight away from the obstacle by the
 //!   missing clearance ([`Decision::push_away`]). The curve at ū follows a displacement V by
@@ -212,10 +213,20 @@ impl Relocator for Oracle {
 
 /// A trained policy relocates with its deterministic action. The observation is built by the
 /// flight exactly as in training; an observation the policy rejects (non-finite) gets the zero
-/// action — P_new stays where knot insertion put it — which the constraint check then judges.
+/// action — the action's origin — which the constraint check then judges.
 impl Relocator for crate::Policy {
     fn relocate(&mut self, decision: &Decision, observation: &[f32]) -> Vec<f32> {
-        self.act(observation)
-            .unwrap_or_else(|_| vec![0.0; decision.moved.len() * 2])
+        action_or_origin(self.act(observation), decision)
     }
+}
+
+/// The fast path relocates exactly as [`crate::Policy`] does.
+impl Relocator for crate::FastPolicy {
+    fn relocate(&mut self, decision: &Decision, observation: &[f32]) -> Vec<f32> {
+        action_or_origin(self.act(observation), decision)
+    }
+}
+
+fn action_or_origin(action: Result<Vec<f32>, crate::PolicyError>, decision: &Decision) -> Vec<f32> {
+    action.unwrap_or_else(|_| vec![0.0; decision.moved.len() * 2])
 }

@@ -1,6 +1,4 @@
-//! What flies the tracker (SPEC §6): the [`TrackerController`] interface that every roll/pitch
-//! commander implements — the classical LQR and LQI baselines here, a trained PPO policy later —
-//! and the two flatness-based baselines of thesis §4.5.1–4.5.2.
+//! The tracker's classical baselines: the flatness-based LQR and LQI of thesis §4.5.1–4.5.2.
 //!
 //! **Model (4.25)–(4.27), (4.29)–(4.30).** For constant yaw the translational dynamics seen
 //! through the inverse map are three decoupled double integrators: X = (x, y, z, ẋ, ẏ, ż) with
@@ -30,44 +28,10 @@
 use nalgebra::{DMatrix, DVector, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::riccati::{RiccatiError, dlqr, zoh};
-use knotfly_envs::bspline::SplineError;
+use super::{ControllerError, ControllerInput, TrackerController};
+use crate::riccati::{dlqr, zoh};
 use knotfly_envs::flatness::GRAVITY;
-use knotfly_envs::tracker::{TrackerConfig, TrackerSnapshot, TrackerTrajectory};
-
-/// What a tracker controller sees at each 100 Hz step.
-#[derive(Debug, Clone, Copy)]
-pub struct ControllerInput<'a> {
-    /// The environment's observation (4.21), as a learned policy gets it.
-    pub observation: &'a [f32],
-    /// The full simulation state and the current reference, for model-based controllers.
-    pub state: &'a TrackerSnapshot,
-    /// The whole reference trajectory (for preview).
-    pub trajectory: &'a TrackerTrajectory,
-}
-
-/// Why a controller could not produce a command.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ControllerError {
-    #[error("reference evaluation failed: {0}")]
-    Reference(#[from] SplineError),
-    #[error("gain design failed: {0}")]
-    Design(#[from] RiccatiError),
-    #[error("invalid controller config field `{field}` = {value}")]
-    Config { field: &'static str, value: f64 },
-    #[error("policy failed: {0}")]
-    Policy(String),
-}
-
-/// Anything that commands roll and pitch to the tracker: LQR, LQI, a trained policy.
-pub trait TrackerController: Send {
-    /// A short name for tables ("lqr", "lqi", "ppo").
-    fn name(&self) -> &str;
-    /// Forgets any per-episode memory (integrators, previous actions).
-    fn reset(&mut self);
-    /// The command (φ_cmd, θ_cmd) in radians for this step.
-    fn command(&mut self, input: &ControllerInput<'_>) -> Result<[f64; 2], ControllerError>;
-}
+use knotfly_envs::tracker::TrackerConfig;
 
 /// Weights and options of the flatness-based LQR/LQI (module docs). Q and R are diagonal, the
 /// same for the three axes.
@@ -308,29 +272,6 @@ impl TrackerController for FlatnessController {
     }
 }
 
-/// A trained PPO tracker commands with its deterministic action on the environment's
-/// observation (4.21), normalised inside exactly as in training.
-impl TrackerController for crate::Policy {
-    fn name(&self) -> &str {
-        "ppo"
-    }
-
-    fn reset(&mut self) {}
-
-    fn command(&mut self, input: &ControllerInput<'_>) -> Result<[f64; 2], ControllerError> {
-        let action = self
-            .act(input.observation)
-            .map_err(|e| ControllerError::Policy(e.to_string()))?;
-        match action.as_slice() {
-            [roll, pitch] => Ok([f64::from(*roll), f64::from(*pitch)]),
-            _ => Err(ControllerError::Policy(format!(
-                "the policy acts in {} dimensions, the tracker needs 2",
-                action.len()
-            ))),
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -398,3 +339,4 @@ mod tests {
         ));
     }
 }
+

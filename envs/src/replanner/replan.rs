@@ -1,0 +1,200 @@
+//! One replan as a flight stack runs it (thesis Alg. 4): detect a conflict on the remaining
+//! plan → insert the knot ū → let a [`Relocator`] move the control point(s) → check the result
+//! against every constraint (3.40)–(3.45), twice: the decision's fast scoring
+//! ([`Decision::evaluate`]) and then an independent direct evaluation of the new spline
+//! ([`check_plan`], A2.3 at every sample, every sensed obstacle). A plan is only ever returned as
+//! feasible when both accept it; otherwise the caller gets the unchanged plan and the reason.
+//!
+//! The new plan differs from the old one only on the modified interval (local support), which
+//! starts no earlier than u0 + δ (safety rule 3.33): the vehicle's next δ seconds never change.
+//! One call handles the first conflict along the plan; call again (as the closed-loop
+//! [`super::fly`] does on its next sensing tick) until the outcome is [`ReplanOutcome::Clear`].
+
+use super::conflict::{conflicts, first_conflict_group};
+use super::constraints::{Tolerance, check_plan};
+use super::flight::{CONFLICT_GROUP_RADIUS, Relocator};
+use super::{Decision, DecisionError, Evaluation, ReplannerConfig, Verdict, observation};
+use crate::bspline::{Point, SplineError, Trajectory};
+use crate::forest::Obstacle;
+
+/// Longest plan [`replan`] accepts, seconds. Constraint samples are at most 5 ms apart, so
+/// this bounds the work of one call (about 1.5 million samples at the very worst).
+pub const MAX_PLAN_DURATION_S: f64 = 3600.0;
+
+/// Input that [`replan`] refuses, before doing anything.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ReplanError {
+    #[error("u_now = {u} is not a normalised time in [0, 1]")]
+    TimeOutOfRange { u: f64 },
+    #[error(
+        "sensed obstacle {index} (centre ({x}, {y}), radius {radius}) is not a finite disc with radius ≥ 0"
+    )]
+    Obstacle {
+        index: usize,
+        x: f64,
+        y: f64,
+        radius: f64,
+    },
+    #[error("the plan lasts {duration} s; at most {MAX_PLAN_DURATION_S} s is supported")]
+    PlanTooLong { duration: f64 },
+    #[error("the plan cannot be replanned: {0}")]
+    Decision(DecisionError),
+    #[error("the plan cannot be evaluated: {0}")]
+    Spline(#[from] SplineError),
+}
+
+impl From<DecisionError> for ReplanError {
+    fn from(e: DecisionError) -> Self {
+        match e {
+            DecisionError::Spline(s) => ReplanError::Spline(s),
+            other => ReplanError::Decision(other),
+        }
+    }
+}
+
+/// What a relocator proposed for a decision, and how it scored.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Relocation {
+    /// The inserted knot ū.
+    pub inserted_knot: f64,
+    /// Indices of the relocated control points in the spline after insertion.
+    pub moved: Vec<usize>,
+    /// The relocator's action (vehicle frame, before clipping).
+    pub action: Vec<f32>,
+    /// The world-frame displacement of each moved control point.
+    pub displacements: Vec<Point>,
+    /// The fast scoring: verdict, agility cost (3.39), predicted clearance margin (m) and
+    /// limits margin (normalised slack of the tightest dynamic limit).
+    pub evaluation: Evaluation,
+}
+
+/// Why no new plan was returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rejection {
+    /// No control point may move: every candidate's support starts before u0 + δ (3.33).
+    SafetyRule,
+    /// The relocated plan breaks this constraint.
+    Constraint(Verdict),
+    /// The fast scoring accepted the plan but the direct check of the new spline found this
+    /// constraint broken (a borderline case decided by rounding); the plan is not returned.
+    Recheck(Verdict),
+}
+
+impl Rejection {
+    pub fn name(self) -> &'static str {
+        match self {
+            Rejection::SafetyRule => "safety_rule",
+            Rejection::Constraint(v) | Rejection::Recheck(v) => v.name(),
+        }
+    }
+}
+
+/// The result of one [`replan`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum ReplanOutcome {
+    /// The remaining plan enters no sensed obstacle's inflated disc: keep flying it.
+    Clear,
+    /// A new plan that passed every check.
+    Replanned {
+        plan: Trajectory,
+        relocation: Relocation,
+    },
+    /// No feasible relocation was found: the plan is returned unchanged, with the reason and,
+    /// when a relocation was tried, what it was.
+    NoFeasibleRelocation {
+        plan: Trajectory,
+        rejection: Rejection,
+        relocation: Option<Relocation>,
+    },
+}
+
+impl ReplanOutcome {
+    /// The plan to fly on: the new one, or the unchanged one (`None` when clear).
+    pub fn plan(&self) -> Option<&Trajectory> {
+        match self {
+            ReplanOutcome::Clear => None,
+            ReplanOutcome::Replanned { plan, .. }
+            | ReplanOutcome::NoFeasibleRelocation { plan, .. } => Some(plan),
+        }
+    }
+}
+
+/// Replans `plan` at normalised time `u0` against the obstacles sensed so far. `observation`
+/// is scratch space for the relocator's input (resized as needed, so a caller can reuse it).
+pub fn replan(
+    cfg: &ReplannerConfig,
+    plan: &Trajectory,
+    u0: f64,
+    sensed: &[Obstacle],
+    relocator: &mut dyn Relocator,
+    observation: &mut Vec<f32>,
+) -> Result<ReplanOutcome, ReplanError> {
+    if !(0.0..=1.0).contains(&u0) {
+        return Err(ReplanError::TimeOutOfRange { u: u0 });
+    }
+    if let Some((index, o)) = sensed.iter().enumerate().find(|(_, o)| !o.is_valid()) {
+        return Err(ReplanError::Obstacle {
+            index,
+            x: o.center.x,
+            y: o.center.y,
+            radius: o.radius,
+        });
+    }
+    if plan.duration() > MAX_PLAN_DURATION_S {
+        return Err(ReplanError::PlanTooLong {
+            duration: plan.duration(),
+        });
+    }
+    let found = conflicts(plan, u0, sensed, cfg.clearance(), cfg.samples_per_span)?;
+    let group = first_conflict_group(&found, sensed, CONFLICT_GROUP_RADIUS);
+    if group.is_empty() {
+        return Ok(ReplanOutcome::Clear);
+    }
+    let unchanged = |rejection, relocation| ReplanOutcome::NoFeasibleRelocation {
+        plan: plan.clone(),
+        rejection,
+        relocation,
+    };
+    let decision = match Decision::new(plan, u0, sensed, &group, cfg) {
+        Ok(d) => d,
+        Err(DecisionError::NoSafeControlPoint | DecisionError::SafetyRule { .. }) => {
+            return Ok(unchanged(Rejection::SafetyRule, None));
+        }
+        Err(e) => return Err(e.into()),
+    };
+    observation.resize(cfg.observation_dim(), 0.0);
+    observation::write(&decision, cfg, observation);
+    let action = relocator.relocate(&decision, observation);
+    let displacements = decision.displacements(&action);
+    let evaluation = decision.evaluate(&displacements);
+    let relocation = Relocation {
+        inserted_knot: decision.u_bar,
+        moved: decision.moved.clone(),
+        action,
+        displacements,
+        evaluation,
+    };
+    if !evaluation.is_feasible() {
+        return Ok(unchanged(
+            Rejection::Constraint(evaluation.verdict),
+            Some(relocation),
+        ));
+    }
+    let new_plan = decision.apply(&relocation.displacements)?;
+    let recheck = check_plan(
+        &new_plan,
+        decision.modified_interval(),
+        sensed,
+        &decision.limits,
+        decision.yaw,
+        cfg.samples_per_span,
+        Tolerance::EXACT,
+    )?;
+    if recheck != Verdict::Accepted {
+        return Ok(unchanged(Rejection::Recheck(recheck), Some(relocation)));
+    }
+    Ok(ReplanOutcome::Replanned {
+        plan: new_plan,
+        relocation,
+    })
+}

@@ -1,0 +1,63 @@
+//! The shipped default policies: checkpoints trained by knotfly's own `train` command and
+//! committed under `policies/pretrained/<name>/` (each with a `TRAINED.md` saying the exact
+//! command, seed, commit and measured quality). They are compiled into the crate, so
+//! [`crate::Replanner::default_policy`] and [`crate::Tracker::default_policy`] work in an
+//! embedded binary with no files beside it; loading still validates them like any checkpoint.
+
+use crate::checkpoint::{Checkpoint, CheckpointError};
+use crate::policy::inference_device;
+use knotfly_envs::replanner::Preset;
+use std::path::{Path, PathBuf};
+
+/// A compiled-in checkpoint.
+#[derive(Debug, Clone, Copy)]
+pub struct Shipped {
+    /// Folder name under `policies/pretrained/`.
+    pub name: &'static str,
+    /// The task it was trained for.
+    pub task: &'static str,
+    meta: &'static str,
+    weights: &'static [u8],
+}
+
+macro_rules! shipped {
+    ($name:literal, $task:literal) => {
+        Shipped {
+            name: $name,
+            task: $task,
+            meta: include_str!(concat!("../pretrained/", $name, "/policy.json")),
+            weights: include_bytes!(concat!("../pretrained/", $name, "/policy.safetensors")),
+        }
+    };
+}
+
+/// The replanner for the `default` preset.
+pub const REPLANNER_DEFAULT: Shipped = shipped!("replanner-default", "replanner");
+/// The replanner for the `thesis` preset.
+pub const REPLANNER_THESIS: Shipped = shipped!("replanner-thesis", "replanner");
+/// The tracker.
+pub const TRACKER: Shipped = shipped!("tracker", "tracker");
+
+/// The shipped replanner for a preset.
+pub fn replanner(preset: Preset) -> Shipped {
+    match preset {
+        Preset::Default => REPLANNER_DEFAULT,
+        Preset::Thesis => REPLANNER_THESIS,
+    }
+}
+
+impl Shipped {
+    /// Where the checkpoint lives in the source tree (named in errors and reports).
+    pub fn dir(&self) -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("pretrained")
+            .join(self.name)
+    }
+
+    /// The validated checkpoint.
+    pub fn checkpoint(&self) -> Result<Checkpoint, CheckpointError> {
+        let dir = self.dir();
+        Checkpoint::from_bytes(&dir, self.meta, self.weights, &inference_device())?
+            .for_task(&dir, self.task)
+    }
+}

@@ -1,0 +1,237 @@
+//! What flies the tracker (SPEC §6): the [`TrackerController`] interface that every roll/pitch
+//! commander implements — the classical LQR and LQI of [`lqr`], a trained PPO policy on the Burn
+//! path ([`crate::Policy`]) or the fast path ([`crate::FastPolicy`]) — and [`Tracker`], the
+//! embedding API a flight stack calls at 100 Hz.
+
+pub mod lqr;
+
+pub use lqr::{FlatnessConfig, FlatnessController, design_gain, inverse_map};
+
+use crate::checkpoint::CheckpointError;
+use crate::fast_mlp::FastPolicy;
+use crate::pretrained;
+use crate::riccati::RiccatiError;
+use knotfly_envs::bspline::SplineError;
+use knotfly_envs::tracker::env::ACTION_DIM;
+use knotfly_envs::tracker::{
+    OBSERVATION_DIM, RigidBodyState, TrackerConfig, TrackerConfigError, TrackerSnapshot,
+    TrackerTrajectory, applied_action, observation,
+};
+use std::path::{Path, PathBuf};
+
+/// What a tracker controller sees at each 100 Hz step.
+#[derive(Debug, Clone, Copy)]
+pub struct ControllerInput<'a> {
+    /// The environment's observation (4.21), as a learned policy gets it.
+    pub observation: &'a [f32],
+    /// The full simulation state and the current reference, for model-based controllers.
+    pub state: &'a TrackerSnapshot,
+    /// The whole reference trajectory (for preview).
+    pub trajectory: &'a TrackerTrajectory,
+}
+
+/// Why a controller could not produce a command.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ControllerError {
+    #[error("reference evaluation failed: {0}")]
+    Reference(#[from] SplineError),
+    #[error("gain design failed: {0}")]
+    Design(#[from] RiccatiError),
+    #[error("invalid controller config field `{field}` = {value}")]
+    Config { field: &'static str, value: f64 },
+    #[error("policy failed: {0}")]
+    Policy(String),
+    #[error("the {what} is not finite")]
+    NonFinite { what: &'static str },
+}
+
+/// Anything that commands roll and pitch to the tracker: LQR, LQI, a trained policy.
+pub trait TrackerController: Send {
+    /// A short name for tables ("lqr", "lqi", "ppo").
+    fn name(&self) -> &str;
+    /// Forgets any per-episode memory (integrators, previous actions).
+    fn reset(&mut self);
+    /// The command (φ_cmd, θ_cmd) in radians for this step.
+    fn command(&mut self, input: &ControllerInput<'_>) -> Result<[f64; 2], ControllerError>;
+}
+
+/// A trained PPO tracker commands with its deterministic action on the environment's
+/// observation (4.21), normalised inside exactly as in training.
+impl TrackerController for crate::Policy {
+    fn name(&self) -> &str {
+        "ppo"
+    }
+
+    fn reset(&mut self) {}
+
+    fn command(&mut self, input: &ControllerInput<'_>) -> Result<[f64; 2], ControllerError> {
+        roll_pitch(self.act(input.observation))
+    }
+}
+
+/// The fast path commands exactly as [`crate::Policy`] does.
+impl TrackerController for crate::FastPolicy {
+    fn name(&self) -> &str {
+        "ppo"
+    }
+
+    fn reset(&mut self) {}
+
+    fn command(&mut self, input: &ControllerInput<'_>) -> Result<[f64; 2], ControllerError> {
+        roll_pitch(self.act(input.observation))
+    }
+}
+
+fn roll_pitch(action: Result<Vec<f32>, crate::PolicyError>) -> Result<[f64; 2], ControllerError> {
+    let action = action.map_err(|e| ControllerError::Policy(e.to_string()))?;
+    match action.as_slice() {
+        [roll, pitch] => Ok([f64::from(*roll), f64::from(*pitch)]),
+        _ => Err(ControllerError::Policy(format!(
+            "the policy acts in {} dimensions, the tracker needs 2",
+            action.len()
+        ))),
+    }
+}
+
+/// Why a tracker could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum TrackerError {
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    #[error(
+        "{path}: the policy has observation/action dimensions {found:?}, the tracker needs {expected:?}"
+    )]
+    Dimensions {
+        path: PathBuf,
+        found: (usize, usize),
+        expected: (usize, usize),
+    },
+    #[error(transparent)]
+    Controller(#[from] ControllerError),
+    #[error("invalid tracker config: {0}")]
+    Config(#[from] TrackerConfigError),
+}
+
+/// A roll/pitch commander ready for a flight loop: call [`Tracker::command`] every agent step
+/// (10 ms for the thesis's task) with the vehicle's state and the reference trajectory; call
+/// [`Tracker::reset`] before a new trajectory. The observation (4.21) is built and normalised
+/// inside exactly as in training ([`knotfly_envs::tracker::observation`]), including the action
+/// history A(t−1) − A(t−2), which the tracker keeps from its own commands.
+pub struct Tracker {
+    config: TrackerConfig,
+    controller: Box<dyn TrackerController>,
+    /// A(t−1) and A(t−2), as applied (clipped).
+    actions: [[f64; 2]; 2],
+}
+
+impl std::fmt::Debug for Tracker {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Tracker")
+            .field("controller", &self.controller.name())
+            .field("actions", &self.actions)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Tracker {
+    /// Any controller on a validated task configuration.
+    pub fn new(
+        config: TrackerConfig,
+        controller: impl TrackerController + 'static,
+    ) -> Result<Self, TrackerError> {
+        config.validate()?;
+        Ok(Self {
+            config,
+            controller: Box::new(controller),
+            actions: [[0.0; 2]; 2],
+        })
+    }
+
+    /// The shipped LQR baseline on the thesis's task.
+    pub fn lqr() -> Result<Self, TrackerError> {
+        let config = TrackerConfig::thesis();
+        let controller = FlatnessController::lqr(&config)?;
+        Self::new(config, controller)
+    }
+
+    /// The shipped LQI baseline on the thesis's task.
+    pub fn lqi() -> Result<Self, TrackerError> {
+        let config = TrackerConfig::thesis();
+        let controller = FlatnessController::lqi(&config)?;
+        Self::new(config, controller)
+    }
+
+    /// A trained policy on the fast inference path.
+    pub fn from_policy(policy: FastPolicy, dir: &Path) -> Result<Self, TrackerError> {
+        let expected = (OBSERVATION_DIM, ACTION_DIM);
+        let found = (policy.observation_dim(), policy.action_dim());
+        if found != expected {
+            return Err(TrackerError::Dimensions {
+                path: dir.join("policy.json"),
+                found,
+                expected,
+            });
+        }
+        Self::new(TrackerConfig::thesis(), policy)
+    }
+
+    /// Loads the trained tracker in checkpoint directory `dir`.
+    pub fn load(dir: &Path) -> Result<Self, TrackerError> {
+        Self::from_policy(FastPolicy::load(dir, "tracker")?, dir)
+    }
+
+    /// The shipped tracker policy (`policies/pretrained/tracker`).
+    pub fn default_policy() -> Result<Self, TrackerError> {
+        let shipped = pretrained::TRACKER;
+        Self::from_policy(FastPolicy::new(&shipped.checkpoint()?), &shipped.dir())
+    }
+
+    pub fn name(&self) -> &str {
+        self.controller.name()
+    }
+
+    pub fn config(&self) -> &TrackerConfig {
+        &self.config
+    }
+
+    /// Forgets the action history and the controller's memory (a new trajectory).
+    pub fn reset(&mut self) {
+        self.actions = [[0.0; 2]; 2];
+        self.controller.reset();
+    }
+
+    /// The (roll, pitch) command in radians, clipped to ±[`TrackerConfig::action_limit`], for
+    /// the vehicle in `state` at `time` seconds into `reference`. A non-finite state or time is a
+    /// typed error; nothing panics.
+    pub fn command(
+        &mut self,
+        state: &RigidBodyState,
+        reference: &TrackerTrajectory,
+        time: f64,
+    ) -> Result<[f64; 2], ControllerError> {
+        if !time.is_finite() {
+            return Err(ControllerError::NonFinite { what: "time" });
+        }
+        if !state.is_finite() {
+            return Err(ControllerError::NonFinite {
+                what: "vehicle state",
+            });
+        }
+        let snapshot = TrackerSnapshot {
+            time,
+            body: *state,
+            velocity: state.world_velocity(),
+            reference: reference.reference(time)?,
+            last_action: self.actions[0],
+        };
+        let observation = observation(&snapshot, self.actions[1]);
+        let command = self.controller.command(&ControllerInput {
+            observation: &observation,
+            state: &snapshot,
+            trajectory: reference,
+        })?;
+        let applied = applied_action(command, self.config.action_limit);
+        self.actions = [applied, self.actions[0]];
+        Ok(applied)
+    }
+}
