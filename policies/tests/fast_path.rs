@@ -107,7 +107,10 @@ fn fast_path_equals_burn_on_random_networks() {
         let mut fast = FastPolicy::new(&checkpoint);
         let policy = Policy::new(checkpoint);
         let worst = largest_difference(&policy, &mut fast, k, 64);
-        assert!(worst <= 1e-6, "network {k}: fast and Burn differ by {worst}");
+        assert!(
+            worst <= 1e-6,
+            "network {k}: fast and Burn differ by {worst}"
+        );
     }
 }
 
@@ -148,4 +151,3 @@ fn bad_input_is_a_typed_error() {
     obs[d - 1] = f32::INFINITY;
     assert!(fast.act(&obs).is_err());
 }
-

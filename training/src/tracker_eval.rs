@@ -327,9 +327,8 @@ pub fn run(args: TrackerArgs) -> Result<(), TrackerEvalError> {
     let record = args.plot.as_ref().map(|_| args.plot_episode);
     let mut summaries = Vec::new();
     let mut traces = Vec::new();
-    let checkpoint_error = |e: knotfly_policies::CheckpointError| {
-        TrackerEvalError::Checkpoint(e.to_string())
-    };
+    let checkpoint_error =
+        |e: knotfly_policies::CheckpointError| TrackerEvalError::Checkpoint(e.to_string());
     let kinds = if args.controller.is_empty() {
         vec![TrackerControllerKind::Lqr, TrackerControllerKind::Lqi]
     } else {

@@ -15,12 +15,10 @@ pub mod replan;
 pub use decision::{Decision, DecisionError, Evaluation, MAX_RELOCATED, VehicleFrame, Verdict};
 pub use env::{EpisodeKind, ReplannerEnv};
 pub use flight::{FailureReason, FlightReport, Outcome, Relocator, ReplanRecord, fly};
-pub use replan::{
-    MAX_PLAN_DURATION_S, Rejection, Relocation, ReplanError, ReplanOutcome, replan,
-};
 pub use presets::{
     ActionOrigin, AgilityWeights, ConfigError, Preset, ReplannerConfig, UnknownPreset,
 };
+pub use replan::{MAX_PLAN_DURATION_S, Rejection, Relocation, ReplanError, ReplanOutcome, replan};
 
 use serde::{Deserialize, Serialize};
 

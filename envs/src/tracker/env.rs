@@ -95,7 +95,13 @@ pub fn observation(
 /// The action the vehicle receives for a commanded one: each component clipped to ±`limit`,
 /// a non-finite component replaced by 0 (level).
 pub fn applied_action(action: [f64; 2], limit: f64) -> [f64; 2] {
-    action.map(|a| if a.is_finite() { a.clamp(-limit, limit) } else { 0.0 })
+    action.map(|a| {
+        if a.is_finite() {
+            a.clamp(-limit, limit)
+        } else {
+            0.0
+        }
+    })
 }
 
 struct Episode {

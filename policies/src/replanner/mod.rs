@@ -147,7 +147,9 @@ impl Replanner {
     pub fn default_policy_for(preset: Preset) -> Result<Self, ReplannerError> {
         let shipped = pretrained::replanner(preset);
         let policy = FastPolicy::new(&shipped.checkpoint()?);
-        Self::from_policy(policy, &shipped.dir())
+        let mut replanner = Self::from_policy(policy, &shipped.dir())?;
+        replanner.name = format!("default ({})", shipped.name);
+        Ok(replanner)
     }
 
     pub fn config(&self) -> &ReplannerConfig {

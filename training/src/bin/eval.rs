@@ -105,7 +105,9 @@ fn eval_replanner(args: ReplannerArgs) -> Result<(), EvalError> {
         Some(dir) => Some((Policy::load(dir, "replanner")?, "checkpoint".to_string())),
         None => None,
     };
-    let trained_preset = checkpoint.as_ref().and_then(|(p, _)| p.meta.preset.as_deref());
+    let trained_preset = checkpoint
+        .as_ref()
+        .and_then(|(p, _)| p.meta.preset.as_deref());
     let trained_preset: Option<Preset> = trained_preset.and_then(|name| name.parse().ok());
     let preset = match (args.preset, trained_preset) {
         (Some(asked), Some(trained)) if asked != trained => {

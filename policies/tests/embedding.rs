@@ -1,0 +1,370 @@
+//! The embedding API (issue 5): the shipped default policies load; `Replanner::replan` never
+//! panics and never returns a plan that an independent, denser check rejects, for random splines,
+//! times and obstacles (on the vehicle, behind it, on the plan, none); non-finite input is a
+//! typed error; `Tracker::command` builds its observation exactly as the training environment
+//! does.
+
+use knotfly_envs::Env;
+use knotfly_envs::bspline::{BSpline, Point, Trajectory};
+use knotfly_envs::forest::Obstacle;
+use knotfly_envs::replanner::constraints::{Tolerance, check_plan, plan_yaw};
+use knotfly_envs::replanner::flight::{CLEARANCE_TOLERANCE, LIMITS_TOLERANCE};
+use knotfly_envs::replanner::{Preset, ReplanError, ReplanOutcome, Verdict};
+use knotfly_envs::tracker::{TrackerConfig, TrackerEnv, applied_action};
+use knotfly_policies::tracker::{ControllerError, ControllerInput, TrackerController};
+use knotfly_policies::{FastPolicy, FlatnessController, Replanner, Tracker, pretrained};
+use proptest::prelude::*;
+
+#[test]
+fn default_policies_load() {
+    let replanner = Replanner::default_policy().unwrap();
+    assert_eq!(replanner.config().preset, Preset::Default);
+    let thesis = Replanner::default_policy_for(Preset::Thesis).unwrap();
+    assert_eq!(thesis.config().preset, Preset::Thesis);
+    let tracker = Tracker::default_policy().unwrap();
+    assert_eq!(tracker.name(), "ppo");
+    for shipped in [
+        pretrained::REPLANNER_DEFAULT,
+        pretrained::REPLANNER_THESIS,
+        pretrained::TRACKER,
+    ] {
+        assert!(
+            shipped.dir().join("TRAINED.md").is_file(),
+            "{}",
+            shipped.name
+        );
+        // The compiled-in copy is the file in the source tree.
+        let on_disk = Replanner::load(&shipped.dir()).map(|_| ());
+        let tracker_on_disk = Tracker::load(&shipped.dir()).map(|_| ());
+        assert!(
+            on_disk.is_ok() || tracker_on_disk.is_ok(),
+            "{}",
+            shipped.name
+        );
+    }
+}
+
+#[test]
+fn a_checkpoint_of_the_wrong_task_is_refused() {
+    let dir = pretrained::TRACKER.dir();
+    let err = Replanner::load(&dir).unwrap_err().to_string();
+    assert!(
+        err.contains("policy.json") && err.contains("tracker"),
+        "{err}"
+    );
+    let err = Tracker::load(&pretrained::REPLANNER_DEFAULT.dir())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("replanner"), "{err}");
+}
+
+/// A straight plan along x at ≈ 9.75 m/s, the preset's shape.
+fn straight_plan() -> Trajectory {
+    let spline =
+        BSpline::straight_line(6, 16, Point::new(0.0, 0.0), Point::new(20.0, 0.0)).unwrap();
+    Trajectory::new(spline, 20.0 / 9.75).unwrap()
+}
+
+#[test]
+fn an_obstacle_ahead_is_dodged_with_a_checked_plan() {
+    let plan = straight_plan();
+    // Its inflated disc reaches 5 cm over the plan: a small dodge is enough.
+    let sensed = [Obstacle {
+        center: Point::new(8.0, 0.5),
+        radius: 0.3,
+    }];
+    let mut replanner = Replanner::heuristic(Preset::Default);
+    match replanner.replan(&plan, 0.1, &sensed).unwrap() {
+        ReplanOutcome::Replanned {
+            plan: new,
+            relocation,
+        } => {
+            assert_eq!(relocation.moved.len(), 3);
+            assert!(relocation.evaluation.clearance_margin >= 0.0);
+            assert!(relocation.evaluation.limits_margin >= 0.0);
+            assert!(relocation.inserted_knot > 0.1);
+            // Flying the new plan, the obstacle is clear: the next call finds no conflict.
+            assert_eq!(
+                replanner.replan(&new, 0.1, &sensed).unwrap(),
+                ReplanOutcome::Clear
+            );
+        }
+        other => panic!("expected a replan, got {other:?}"),
+    }
+    assert_eq!(
+        replanner.replan(&plan, 0.1, &[]).unwrap(),
+        ReplanOutcome::Clear
+    );
+}
+
+#[test]
+fn non_finite_input_is_a_typed_error() {
+    let plan = straight_plan();
+    let mut replanner = Replanner::default_policy().unwrap();
+    for u in [f64::NAN, f64::INFINITY, -0.1, 1.5] {
+        assert!(matches!(
+            replanner.replan(&plan, u, &[]),
+            Err(ReplanError::TimeOutOfRange { .. })
+        ));
+    }
+    let ok = Obstacle {
+        center: Point::new(8.0, 0.0),
+        radius: 0.3,
+    };
+    for bad in [
+        Obstacle {
+            center: Point::new(f64::NAN, 0.0),
+            radius: 0.3,
+        },
+        Obstacle {
+            center: Point::new(8.0, f64::INFINITY),
+            radius: 0.3,
+        },
+        Obstacle {
+            center: Point::new(8.0, 0.0),
+            radius: -1.0,
+        },
+        Obstacle {
+            center: Point::new(8.0, 0.0),
+            radius: f64::NAN,
+        },
+    ] {
+        let err = replanner.replan(&plan, 0.2, &[ok, bad]).unwrap_err();
+        assert!(
+            matches!(err, ReplanError::Obstacle { index: 1, .. }),
+            "{err}"
+        );
+    }
+    // A non-finite control point never becomes a plan in the first place.
+    assert!(BSpline::clamped_uniform(6, vec![Point::new(f64::NAN, 0.0); 8]).is_err());
+}
+
+/// Random plans, half of them like the presets' (a near-straight degree-6 plan at cruise speed,
+/// which a dodge can keep feasible), half anything: a forward random walk of control points,
+/// degree 2–6, few to many points, any duration from 0.3 to 20 s.
+fn plan_strategy() -> impl Strategy<Value = Trajectory> {
+    (
+        any::<bool>(),
+        2usize..=6,
+        3usize..24,
+        0.3f64..20.0,
+        any::<u64>(),
+    )
+        .prop_filter_map(
+            "valid spline",
+            |(realistic, degree, extra, duration, seed)| {
+                let mut h = seed;
+                let mut next = || {
+                    h = knotfly_envs::seeding::mix(h);
+                    (h >> 11) as f64 / (1u64 << 53) as f64
+                };
+                if realistic {
+                    // The presets' initial plan (constant speed), its interior points nudged sideways.
+                    let n = 10 + extra % 10;
+                    let length = 1.5 * n as f64 + 5.0 * next();
+                    let line =
+                        BSpline::straight_line(6, n, Point::zeros(), Point::new(length, 0.0))
+                            .ok()?;
+                    let mut points = line.control_points().to_vec();
+                    for q in &mut points[1..n - 1] {
+                        q.y += 0.1 * (next() - 0.5);
+                    }
+                    let spline = BSpline::new(6, line.knots().to_vec(), points).ok()?;
+                    return Trajectory::new(spline, length / (9.0 + 1.5 * next())).ok();
+                }
+                let n = degree + 1 + extra % 18;
+                let mut p = Point::new(0.0, 0.0);
+                let points: Vec<Point> = (0..n)
+                    .map(|_| {
+                        let q = p;
+                        p += Point::new(0.5 + 2.0 * next(), 3.0 * (next() - 0.5));
+                        q
+                    })
+                    .collect();
+                let spline = BSpline::clamped_uniform(degree, points).ok()?;
+                Trajectory::new(spline, duration).ok()
+            },
+        )
+}
+
+/// Obstacles on the plan (at random u), on the vehicle (u0), behind it, or anywhere near.
+fn obstacles_strategy() -> impl Strategy<Value = Vec<(u8, f64, f64, f64, f64)>> {
+    prop::collection::vec(
+        (0u8..4, 0.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0, 0.0f64..1.2),
+        0..8,
+    )
+}
+
+fn place(plan: &Trajectory, u0: f64, spec: &[(u8, f64, f64, f64, f64)]) -> Vec<Obstacle> {
+    spec.iter()
+        .map(|&(kind, u, dx, dy, radius)| {
+            let at = match kind {
+                0 => plan.spline.point(u),
+                1 => plan.spline.point(u0),
+                2 => plan.spline.point(u0 * u),
+                _ => plan
+                    .spline
+                    .point(u)
+                    .map(|p| p + Point::new(6.0 * dx, 6.0 * dy)),
+            }
+            .unwrap_or_else(|_| Point::zeros());
+            Obstacle {
+                center: at + Point::new(0.3 * dx, 0.3 * dy),
+                radius,
+            }
+        })
+        .collect()
+}
+
+/// The contract of a returned plan, checked independently of `replan`: it is the old plan
+/// before the modified interval (which starts no earlier than u0 + δ, rule 3.33) and after it,
+/// and on it every sensed obstacle and every dynamic limit holds at four times the replanner's
+/// sampling (the tolerances of the flight's final check).
+fn assert_contract(
+    replanner: &Replanner,
+    old: &Trajectory,
+    new: &Trajectory,
+    u0: f64,
+    moved: &[usize],
+    sensed: &[Obstacle],
+) {
+    let cfg = replanner.config();
+    let knots = new.spline.knots();
+    let p = new.spline.degree();
+    let (from, to) = (knots[moved[0]], knots[moved[moved.len() - 1] + p + 1]);
+    let frozen = u0 + cfg.latency_budget_s / old.duration();
+    assert!(
+        from >= frozen - 1e-12,
+        "modified from u = {from}, before u0 + δ = {frozen}"
+    );
+    for k in 0..=40 {
+        let t = k as f64 / 40.0;
+        for u in [from * t, to + (1.0 - to) * t] {
+            let (a, b) = (old.spline.point(u).unwrap(), new.spline.point(u).unwrap());
+            assert!(
+                (a - b).norm() < 1e-9,
+                "the plan changed at u = {u}, outside [{from}, {to}]"
+            );
+        }
+    }
+    let tolerance = Tolerance {
+        clearance: CLEARANCE_TOLERANCE,
+        limits: LIMITS_TOLERANCE,
+    };
+    let dense = 4 * cfg.samples_per_span;
+    let yaw = plan_yaw(old).unwrap();
+    let verdict = check_plan(
+        new,
+        (from, to),
+        sensed,
+        &cfg.limits(),
+        yaw,
+        dense,
+        tolerance,
+    );
+    assert_eq!(verdict.unwrap(), Verdict::Accepted, "on [{from}, {to}]");
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(
+        std::env::var("PROPTEST_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(1000)
+    ))]
+
+    #[test]
+    fn replan_never_panics_and_never_returns_an_unchecked_plan(
+        plan in plan_strategy(),
+        u0 in prop_oneof![Just(0.0), Just(1.0), 0.0f64..1.0],
+        spec in obstacles_strategy(),
+        which in 0u8..3,
+    ) {
+        let sensed = place(&plan, u0, &spec);
+        let mut replanner = match which {
+            0 => Replanner::heuristic(Preset::Default),
+            1 => Replanner::heuristic(Preset::Thesis),
+            _ => Replanner::default_policy().unwrap(),
+        };
+        let outcome = replanner.replan(&plan, u0, &sensed);
+        match outcome {
+            Ok(ReplanOutcome::Replanned { plan: new, relocation }) => {
+                // One knot inserted (none when ū already had full multiplicity).
+                let grown = new.spline.len() - plan.spline.len();
+                prop_assert!(grown <= 1);
+                prop_assert!(relocation.evaluation.is_feasible());
+                assert_contract(&replanner, &plan, &new, u0, &relocation.moved, &sensed);
+            }
+            Ok(ReplanOutcome::NoFeasibleRelocation { plan: same, .. }) => {
+                prop_assert_eq!(same, plan);
+            }
+            Ok(ReplanOutcome::Clear) => {}
+            // Degenerate plans (no heading at u0, …) are refused with a typed error.
+            Err(ReplanError::Decision(_)) => {}
+            Err(other) => prop_assert!(false, "unexpected error: {}", other),
+        }
+    }
+}
+
+#[test]
+fn tracker_commands_match_the_training_environment() {
+    let cfg = TrackerConfig::thesis();
+    let mut fast = FastPolicy::new(&pretrained::TRACKER.checkpoint().unwrap());
+    let mut tracker = Tracker::default_policy().unwrap();
+    for seed in [1, 2, 3] {
+        let mut env = TrackerEnv::new(cfg.clone(), 0).unwrap();
+        let mut obs = vec![0.0f32; 9];
+        env.reset(Some(seed), &mut obs).unwrap();
+        let trajectory = env.trajectory().unwrap().clone();
+        tracker.reset();
+        for _ in 0..300 {
+            let s = env.snapshot().unwrap();
+            let command = tracker.command(&s.body, &trajectory, s.time).unwrap();
+            let action = fast.act(&obs).unwrap();
+            // What the environment applies for that action (clipped to ±30° in f64).
+            let applied = applied_action(
+                [f64::from(action[0]), f64::from(action[1])],
+                cfg.action_limit,
+            );
+            assert_eq!(command, applied);
+            let step = env.step(&action, &mut obs).unwrap();
+            if step.terminated || step.truncated {
+                break;
+            }
+        }
+    }
+}
+
+#[test]
+fn tracker_lqr_is_the_baseline_and_bad_state_is_an_error() {
+    let cfg = TrackerConfig::thesis();
+    let mut env = TrackerEnv::new(cfg.clone(), 0).unwrap();
+    let mut obs = vec![0.0f32; 9];
+    env.reset(Some(4), &mut obs).unwrap();
+    let trajectory = env.trajectory().unwrap().clone();
+    let mut tracker = Tracker::lqr().unwrap();
+    let mut lqr = FlatnessController::lqr(&cfg).unwrap();
+    for _ in 0..100 {
+        let s = env.snapshot().unwrap();
+        let ours = tracker.command(&s.body, &trajectory, s.time).unwrap();
+        let direct = lqr
+            .command(&ControllerInput {
+                observation: &obs,
+                state: &s,
+                trajectory: &trajectory,
+            })
+            .unwrap();
+        assert_eq!(ours, direct);
+        env.step(&[ours[0] as f32, ours[1] as f32], &mut obs)
+            .unwrap();
+    }
+    let mut s = env.snapshot().unwrap();
+    s.body.position.x = f64::NAN;
+    assert_eq!(
+        tracker.command(&s.body, &trajectory, s.time),
+        Err(ControllerError::NonFinite {
+            what: "vehicle state"
+        })
+    );
+    assert_eq!(
+        tracker.command(&env.snapshot().unwrap().body, &trajectory, f64::NAN),
+        Err(ControllerError::NonFinite { what: "time" })
+    );
+}
