@@ -1,0 +1,216 @@
+//! Serving latency (issue 5): `cargo bench -p knotfly-policies --bench serving`.
+//!
+//! * `inference/*`: one observation through a shipped policy on the fast path
+//!   ([`FastPolicy::act_into`]) and, for scale, Burn's forward ([`Policy::act`]).
+//! * `replan/*`: a full [`Replanner::replan`] — detection, knot insertion, the policy, the fast
+//!   constraint scoring, the new spline and the independent re-check — on the first conflicts
+//!   of real forest flights (`default` preset, ρ = 0.1), cycling through them; then its stages
+//!   one by one, to show where the time goes.
+//! * `tracker/command`: one [`Tracker::command`] of the shipped tracker.
+//!
+//! Before criterion runs, the per-call replan latency distribution (p50, p99, max over every
+//! scenario, repeated) is printed, since criterion reports means and medians of batches.
+
+use criterion::{Criterion, criterion_group};
+use knotfly_envs::bspline::Trajectory;
+use knotfly_envs::forest::Obstacle;
+use knotfly_envs::replanner::conflict::{conflicts, first_conflict_group};
+use knotfly_envs::replanner::constraints::{Tolerance, check_plan};
+use knotfly_envs::replanner::flight::{CONFLICT_GROUP_RADIUS, Event, Flight};
+use knotfly_envs::replanner::{Decision, Preset, Relocator, ReplannerConfig, observation};
+use knotfly_envs::tracker::TrackerEnv;
+use knotfly_envs::{Env, seeding::derive};
+use knotfly_policies::{FastPolicy, Policy, Replanner, Tracker, pretrained};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use std::hint::black_box;
+use std::time::Instant;
+
+/// A replan's inputs: the plan, the time and what the sensor has seen.
+struct Scenario {
+    plan: Trajectory,
+    u0: f64,
+    sensed: Vec<Obstacle>,
+    group: Vec<usize>,
+}
+
+/// The first conflict of each of `flights` forest flights.
+fn scenarios(cfg: &ReplannerConfig, flights: u64) -> Vec<Scenario> {
+    (0..flights)
+        .filter_map(|i| {
+            let forest = cfg.sample_forest(&mut StdRng::seed_from_u64(derive(1, i)));
+            let mut flight = Flight::new(cfg, &forest).ok()?;
+            match flight.next_event().ok()? {
+                Event::Conflict { sensed, group, .. } => Some(Scenario {
+                    plan: flight.plan.clone(),
+                    u0: flight.u,
+                    sensed,
+                    group,
+                }),
+                Event::Goal => None,
+            }
+        })
+        .collect()
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+/// Per-call latency of `replan` over every scenario, `rounds` times.
+fn print_latency_distribution(replanner: &mut Replanner, scenarios: &[Scenario], rounds: usize) {
+    let mut micros = Vec::with_capacity(scenarios.len() * rounds);
+    for _ in 0..rounds {
+        for s in scenarios {
+            let started = Instant::now();
+            let outcome = replanner.replan(&s.plan, s.u0, &s.sensed);
+            micros.push(started.elapsed().as_secs_f64() * 1e6);
+            black_box(outcome).ok();
+        }
+    }
+    micros.sort_by(f64::total_cmp);
+    println!(
+        "replan latency ({}, {} scenarios × {rounds}): p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+        replanner.name(),
+        scenarios.len(),
+        percentile(&micros, 0.5),
+        percentile(&micros, 0.99),
+        micros[micros.len() - 1]
+    );
+}
+
+fn inference(c: &mut Criterion) {
+    for shipped in [pretrained::REPLANNER_DEFAULT, pretrained::TRACKER] {
+        let Ok(checkpoint) = shipped.checkpoint() else {
+            continue;
+        };
+        let mut fast = FastPolicy::new(&checkpoint);
+        let observation: Vec<f32> = checkpoint
+            .meta
+            .observation_normalization
+            .mean
+            .iter()
+            .map(|&m| m as f32)
+            .collect();
+        let mut action = vec![0.0; fast.action_dim()];
+        c.bench_function(&format!("inference/fast/{}", shipped.name), |b| {
+            b.iter(|| fast.act_into(black_box(&observation), &mut action))
+        });
+        let policy = Policy::new(checkpoint);
+        c.bench_function(&format!("inference/burn/{}", shipped.name), |b| {
+            b.iter(|| policy.act(black_box(&observation)))
+        });
+    }
+}
+
+fn replan(c: &mut Criterion) {
+    let cfg = Preset::Default.config();
+    let scenarios = scenarios(&cfg, 200);
+    let Ok(mut replanner) = Replanner::default_policy() else {
+        return;
+    };
+    print_latency_distribution(&mut replanner, &scenarios, 20);
+    print_latency_distribution(&mut Replanner::heuristic(Preset::Default), &scenarios, 20);
+    let mut k = 0;
+    let mut next = || {
+        k = (k + 1) % scenarios.len();
+        &scenarios[k]
+    };
+    c.bench_function("replan/full/default-policy", |b| {
+        b.iter(|| {
+            let s = next();
+            replanner.replan(&s.plan, s.u0, &s.sensed)
+        })
+    });
+    c.bench_function("replan/stage/detect", |b| {
+        b.iter(|| {
+            let s = next();
+            conflicts(
+                &s.plan,
+                s.u0,
+                &s.sensed,
+                cfg.clearance(),
+                cfg.samples_per_span,
+            )
+            .map(|found| first_conflict_group(&found, &s.sensed, CONFLICT_GROUP_RADIUS))
+        })
+    });
+    c.bench_function("replan/stage/decision", |b| {
+        b.iter(|| {
+            let s = next();
+            Decision::new(&s.plan, s.u0, &s.sensed, &s.group, &cfg)
+        })
+    });
+    let decisions: Vec<Decision> = scenarios
+        .iter()
+        .filter_map(|s| Decision::new(&s.plan, s.u0, &s.sensed, &s.group, &cfg).ok())
+        .collect();
+    let Ok(mut policy) = pretrained::REPLANNER_DEFAULT
+        .checkpoint()
+        .map(|c| FastPolicy::new(&c))
+    else {
+        return;
+    };
+    let mut obs = vec![0.0f32; cfg.observation_dim()];
+    let mut j = 0;
+    let mut next_decision = || {
+        j = (j + 1) % decisions.len();
+        &decisions[j]
+    };
+    c.bench_function("replan/stage/observe+act", |b| {
+        b.iter(|| {
+            let d = next_decision();
+            observation::write(d, &cfg, &mut obs);
+            policy.relocate(d, &obs)
+        })
+    });
+    c.bench_function("replan/stage/evaluate", |b| {
+        b.iter(|| {
+            let d = next_decision();
+            d.evaluate(&d.displacements(&[0.0; 6]))
+        })
+    });
+    c.bench_function("replan/stage/apply+recheck", |b| {
+        b.iter(|| {
+            let d = next_decision();
+            d.apply(&d.displacements(&[0.0; 6])).map(|plan| {
+                check_plan(
+                    &plan,
+                    d.modified_interval(),
+                    &d.sensed,
+                    &d.limits,
+                    d.yaw,
+                    cfg.samples_per_span,
+                    Tolerance::EXACT,
+                )
+            })
+        })
+    });
+}
+
+fn tracker(c: &mut Criterion) {
+    let Ok(mut tracker) = Tracker::default_policy() else {
+        return;
+    };
+    let mut env = match TrackerEnv::new(tracker.config().clone(), 0) {
+        Ok(env) => env,
+        Err(_) => return,
+    };
+    let mut obs = vec![0.0f32; 9];
+    if env.reset(Some(1), &mut obs).is_err() {
+        return;
+    }
+    let (Some(trajectory), Some(s)) = (env.trajectory().cloned(), env.snapshot()) else {
+        return;
+    };
+    c.bench_function("tracker/command/default-policy", |b| {
+        b.iter(|| tracker.command(black_box(&s.body), &trajectory, s.time))
+    });
+}
+
+criterion_group!(benches, inference, replan, tracker);
+
+fn main() {
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}
