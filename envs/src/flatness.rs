@@ -83,9 +83,89 @@ pub fn planar_flat_state(
     )
 }
 
+/// [`planar_flat_state`]'s attitude and body rates for many samples at one constant yaw, with no
+/// trigonometry per sample (the replanner's constraint checks call it hundreds of times per
+/// candidate). Roll and pitch (3.18)–(3.19) are asin of their sines, which is monotonic, so a
+/// limit |φ|, |θ| ≤ tilt is checked on the sines; the angle itself is computed only when asked.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanarAttitude {
+    sin_yaw: f64,
+    cos_yaw: f64,
+}
+
+/// What [`PlanarAttitude::at`] returns for one sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TiltAndRate {
+    /// sin(max(|φ|, |θ|)), in [0, 1].
+    pub tilt_sine: f64,
+    /// ‖(p, q, r)‖, rad/s.
+    pub body_rate: f64,
+}
+
+impl TiltAndRate {
+    /// max(|φ|, |θ|) in radians.
+    pub fn tilt(&self) -> f64 {
+        self.tilt_sine.asin()
+    }
+}
+
+impl PlanarAttitude {
+    pub fn new(yaw: f64) -> Self {
+        let (sin_yaw, cos_yaw) = yaw.sin_cos();
+        Self { sin_yaw, cos_yaw }
+    }
+
+    /// Tilt and body rate of planar flight with acceleration `acc` and jerk `jerk`: the same
+    /// quantities as [`planar_flat_state`] (free fall gives zero).
+    pub fn at(&self, acc: nalgebra::Vector2<f64>, jerk: nalgebra::Vector2<f64>) -> TiltAndRate {
+        let (s, c) = (self.sin_yaw, self.cos_yaw);
+        let f = Vector3::new(acc.x, acc.y, GRAVITY);
+        let norm = f.norm();
+        if norm <= f64::EPSILON {
+            return TiltAndRate {
+                tilt_sine: 0.0,
+                body_rate: 0.0,
+            };
+        }
+        let sin_roll = ((acc.x * s - acc.y * c) / norm).clamp(-1.0, 1.0);
+        let cos_roll = (1.0 - sin_roll * sin_roll).sqrt();
+        let sin_pitch = ((acc.x * c + acc.y * s) / (norm * cos_roll)).clamp(-1.0, 1.0);
+        let z_b = f / norm;
+        let y_b = z_b.cross(&Vector3::new(c, s, 0.0)).normalize();
+        let x_b = y_b.cross(&z_b);
+        let jerk = Vector3::new(jerk.x, jerk.y, 0.0);
+        let z_b_dot = (jerk - z_b * jerk.dot(&z_b)) / norm;
+        TiltAndRate {
+            tilt_sine: sin_roll.abs().max(sin_pitch.abs()),
+            body_rate: z_b_dot.dot(&y_b).hypot(z_b_dot.dot(&x_b)),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn planar_attitude_equals_the_flat_state() {
+        let mut h = 3u64;
+        let mut next = || {
+            h = crate::seeding::mix(h);
+            (h >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for _ in 0..10_000 {
+            let yaw = 4.0 * next();
+            let acc = nalgebra::Vector2::new(30.0 * next(), 30.0 * next());
+            let jerk = nalgebra::Vector2::new(300.0 * next(), 300.0 * next());
+            let flat = planar_flat_state(1.0, acc, jerk, yaw);
+            let fast = PlanarAttitude::new(yaw).at(acc, jerk);
+            let tilt = flat.roll.abs().max(flat.pitch.abs());
+            assert!((fast.tilt() - tilt).abs() < 1e-9, "{acc} {yaw}");
+            assert!(
+                (fast.body_rate - flat.body_rates.norm()).abs() < 1e-9 * (1.0 + fast.body_rate)
+            );
+        }
+    }
 
     #[test]
     fn hover_is_level_with_weight_thrust() {

@@ -1139,3 +1139,47 @@ fn end_knot_multiplicity_above_p_plus_one_is_rejected() {
         assert!(r.is_err(), "{knots:?} accepted");
     }
 }
+
+/// The per-span polynomials (Taylor expansion at the span start) give the same basis functions
+/// and curve derivatives as A2.3, everywhere on every span.
+#[test]
+fn span_polynomials_equal_a2_3() {
+    let points: Vec<Point> = (0..11)
+        .map(|i| Point::new(i as f64, ((i * 7) % 5) as f64 - 2.0))
+        .collect();
+    let spline = BSpline::clamped_uniform(6, points)
+        .unwrap()
+        .insert_knot(0.437)
+        .unwrap();
+    for (k, a, b) in spline.spans() {
+        let poly = spline.span_polynomials(k).unwrap();
+        let curve = poly.curve(spline.control_points());
+        for s in 0..=10 {
+            let u = a + (b - a) * s as f64 / 10.0;
+            let mut want = [Point::zeros(); 4];
+            spline.derivatives(u.min(1.0), &mut want).unwrap();
+            let got = poly.curve_derivatives(&curve, u);
+            for (order, (g, w)) in got.iter().zip(&want).enumerate() {
+                let tol = 1e-9 * (1.0 + w.norm());
+                assert!(
+                    (g - w).norm() < tol,
+                    "span {k}, u {u}, order {order}: {g} vs {w}"
+                );
+            }
+            let mut ders = [[0.0; MAX_DEGREE + 1]; MAX_DEGREE + 1];
+            if u < b {
+                spline.basis_derivatives(u, 3, &mut ders).unwrap();
+                for j in 0..=6 {
+                    let got = poly.basis(j, u);
+                    for order in 0..4 {
+                        let w = ders[order][j];
+                        assert!(
+                            (got[order] - w).abs() < 1e-9 * (1.0 + w.abs()),
+                            "{k} {u} {j}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+}

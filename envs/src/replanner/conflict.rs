@@ -43,24 +43,36 @@ pub fn conflicts(
             ),
             |(lo, hi), q| (lo.inf(q), hi.sup(q)),
         );
-        for (i, o) in obstacles.iter().enumerate() {
-            if found.iter().any(|&(j, _)| j == i) {
-                continue;
-            }
-            let reach = o.radius + clearance;
-            let nearest = o.center.sup(&lo).inf(&hi);
-            if (nearest - o.center).norm() >= reach {
-                continue;
-            }
-            let a = a.max(u0);
-            let count = span_samples(plan, a, b, samples_per_span);
-            let h = (b - a) / count as f64;
-            for s in 0..=count {
-                let u = (a + h * s as f64).min(1.0);
-                if (spline.point(u)? - o.center).norm() < reach {
+        // Obstacles whose inflated disc reaches this span's hull, not yet found on earlier spans.
+        let candidates: Vec<usize> = (0..obstacles.len())
+            .filter(|&i| {
+                let o = &obstacles[i];
+                let nearest = o.center.sup(&lo).inf(&hi);
+                !found.iter().any(|&(j, _)| j == i)
+                    && (nearest - o.center).norm() < o.radius + clearance
+            })
+            .collect();
+        if candidates.is_empty() {
+            continue;
+        }
+        // One dense pass over the span, each sample tested against every candidate.
+        let a = a.max(u0);
+        let count = span_samples(plan, a, b, samples_per_span);
+        let h = (b - a) / count as f64;
+        let mut pending = candidates;
+        for s in 0..=count {
+            let u = (a + h * s as f64).min(1.0);
+            let p = spline.point(u)?;
+            pending.retain(|&i| {
+                let o = &obstacles[i];
+                let inside = (p - o.center).norm() < o.radius + clearance;
+                if inside {
                     found.push((i, u));
-                    break;
                 }
+                !inside
+            });
+            if pending.is_empty() {
+                break;
             }
         }
     }

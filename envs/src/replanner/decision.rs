@@ -10,8 +10,8 @@
 //! actual new spline, and tests check that both agree.
 
 use super::{Limits, ReplannerConfig};
-use crate::bspline::{BSpline, MAX_DEGREE, Point, SplineError, Trajectory};
-use crate::flatness::planar_flat_state;
+use crate::bspline::{BSpline, MAX_DEGREE, Point, SpanPolynomials, SplineError, Trajectory};
+use crate::flatness::PlanarAttitude;
 use crate::forest::Obstacle;
 use serde::{Deserialize, Serialize};
 
@@ -379,6 +379,9 @@ impl Decision {
         let mut violation = 0.0;
         let mut verdict = Verdict::Accepted;
         let mut cost = 0.0;
+        let attitude = PlanarAttitude::new(self.yaw);
+        let tilt_sine_limit = l.tilt_max.min(std::f64::consts::FRAC_PI_2).sin();
+        let mut max_tilt_sine: f64 = 0.0;
         for s in &self.samples {
             let mut d = s.base;
             for (j, v) in displacements.iter().enumerate().take(self.moved.len()) {
@@ -400,27 +403,35 @@ impl Decision {
             let speed = vel.norm();
             let a = acc.norm();
             let j = jerk.norm();
-            let flat = planar_flat_state(1.0, acc, jerk, self.yaw);
+            let flat = attitude.at(acc, jerk);
             let slacks = [
                 (Verdict::TooSlow, speed / l.v_min - 1.0),
                 (Verdict::TooFast, 1.0 - speed / l.v_max),
                 (Verdict::Acceleration, 1.0 - a / l.a_max),
                 (Verdict::Jerk, 1.0 - j / l.j_max),
-                (
-                    Verdict::Tilt,
-                    1.0 - flat.roll.abs().max(flat.pitch.abs()) / l.tilt_max,
-                ),
             ];
             for (v, slack) in slacks {
                 limits_margin = limits_margin.min(slack);
                 flag(v, slack, &mut verdict, &mut violation);
             }
-            let rate = flat.body_rates.norm();
+            // The tilt's slack needs the angle (asin) only where the limit breaks; elsewhere the
+            // largest sine over the samples gives the margin at the end.
+            max_tilt_sine = max_tilt_sine.max(flat.tilt_sine);
+            if flat.tilt_sine > tilt_sine_limit {
+                flag(
+                    Verdict::Tilt,
+                    1.0 - flat.tilt() / l.tilt_max,
+                    &mut verdict,
+                    &mut violation,
+                );
+            }
+            let rate = flat.body_rate;
             cost += s.dt
                 * (w.acceleration * (a / w.acceleration_ref).powi(2)
                     + w.jerk * (j / w.jerk_ref).powi(2)
                     + w.body_rate * (rate / w.body_rate_ref).powi(2));
         }
+        limits_margin = limits_margin.min(1.0 - max_tilt_sine.asin() / l.tilt_max);
         Evaluation {
             verdict,
             agility_cost: cost,
@@ -625,38 +636,56 @@ fn sample_interval(
     let (start, end) = (knots[first], knots[last + p + 1]);
     let t = plan.duration();
     let scale = [1.0, 1.0 / t, 1.0 / (t * t), 1.0 / (t * t * t)];
-    let mut us: Vec<(f64, f64)> = Vec::new();
-    for (_, a, b) in spline.spans().filter(|&(_, a, b)| a >= start && b <= end) {
+    let mut samples = Vec::new();
+    let mut last = None;
+    for (k, a, b) in spline.spans().filter(|&(_, a, b)| a >= start && b <= end) {
+        let poly = spline.span_polynomials(k)?;
+        let curve = poly.curve(spline.control_points());
         let count = super::conflict::span_samples(plan, a, b, per_span);
         let h = (b - a) / count as f64;
-        us.extend((0..count).map(|s| (a + h * s as f64, h * t)));
+        for s in 0..count {
+            samples.push(sample(
+                &poly,
+                &curve,
+                moved,
+                a + h * s as f64,
+                h * t,
+                &scale,
+            ));
+        }
+        last = Some((poly, curve));
     }
-    us.push((end, 0.0));
-    let mut ders = [[0.0; MAX_DEGREE + 1]; MAX_DEGREE + 1];
-    us.into_iter()
-        .map(|(u, dt)| {
-            let span = spline.basis_derivatives(u, 3, &mut ders)?;
-            let mut base = [Point::zeros(); 4];
-            let active = &spline.control_points()[span - p..=span];
-            for (k, b) in base.iter_mut().enumerate() {
-                *b = active
-                    .iter()
-                    .zip(&ders[k])
-                    .map(|(q, d)| q * *d)
-                    .sum::<Point>()
-                    * scale[k];
+    if let Some((poly, curve)) = last {
+        samples.push(sample(&poly, &curve, moved, end, 0.0, &scale));
+    }
+    Ok(samples)
+}
+
+/// One constraint sample at u on the span of `poly` (whose curve polynomial is `curve`), in real
+/// time (`scale`[k] = 1/Tᵏ), with quadrature weight `dt`.
+fn sample(
+    poly: &SpanPolynomials,
+    curve: &[Point; MAX_DEGREE + 1],
+    moved: &[usize],
+    u: f64,
+    dt: f64,
+    scale: &[f64; 4],
+) -> Sample {
+    let mut base = poly.curve_derivatives(curve, u);
+    for (b, s) in base.iter_mut().zip(scale) {
+        *b *= *s;
+    }
+    let first = poly.first();
+    let mut basis = [[0.0; 4]; MAX_RELOCATED];
+    for (slot, &i) in basis.iter_mut().zip(moved) {
+        if i >= first && i <= poly.span {
+            let d = poly.basis(i - first, u);
+            for k in 0..4 {
+                slot[k] = d[k] * scale[k];
             }
-            let mut basis = [[0.0; 4]; MAX_RELOCATED];
-            for (slot, &i) in basis.iter_mut().zip(moved) {
-                if i + p >= span && i <= span {
-                    for k in 0..4 {
-                        slot[k] = ders[k][i + p - span] * scale[k];
-                    }
-                }
-            }
-            Ok(Sample { dt, base, basis })
-        })
-        .collect()
+        }
+    }
+    Sample { dt, base, basis }
 }
 
 fn bounding_box(points: impl Iterator<Item = Point>) -> (Point, Point) {
