@@ -1171,11 +1171,11 @@ fn span_polynomials_equal_a2_3() {
                 spline.basis_derivatives(u, 3, &mut ders).unwrap();
                 for j in 0..=6 {
                     let got = poly.basis(j, u);
-                    for order in 0..4 {
-                        let w = ders[order][j];
+                    for (order, (g, row)) in got.iter().zip(&ders).enumerate() {
+                        let w = row[j];
                         assert!(
-                            (got[order] - w).abs() < 1e-9 * (1.0 + w.abs()),
-                            "{k} {u} {j}"
+                            (g - w).abs() < 1e-9 * (1.0 + w.abs()),
+                            "{k} {u} {j} {order}"
                         );
                     }
                 }
