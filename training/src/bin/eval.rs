@@ -97,7 +97,7 @@ fn report(
 enum Choice {
     Baseline(ReplannerPolicy),
     /// A trained policy and the name reports give it.
-    Trained(Policy, String),
+    Trained(Box<Policy>, String),
 }
 
 fn eval_replanner(args: ReplannerArgs) -> Result<(), EvalError> {
@@ -127,13 +127,13 @@ fn eval_replanner(args: ReplannerArgs) -> Result<(), EvalError> {
     }
     cfg.validate()?;
     let choice = match (checkpoint, args.policy) {
-        (Some((policy, name)), _) => Choice::Trained(policy, name),
+        (Some((policy, name)), _) => Choice::Trained(Box::new(policy), name),
         (None, Some(baseline)) => Choice::Baseline(baseline),
         // Neither --checkpoint nor --policy: the shipped default policy of the preset.
         (None, None) => {
             let shipped = pretrained::replanner(preset);
             let name = format!("default ({})", shipped.name);
-            Choice::Trained(Policy::new(shipped.checkpoint()?), name)
+            Choice::Trained(Box::new(Policy::new(shipped.checkpoint()?)), name)
         }
     };
     let fast;
