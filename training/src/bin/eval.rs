@@ -141,7 +141,7 @@ fn eval_replanner(args: ReplannerArgs) -> Result<(), EvalError> {
         Choice::Baseline(baseline) => (baseline.agent(), baseline.name().to_string()),
         Choice::Trained(policy, name) => {
             check_dims(policy, &ReplannerEnv::new(cfg.clone(), 0))?;
-            fast = FastPolicy::from(policy);
+            fast = FastPolicy::from(policy.as_ref());
             (ReplannerAgent::Trained(&fast), name.clone())
         }
     };
