@@ -9,10 +9,11 @@
 //!   seed, crate version and git commit.
 //!
 //! Writing is atomic: both files go to a temporary sibling directory, are fsynced, and the
-//! directory is renamed into place, so a reader sees the old checkpoint or the new one, never a
-//! mixture. Loading validates everything — version, fields, dimensions, tensor names, shapes,
-//! dtypes, finiteness — and returns a [`CheckpointError`] naming the file and what is wrong.
-//! The files load in Python with `safetensors.numpy.load_file` and `json.load`.
+//! directory is swapped into place ([`write_dir_atomically`]), so at every instant — also when
+//! the writer is killed mid-write — the directory holds the old checkpoint or the new one, never
+//! a mixture or nothing. Loading validates everything — version, fields, dimensions, tensor
+//! names, shapes, dtypes, finiteness — and returns a [`CheckpointError`] naming the file and
+//! what is wrong. The files load in Python with `safetensors.numpy.load_file` and `json.load`.
 
 use crate::network::{ActorCritic, Mlp, NetworkConfig, linear};
 use crate::normalization::RunningMeanStd;
@@ -418,8 +419,13 @@ pub fn serialize_tensors(tensors: &[NamedTensor]) -> Result<Vec<u8>, String> {
     safetensors::serialize(views, None).map_err(|e| e.to_string())
 }
 
-/// Writes `files` into a fresh sibling of `dir`, fsyncs them, and renames the sibling to `dir`
-/// (the previous `dir`, if any, is moved aside first and removed after).
+/// Writes `files` into a fresh sibling of `dir`, fsyncs them, and puts the sibling in place of
+/// `dir`. On Linux an existing `dir` is swapped with the sibling in one `renameat2`
+/// (`RENAME_EXCHANGE`), so `dir` exists and is complete at every instant — a process killed at
+/// any moment leaves the old checkpoint or the new one; elsewhere (or on a filesystem without
+/// the exchange) the old `dir` is renamed aside first, which leaves a short window without it.
+/// Temporaries left by a killed writer (`.NAME.tmp-*`, `.NAME.old-*`) are removed by the next
+/// write; one process writes a given checkpoint directory at a time.
 pub fn write_dir_atomically(dir: &Path, files: &[(&str, &[u8])]) -> Result<(), CheckpointError> {
     let io = |path: &Path| {
         let path = path.to_path_buf();
@@ -434,6 +440,7 @@ pub fn write_dir_atomically(dir: &Path, files: &[(&str, &[u8])]) -> Result<(), C
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "checkpoint".into());
+    remove_leftovers(&parent, &name);
     let unique = format!("{}-{}", std::process::id(), unique_suffix());
     let tmp = parent.join(format!(".{name}.tmp-{unique}"));
     let old = parent.join(format!(".{name}.old-{unique}"));
@@ -445,16 +452,50 @@ pub fn write_dir_atomically(dir: &Path, files: &[(&str, &[u8])]) -> Result<(), C
         f.sync_all().map_err(io(&path))?;
     }
     sync_dir(&tmp).map_err(io(&tmp))?;
-    let had_old = dir.exists();
-    if had_old {
+    let previous = if !dir.exists() {
+        std::fs::rename(&tmp, dir).map_err(io(dir))?;
+        None
+    } else if exchange(&tmp, dir).is_ok() {
+        // `tmp` now holds the previous checkpoint.
+        Some(tmp)
+    } else {
         std::fs::rename(dir, &old).map_err(io(dir))?;
-    }
-    std::fs::rename(&tmp, dir).map_err(io(dir))?;
+        std::fs::rename(&tmp, dir).map_err(io(dir))?;
+        Some(old)
+    };
     sync_dir(&parent).map_err(io(&parent))?;
-    if had_old {
-        std::fs::remove_dir_all(&old).map_err(io(&old))?;
+    if let Some(previous) = previous {
+        std::fs::remove_dir_all(&previous).map_err(io(&previous))?;
     }
     Ok(())
+}
+
+/// Swaps two paths atomically (Linux `renameat2` with `RENAME_EXCHANGE`).
+#[cfg(target_os = "linux")]
+fn exchange(a: &Path, b: &Path) -> std::io::Result<()> {
+    use rustix::fs::{CWD, RenameFlags, renameat_with};
+    renameat_with(CWD, a, CWD, b, RenameFlags::EXCHANGE).map_err(std::io::Error::from)
+}
+
+#[cfg(not(target_os = "linux"))]
+fn exchange(_a: &Path, _b: &Path) -> std::io::Result<()> {
+    Err(std::io::ErrorKind::Unsupported.into())
+}
+
+/// Removes the temporaries an interrupted [`write_dir_atomically`] of `parent/name` left behind.
+/// Best effort: a leftover that cannot be removed only costs disk space.
+fn remove_leftovers(parent: &Path, name: &str) {
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    let prefixes = [format!(".{name}.tmp-"), format!(".{name}.old-")];
+    for entry in entries.flatten() {
+        let file_name = entry.file_name();
+        let file_name = file_name.to_string_lossy();
+        if prefixes.iter().any(|p| file_name.starts_with(p.as_str())) {
+            let _ = std::fs::remove_dir_all(entry.path());
+        }
+    }
 }
 
 fn sync_dir(dir: &Path) -> std::io::Result<()> {
