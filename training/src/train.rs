@@ -210,10 +210,13 @@ fn train_on<E: Env>(
                 state.best = Some(last_score);
             }
             let saved = serde_json::to_value(state).unwrap_or_default();
-            ppo.save(&checkpoints.join("last"), task, preset, saved.clone())?;
+            // `best` before `last`: the loop state in `last` must never claim a best score whose
+            // checkpoint was not written (a kill between the two saves). Killed after `best`,
+            // the resumed run repeats this update exactly, scores the same, and writes both.
             if improved {
-                ppo.save(&checkpoints.join("best"), task, preset, saved)?;
+                ppo.save(&checkpoints.join("best"), task, preset, saved.clone())?;
             }
+            ppo.save(&checkpoints.join("last"), task, preset, saved)?;
             let best = state.best.unwrap_or(last_score);
             log.evaluation(
                 report.global_step,
