@@ -22,6 +22,9 @@ pub type Point = Vector2<f64>;
 
 /// Highest degree supported; evaluation works on fixed-size stack arrays of this bound.
 pub const MAX_DEGREE: usize = 9;
+/// Smallest gap between distinct knots (the smallest normal f64, 2.2e-308): below it the
+/// reciprocal of a knot span overflows and evaluation would return NaN.
+pub const MIN_KNOT_GAP: f64 = f64::MIN_POSITIVE;
 const ORDER: usize = MAX_DEGREE + 1;
 
 /// What can be wrong with a spline or with a request to one.
@@ -35,6 +38,11 @@ pub enum SplineError {
     KnotCountMismatch { expected: usize, got: usize },
     #[error("knots must be non-decreasing, but knot {index} ({value}) is below its predecessor")]
     NonMonotoneKnots { index: usize, value: f64 },
+    #[error(
+        "knots {} and {index} are {gap:e} apart: distinct knots must be at least {MIN_KNOT_GAP:e} apart",
+        index - 1
+    )]
+    KnotsTooClose { index: usize, gap: f64 },
     #[error(
         "knot vector must be clamped on [0, 1]: the first and last degree+1 knots must be 0 and 1"
     )]
@@ -59,18 +67,45 @@ pub enum SplineError {
     InvalidDuration { duration: f64 },
 }
 
-/// A clamped B-spline curve p(u) = Σ Pᵢ B_{i,p}(u), u ∈ [0, 1] (3.20).
+/// A clamped B-spline curve p(u) = Σ Pᵢ B_{i,p}(u), u ∈ [0, 1] (3.20). Deserialising validates
+/// like [`BSpline::new`] (also accepting what [`BSpline::derivative_curve`] returns).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "BSplineParts")]
 pub struct BSpline {
     degree: usize,
     knots: Vec<f64>,
     control_points: Vec<Point>,
 }
 
+/// A [`BSpline`] as serialised, before validation.
+#[derive(Deserialize)]
+struct BSplineParts {
+    degree: usize,
+    knots: Vec<f64>,
+    control_points: Vec<Point>,
+}
+
+impl TryFrom<BSplineParts> for BSpline {
+    type Error = SplineError;
+
+    fn try_from(parts: BSplineParts) -> Result<Self, SplineError> {
+        let BSplineParts {
+            degree,
+            knots,
+            control_points,
+        } = parts;
+        if degree > MAX_DEGREE {
+            return Err(SplineError::UnsupportedDegree { degree });
+        }
+        // Derivative curves keep their parent's multiplicity-(p+1) interior knots.
+        Self::validated(degree, knots, control_points, degree + 1)
+    }
+}
+
 impl BSpline {
     /// A spline from its parts, validated: degree in 1..=[`MAX_DEGREE`], at least p+1 finite
-    /// control points, n+p+2 finite non-decreasing knots clamped to [0, 1], and no interior knot
-    /// of multiplicity above p.
+    /// control points, n+p+2 finite non-decreasing knots clamped to [0, 1], distinct knots at
+    /// least [`MIN_KNOT_GAP`] apart, and no interior knot of multiplicity above p.
     pub fn new(
         degree: usize,
         knots: Vec<f64>,
@@ -116,6 +151,12 @@ impl BSpline {
             return Err(SplineError::NonMonotoneKnots {
                 index,
                 value: knots[index],
+            });
+        }
+        if let Some(index) = (1..knots.len()).find(|&i| too_close(knots[i - 1], knots[i])) {
+            return Err(SplineError::KnotsTooClose {
+                index,
+                gap: knots[index] - knots[index - 1],
             });
         }
         // Clamped: both end knots of multiplicity exactly p+1 (more would break end-point
@@ -312,7 +353,8 @@ impl BSpline {
 
     /// Inserts the knot ū once by Boehm's algorithm (A5.1 with r = 1; thesis (3.30)–(3.31)).
     /// The curve and all its derivatives are unchanged; the spline gains one control point.
-    /// ū must be interior, (0, 1), and its multiplicity must stay at most p.
+    /// ū must be interior, (0, 1), its multiplicity must stay at most p, and it must not fall
+    /// within [`MIN_KNOT_GAP`] of a different knot.
     pub fn insert_knot(&self, u_bar: f64) -> Result<BSpline, SplineError> {
         if !(u_bar > 0.0 && u_bar < 1.0) {
             return Err(SplineError::InsertionOutsideInterior { u: u_bar });
@@ -326,6 +368,14 @@ impl BSpline {
                 multiplicity: s + 1,
                 degree: p,
             });
+        }
+        for (index, (a, b)) in [
+            (k + 1, (self.knots[k], u_bar)),
+            (k + 2, (u_bar, self.knots[k + 1])),
+        ] {
+            if too_close(a, b) {
+                return Err(SplineError::KnotsTooClose { index, gap: b - a });
+            }
         }
         let old = &self.control_points;
         let mut points = Vec::with_capacity(old.len() + 1);
@@ -382,9 +432,25 @@ impl BSpline {
 /// A spline flown in real time: t = u·T for a duration T seconds. The k-th time derivative is
 /// the k-th normalised derivative divided by Tᵏ.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "TrajectoryParts")]
 pub struct Trajectory {
     pub spline: BSpline,
     duration: f64,
+}
+
+/// A [`Trajectory`] as serialised, before validation.
+#[derive(Deserialize)]
+struct TrajectoryParts {
+    spline: BSpline,
+    duration: f64,
+}
+
+impl TryFrom<TrajectoryParts> for Trajectory {
+    type Error = SplineError;
+
+    fn try_from(parts: TrajectoryParts) -> Result<Self, SplineError> {
+        Self::new(parts.spline, parts.duration)
+    }
 }
 
 impl Trajectory {
@@ -427,6 +493,11 @@ pub fn uniform_clamped_knots(degree: usize, count: usize) -> Vec<f64> {
 
 fn greville_of(knots: &[f64], degree: usize, index: usize) -> f64 {
     knots[index + 1..=index + degree].iter().sum::<f64>() / degree as f64
+}
+
+/// Whether two sorted knots are distinct but closer than [`MIN_KNOT_GAP`].
+fn too_close(a: f64, b: f64) -> bool {
+    b > a && b - a < MIN_KNOT_GAP
 }
 
 fn check_parameter(u: f64) -> Result<(), SplineError> {
