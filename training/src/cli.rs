@@ -15,10 +15,13 @@ pub struct EvalCli {
 #[derive(Debug, Subcommand)]
 pub enum EvalTask {
     /// Closed-loop forest flights with a replanning policy (thesis §3.5).
+    #[command(allow_negative_numbers = true)]
     Replanner(ReplannerArgs),
     /// Monte-Carlo trajectory tracking by LQR/LQI baselines (thesis §4.5, Table 4.3).
+    #[command(allow_negative_numbers = true)]
     Tracker(crate::tracker_eval::TrackerArgs),
     /// Pendulum-v1 episodes under a trained policy's deterministic actions.
+    #[command(allow_negative_numbers = true)]
     Pendulum(PendulumArgs),
     /// Print a checkpoint's deterministic action for one observation.
     Act(ActArgs),
@@ -49,7 +52,8 @@ pub struct ActArgs {
     #[arg(
         long,
         value_delimiter = ',',
-        allow_negative_numbers = true,
+        // `--obs -1,2,3`: "-1,2,3" is no number, so allow_negative_numbers alone refuses it.
+        allow_hyphen_values = true,
         required = true
     )]
     pub obs: Vec<f32>,
@@ -131,7 +135,9 @@ fn parse_density(s: &str) -> Result<f64, String> {
 
 /// Train a PPO agent (SPEC §10).
 #[derive(Debug, Parser)]
-#[command(name = "train", version, about)]
+// Negative numbers reach the value parsers (and get "invalid value '-5' for '--steps'"), not
+// clap's "unexpected argument '-5'" with a tip that does not help.
+#[command(name = "train", version, about, allow_negative_numbers = true)]
 pub struct TrainCli {
     /// What to train.
     #[arg(value_enum)]

@@ -153,6 +153,15 @@ pub struct TrainConfig {
     pub env: EnvOptions,
 }
 
+/// A configuration value `train` cannot use (the PPO fields have their own
+/// [`knotfly_agents::ConfigError`]).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("config field `{field}`: {message}")]
+pub struct TrainConfigError {
+    pub field: &'static str,
+    pub message: String,
+}
+
 /// A configuration file that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigFileError {
@@ -166,6 +175,26 @@ pub enum ConfigFileError {
 }
 
 impl TrainConfig {
+    /// Checks the evaluation and environment options: at least one held-out episode, an
+    /// evaluation interval of at least one step, a finite non-negative shaping coefficient.
+    pub fn validate(&self) -> Result<(), TrainConfigError> {
+        let bad = |field: &'static str, message: String| Err(TrainConfigError { field, message });
+        if self.evaluation.every_steps == 0 {
+            return bad("evaluation.every_steps", "must be at least 1".into());
+        }
+        if self.evaluation.episodes == 0 {
+            return bad("evaluation.episodes", "must be at least 1".into());
+        }
+        let shaping = self.env.replanner_infeasible_shaping;
+        if !(shaping.is_finite() && shaping >= 0.0) {
+            return bad(
+                "env.replanner_infeasible_shaping",
+                format!("{shaping} must be finite and non-negative"),
+            );
+        }
+        Ok(())
+    }
+
     /// The task defaults overridden by the TOML file at `path`: fields the file names replace the
     /// defaults, the others stay. Syntax errors, unknown fields and wrong types are reported with
     /// the file's line and column.

@@ -71,6 +71,8 @@ pub enum TrainError {
     TrackerWorld(#[from] knotfly_envs::tracker::TrackerConfigError),
     #[error("checkpoint: {0}")]
     Checkpoint(#[from] CheckpointError),
+    #[error("{0}")]
+    Config(#[from] crate::tasks::TrainConfigError),
     #[error("{path}: {source}")]
     Io {
         path: PathBuf,
@@ -89,6 +91,7 @@ fn replanner_world(preset: Preset) -> Result<ReplannerConfig, TrainError> {
 
 /// Trains `run.task` to completion.
 pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
+    run.config.validate()?;
     match run.task {
         Task::Pendulum => {
             let evaluate = |policy: &Policy, episodes: u64, seed: u64| {

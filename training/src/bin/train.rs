@@ -29,7 +29,9 @@ impl Error {
         match self {
             Error::ConfigFile(_) | Error::Config(_) => 2,
             Error::Train(TrainError::Ppo(knotfly_agents::PpoError::Config(_))) => 2,
-            Error::Train(TrainError::World(_) | TrainError::TrackerWorld(_)) => 2,
+            Error::Train(
+                TrainError::World(_) | TrainError::TrackerWorld(_) | TrainError::Config(_),
+            ) => 2,
             Error::Train(TrainError::Ppo(knotfly_agents::PpoError::Resume(_))) => 2,
             Error::Train(TrainError::Ppo(knotfly_agents::PpoError::Checkpoint(_))) => 2,
             _ => 1,
@@ -81,6 +83,7 @@ fn run(cli: TrainCli) -> Result<bool, Error> {
         config.ppo.seed = seed;
     }
     config.ppo.validate()?;
+    config.validate().map_err(TrainError::from)?;
     if let Some(dir) = &cli.resume {
         // The saved configuration wins; only --steps may change (it raises the total).
         let saved = knotfly_agents::resume::TrainerState::load(dir)

@@ -1,0 +1,290 @@
+//! The binary rows of the README's "Bad input" table: every bad value or file gets exit code 2
+//! and a message naming the value, field or file. (Unknown task/preset, `--steps 0`,
+//! `--envs 0`, missing and malformed `--config` files: `train_cli.rs`; `eval` flags: `cli.rs`.)
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("knotfly-bad-input-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Runs a binary; asserts exit code 2 and that stderr contains every `needle`.
+fn refused(bin: &str, args: &[&str], needles: &[&str]) {
+    let out = Command::new(bin).args(args).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+    for needle in needles {
+        assert!(
+            stderr.contains(needle),
+            "{args:?}: `{needle}` not in: {stderr}"
+        );
+    }
+}
+
+const TRAIN: &str = env!("CARGO_BIN_EXE_train");
+const EVAL: &str = env!("CARGO_BIN_EXE_eval");
+
+#[test]
+fn negative_counts_name_the_value() {
+    // Used to be clap's "unexpected argument '-5' found" with a tip that did not help.
+    refused(
+        TRAIN,
+        &["pendulum", "--steps", "-5"],
+        &["invalid value '-5' for '--steps"],
+    );
+    refused(
+        TRAIN,
+        &["pendulum", "--envs", "-2"],
+        &["invalid value '-2' for '--envs"],
+    );
+    refused(
+        TRAIN,
+        &["pendulum", "--seed", "-1"],
+        &["invalid value '-1' for '--seed"],
+    );
+    refused(
+        EVAL,
+        &["replanner", "--episodes", "-3"],
+        &["invalid value '-3' for '--episodes"],
+    );
+    refused(
+        EVAL,
+        &["tracker", "--episodes", "-3"],
+        &["invalid value '-3' for '--episodes"],
+    );
+    refused(
+        EVAL,
+        &["replanner", "--density", "-1"],
+        &["density -1 must be in [0, 2]"],
+    );
+}
+
+#[test]
+fn config_values_train_cannot_use() {
+    let dir = scratch("config");
+    for (toml, needles) in [
+        (
+            "[evaluation]\nepisodes = 0\n",
+            &["config field `evaluation.episodes`: must be at least 1"][..],
+        ),
+        (
+            "[evaluation]\nevery_steps = 0\n",
+            &["config field `evaluation.every_steps`: must be at least 1"],
+        ),
+        (
+            "[env]\nreplanner_infeasible_shaping = nan\n",
+            &["`env.replanner_infeasible_shaping`: NaN must be finite and non-negative"],
+        ),
+        (
+            "[ppo]\nnum_minibatches = 0\n",
+            &["PPO config field `num_minibatches`: must be at least 1"],
+        ),
+        (
+            "[ppo]\nnum_envs = -1\n",
+            &[
+                "line 2, column 12",
+                "invalid value: integer `-1`, expected usize",
+            ],
+        ),
+        (
+            "[ppo\nnum_envs = 4\n",
+            &["line 1, column 5", "unclosed table"],
+        ),
+    ] {
+        let file = dir.join("c.toml");
+        std::fs::write(&file, toml).unwrap();
+        let file = file.to_str().unwrap();
+        let out = dir.join("run");
+        let out = out.to_str().unwrap();
+        refused(
+            TRAIN,
+            &["replanner", "--config", file, "--out", out],
+            needles,
+        );
+        assert!(
+            !Path::new(out).join("checkpoints").exists(),
+            "{toml}: trained anyway"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A small trained pendulum checkpoint.
+fn trained(dir: &Path) -> PathBuf {
+    let config = dir.join("tiny.toml");
+    std::fs::write(
+        &config,
+        "[ppo]\nnum_envs = 2\nnum_steps = 32\nnum_minibatches = 2\n[evaluation]\nepisodes = 1\n",
+    )
+    .unwrap();
+    let out = dir.join("run");
+    let status = Command::new(TRAIN)
+        .args(["pendulum", "--steps", "64", "--config"])
+        .arg(&config)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(status.status.success());
+    out.join("checkpoints/last")
+}
+
+fn edit_json(dir: &Path, edit: impl FnOnce(&mut serde_json::Map<String, serde_json::Value>)) {
+    let path = dir.join("policy.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    edit(v.as_object_mut().unwrap());
+    std::fs::write(&path, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+}
+
+/// Rewrites the safetensors file with `edit(header, data)` applied.
+fn edit_weights(dir: &Path, edit: impl FnOnce(&mut serde_json::Value, &mut Vec<u8>)) {
+    let path = dir.join("policy.safetensors");
+    let bytes = std::fs::read(&path).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    let mut data = bytes[8 + n..].to_vec();
+    edit(&mut header, &mut data);
+    let text = serde_json::to_vec(&header).unwrap();
+    let mut out = (text.len() as u64).to_le_bytes().to_vec();
+    out.extend_from_slice(&text);
+    out.extend_from_slice(&data);
+    std::fs::write(&path, out).unwrap();
+}
+
+#[test]
+fn damaged_checkpoints_exit_2_naming_the_file() {
+    let dir = scratch("checkpoints");
+    let good = trained(&dir);
+    let copy = |name: &str| {
+        let to = dir.join(name);
+        std::fs::create_dir_all(&to).unwrap();
+        for f in [
+            "policy.json",
+            "policy.safetensors",
+            "trainer.json",
+            "optimizer.bpk",
+        ] {
+            std::fs::copy(good.join(f), to.join(f)).unwrap();
+        }
+        to
+    };
+    type Damage = Box<dyn Fn(&Path)>;
+    let cases: Vec<(&str, Damage, &str)> = vec![
+        (
+            "no-json",
+            Box::new(|d| std::fs::remove_file(d.join("policy.json")).unwrap()),
+            "policy.json: No such file or directory",
+        ),
+        (
+            "no-weights",
+            Box::new(|d| std::fs::remove_file(d.join("policy.safetensors")).unwrap()),
+            "policy.safetensors: No such file or directory",
+        ),
+        (
+            "truncated",
+            Box::new(|d| {
+                let p = d.join("policy.safetensors");
+                let b = std::fs::read(&p).unwrap();
+                std::fs::write(&p, &b[..b.len() / 2]).unwrap();
+            }),
+            "policy.safetensors: not a valid safetensors file: incomplete metadata, file not fully covered",
+        ),
+        (
+            "shape",
+            Box::new(|d| {
+                edit_weights(d, |h, _| {
+                    let shape = h["actor.0.weight"]["shape"].as_array_mut().unwrap();
+                    shape.reverse();
+                })
+            }),
+            "policy.safetensors: tensor `actor.0.weight` has shape [64, 3], expected [3, 64]",
+        ),
+        (
+            "nan",
+            Box::new(|d| {
+                edit_weights(d, |h, data| {
+                    let at = h["critic.1.weight"]["data_offsets"][0].as_u64().unwrap() as usize;
+                    data[at + 20..at + 24].copy_from_slice(&f32::NAN.to_le_bytes());
+                })
+            }),
+            "policy.safetensors: tensor `critic.1.weight` element 5 is not finite",
+        ),
+        (
+            "version",
+            Box::new(|d| edit_json(d, |m| drop(m.insert("format_version".into(), 2.into())))),
+            "policy.json: format_version 2 is not supported (this build reads 1)",
+        ),
+        (
+            "missing-field",
+            Box::new(|d| edit_json(d, |m| drop(m.remove("seed")))),
+            "policy.json: invalid JSON: missing field `seed`",
+        ),
+        (
+            "extra-field",
+            Box::new(|d| edit_json(d, |m| drop(m.insert("colour".into(), "red".into())))),
+            "policy.json: invalid JSON: unknown field `colour`",
+        ),
+    ];
+    for (name, damage, needle) in &cases {
+        let d = copy(name);
+        damage(&d);
+        let d = d.to_str().unwrap();
+        refused(
+            EVAL,
+            &["pendulum", "--episodes", "1", "--checkpoint", d],
+            &[needle, d],
+        );
+        refused(
+            EVAL,
+            &["act", "--checkpoint", d, "--obs", "1,2,3"],
+            &[needle],
+        );
+        refused(
+            TRAIN,
+            &["pendulum", "--resume", d, "--steps", "128"],
+            &[needle],
+        );
+    }
+    let g = good.to_str().unwrap();
+    let wrong_task = "policy.json: checkpoint is for task `pendulum`, expected `replanner`";
+    refused(
+        EVAL,
+        &["replanner", "--episodes", "1", "--checkpoint", g],
+        &[wrong_task],
+    );
+    refused(TRAIN, &["replanner", "--resume", g], &[wrong_task]);
+    let d = copy("no-trainer");
+    std::fs::remove_file(d.join("trainer.json")).unwrap();
+    let d = d.to_str().unwrap();
+    refused(
+        TRAIN,
+        &["pendulum", "--resume", d],
+        &["trainer.json: No such file or directory"],
+    );
+    // Bad observations for `eval act`; negative numbers are observations, not flags.
+    refused(
+        EVAL,
+        &["act", "--checkpoint", g, "--obs", "1,2"],
+        &["--obs has 2 numbers, the checkpoint's task `pendulum` observes 3"],
+    );
+    refused(
+        EVAL,
+        &["act", "--checkpoint", g, "--obs", "1,nan,3"],
+        &["observation element 1 is not finite"],
+    );
+    let out = Command::new(EVAL)
+        .args(["act", "--checkpoint", g, "--obs", "-1,-2,-3"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
