@@ -19,7 +19,9 @@ pub fn span_samples(plan: &Trajectory, a: f64, b: f64, per_span: usize) -> usize
 }
 
 /// Indices into `obstacles` of those whose disc inflated by `clearance` the plan enters at some
-/// u ≥ u0, ordered by where along the plan the first contact happens, with that u.
+/// u ≥ u0, ordered by where along the plan the first contact happens, with that u. An obstacle
+/// with a non-finite centre or radius is an error (every comparison with NaN is false, so it
+/// would silently never conflict).
 pub fn conflicts(
     plan: &Trajectory,
     u0: f64,
@@ -27,6 +29,14 @@ pub fn conflicts(
     clearance: f64,
     samples_per_span: usize,
 ) -> Result<Vec<(usize, f64)>, SplineError> {
+    if obstacles
+        .iter()
+        .any(|o| !(o.center.iter().all(|c| c.is_finite()) && o.radius.is_finite()))
+    {
+        return Err(SplineError::NonFinite {
+            what: "an obstacle",
+        });
+    }
     let spline = &plan.spline;
     let p = spline.degree();
     let cps = spline.control_points();
