@@ -347,10 +347,10 @@ fn apply(damage: &Damage, files: &mut Files) {
                 .filter(|k| *k != "__metadata__")
                 .cloned()
                 .collect();
-            if let Some(old) = keys.get(i.index(keys.len().max(1))) {
-                if let Some(v) = map.remove(old) {
-                    map.insert(name.clone(), v);
-                }
+            if let Some(old) = keys.get(i.index(keys.len().max(1)))
+                && let Some(v) = map.remove(old)
+            {
+                map.insert(name.clone(), v);
             }
         }),
         Damage::NanWeight(i, bits) => {

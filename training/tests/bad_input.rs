@@ -277,6 +277,16 @@ fn damaged_checkpoints_exit_2_naming_the_file() {
         &["act", "--checkpoint", g, "--obs", "1,nan,3"],
         &["observation element 1 is not finite"],
     );
+    refused(
+        EVAL,
+        &["act", "--checkpoint", g, "--obs", "1,x,3"],
+        &["invalid value 'x' for '--obs <OBS>': invalid float literal"],
+    );
+    refused(
+        EVAL,
+        &["pendulum", "--checkpoint", "/nonexistent/x"],
+        &["checkpoint: /nonexistent/x/policy.json: No such file or directory"],
+    );
     let out = Command::new(EVAL)
         .args(["act", "--checkpoint", g, "--obs", "-1,-2,-3"])
         .output()
