@@ -71,6 +71,8 @@ pub enum TrainError {
     TrackerWorld(#[from] knotfly_envs::tracker::TrackerConfigError),
     #[error("checkpoint: {0}")]
     Checkpoint(#[from] CheckpointError),
+    #[error("{0}")]
+    Config(#[from] crate::tasks::TrainConfigError),
     #[error("{path}: {source}")]
     Io {
         path: PathBuf,
@@ -89,6 +91,7 @@ fn replanner_world(preset: Preset) -> Result<ReplannerConfig, TrainError> {
 
 /// Trains `run.task` to completion.
 pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
+    run.config.validate()?;
     match run.task {
         Task::Pendulum => {
             let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
@@ -211,10 +214,13 @@ fn train_on<E: Env>(
                 state.best = Some(last_score);
             }
             let saved = serde_json::to_value(state).unwrap_or_default();
-            ppo.save(&checkpoints.join("last"), task, preset, saved.clone())?;
+            // `best` before `last`: the loop state in `last` must never claim a best score whose
+            // checkpoint was not written (a kill between the two saves). Killed after `best`,
+            // the resumed run repeats this update exactly, scores the same, and writes both.
             if improved {
-                ppo.save(&checkpoints.join("best"), task, preset, saved)?;
+                ppo.save(&checkpoints.join("best"), task, preset, saved.clone())?;
             }
+            ppo.save(&checkpoints.join("last"), task, preset, saved)?;
             let best = state.best.unwrap_or(last_score);
             log.evaluation(
                 report.global_step,
