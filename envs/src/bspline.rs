@@ -503,6 +503,56 @@ impl SpanPolynomials {
     }
 }
 
+/// Evaluates one spline at many parameters through [`SpanPolynomials`], keeping the polynomial
+/// of the span last used: sweeping u through a span costs one A2.3 for the span and a Horner
+/// evaluation per point.
+#[derive(Debug, Clone)]
+pub struct SplineEvaluator<'a> {
+    spline: &'a BSpline,
+    cached: Option<(SpanPolynomials, [Point; ORDER])>,
+}
+
+impl<'a> SplineEvaluator<'a> {
+    pub fn new(spline: &'a BSpline) -> Self {
+        Self {
+            spline,
+            cached: None,
+        }
+    }
+
+    fn span_at(&mut self, u: f64) -> Result<&(SpanPolynomials, [Point; ORDER]), SplineError> {
+        let span = self.spline.find_span(u)?;
+        if self.cached.as_ref().is_none_or(|(p, _)| p.span != span) {
+            let poly = self.spline.span_polynomials(span)?;
+            let curve = poly.curve(&self.spline.control_points);
+            self.cached = Some((poly, curve));
+        }
+        match &self.cached {
+            Some(c) => Ok(c),
+            None => Err(SplineError::IndexOutOfRange {
+                index: span,
+                count: self.spline.len(),
+            }),
+        }
+    }
+
+    /// p(u).
+    pub fn point(&mut self, u: f64) -> Result<Point, SplineError> {
+        let (poly, curve) = self.span_at(u)?;
+        let x = u - poly.start;
+        Ok(curve[..=poly.degree]
+            .iter()
+            .rev()
+            .fold(Point::zeros(), |acc, c| acc * x + c))
+    }
+
+    /// p(u) and its first three u-derivatives.
+    pub fn derivatives(&mut self, u: f64) -> Result<[Point; 4], SplineError> {
+        let (poly, curve) = self.span_at(u)?;
+        Ok(poly.curve_derivatives(curve, u))
+    }
+}
+
 /// f(x), f′(x), f″(x), f‴(x) of f(x) = Σₘ cₘ xᵐ by repeated synthetic division (Horner).
 fn horner_derivatives<T>(c: &[T], x: f64) -> [T; 4]
 where

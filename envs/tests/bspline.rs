@@ -1183,3 +1183,27 @@ fn span_polynomials_equal_a2_3() {
         }
     }
 }
+
+/// The span-caching evaluator agrees with A2.3 at arbitrary parameters in any order.
+#[test]
+fn spline_evaluator_equals_a2_3() {
+    let points: Vec<Point> = (0..9)
+        .map(|i| Point::new(i as f64 * 1.5, ((i * 3) % 4) as f64))
+        .collect();
+    let spline = BSpline::clamped_uniform(5, points).unwrap();
+    let mut evaluator = knotfly_envs::bspline::SplineEvaluator::new(&spline);
+    for k in 0..=200 {
+        let u = ((k * 37) % 201) as f64 / 200.0;
+        let mut want = [Point::zeros(); 4];
+        spline.derivatives(u, &mut want).unwrap();
+        let got = evaluator.derivatives(u).unwrap();
+        for (g, w) in got.iter().zip(&want) {
+            assert!(
+                (g - w).norm() < 1e-9 * (1.0 + w.norm()),
+                "u {u}: {g} vs {w}"
+            );
+        }
+        assert!((evaluator.point(u).unwrap() - want[0]).norm() < 1e-9);
+    }
+    assert!(evaluator.point(1.5).is_err() && evaluator.point(f64::NAN).is_err());
+}

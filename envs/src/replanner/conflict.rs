@@ -3,7 +3,7 @@
 //! control points (which contains the span by the strong convex hull property) comes within an
 //! obstacle's inflated radius, so the check is cheap on a long plan.
 
-use crate::bspline::{Point, SplineError, Trajectory};
+use crate::bspline::{Point, SplineError, SplineEvaluator, Trajectory};
 use crate::forest::Obstacle;
 
 /// Longest time between constraint samples, seconds: at up to v_max ≈ 11 m/s consecutive
@@ -41,6 +41,7 @@ pub fn conflicts(
     let p = spline.degree();
     let cps = spline.control_points();
     let mut found: Vec<(usize, f64)> = Vec::new();
+    let mut curve = SplineEvaluator::new(spline);
     for (k, a, b) in spline.spans() {
         if b < u0 {
             continue;
@@ -72,7 +73,7 @@ pub fn conflicts(
         let mut pending = candidates;
         for s in 0..=count {
             let u = (a + h * s as f64).min(1.0);
-            let p = spline.point(u)?;
+            let p = curve.point(u)?;
             pending.retain(|&i| {
                 let o = &obstacles[i];
                 let inside = (p - o.center).norm() < o.radius + clearance;

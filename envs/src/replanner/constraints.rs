@@ -1,11 +1,11 @@
 //! Direct check of a plan against the constraints (3.40)–(3.45) by evaluating the spline itself
-//! at every sample (its own per-span polynomials, [`SpanPolynomials`]), independent of
+//! at every sample (its own per-span polynomials, [`SplineEvaluator`]), independent of
 //! [`super::Decision`]'s fast path, which adds each moved basis function to the old curve. The flight
 //! uses it on the whole flown path; tests use it to confirm every accepted relocation.
 
 use super::conflict::span_samples;
 use super::{Limits, Verdict};
-use crate::bspline::{MAX_DEGREE, Point, SpanPolynomials, SplineError, Trajectory};
+use crate::bspline::{Point, SplineError, SplineEvaluator, Trajectory};
 use crate::flatness::PlanarAttitude;
 use crate::forest::Obstacle;
 
@@ -35,25 +35,16 @@ pub fn check_plan(
     tol: Tolerance,
 ) -> Result<Verdict, SplineError> {
     let grow = 1.0 + tol.limits;
-    let spline = &plan.spline;
-    let spans: Vec<(usize, f64, f64)> = spline
-        .spans()
-        .filter(|&(_, a, b)| b > from && a < to)
-        .collect();
-    // (span, u) of every sample; `to` is evaluated on the last span that starts before it.
-    let mut samples: Vec<(usize, f64)> = spans
-        .iter()
-        .flat_map(|&(k, a, b)| {
+    let spans = plan.spline.spans().filter(|&(_, a, b)| b > from && a < to);
+    let mut us: Vec<f64> = spans
+        .flat_map(|(_, a, b)| {
             let count = span_samples(plan, a, b, per_span);
             let h = (b - a) / count as f64;
-            (0..count).map(move |s| (k, a + h * s as f64))
+            (0..count).map(move |s| a + h * s as f64)
         })
-        .filter(|&(_, u)| u >= from && u <= to)
+        .filter(|&u| u >= from && u <= to)
         .collect();
-    match spans.last() {
-        Some(&(k, _, _)) => samples.push((k, to)),
-        None => samples.push((spline.find_span(to)?, to)),
-    }
+    us.push(to);
     let t = plan.duration();
     let scale = [1.0, 1.0 / t, 1.0 / (t * t), 1.0 / (t * t * t)];
     let attitude = PlanarAttitude::new(yaw);
@@ -61,21 +52,12 @@ pub fn check_plan(
     let tilt_sine_limit = (limits.tilt_max * grow)
         .min(std::f64::consts::FRAC_PI_2)
         .sin();
-    let mut current: Option<(SpanPolynomials, [Point; MAX_DEGREE + 1])> = None;
-    for (k, u) in samples {
-        let (poly, curve) = match current.take() {
-            Some(c) if c.0.span == k => c,
-            _ => {
-                let poly = spline.span_polynomials(k)?;
-                let curve = poly.curve(spline.control_points());
-                (poly, curve)
-            }
-        };
-        let mut d = poly.curve_derivatives(&curve, u);
+    let mut curve = SplineEvaluator::new(&plan.spline);
+    for u in us {
+        let mut d = curve.derivatives(u)?;
         for (dk, s) in d.iter_mut().zip(scale) {
             *dk *= s;
         }
-        current = Some((poly, curve));
         let [pos, vel, acc, jerk] = d;
         if obstacles
             .iter()

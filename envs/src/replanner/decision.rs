@@ -10,7 +10,9 @@
 //! actual new spline, and tests check that both agree.
 
 use super::{Limits, ReplannerConfig};
-use crate::bspline::{BSpline, MAX_DEGREE, Point, SpanPolynomials, SplineError, Trajectory};
+use crate::bspline::{
+    BSpline, MAX_DEGREE, Point, SpanPolynomials, SplineError, SplineEvaluator, Trajectory,
+};
 use crate::flatness::PlanarAttitude;
 use crate::forest::Obstacle;
 use serde::{Deserialize, Serialize};
@@ -513,7 +515,8 @@ fn push_away(
 /// golden-section refinement around the best sample.
 pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64, SplineError> {
     let u0 = u0.clamp(0.0, 1.0);
-    let dist = |u: f64| spline.point(u).map(|p| (p - target).norm_squared());
+    let mut curve = SplineEvaluator::new(spline);
+    let mut dist = |u: f64| curve.point(u).map(|p| (p - target).norm_squared());
     let steps = 8 * spline.len();
     let h = (1.0 - u0) / steps as f64;
     if h <= 0.0 {
