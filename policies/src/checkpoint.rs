@@ -498,9 +498,10 @@ fn exchange(_a: &Path, _b: &Path) -> std::io::Result<()> {
     Err(std::io::ErrorKind::Unsupported.into())
 }
 
-/// Removes the temporaries an interrupted [`write_dir_atomically`] of `parent/name` left behind.
+/// Removes the temporaries an interrupted [`write_dir_atomically`] of `parent/name` left behind
+/// (`train` also calls it when a run starts, for checkpoints it may not write again).
 /// Best effort: a leftover that cannot be removed only costs disk space.
-fn remove_leftovers(parent: &Path, name: &str) {
+pub fn remove_leftovers(parent: &Path, name: &str) {
     let Ok(entries) = std::fs::read_dir(parent) else {
         return;
     };

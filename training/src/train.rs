@@ -183,6 +183,10 @@ fn train_on<E: Env>(
     };
     let cfg = ppo.config().clone();
     let checkpoints = run.out.join("checkpoints");
+    // A run killed mid-save left temporaries; `best` may never be written again by this run.
+    for name in ["last", "best"] {
+        knotfly_policies::checkpoint::remove_leftovers(&checkpoints, name);
+    }
     let total = cfg.num_updates() * cfg.batch_size() as u64;
     let mut log =
         RunLog::open(&run.out, total, ppo.global_step()).map_err(|source| TrainError::Io {
