@@ -1,14 +1,21 @@
 //! # knotfly-policies — what acts
 //!
-//! The policies that choose actions in knotfly's worlds: the actor-critic network of SPEC §7
-//! ([`network`], a Burn module used for training and inference), the checkpoint format of SPEC §9
-//! ([`checkpoint`]), observation normalisation ([`normalization`]), a loaded policy that acts
-//! ([`policy`]), the replanner's non-learned baselines ([`replanner::Heuristic`],
-//! [`replanner::Oracle`], SPEC §5), which implement [`knotfly_envs::replanner::Relocator`] so
-//! the closed-loop flight and `eval` swap them freely, and the tracker's flatness-based LQR and
-//! LQI ([`tracker`], SPEC §6) behind the [`tracker::TrackerController`] interface, with their
-//! own Riccati solver ([`riccati`]: ZOH discretisation, DARE and CARE by structure-preserving
-//! doubling).
+//! Everything that chooses actions in knotfly's worlds, and the crate a flight stack embeds:
+//!
+//! * **Serving** — [`Replanner`] (`load`, `default_policy`, `replan`: detect → insert → relocate →
+//!   double-checked new spline, never an unchecked plan) and [`Tracker`] (`load`,
+//!   `default_policy`, `command`: the observation built exactly as in training); the fast
+//!   allocation-free inference path [`FastPolicy`] ([`fast_mlp`]); the shipped default policies,
+//!   compiled in ([`pretrained`]).
+//! * **Learned policies** — the actor-critic network of SPEC §7 ([`network`], a Burn module used
+//!   for training and as the reference forward), the checkpoint format of SPEC §9
+//!   ([`checkpoint`]), observation normalisation ([`normalization`]) and a loaded Burn-path
+//!   [`Policy`] ([`policy`]).
+//! * **Baselines** behind the same interfaces — the replanner's heuristic and oracle
+//!   ([`replanner::baselines`], SPEC §5, implementing [`knotfly_envs::replanner::Relocator`]) and
+//!   the tracker's flatness-based LQR and LQI ([`tracker::lqr`], SPEC §6, implementing
+//!   [`tracker::TrackerController`]), with their own Riccati solver ([`riccati`]: ZOH
+//!   discretisation, DARE and CARE by structure-preserving doubling).
 
 pub mod checkpoint;
 pub mod fast_mlp;

@@ -150,7 +150,7 @@ pub struct TrainCli {
     /// Run seed (overrides the config).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Run directory (default: runs/<task>-<unix time>).
+    /// Run directory (default: `runs/<task>-<unix time>`).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// TOML file overriding the task's default hyper-parameters.

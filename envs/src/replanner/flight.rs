@@ -34,7 +34,7 @@ pub const LIMITS_TOLERANCE: f64 = 0.01;
 /// Anything that chooses a relocation for a decision: the learned policy or a baseline.
 pub trait Relocator {
     /// The action (vehicle frame, components in [−1, 1]; larger values are clipped) for a decision
-    /// and its observation ([`observation::write`]).
+    /// and its observation ([`super::observation::write`]).
     fn relocate(&mut self, decision: &Decision, observation: &[f32]) -> Vec<f32>;
 }
 

@@ -1,7 +1,7 @@
 //! The replanner task (thesis ch. 3, SPEC §5): the world's numbers ([`presets`]), conflict
 //! detection ([`conflict`]), one replanning decision ([`decision`]), the policy's view of it
-//! ([`observation`]), one replan as a flight stack runs it ([`replan`]), the one-decision training environment ([`env`]) and the closed-loop forest
-//! flight ([`flight`]).
+//! ([`observation`]), one replan as a flight stack runs it ([`mod@replan`]), the one-decision
+//! training environment ([`mod@env`]) and the closed-loop forest flight ([`flight`]).
 
 pub mod conflict;
 pub mod constraints;

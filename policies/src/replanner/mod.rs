@@ -16,7 +16,7 @@
 //! [`Relocator`]): a trained policy on the fast path ([`crate::FastPolicy`]), or one of the
 //! baselines of [`baselines`] ([`Heuristic`], [`Oracle`]) — the same interface the closed-loop
 //! flight and `eval` use, so they swap freely. Every call goes detect → insert → relocate →
-//! check ([`knotfly_envs::replanner::replan`]): a plan is returned as feasible only after both
+//! check ([`fn@knotfly_envs::replanner::replan`]): a plan is returned as feasible only after both
 //! the fast scoring and a direct re-evaluation of the new spline accepted every constraint.
 
 pub mod baselines;
