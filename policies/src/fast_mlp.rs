@@ -31,8 +31,9 @@ struct Dense {
 impl Dense {
     /// `out = x·W + b` (`x.len() == d_in`, `out.len() == d_out`).
     fn forward(&self, x: &[f32], out: &mut [f32]) {
-        out.copy_from_slice(&self.bias);
-        for (xi, row) in x.iter().zip(self.weight.chunks_exact(self.d_out)) {
+        out.iter_mut().zip(&self.bias).for_each(|(o, b)| *o = *b);
+        // A zero-width layer only comes from a hand-built, unvalidated checkpoint: no output.
+        for (xi, row) in x.iter().zip(self.weight.chunks_exact(self.d_out.max(1))) {
             for (o, w) in out.iter_mut().zip(row) {
                 *o += xi * w;
             }
@@ -148,7 +149,7 @@ impl FastPolicy {
         for (((xi, &o), &m), &s) in x.iter_mut().zip(observation).zip(&self.mean).zip(&self.std) {
             *xi = ((f64::from(o) - m) / s).clamp(-self.clip, self.clip) as f32;
         }
-        let last = self.layers.len() - 1;
+        let last = self.layers.len().saturating_sub(1);
         for (i, layer) in self.layers.iter().enumerate() {
             let out = &mut y[..layer.d_out];
             layer.forward(&x[..layer.d_in], out);
