@@ -89,10 +89,17 @@ impl Task {
                 },
             ),
         };
+        let env = match self {
+            Task::Tracker => EnvOptions {
+                tracker_termination_reward: TRACKER_TERMINATION_REWARD,
+                ..EnvOptions::default()
+            },
+            _ => EnvOptions::default(),
+        };
         TrainConfig {
             ppo,
             evaluation,
-            env: EnvOptions::default(),
+            env,
         }
     }
 }
@@ -123,6 +130,12 @@ impl Default for EvaluationConfig {
     }
 }
 
+/// The thesis's reward for leaving the tracker's box.
+pub const THESIS_TERMINATION_REWARD: f64 = -100.0;
+
+/// `train tracker`'s reward for leaving the box ([`EnvOptions::tracker_termination_reward`]).
+pub const TRACKER_TERMINATION_REWARD: f64 = -1000.0;
+
 /// Task options that shape the training environment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -133,6 +146,10 @@ pub struct EnvOptions {
     /// Replanner: an infeasible relocation scores −10 − this × min(constraint excess, 5)
     /// (0 = the thesis's constant −10).
     pub replanner_infeasible_shaping: f64,
+    /// Tracker: the reward of the step that leaves the box (the thesis: −100). `train tracker`
+    /// uses −1000 (README, "Tracker"): with (4.22)'s 4 cm threshold a poor tracker earns ≈ −4 per
+    /// step, so under −100 crashing is the cheapest way out and PPO learns to crash.
+    pub tracker_termination_reward: f64,
 }
 
 impl Default for EnvOptions {
@@ -140,6 +157,7 @@ impl Default for EnvOptions {
         Self {
             replanner_episodes: EpisodeKind::OneDecision,
             replanner_infeasible_shaping: 0.0,
+            tracker_termination_reward: THESIS_TERMINATION_REWARD,
         }
     }
 }
@@ -190,6 +208,13 @@ impl TrainConfig {
             return bad(
                 "env.replanner_infeasible_shaping",
                 format!("{shaping} must be finite and non-negative"),
+            );
+        }
+        let termination = self.env.tracker_termination_reward;
+        if !(termination.is_finite() && termination <= 0.0) {
+            return bad(
+                "env.tracker_termination_reward",
+                format!("{termination} must be finite and at most 0"),
             );
         }
         Ok(())

@@ -140,7 +140,13 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                 // Score: minus the RMS position error in cm (x and y averaged).
                 Ok(-(rms.x_cm + rms.y_cm) / 2.0)
             };
-            let make_env = || TrackerEnv::new(world.clone(), 0).map_err(TrainError::from);
+            // Training's reward differs from the thesis's only in the termination penalty; the
+            // held-out evaluation measures RMS errors, which do not depend on it.
+            let training_world = TrackerConfig {
+                termination_reward: run.config.env.tracker_termination_reward,
+                ..world.clone()
+            };
+            let make_env = || TrackerEnv::new(training_world.clone(), 0).map_err(TrainError::from);
             train_on(run, make_env, "minus_rms_position_cm", &evaluate)
         }
     }
