@@ -227,17 +227,12 @@ impl<E: Env> Ppo<E> {
         };
         Checkpoint {
             meta: CheckpointMeta {
-                format_version: knotfly_policies::checkpoint::FORMAT_VERSION,
-                task: task.into(),
                 preset: preset.map(str::to_string),
-                env: spec,
-                network,
-                observation_normalization: self.observation_stats.clone(),
                 training: serde_json::to_value(&self.config).unwrap_or_default(),
                 steps: self.global_step,
                 seed: self.config.seed,
-                crate_version: env!("CARGO_PKG_VERSION").into(),
                 git_commit: option_env!("KNOTFLY_GIT_COMMIT").map(str::to_string),
+                ..CheckpointMeta::new(task, spec, network, self.observation_stats.clone())
             },
             model: self.model.valid(),
         }

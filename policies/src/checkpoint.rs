@@ -54,6 +54,32 @@ pub struct CheckpointMeta {
     pub git_commit: Option<String>,
 }
 
+impl CheckpointMeta {
+    /// Metadata of the current format for a `task` network acting in `env`: no preset, an empty
+    /// training config, step and seed 0, this crate's version, no git commit. Callers override
+    /// the fields they know (`CheckpointMeta { steps, ..CheckpointMeta::new(…) }`).
+    pub fn new(
+        task: &str,
+        env: EnvSpec,
+        network: NetworkConfig,
+        observation_normalization: RunningMeanStd,
+    ) -> Self {
+        Self {
+            format_version: FORMAT_VERSION,
+            task: task.into(),
+            preset: None,
+            env,
+            network,
+            observation_normalization,
+            training: serde_json::json!({}),
+            steps: 0,
+            seed: 0,
+            crate_version: env!("CARGO_PKG_VERSION").into(),
+            git_commit: None,
+        }
+    }
+}
+
 /// A loaded (or about to be saved) policy: metadata plus the network.
 #[derive(Debug, Clone)]
 pub struct Checkpoint {

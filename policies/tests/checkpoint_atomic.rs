@@ -6,7 +6,7 @@
 
 use burn::tensor::Device;
 use knotfly_envs::EnvSpec;
-use knotfly_policies::checkpoint::{FORMAT_VERSION, META_FILE, WEIGHTS_FILE, write_dir_atomically};
+use knotfly_policies::checkpoint::{META_FILE, WEIGHTS_FILE, write_dir_atomically};
 use knotfly_policies::{ActorCritic, Checkpoint, CheckpointMeta, NetworkConfig, RunningMeanStd};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -30,23 +30,17 @@ fn scratch(name: &str) -> PathBuf {
 fn checkpoint(seed: u64) -> Checkpoint {
     let network = NetworkConfig::cleanrl(3, 1);
     let model = ActorCritic::new(&network, seed, &device()).unwrap();
+    let env = EnvSpec {
+        observation_dim: 3,
+        action_dim: 1,
+        action_low: vec![-2.0],
+        action_high: vec![2.0],
+    };
+    let stats = RunningMeanStd::new(3, 10.0);
     let meta = CheckpointMeta {
-        format_version: FORMAT_VERSION,
-        task: "pendulum".into(),
-        preset: None,
-        env: EnvSpec {
-            observation_dim: 3,
-            action_dim: 1,
-            action_low: vec![-2.0],
-            action_high: vec![2.0],
-        },
-        network,
-        observation_normalization: RunningMeanStd::new(3, 10.0),
-        training: serde_json::json!({}),
         steps: seed,
         seed,
-        crate_version: "0.1.0".into(),
-        git_commit: None,
+        ..CheckpointMeta::new("pendulum", env, network, stats)
     };
     Checkpoint { meta, model }
 }

@@ -4,7 +4,6 @@
 
 use knotfly_envs::EnvSpec;
 use knotfly_envs::seeding::derive;
-use knotfly_policies::checkpoint::FORMAT_VERSION;
 use knotfly_policies::network::{Mlp, linear};
 use knotfly_policies::policy::inference_device;
 use knotfly_policies::{
@@ -52,24 +51,13 @@ fn random_checkpoint(seed: u64) -> Checkpoint {
     );
     let model = ActorCritic::from_parts(&network, actor, critic, log_std);
     let bound: f32 = rng.random_range(0.5..3.0);
-    let meta = CheckpointMeta {
-        format_version: FORMAT_VERSION,
-        task: "pendulum".into(),
-        preset: None,
-        env: EnvSpec {
-            observation_dim: obs_dim,
-            action_dim: act_dim,
-            action_low: vec![-bound; act_dim],
-            action_high: vec![bound; act_dim],
-        },
-        network,
-        observation_normalization: stats,
-        training: serde_json::json!({}),
-        steps: 0,
-        seed,
-        crate_version: "test".into(),
-        git_commit: None,
+    let env = EnvSpec {
+        observation_dim: obs_dim,
+        action_dim: act_dim,
+        action_low: vec![-bound; act_dim],
+        action_high: vec![bound; act_dim],
     };
+    let meta = CheckpointMeta::new("pendulum", env, network, stats);
     Checkpoint { meta, model }
 }
 

@@ -13,7 +13,7 @@
 
 use burn::tensor::Device;
 use knotfly_envs::EnvSpec;
-use knotfly_policies::checkpoint::{FORMAT_VERSION, META_FILE, WEIGHTS_FILE};
+use knotfly_policies::checkpoint::{META_FILE, WEIGHTS_FILE};
 use knotfly_policies::{ActorCritic, Checkpoint, CheckpointMeta, NetworkConfig, Policy};
 use knotfly_policies::{CheckpointError, RunningMeanStd};
 use proptest::prelude::*;
@@ -37,23 +37,17 @@ fn original() -> &'static (String, Vec<u8>) {
         stats.mean = vec![0.1, -0.2, 0.3];
         stats.var = vec![0.5, 1.5, 2.5];
         stats.count = 4096.0;
+        let env = EnvSpec {
+            observation_dim: 3,
+            action_dim: 1,
+            action_low: vec![-2.0],
+            action_high: vec![2.0],
+        };
         let meta = CheckpointMeta {
-            format_version: FORMAT_VERSION,
-            task: "pendulum".into(),
-            preset: None,
-            env: EnvSpec {
-                observation_dim: 3,
-                action_dim: 1,
-                action_low: vec![-2.0],
-                action_high: vec![2.0],
-            },
-            network: network.clone(),
-            observation_normalization: stats,
             training: serde_json::json!({"gamma": 0.95, "hidden": [64, 64]}),
             steps: 4096,
             seed: 1,
-            crate_version: "0.1.0".into(),
-            git_commit: None,
+            ..CheckpointMeta::new("pendulum", env, network.clone(), stats)
         };
         let model = ActorCritic::new(&network, 1, &device()).unwrap();
         let dir = scratch_root().join("original");
