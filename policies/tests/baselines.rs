@@ -5,7 +5,7 @@
 use knotfly_envs::env::Env;
 use knotfly_envs::replanner::constraints::{Tolerance, check_plan};
 use knotfly_envs::replanner::{Decision, Relocator, ReplannerConfig, ReplannerEnv, Verdict};
-use knotfly_policies::{Heuristic, Oracle};
+use knotfly_policies::{Heuristic, Oracle, OracleConfig, OracleObjective};
 
 fn config(relocated: usize) -> ReplannerConfig {
     let mut cfg = ReplannerConfig::thesis();
@@ -115,6 +115,57 @@ fn oracle_is_deterministic_and_never_worse_than_the_heuristic() {
         let h = Heuristic.relocate(&d, &[]);
         assert!(score(&d, &a) >= score(&d, &h));
     }
+}
+
+/// The smallest margin the margin objective maximises, uncapped.
+fn smallest_margin(d: &Decision, action: &[f32]) -> f64 {
+    let e = d.evaluate(&d.displacements(action));
+    (e.clearance_margin / knotfly_policies::replanner::baselines::MARGIN_SCALE_M)
+        .min(e.limits_margin / knotfly_policies::replanner::baselines::MARGIN_SCALE_LIMITS)
+}
+
+#[test]
+fn margin_oracle_moves_deeper_into_the_feasible_set() {
+    let cfg = config(3);
+    let margin_oracle = || {
+        Oracle::new(OracleConfig {
+            objective: OracleObjective::Margin,
+            ..OracleConfig::default()
+        })
+    };
+    let (mut solved, mut deeper) = (0, 0);
+    for d in decisions(&cfg, 30) {
+        let (reward_action, reward_eval) = Oracle::default().search(&d);
+        let (margin_action, margin_eval) = margin_oracle().search(&d);
+        // Its feasibility claim is the evaluation of the action it returns.
+        let check = d.evaluate(&d.displacements(&margin_action));
+        assert_eq!(check.is_feasible(), margin_eval.is_feasible());
+        if !reward_eval.is_feasible() {
+            continue;
+        }
+        solved += 1;
+        assert!(
+            margin_eval.is_feasible(),
+            "the reward oracle found a feasible relocation, the margin oracle did not"
+        );
+        let (m_reward, m_margin) = (
+            smallest_margin(&d, &reward_action),
+            smallest_margin(&d, &margin_action),
+        );
+        // Both searches are local: the margin search may stop short of the reward oracle's
+        // margin only where that margin is already past the cap of 1.
+        assert!(
+            m_margin >= m_reward.min(1.0) - 1e-3,
+            "margin {m_margin} < reward oracle's {m_reward}"
+        );
+        if m_margin > m_reward + 0.05 {
+            deeper += 1;
+        }
+        // The reward oracle is the one that maximises the reward.
+        assert!(score(&d, &reward_action) >= score(&d, &margin_action) - 1e-9);
+    }
+    assert!(solved >= 5, "too few solvable decisions ({solved})");
+    assert!(deeper * 2 >= solved, "{deeper} of {solved} moved deeper");
 }
 
 #[test]

@@ -2,9 +2,12 @@
 //! thesis's open choices (control-point count) and the three values the `default` preset may
 //! change (sensor range, jerk limit, relocated control points) vary.
 //!
-//!     cargo run --release --example calibrate -- <count|default> [flights] [seed]
+//!     cargo run --release --example calibrate -- <count|default|grid|focus|failures|world> [flights] [seed]
+//!
+//! `failures` lists when the oracle's failing conflicts were seen (README, "Why 99 % is out of
+//! reach"); `world` measures how much of the gap the forest's start and goal zones explain.
 
-use knotfly_envs::replanner::ReplannerConfig;
+use knotfly_envs::replanner::{Outcome, ReplannerConfig};
 use knotfly_training::evaluate::ReplannerAgent;
 use knotfly_training::evaluate::evaluate_replanner;
 use knotfly_training::report::ReplannerSummary;
@@ -112,9 +115,68 @@ fn main() {
                 }
             }
         }
+        "failures" => failures(flights, seed),
+        "world" => {
+            for (start_view, keep_clear) in [(4.0, 1.5), (10.0, 1.5), (10.0, 3.0), (10.0, 5.0)] {
+                let mut cfg = ReplannerConfig::default_preset();
+                cfg.forest.start_view.range = start_view;
+                cfg.forest.keep_clear = keep_clear;
+                let label = format!(
+                    "default, obstacle-free start sector {start_view} m, start/goal keep-clear {keep_clear} m"
+                );
+                row(&label, &run(&cfg, flights, seed));
+            }
+        }
         other => {
-            eprintln!("calibrate: unknown mode `{other}` (count | default)");
+            eprintln!(
+                "calibrate: unknown mode `{other}` (count | default | grid | focus | failures | world)"
+            );
             std::process::exit(2);
         }
     }
+}
+
+/// Where the `default` oracle's failing decisions happen: how long after the start the conflict
+/// was seen, how far ahead ū was, and how long before the goal.
+fn failures(flights: u64, seed: u64) {
+    let cfg = ReplannerConfig::default_preset();
+    let results = match evaluate_replanner(&cfg, ReplannerAgent::Oracle, flights, seed) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("calibrate: simulation failed: {e}");
+            std::process::exit(1);
+        }
+    };
+    println!("| flight | replans before | verdict | seen at t (s) | ū − t (s) | T − ū (s) |");
+    println!("|---|---|---|---|---|---|");
+    let (mut at_start, mut near_goal, mut other) = (0, 0, 0);
+    for flight in &results {
+        if flight.report.outcome == Outcome::Success {
+            continue;
+        }
+        let Some(last) = flight.report.replans.last() else {
+            continue;
+        };
+        let duration = last.before.duration();
+        let (seen, ahead) = (last.u0 * duration, (last.u_bar - last.u0) * duration);
+        let before_goal = (1.0 - last.u_bar) * duration;
+        println!(
+            "| {} | {} | {} | {seen:.2} | {ahead:.2} | {before_goal:.2} |",
+            flight.episode,
+            flight.report.replans.len() - 1,
+            last.verdict
+        );
+        // Seen before the first sensing step: the obstacle was inside the sensor's range
+        // already at the start. Within 0.5 s of the goal: the clamped end leaves no room.
+        if seen < cfg.latency_budget_s {
+            at_start += 1;
+        } else if before_goal < 0.5 {
+            near_goal += 1;
+        } else {
+            other += 1;
+        }
+    }
+    println!(
+        "failures: {at_start} seen at the start, {near_goal} with ū within 0.5 s of the goal, {other} others"
+    );
 }

@@ -66,6 +66,8 @@ pub enum ReplannerPolicy {
     Heuristic,
     /// Search (CEM + pattern search) for the best feasible relocation.
     Oracle,
+    /// The same search for the feasible relocation with the largest constraint margin.
+    MarginOracle,
 }
 
 impl ReplannerPolicy {
@@ -77,6 +79,7 @@ impl ReplannerPolicy {
         match self {
             ReplannerPolicy::Heuristic => crate::evaluate::ReplannerAgent::Heuristic,
             ReplannerPolicy::Oracle => crate::evaluate::ReplannerAgent::Oracle,
+            ReplannerPolicy::MarginOracle => crate::evaluate::ReplannerAgent::MarginOracle,
         }
     }
 }

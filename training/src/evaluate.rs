@@ -10,7 +10,7 @@ use knotfly_envs::bspline::SplineError;
 use knotfly_envs::forest::Forest;
 use knotfly_envs::replanner::{FlightReport, ReplannerConfig, fly};
 use knotfly_envs::seeding::derive;
-use knotfly_policies::{Heuristic, Oracle, OracleConfig};
+use knotfly_policies::{Heuristic, Oracle, OracleConfig, OracleObjective};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rayon::prelude::*;
@@ -22,7 +22,11 @@ use knotfly_policies::{FastPolicy, Policy};
 #[derive(Debug, Clone, Copy)]
 pub enum ReplannerAgent<'a> {
     Heuristic,
+    /// The search that maximises the reward (3.39): the bar a policy is judged against.
     Oracle,
+    /// The same search maximising the smallest constraint margin instead
+    /// ([`OracleObjective::Margin`]): the relocation farthest inside the feasible set.
+    MarginOracle,
     /// A trained policy, on the fast inference path the embedding API uses.
     Trained(&'a FastPolicy),
 }
@@ -33,6 +37,7 @@ impl ReplannerAgent<'_> {
         match self {
             ReplannerAgent::Heuristic => "heuristic",
             ReplannerAgent::Oracle => "oracle",
+            ReplannerAgent::MarginOracle => "margin-oracle",
             ReplannerAgent::Trained(_) => "checkpoint",
         }
     }
@@ -66,9 +71,14 @@ pub fn evaluate_replanner(
             let report = match agent {
                 ReplannerAgent::Heuristic => fly(cfg, &forest, &mut Heuristic),
                 ReplannerAgent::Trained(policy) => fly(cfg, &forest, &mut policy.clone()),
-                ReplannerAgent::Oracle => {
+                ReplannerAgent::Oracle | ReplannerAgent::MarginOracle => {
+                    let objective = match agent {
+                        ReplannerAgent::MarginOracle => OracleObjective::Margin,
+                        _ => OracleObjective::Reward,
+                    };
                     let mut oracle = Oracle::new(OracleConfig {
                         seed: derive(seed ^ 0x5EED, episode),
+                        objective,
                         ..OracleConfig::default()
                     });
                     fly(cfg, &forest, &mut oracle)

@@ -136,9 +136,7 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                 };
                 let results = evaluate_tracker(&world, make, episodes, seed, None)
                     .map_err(|e| TrainError::Evaluation(e.to_string()))?;
-                let rms = TrackerSummary::new("ppo", seed, &results).rms;
-                // Score: minus the RMS position error in cm (x and y averaged).
-                Ok(-(rms.x_cm + rms.y_cm) / 2.0)
+                Ok(tracker_score(&TrackerSummary::new("ppo", seed, &results)))
             };
             // Training's reward differs from the thesis's only in the termination penalty; the
             // held-out evaluation measures RMS errors, which do not depend on it.
@@ -147,9 +145,28 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                 ..world.clone()
             };
             let make_env = || TrackerEnv::new(training_world.clone(), 0).map_err(TrainError::from);
-            train_on(run, make_env, "minus_rms_position_cm", &evaluate)
+            train_on(run, make_env, "tracker_score", &evaluate)
         }
     }
+}
+
+/// Points a held-out episode that left the box costs in [`tracker_score`]: more than any RMS a
+/// flown episode can have, so fewer crashes always rank first.
+pub const TRACKER_CRASH_COST: f64 = 1000.0;
+
+/// The tracker's held-out score (higher is better): −([`TRACKER_CRASH_COST`] × episodes that left
+/// the box + the RMS position error in cm, x and y averaged, capped below the crash cost).
+/// Crashes come first because the RMS alone is over the steps flown, so a policy that crashes
+/// early (and flies few, poorly tracked steps) could score as well as one that flies every
+/// trajectory to its end.
+pub fn tracker_score(summary: &TrackerSummary) -> f64 {
+    let rms_cm = (summary.rms.x_cm + summary.rms.y_cm) / 2.0;
+    let rms_cm = if rms_cm.is_finite() {
+        rms_cm.min(TRACKER_CRASH_COST - 1.0)
+    } else {
+        TRACKER_CRASH_COST - 1.0
+    };
+    -(TRACKER_CRASH_COST * summary.terminated as f64 + rms_cm)
 }
 
 type Evaluator<'a> = dyn Fn(&Policy, u64, u64) -> Result<f64, TrainError> + 'a;
@@ -272,4 +289,38 @@ pub fn default_out_dir(task: Task) -> PathBuf {
         .map(|d| d.as_secs())
         .unwrap_or(0);
     Path::new("runs").join(format!("{}-{secs}", task.name()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tracker_eval::Rms;
+
+    fn summary(rms_cm: f64, terminated: u64) -> TrackerSummary {
+        TrackerSummary {
+            task: "tracker",
+            controller: "ppo".into(),
+            episodes: 50,
+            seed: 1,
+            rms: Rms {
+                x_cm: rms_cm,
+                y_cm: rms_cm,
+                vx_mps: 0.0,
+                vy_mps: 0.0,
+            },
+            terminated,
+        }
+    }
+
+    #[test]
+    fn tracker_score_ranks_fewer_crashes_first_then_rms() {
+        // A poor tracker that flies every trajectory beats a good one that crashes once.
+        assert!(tracker_score(&summary(900.0, 0)) > tracker_score(&summary(1.0, 1)));
+        // Equal crashes: the smaller RMS wins.
+        assert!(tracker_score(&summary(10.0, 3)) > tracker_score(&summary(20.0, 3)));
+        // A diverged RMS is the worst RMS, never better than a finite one.
+        assert!(tracker_score(&summary(5e3, 2)) > tracker_score(&summary(1.0, 3)));
+        assert!(tracker_score(&summary(f64::NAN, 0)) < tracker_score(&summary(50.0, 0)));
+        assert!(tracker_score(&summary(f64::NAN, 0)) > tracker_score(&summary(1.0, 1)));
+    }
 }

@@ -43,7 +43,28 @@ pub struct OracleConfig {
     pub refinement_steps: usize,
     /// Seed of the search's own RNG (the oracle is deterministic given it).
     pub seed: u64,
+    /// What the search maximises among feasible relocations.
+    pub objective: OracleObjective,
 }
+
+/// What the oracle maximises among feasible relocations (infeasible ones always rank below, by
+/// their constraint excess).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum OracleObjective {
+    /// The reward (3.39): −agility cost. The best any policy could score.
+    #[default]
+    Reward,
+    /// The smallest margin: min(clearance margin / [`MARGIN_SCALE_M`], limits margin /
+    /// [`MARGIN_SCALE_LIMITS`]), ties broken by the agility cost. The relocation farthest inside
+    /// the feasible set: a demonstration an imitating policy can miss by a few centimetres and
+    /// still be feasible.
+    Margin,
+}
+
+/// Clearance margin that counts as fully safe for [`OracleObjective::Margin`], metres.
+pub const MARGIN_SCALE_M: f64 = 0.1;
+/// Normalised limits slack that counts as fully safe for [`OracleObjective::Margin`].
+pub const MARGIN_SCALE_LIMITS: f64 = 0.1;
 
 impl Default for OracleConfig {
     fn default() -> Self {
@@ -54,6 +75,7 @@ impl Default for OracleConfig {
             initial_std: 0.35,
             refinement_steps: 40,
             seed: 0,
+            objective: OracleObjective::Reward,
         }
     }
 }
@@ -87,9 +109,10 @@ impl Oracle {
     /// The best action found and its evaluation.
     pub fn search(&mut self, decision: &Decision) -> (Vec<f32>, Evaluation) {
         let dim = 2 * decision.moved.len();
+        let objective = self.config.objective;
         let score = |a: &[f64]| {
             let e = evaluate(decision, a);
-            (search_score(&e), e)
+            (search_score(&e, objective), e)
         };
         let heuristic: Vec<f64> = Heuristic
             .relocate(decision, &[])
@@ -195,13 +218,21 @@ fn evaluate(decision: &Decision, action: &[f64]) -> Evaluation {
     decision.evaluate(&decision.displacements(&a))
 }
 
-/// Feasible candidates score −cost (≥ −few); infeasible ones score below every feasible one,
-/// ordered by how much they break the constraints.
-fn search_score(e: &Evaluation) -> f64 {
-    if e.is_feasible() {
-        -e.agility_cost
-    } else {
-        -1e6 - e.violation
+/// Feasible candidates score by the objective (−cost, or the margin with a small −cost
+/// tie-break); infeasible ones score below every feasible one, ordered by how much they break the
+/// constraints.
+fn search_score(e: &Evaluation, objective: OracleObjective) -> f64 {
+    if !e.is_feasible() {
+        return -1e6 - e.violation;
+    }
+    match objective {
+        OracleObjective::Reward => -e.agility_cost,
+        OracleObjective::Margin => {
+            let margin = (e.clearance_margin / MARGIN_SCALE_M)
+                .min(e.limits_margin / MARGIN_SCALE_LIMITS)
+                .min(1.0);
+            margin - 1e-3 * e.agility_cost
+        }
     }
 }
 

@@ -21,7 +21,7 @@
 
 pub mod baselines;
 
-pub use baselines::{Heuristic, Oracle, OracleConfig};
+pub use baselines::{Heuristic, Oracle, OracleConfig, OracleObjective};
 
 use crate::checkpoint::CheckpointError;
 use crate::fast_mlp::FastPolicy;
