@@ -8,19 +8,22 @@
 //! reach"); `world` measures how much of the gap the forest's start and goal zones explain.
 
 use knotfly_envs::replanner::{Outcome, ReplannerConfig};
-use knotfly_training::evaluate::ReplannerAgent;
-use knotfly_training::evaluate::evaluate_replanner;
+use knotfly_training::evaluate::{EvaluatedFlight, ReplannerAgent, evaluate_replanner};
 use knotfly_training::report::ReplannerSummary;
 
-fn run(cfg: &ReplannerConfig, flights: u64, seed: u64) -> ReplannerSummary {
-    let results = match evaluate_replanner(cfg, ReplannerAgent::Oracle, flights, seed) {
+/// The oracle's flights (a simulation error ends the program).
+fn oracle_flights(cfg: &ReplannerConfig, flights: u64, seed: u64) -> Vec<EvaluatedFlight> {
+    match evaluate_replanner(cfg, ReplannerAgent::Oracle, flights, seed) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("calibrate: simulation failed: {e}");
             std::process::exit(1);
         }
-    };
-    ReplannerSummary::new(cfg, "oracle", seed, &results)
+    }
+}
+
+fn run(cfg: &ReplannerConfig, flights: u64, seed: u64) -> ReplannerSummary {
+    ReplannerSummary::new(cfg, "oracle", seed, &oracle_flights(cfg, flights, seed))
 }
 
 fn row(label: &str, s: &ReplannerSummary) {
@@ -140,13 +143,7 @@ fn main() {
 /// was seen, how far ahead ū was, and how long before the goal.
 fn failures(flights: u64, seed: u64) {
     let cfg = ReplannerConfig::default_preset();
-    let results = match evaluate_replanner(&cfg, ReplannerAgent::Oracle, flights, seed) {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("calibrate: simulation failed: {e}");
-            std::process::exit(1);
-        }
-    };
+    let results = oracle_flights(&cfg, flights, seed);
     println!("| flight | replans before | verdict | seen at t (s) | ū − t (s) | T − ū (s) |");
     println!("|---|---|---|---|---|---|");
     let (mut at_start, mut near_goal, mut other) = (0, 0, 0);
