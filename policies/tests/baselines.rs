@@ -120,8 +120,8 @@ fn oracle_is_deterministic_and_never_worse_than_the_heuristic() {
 /// The smallest margin the margin objective maximises, uncapped.
 fn smallest_margin(d: &Decision, action: &[f32]) -> f64 {
     let e = d.evaluate(&d.displacements(action));
-    (e.clearance_margin / knotfly_policies::replanner::baselines::MARGIN_SCALE_M)
-        .min(e.limits_margin / knotfly_policies::replanner::baselines::MARGIN_SCALE_LIMITS)
+    use knotfly_envs::replanner::decision::{SAFE_CLEARANCE_M, SAFE_LIMITS_SLACK};
+    (e.clearance_margin / SAFE_CLEARANCE_M).min(e.limits_margin / SAFE_LIMITS_SLACK)
 }
 
 #[test]

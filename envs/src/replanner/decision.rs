@@ -96,9 +96,24 @@ pub struct Evaluation {
     pub violation: f64,
 }
 
+/// Clearance margin that counts as fully safe in [`Evaluation::safety_margin`], metres.
+pub const SAFE_CLEARANCE_M: f64 = 0.1;
+/// Normalised slack of the dynamic limits that counts as fully safe in
+/// [`Evaluation::safety_margin`].
+pub const SAFE_LIMITS_SLACK: f64 = 0.1;
+
 impl Evaluation {
     pub fn is_feasible(&self) -> bool {
         self.verdict == Verdict::Accepted
+    }
+
+    /// How deep inside the feasible set a relocation is: min(clearance margin /
+    /// [`SAFE_CLEARANCE_M`], limits margin / [`SAFE_LIMITS_SLACK`], 1). 1 means at least 10 cm
+    /// from every inflated obstacle and 10 % from every limit; negative when a constraint breaks.
+    pub fn safety_margin(&self) -> f64 {
+        (self.clearance_margin / SAFE_CLEARANCE_M)
+            .min(self.limits_margin / SAFE_LIMITS_SLACK)
+            .min(1.0)
     }
 
     /// The reward (3.39): −agility cost when feasible, the infeasible constant otherwise.

@@ -54,17 +54,10 @@ pub enum OracleObjective {
     /// The reward (3.39): −agility cost. The best any policy could score.
     #[default]
     Reward,
-    /// The smallest margin: min(clearance margin / [`MARGIN_SCALE_M`], limits margin /
-    /// [`MARGIN_SCALE_LIMITS`]), ties broken by the agility cost. The relocation farthest inside
-    /// the feasible set: a demonstration an imitating policy can miss by a few centimetres and
-    /// still be feasible.
+    /// The safety margin ([`Evaluation::safety_margin`]), ties broken by the agility cost: the
+    /// relocation farthest inside the feasible set.
     Margin,
 }
-
-/// Clearance margin that counts as fully safe for [`OracleObjective::Margin`], metres.
-pub const MARGIN_SCALE_M: f64 = 0.1;
-/// Normalised limits slack that counts as fully safe for [`OracleObjective::Margin`].
-pub const MARGIN_SCALE_LIMITS: f64 = 0.1;
 
 impl Default for OracleConfig {
     fn default() -> Self {
@@ -227,12 +220,7 @@ fn search_score(e: &Evaluation, objective: OracleObjective) -> f64 {
     }
     match objective {
         OracleObjective::Reward => -e.agility_cost,
-        OracleObjective::Margin => {
-            let margin = (e.clearance_margin / MARGIN_SCALE_M)
-                .min(e.limits_margin / MARGIN_SCALE_LIMITS)
-                .min(1.0);
-            margin - 1e-3 * e.agility_cost
-        }
+        OracleObjective::Margin => e.safety_margin() - 1e-3 * e.agility_cost,
     }
 }
 
