@@ -32,7 +32,7 @@ use knotfly_envs::{Env, EnvError, EpisodeStats, VecEnv};
 use knotfly_policies::network::{
     ActorCritic, NetworkConfig, NetworkError, gaussian_entropy, gaussian_log_prob,
 };
-use knotfly_policies::{Checkpoint, CheckpointMeta, RunningMeanStd};
+use knotfly_policies::{Checkpoint, CheckpointMeta, ResidualBase, RunningMeanStd};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
@@ -115,6 +115,8 @@ pub struct Ppo<E: Env> {
     rollout: Rollout,
     global_step: u64,
     updates: u64,
+    /// The base controller the policy's action corrects, written into every checkpoint.
+    residual: Option<ResidualBase>,
 }
 
 /// The training device: NdArray with autodiff.
@@ -178,7 +180,15 @@ impl<E: Env> Ppo<E> {
             rollout,
             global_step: 0,
             updates: 0,
+            residual: None,
         })
+    }
+
+    /// Marks the policy as residual on `base` (its checkpoints say so, so inference adds the
+    /// action to the same base controller).
+    pub fn with_residual(mut self, base: Option<ResidualBase>) -> Self {
+        self.residual = base;
+        self
     }
 
     pub fn config(&self) -> &PpoConfig {
@@ -232,6 +242,7 @@ impl<E: Env> Ppo<E> {
                 steps: self.global_step,
                 seed: self.config.seed,
                 git_commit: option_env!("KNOTFLY_GIT_COMMIT").map(str::to_string),
+                residual: self.residual.clone(),
                 ..CheckpointMeta::new(task, spec, network, self.observation_stats.clone())
             },
             model: self.model.valid(),
@@ -328,7 +339,9 @@ impl<E: Env> Ppo<E> {
             spec.observation_dim,
             spec.action_dim,
         );
+        let residual = checkpoint.meta.residual.clone();
         let ppo = Self {
+            residual,
             rng: update_rng(config.seed, state.updates),
             envs,
             model: checkpoint.model,

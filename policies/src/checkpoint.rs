@@ -52,7 +52,24 @@ pub struct CheckpointMeta {
     pub seed: u64,
     pub crate_version: String,
     pub git_commit: Option<String>,
+    /// Set for a residual policy: its action corrects this base controller's command
+    /// ([`crate::tracker::residual`]). Absent for a policy that commands directly.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub residual: Option<ResidualBase>,
 }
+
+/// The controller a residual policy corrects: the command is base + `bound` × action.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResidualBase {
+    /// The base controller; `lqr` (the shipped LQR baseline of the tracker) is the only one.
+    pub controller: String,
+    /// Command units (radians for the tracker) per unit of action.
+    pub bound: f64,
+}
+
+/// The base controllers a residual checkpoint may name.
+pub const RESIDUAL_BASES: [&str; 1] = ["lqr"];
 
 impl CheckpointMeta {
     /// Metadata of the current format for a `task` network acting in `env`: no preset, an empty
@@ -76,6 +93,7 @@ impl CheckpointMeta {
             seed: 0,
             crate_version: env!("CARGO_PKG_VERSION").into(),
             git_commit: None,
+            residual: None,
         }
     }
 }
@@ -371,6 +389,16 @@ pub fn parse_meta(path: &Path, text: &str) -> Result<CheckpointMeta, CheckpointE
             env.observation_dim
         );
         return Err(invalid("observation_normalization", message));
+    }
+    if let Some(r) = &meta.residual {
+        if !RESIDUAL_BASES.contains(&r.controller.as_str()) {
+            let message = format!("`{}`: expected one of {RESIDUAL_BASES:?}", r.controller);
+            return Err(invalid("residual.controller", message));
+        }
+        if !(r.bound.is_finite() && r.bound > 0.0) {
+            let message = format!("{} must be a positive number", r.bound);
+            return Err(invalid("residual.bound", message));
+        }
     }
     Ok(meta)
 }

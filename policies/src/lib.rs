@@ -27,7 +27,7 @@ pub mod replanner;
 pub mod riccati;
 pub mod tracker;
 
-pub use checkpoint::{Checkpoint, CheckpointError, CheckpointMeta};
+pub use checkpoint::{Checkpoint, CheckpointError, CheckpointMeta, ResidualBase};
 pub use network::{ActorCritic, NetworkConfig};
 pub use normalization::RunningMeanStd;
 pub use policy::{Policy, PolicyError};

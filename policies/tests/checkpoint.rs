@@ -119,6 +119,7 @@ fn meta(task: &str) -> CheckpointMeta {
         seed: 17,
         crate_version: "0.1.0".into(),
         git_commit: Some("0123456789abcdef".into()),
+        residual: None,
     }
 }
 

@@ -10,8 +10,10 @@ use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::constraints::{Tolerance, check_plan, plan_yaw};
 use knotfly_envs::replanner::flight::{CLEARANCE_TOLERANCE, LIMITS_TOLERANCE};
 use knotfly_envs::replanner::{Preset, ReplanError, ReplanOutcome, Verdict};
-use knotfly_envs::tracker::{TrackerConfig, TrackerEnv, applied_action};
-use knotfly_policies::tracker::{ControllerError, ControllerInput, TrackerController};
+use knotfly_envs::tracker::{TrackerConfig, TrackerEnv};
+use knotfly_policies::tracker::{
+    ControllerError, ControllerInput, ResidualTrackerEnv, TrackerController, residual,
+};
 use knotfly_policies::{FastPolicy, FlatnessController, Replanner, Tracker, pretrained};
 use proptest::prelude::*;
 
@@ -305,26 +307,39 @@ proptest! {
 
 #[test]
 fn tracker_commands_match_the_training_environment() {
+    // The shipped tracker flown through the environment it was trained in (residual on the LQR
+    // when its checkpoint says so): the API's command is what the environment applied.
     let cfg = TrackerConfig::thesis();
-    let mut fast = FastPolicy::new(&pretrained::TRACKER.checkpoint().unwrap());
+    let checkpoint = pretrained::TRACKER.checkpoint().unwrap();
+    let mut fast = FastPolicy::new(&checkpoint);
     let mut tracker = Tracker::default_policy().unwrap();
+    let mut env: Box<dyn Env> = match &checkpoint.meta.residual {
+        Some(base) => Box::new(ResidualTrackerEnv::new(
+            TrackerEnv::new(cfg.clone(), 0).unwrap(),
+            residual::base_controller(base, &cfg).unwrap(),
+            base.bound,
+        )),
+        None => Box::new(TrackerEnv::new(cfg.clone(), 0).unwrap()),
+    };
+    let mut obs = vec![0.0f32; checkpoint.meta.env.observation_dim];
     for seed in [1, 2, 3] {
-        let mut env = TrackerEnv::new(cfg.clone(), 0).unwrap();
-        let mut obs = vec![0.0f32; 9];
+        // A twin of the environment, reset with the same seed, gives the state and trajectory.
+        let mut twin = TrackerEnv::new(cfg.clone(), 0).unwrap();
+        let mut twin_obs = vec![0.0f32; 9];
         env.reset(Some(seed), &mut obs).unwrap();
-        let trajectory = env.trajectory().unwrap().clone();
+        twin.reset(Some(seed), &mut twin_obs).unwrap();
+        let trajectory = twin.trajectory().unwrap().clone();
         tracker.reset();
         for _ in 0..300 {
-            let s = env.snapshot().unwrap();
+            let s = twin.snapshot().unwrap();
             let command = tracker.command(&s.body, &trajectory, s.time).unwrap();
             let action = fast.act(&obs).unwrap();
-            // What the environment applies for that action (clipped to ±30° in f64).
-            let applied = applied_action(
-                [f64::from(action[0]), f64::from(action[1])],
-                cfg.action_limit,
-            );
-            assert_eq!(command, applied);
             let step = env.step(&action, &mut obs).unwrap();
+            // The twin receives the API's command; both must reach the same state, so the
+            // observation (4.21) (the start of a residual observation) is the same.
+            twin.step(&[command[0] as f32, command[1] as f32], &mut twin_obs)
+                .unwrap();
+            assert_eq!(&obs[..twin_obs.len()], &twin_obs[..]);
             if step.terminated || step.truncated {
                 break;
             }

@@ -80,6 +80,9 @@ impl Task {
                     num_envs: 16,
                     num_steps: 256,
                     num_minibatches: 8,
+                    // σ = e⁻¹ of the residual bound (≈ 2°): exploration around the LQR that
+                    // rarely throws the vehicle out of the box.
+                    log_std_init: -1.0,
                     ..PpoConfig::default()
                 },
                 EvaluationConfig {
@@ -92,6 +95,7 @@ impl Task {
         let env = match self {
             Task::Tracker => EnvOptions {
                 tracker_termination_reward: TRACKER_TERMINATION_REWARD,
+                tracker_residual_bound: knotfly_policies::tracker::residual::RESIDUAL_BOUND,
                 ..EnvOptions::default()
             },
             _ => EnvOptions::default(),
@@ -150,6 +154,10 @@ pub struct EnvOptions {
     /// uses −1000 (README, "Tracker"): with (4.22)'s 4 cm threshold a poor tracker earns ≈ −4 per
     /// step, so under −100 crashing is the cheapest way out and PPO learns to crash.
     pub tracker_termination_reward: f64,
+    /// Tracker: 0 trains the thesis's policy, which commands roll and pitch itself; a positive
+    /// value trains a residual policy whose action corrects the LQR baseline by up to this many
+    /// radians (README, "Tracker"; `train tracker` uses 0.1).
+    pub tracker_residual_bound: f64,
 }
 
 impl Default for EnvOptions {
@@ -158,6 +166,7 @@ impl Default for EnvOptions {
             replanner_episodes: EpisodeKind::OneDecision,
             replanner_infeasible_shaping: 0.0,
             tracker_termination_reward: THESIS_TERMINATION_REWARD,
+            tracker_residual_bound: 0.0,
         }
     }
 }
@@ -208,6 +217,13 @@ impl TrainConfig {
             return bad(
                 "env.replanner_infeasible_shaping",
                 format!("{shaping} must be finite and non-negative"),
+            );
+        }
+        let bound = self.env.tracker_residual_bound;
+        if !(bound.is_finite() && (0.0..=1.0).contains(&bound)) {
+            return bad(
+                "env.tracker_residual_bound",
+                format!("{bound} must be in [0, 1] radians"),
             );
         }
         let termination = self.env.tracker_termination_reward;

@@ -16,6 +16,7 @@ use knotfly_envs::tracker::{OBSERVATION_DIM, TrackerConfig, TrackerConfigError, 
 use knotfly_policies::FastPolicy;
 use knotfly_policies::tracker::{
     ControllerError, ControllerInput, FlatnessConfig, FlatnessController, TrackerController,
+    TrainedTracker,
 };
 use rayon::prelude::*;
 use serde::Serialize;
@@ -354,10 +355,11 @@ pub fn run(args: TrackerArgs) -> Result<(), TrackerEvalError> {
             controllers.push((kind.name().to_string(), Box::new(move || kind.build(cfg))));
         }
     }
-    if let Some((policy, name)) = &policy {
+    if let Some((policy, name)) = policy {
+        let tracker = TrainedTracker::new(policy, &cfg)?;
         let make: Factory<'_> =
-            Box::new(move || Ok(Box::new(policy.clone()) as Box<dyn TrackerController>));
-        controllers.push((name.clone(), make));
+            Box::new(move || Ok(Box::new(tracker.clone()) as Box<dyn TrackerController>));
+        controllers.push((name, make));
     }
     for (name, make) in &controllers {
         let results = evaluate_tracker(&cfg, make, args.episodes, args.seed, record)?;

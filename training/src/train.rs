@@ -11,7 +11,9 @@ use knotfly_envs::pendulum::{MAX_EPISODE_STEPS, Pendulum};
 use knotfly_envs::replanner::{Outcome, Preset, ReplannerConfig, ReplannerEnv};
 use knotfly_envs::tracker::{TrackerConfig, TrackerEnv};
 use knotfly_envs::{Env, EnvError};
-use knotfly_policies::{CheckpointError, FastPolicy, Policy};
+use knotfly_policies::tracker::residual::base_controller;
+use knotfly_policies::tracker::{ResidualTrackerEnv, TrainedTracker};
+use knotfly_policies::{CheckpointError, FastPolicy, Policy, ResidualBase};
 use knotfly_policies::{ControllerError, TrackerController};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -105,7 +107,7 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                 .map_err(|e: EnvError| TrainError::Evaluation(e.to_string()))?;
                 Ok(returns.iter().sum::<f64>() / returns.len().max(1) as f64)
             };
-            train_on(run, || Ok(Pendulum::new(0)), "mean_return", &evaluate)
+            train_on(run, || Ok(Pendulum::new(0)), None, "mean_return", &evaluate)
         }
         Task::Replanner => {
             let world = replanner_world(run.preset)?;
@@ -126,13 +128,15 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                 Ok(ReplannerEnv::with_episodes(world.clone(), episodes, 0)
                     .with_infeasible_shaping(shaping))
             };
-            train_on(run, make_env, "success_rate", &evaluate)
+            train_on(run, make_env, None, "success_rate", &evaluate)
         }
         Task::Tracker => {
             let world = TrackerConfig::thesis();
             let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
+                let tracker = TrainedTracker::new(FastPolicy::from(policy), &world)
+                    .map_err(|e| TrainError::Evaluation(e.to_string()))?;
                 let make = || -> Result<Box<dyn TrackerController>, ControllerError> {
-                    Ok(Box::new(policy.clone()))
+                    Ok(Box::new(tracker.clone()))
                 };
                 let results = evaluate_tracker(&world, make, episodes, seed, None)
                     .map_err(|e| TrainError::Evaluation(e.to_string()))?;
@@ -145,7 +149,27 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                 ..world.clone()
             };
             let make_env = || TrackerEnv::new(training_world.clone(), 0).map_err(TrainError::from);
-            train_on(run, make_env, "tracker_score", &evaluate)
+            let bound = run.config.env.tracker_residual_bound;
+            if bound > 0.0 {
+                let base = ResidualBase {
+                    controller: "lqr".into(),
+                    bound,
+                };
+                let make_residual = || {
+                    let lqr = base_controller(&base, &world)
+                        .map_err(|e| TrainError::Evaluation(e.to_string()))?;
+                    Ok(ResidualTrackerEnv::new(make_env()?, lqr, bound))
+                };
+                train_on(
+                    run,
+                    make_residual,
+                    Some(base.clone()),
+                    "tracker_score",
+                    &evaluate,
+                )
+            } else {
+                train_on(run, make_env, None, "tracker_score", &evaluate)
+            }
         }
     }
 }
@@ -171,9 +195,11 @@ pub fn tracker_score(summary: &TrackerSummary) -> f64 {
 
 type Evaluator<'a> = dyn Fn(&Policy, u64, u64) -> Result<f64, TrainError> + 'a;
 
+/// The training loop for any task: `residual` marks a policy that corrects a base controller.
 fn train_on<E: Env>(
     run: &TrainRun,
     make_env: impl Fn() -> Result<E, TrainError>,
+    residual: Option<ResidualBase>,
     score_name: &str,
     evaluate: &Evaluator<'_>,
 ) -> Result<TrainSummary, TrainError> {
@@ -181,7 +207,8 @@ fn train_on<E: Env>(
     let fresh_envs = |n: usize| (0..n).map(|_| make_env()).collect::<Result<Vec<E>, _>>();
     let (mut ppo, mut state) = match &run.resume {
         None => {
-            let ppo = Ppo::new(run.config.ppo.clone(), fresh_envs(run.config.ppo.num_envs)?)?;
+            let ppo = Ppo::new(run.config.ppo.clone(), fresh_envs(run.config.ppo.num_envs)?)?
+                .with_residual(residual);
             let state = LoopState {
                 best: None,
                 next_eval: run.config.evaluation.every_steps,

@@ -1,11 +1,13 @@
 //! What flies the tracker (SPEC §6): the [`TrackerController`] interface that every roll/pitch
-//! commander implements — the classical LQR and LQI of [`lqr`], a trained PPO policy on the Burn
-//! path ([`crate::Policy`]) or the fast path ([`crate::FastPolicy`]) — and [`Tracker`], the
-//! embedding API a flight stack calls at 100 Hz.
+//! commander implements — the classical LQR and LQI of [`lqr`], a trained PPO checkpoint on the
+//! fast path ([`TrainedTracker`]: a direct policy, or a residual one that corrects the LQR,
+//! [`residual`]) — and [`Tracker`], the embedding API a flight stack calls at 100 Hz.
 
 pub mod lqr;
+pub mod residual;
 
 pub use lqr::{FlatnessConfig, FlatnessController, design_gain, inverse_map};
+pub use residual::{ResidualTrackerEnv, TrainedTracker};
 
 use crate::checkpoint::CheckpointError;
 use crate::fast_mlp::FastPolicy;
@@ -14,8 +16,8 @@ use crate::riccati::RiccatiError;
 use knotfly_envs::bspline::SplineError;
 use knotfly_envs::tracker::env::ACTION_DIM;
 use knotfly_envs::tracker::{
-    OBSERVATION_DIM, RigidBodyState, TrackerConfig, TrackerConfigError, TrackerSnapshot,
-    TrackerTrajectory, applied_action, observation,
+    RigidBodyState, TrackerConfig, TrackerConfigError, TrackerSnapshot, TrackerTrajectory,
+    applied_action, observation,
 };
 use std::path::{Path, PathBuf};
 
@@ -55,33 +57,7 @@ pub trait TrackerController: Send {
     fn command(&mut self, input: &ControllerInput<'_>) -> Result<[f64; 2], ControllerError>;
 }
 
-/// A trained PPO tracker commands with its deterministic action on the environment's
-/// observation (4.21), normalised inside exactly as in training.
-impl TrackerController for crate::Policy {
-    fn name(&self) -> &str {
-        "ppo"
-    }
-
-    fn reset(&mut self) {}
-
-    fn command(&mut self, input: &ControllerInput<'_>) -> Result<[f64; 2], ControllerError> {
-        roll_pitch(self.act(input.observation))
-    }
-}
-
-/// The fast path commands exactly as [`crate::Policy`] does.
-impl TrackerController for crate::FastPolicy {
-    fn name(&self) -> &str {
-        "ppo"
-    }
-
-    fn reset(&mut self) {}
-
-    fn command(&mut self, input: &ControllerInput<'_>) -> Result<[f64; 2], ControllerError> {
-        roll_pitch(self.act(input.observation))
-    }
-}
-
+/// A policy's action as (roll, pitch).
 fn roll_pitch(action: Result<Vec<f32>, crate::PolicyError>) -> Result<[f64; 2], ControllerError> {
     let action = action.map_err(|e| ControllerError::Policy(e.to_string()))?;
     match action.as_slice() {
@@ -161,9 +137,13 @@ impl Tracker {
         Self::new(config, controller)
     }
 
-    /// A trained policy on the fast inference path.
+    /// A trained policy on the fast inference path (direct, or residual on the LQR when its
+    /// checkpoint says so).
     pub fn from_policy(policy: FastPolicy, dir: &Path) -> Result<Self, TrackerError> {
-        let expected = (OBSERVATION_DIM, ACTION_DIM);
+        let config = TrackerConfig::thesis();
+        let controller = TrainedTracker::new(policy, &config)?;
+        let expected = (controller.expected_observation_dim(), ACTION_DIM);
+        let policy = controller.policy();
         let found = (policy.observation_dim(), policy.action_dim());
         if found != expected {
             return Err(TrackerError::Dimensions {
@@ -172,7 +152,7 @@ impl Tracker {
                 expected,
             });
         }
-        Self::new(TrackerConfig::thesis(), policy)
+        Self::new(config, controller)
     }
 
     /// Loads the trained tracker in checkpoint directory `dir`.

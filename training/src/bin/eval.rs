@@ -199,5 +199,11 @@ fn eval_act(args: ActArgs) -> Result<(), EvalError> {
     let action = policy.act(&args.obs)?;
     let text: Vec<String> = action.iter().map(|a| a.to_string()).collect();
     println!("{}", text.join(","));
+    if let Some(base) = &policy.meta.residual {
+        eprintln!(
+            "eval: a residual policy: the command is the {} command + {} × this action",
+            base.controller, base.bound
+        );
+    }
     Ok(())
 }

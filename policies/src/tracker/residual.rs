@@ -1,0 +1,213 @@
+//! Residual tracking (beyond the thesis; README "Tracker"): the policy does not command roll and
+//! pitch itself but corrects the LQR baseline, command = LQR(state, reference) + bound × action.
+//! A fresh policy (mean ≈ 0) flies exactly the LQR, so PPO starts from a controller that tracks
+//! to ≈ 15 cm and never has to learn not to crash from scratch.
+//!
+//! The policy sees the thesis's observation (4.21) extended by the base command and the
+//! reference's acceleration (the feed-forward the LQR already uses):
+//! `[(4.21) × 9, φ_lqr, θ_lqr, P̈ₓ, P̈_y]` ([`RESIDUAL_OBSERVATION_DIM`]).
+//!
+//! [`ResidualTrackerEnv`] is the training environment; [`TrainedTracker`] flies a checkpoint,
+//! residual or not, exactly as it was trained. Both build the observation and the command here.
+
+use super::{ControllerError, ControllerInput, FlatnessController, TrackerController};
+use crate::checkpoint::ResidualBase;
+use crate::fast_mlp::FastPolicy;
+use knotfly_envs::env::{Env, EnvError, EnvSpec, Step, check_len};
+use knotfly_envs::tracker::env::ACTION_DIM;
+use knotfly_envs::tracker::{OBSERVATION_DIM, TrackerConfig, TrackerEnv, TrackerSnapshot};
+
+/// Length of the residual policy's observation.
+pub const RESIDUAL_OBSERVATION_DIM: usize = OBSERVATION_DIM + 4;
+
+/// `train tracker`'s residual bound: radians of roll or pitch per unit of action (≈ 5.7°).
+pub const RESIDUAL_BOUND: f64 = 0.1;
+
+/// The base controller a residual checkpoint names.
+pub fn base_controller(
+    base: &ResidualBase,
+    task: &TrackerConfig,
+) -> Result<FlatnessController, ControllerError> {
+    match base.controller.as_str() {
+        "lqr" => FlatnessController::lqr(task),
+        _ => Err(ControllerError::Policy(format!(
+            "unknown residual base controller `{}`",
+            base.controller
+        ))),
+    }
+}
+
+/// The residual policy's observation: (4.21), the base command, the reference acceleration.
+pub fn observation(
+    thesis_observation: &[f32],
+    base_command: [f64; 2],
+    state: &TrackerSnapshot,
+) -> [f32; RESIDUAL_OBSERVATION_DIM] {
+    let mut out = [0.0; RESIDUAL_OBSERVATION_DIM];
+    for (o, x) in out.iter_mut().zip(thesis_observation) {
+        *o = *x;
+    }
+    let a = state.reference.acceleration;
+    let extra = [base_command[0], base_command[1], a.x, a.y];
+    for (o, x) in out[OBSERVATION_DIM..].iter_mut().zip(extra) {
+        *o = if x.is_finite() { x as f32 } else { 0.0 };
+    }
+    out
+}
+
+/// base + bound × action, each action component clipped to [−1, 1] (non-finite counts as 0),
+/// rounded to f32 as the environment's action interface carries it, so training and inference
+/// apply the same numbers.
+pub fn command(base_command: [f64; 2], action: &[f32], bound: f64) -> [f64; 2] {
+    let a = |k: usize| {
+        let x = f64::from(action.get(k).copied().unwrap_or(0.0));
+        if x.is_finite() {
+            x.clamp(-1.0, 1.0)
+        } else {
+            0.0
+        }
+    };
+    [0, 1].map(|k| f64::from((base_command[k] + bound * a(k)) as f32))
+}
+
+/// The tracker environment as a residual policy sees it (module docs). The base command of the
+/// current state is computed once per step and is both in the observation and what the action
+/// corrects.
+pub struct ResidualTrackerEnv {
+    env: TrackerEnv,
+    base: FlatnessController,
+    bound: f64,
+    /// The inner environment's observation (4.21).
+    thesis_observation: [f32; OBSERVATION_DIM],
+    /// The base command at the current state.
+    base_command: [f64; 2],
+}
+
+impl ResidualTrackerEnv {
+    pub fn new(env: TrackerEnv, base: FlatnessController, bound: f64) -> Self {
+        Self {
+            env,
+            base,
+            bound,
+            thesis_observation: [0.0; OBSERVATION_DIM],
+            base_command: [0.0; 2],
+        }
+    }
+
+    /// The inner environment (snapshots, trajectory).
+    pub fn inner(&self) -> &TrackerEnv {
+        &self.env
+    }
+
+    /// Computes the base command at the current state and writes the observation.
+    fn observe(&mut self, out: &mut [f32]) -> Result<(), EnvError> {
+        let (Some(state), Some(trajectory)) = (self.env.snapshot(), self.env.trajectory()) else {
+            return Err(EnvError::NotReset);
+        };
+        let input = ControllerInput {
+            observation: &self.thesis_observation,
+            state: &state,
+            trajectory,
+        };
+        // A base controller that fails (a reference it cannot evaluate) contributes nothing.
+        self.base_command = self.base.command(&input).unwrap_or([0.0; 2]);
+        out.copy_from_slice(&observation(
+            &self.thesis_observation,
+            self.base_command,
+            &state,
+        ));
+        Ok(())
+    }
+}
+
+impl Env for ResidualTrackerEnv {
+    fn spec(&self) -> EnvSpec {
+        EnvSpec {
+            observation_dim: RESIDUAL_OBSERVATION_DIM,
+            action_dim: ACTION_DIM,
+            action_low: vec![-1.0; ACTION_DIM],
+            action_high: vec![1.0; ACTION_DIM],
+        }
+    }
+
+    fn reset(&mut self, seed: Option<u64>, observation: &mut [f32]) -> Result<(), EnvError> {
+        check_len("observation", RESIDUAL_OBSERVATION_DIM, observation.len())?;
+        self.env.reset(seed, &mut self.thesis_observation)?;
+        self.base.reset();
+        self.observe(observation)
+    }
+
+    fn step(&mut self, action: &[f32], observation: &mut [f32]) -> Result<Step, EnvError> {
+        check_len("action", ACTION_DIM, action.len())?;
+        check_len("observation", RESIDUAL_OBSERVATION_DIM, observation.len())?;
+        let [roll, pitch] = command(self.base_command, action, self.bound);
+        let step = self
+            .env
+            .step(&[roll as f32, pitch as f32], &mut self.thesis_observation)?;
+        if step.terminated || step.truncated {
+            // The episode is over: the observation is only for bootstrapping a truncation.
+            self.observe(observation).or_else(|_| {
+                observation.fill(0.0);
+                Ok::<(), EnvError>(())
+            })?;
+        } else {
+            self.observe(observation)?;
+        }
+        Ok(step)
+    }
+}
+
+/// A trained tracker checkpoint as a controller: a direct policy commands its action; a residual
+/// one (the checkpoint names its base) adds its correction to the base controller's command.
+#[derive(Debug, Clone)]
+pub struct TrainedTracker {
+    policy: FastPolicy,
+    base: Option<(FlatnessController, f64)>,
+}
+
+impl TrainedTracker {
+    /// The controller for `policy` on `task` (the base controller's gains are designed for it).
+    pub fn new(policy: FastPolicy, task: &TrackerConfig) -> Result<Self, ControllerError> {
+        let base = match &policy.meta().residual {
+            Some(r) => Some((base_controller(r, task)?, r.bound)),
+            None => None,
+        };
+        Ok(Self { policy, base })
+    }
+
+    /// The observation length the policy must have.
+    pub fn expected_observation_dim(&self) -> usize {
+        match self.base {
+            Some(_) => RESIDUAL_OBSERVATION_DIM,
+            None => OBSERVATION_DIM,
+        }
+    }
+
+    pub fn policy(&self) -> &FastPolicy {
+        &self.policy
+    }
+}
+
+impl TrackerController for TrainedTracker {
+    fn name(&self) -> &str {
+        "ppo"
+    }
+
+    fn reset(&mut self) {
+        if let Some((base, _)) = self.base.as_mut() {
+            base.reset();
+        }
+    }
+
+    fn command(&mut self, input: &ControllerInput<'_>) -> Result<[f64; 2], ControllerError> {
+        match self.base.as_mut() {
+            None => super::roll_pitch(self.policy.act(input.observation)),
+            Some((base, bound)) => {
+                let base_command = base.command(input)?;
+                let obs = observation(input.observation, base_command, input.state);
+                let action = super::roll_pitch(self.policy.act(&obs))?;
+                Ok(command(base_command, &action.map(|a| a as f32), *bound))
+            }
+        }
+    }
+}

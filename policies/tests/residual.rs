@@ -1,0 +1,170 @@
+//! The residual tracker (`knotfly_policies::tracker::residual`): a policy with zero output flies
+//! exactly the LQR (its commands rounded to f32, as the environment receives every action); the embedding API commands exactly what the training environment applies;
+//! a residual checkpoint round-trips and a bad `residual` field is a typed error naming it.
+
+use knotfly_envs::EnvSpec;
+use knotfly_envs::env::Env;
+use knotfly_envs::tracker::{TrackerConfig, TrackerEnv};
+use knotfly_policies::network::{Mlp, linear};
+use knotfly_policies::policy::inference_device;
+use knotfly_policies::tracker::residual::{RESIDUAL_OBSERVATION_DIM, ResidualTrackerEnv};
+use knotfly_policies::tracker::{ControllerInput, FlatnessController, TrackerController};
+use knotfly_policies::{
+    ActorCritic, Checkpoint, CheckpointError, CheckpointMeta, FastPolicy, NetworkConfig,
+    ResidualBase, RunningMeanStd, Tracker,
+};
+
+/// A residual tracker policy whose actor is `hidden`-wide with weights `w` everywhere and
+/// output weights `out` (0 makes the action exactly 0).
+fn residual_checkpoint(w: f32, out: f32, bound: f64) -> Checkpoint {
+    let network = NetworkConfig {
+        hidden: vec![8, 8],
+        ..NetworkConfig::cleanrl(RESIDUAL_OBSERVATION_DIM, 2)
+    };
+    let device = inference_device();
+    let mlp = |sizes: Vec<usize>, last: f32| Mlp {
+        layers: sizes
+            .windows(2)
+            .enumerate()
+            .map(|(i, s)| {
+                let value = if i + 2 == sizes.len() { last } else { w };
+                // Alternate signs so the features differ.
+                let weight = (0..s[0] * s[1])
+                    .map(|k| if k % 3 == 0 { -value } else { value })
+                    .collect();
+                linear(weight, vec![0.0; s[1]], s[0], s[1], &device)
+            })
+            .collect(),
+    };
+    let log_std = burn::tensor::Tensor::from_data(
+        burn::tensor::TensorData::new(vec![0.0f32; 2], [2]),
+        &device,
+    );
+    let model = ActorCritic::from_parts(
+        &network,
+        mlp(network.layer_sizes(false), out),
+        mlp(network.layer_sizes(true), 0.1),
+        log_std,
+    );
+    let env = EnvSpec {
+        observation_dim: RESIDUAL_OBSERVATION_DIM,
+        action_dim: 2,
+        action_low: vec![-1.0; 2],
+        action_high: vec![1.0; 2],
+    };
+    let stats = RunningMeanStd::new(RESIDUAL_OBSERVATION_DIM, 10.0);
+    let meta = CheckpointMeta {
+        residual: Some(ResidualBase {
+            controller: "lqr".into(),
+            bound,
+        }),
+        ..CheckpointMeta::new("tracker", env, network, stats)
+    };
+    Checkpoint { meta, model }
+}
+
+fn save(checkpoint: &Checkpoint, name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("knotfly-residual-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    checkpoint.save(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn a_zero_residual_flies_exactly_the_lqr() {
+    let cfg = TrackerConfig::thesis();
+    let dir = save(&residual_checkpoint(0.3, 0.0, 0.1), "zero");
+    let mut tracker = Tracker::load(&dir).unwrap();
+    let mut lqr = FlatnessController::lqr(&cfg).unwrap();
+    let mut env = TrackerEnv::new(cfg.clone(), 0).unwrap();
+    let mut obs = vec![0.0f32; 9];
+    env.reset(Some(5), &mut obs).unwrap();
+    let trajectory = env.trajectory().unwrap().clone();
+    for _ in 0..200 {
+        let s = env.snapshot().unwrap();
+        let command = tracker.command(&s.body, &trajectory, s.time).unwrap();
+        let input = ControllerInput {
+            observation: &obs,
+            state: &s,
+            trajectory: &trajectory,
+        };
+        let [roll, pitch] = lqr.command(&input).unwrap();
+        // The residual command travels as f32, like every action the environment receives.
+        let as_sent = [roll, pitch].map(|x| f64::from(x as f32));
+        let expected = knotfly_envs::tracker::applied_action(as_sent, cfg.action_limit);
+        assert_eq!(command, expected);
+        let step = env.step(&[roll as f32, pitch as f32], &mut obs).unwrap();
+        if step.terminated || step.truncated {
+            break;
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_api_commands_what_the_training_environment_applies() {
+    let cfg = TrackerConfig::thesis();
+    let checkpoint = residual_checkpoint(0.3, 0.4, 0.1);
+    let dir = save(&checkpoint, "api");
+    let mut tracker = Tracker::load(&dir).unwrap();
+    let mut fast = FastPolicy::new(&checkpoint);
+    let lqr = FlatnessController::lqr(&cfg).unwrap();
+    let mut env = ResidualTrackerEnv::new(TrackerEnv::new(cfg.clone(), 0).unwrap(), lqr, 0.1);
+    let mut obs = vec![0.0f32; RESIDUAL_OBSERVATION_DIM];
+    let mut differs_from_lqr = false;
+    for seed in [1, 2] {
+        env.reset(Some(seed), &mut obs).unwrap();
+        let trajectory = env.inner().trajectory().unwrap().clone();
+        tracker.reset();
+        for _ in 0..200 {
+            let s = env.inner().snapshot().unwrap();
+            let command = tracker.command(&s.body, &trajectory, s.time).unwrap();
+            let action = fast.act(&obs).unwrap();
+            differs_from_lqr |= action.iter().any(|a| a.abs() > 1e-3);
+            let step = env.step(&action, &mut obs).unwrap();
+            // What the vehicle received, clipped by the environment.
+            let applied = env.inner().snapshot().unwrap().last_action;
+            assert_eq!(command, applied);
+            if step.terminated || step.truncated {
+                break;
+            }
+        }
+    }
+    assert!(differs_from_lqr, "the test policy never corrected the LQR");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_residual_checkpoint_round_trips_and_bad_fields_are_named() {
+    let checkpoint = residual_checkpoint(0.3, 0.4, 0.1);
+    let dir = save(&checkpoint, "fields");
+    let loaded = Checkpoint::load(&dir, &inference_device()).unwrap();
+    assert_eq!(loaded.meta, checkpoint.meta);
+    let json = dir.join("policy.json");
+    let text = std::fs::read_to_string(&json).unwrap();
+    for (from, to, field) in [
+        ("\"lqr\"", "\"pid\"", "residual.controller"),
+        ("\"bound\": 0.1", "\"bound\": -0.1", "residual.bound"),
+    ] {
+        assert!(text.contains(from), "{from} not in {text}");
+        std::fs::write(&json, text.replace(from, to)).unwrap();
+        match Checkpoint::load(&dir, &inference_device()) {
+            Err(CheckpointError::Invalid { field: f, .. }) => assert_eq!(f, field),
+            other => panic!("expected an invalid `{field}`, got {other:?}"),
+        }
+    }
+    // A direct (non-residual) tracker of the residual's observation size is refused.
+    std::fs::write(&json, text.replace("\"residual\"", "\"unknown_field\"")).unwrap();
+    assert!(Checkpoint::load(&dir, &inference_device()).is_err());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_direct_tracker_with_the_residual_observation_is_refused() {
+    let mut checkpoint = residual_checkpoint(0.3, 0.4, 0.1);
+    checkpoint.meta.residual = None;
+    let dir = save(&checkpoint, "direct");
+    let err = Tracker::load(&dir).unwrap_err();
+    assert!(err.to_string().contains("policy.json"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
