@@ -4,7 +4,8 @@
 //!
 //! * **Serving** — [`Replanner`] (`load`, `default_policy`, `replan`: detect → insert → relocate →
 //!   double-checked new spline, never an unchecked plan) and [`Tracker`] (`load`,
-//!   `default_policy`, `command`: the observation built exactly as in training); the fast
+//!   `default_policy`, `command`: the observation built exactly as in training, and for a
+//!   residual checkpoint the LQR it corrects, [`tracker::residual`]); the fast
 //!   allocation-free inference path [`FastPolicy`] ([`fast_mlp`]); the shipped default policies,
 //!   compiled in ([`pretrained`]).
 //! * **Learned policies** — the actor-critic network of SPEC §7 ([`network`], a Burn module used
