@@ -80,6 +80,10 @@ fn config_values_train_cannot_use() {
             &["`env.replanner_infeasible_shaping`: NaN must be finite and non-negative"],
         ),
         (
+            "[env]\ntracker_residual_bound = -0.1\n",
+            &["`env.tracker_residual_bound`: -0.1 must be in [0, 1] radians"],
+        ),
+        (
             "[ppo]\nnum_minibatches = 0\n",
             &["PPO config field `num_minibatches`: must be at least 1"],
         ),
