@@ -82,6 +82,8 @@ pub enum TrainError {
     },
     #[error("evaluation failed: {0}")]
     Evaluation(String),
+    #[error("residual base controller: {0}")]
+    BaseController(#[from] ControllerError),
 }
 
 /// The preset's replanner world (density from the preset).
@@ -156,8 +158,7 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                     bound,
                 };
                 let make_residual = || {
-                    let lqr = base_controller(&base, &world)
-                        .map_err(|e| TrainError::Evaluation(e.to_string()))?;
+                    let lqr = base_controller(&base, &world)?;
                     Ok(ResidualTrackerEnv::new(make_env()?, lqr, bound))
                 };
                 train_on(
