@@ -94,7 +94,6 @@ impl Task {
         };
         let env = match self {
             Task::Tracker => EnvOptions {
-                tracker_termination_reward: TRACKER_TERMINATION_REWARD,
                 tracker_residual_bound: knotfly_policies::tracker::residual::RESIDUAL_BOUND,
                 ..EnvOptions::default()
             },
@@ -137,9 +136,6 @@ impl Default for EvaluationConfig {
 /// The thesis's reward for leaving the tracker's box.
 pub const THESIS_TERMINATION_REWARD: f64 = -100.0;
 
-/// `train tracker`'s reward for leaving the box ([`EnvOptions::tracker_termination_reward`]).
-pub const TRACKER_TERMINATION_REWARD: f64 = -1000.0;
-
 /// Task options that shape the training environment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -150,9 +146,10 @@ pub struct EnvOptions {
     /// Replanner: an infeasible relocation scores −10 − this × min(constraint excess, 5)
     /// (0 = the thesis's constant −10).
     pub replanner_infeasible_shaping: f64,
-    /// Tracker: the reward of the step that leaves the box (the thesis: −100). `train tracker`
-    /// uses −1000 (README, "Tracker"): with (4.22)'s 4 cm threshold a poor tracker earns ≈ −4 per
-    /// step, so under −100 crashing is the cheapest way out and PPO learns to crash.
+    /// Tracker: the reward of the step that leaves the box (the thesis's −100, the default). A
+    /// *direct* policy learns to crash under it (README, "Tracker": a poor tracker earns ≈ −4 per
+    /// step, so crashing is the cheapest way out); −1000 helps there. The residual policy trains
+    /// under the thesis's value.
     pub tracker_termination_reward: f64,
     /// Tracker: 0 trains the thesis's policy, which commands roll and pitch itself; a positive
     /// value trains a residual policy whose action corrects the LQR baseline by up to this many

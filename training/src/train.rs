@@ -144,8 +144,9 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                     .map_err(|e| TrainError::Evaluation(e.to_string()))?;
                 Ok(tracker_score(&TrackerSummary::new("ppo", seed, &results)))
             };
-            // Training's reward differs from the thesis's only in the termination penalty; the
-            // held-out evaluation measures RMS errors, which do not depend on it.
+            // The termination penalty is configurable (`[env] tracker_termination_reward`, the
+            // thesis's −100 by default); the held-out evaluation measures RMS errors and
+            // terminations, which do not depend on it.
             let training_world = TrackerConfig {
                 termination_reward: run.config.env.tracker_termination_reward,
                 ..world.clone()
