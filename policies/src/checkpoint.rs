@@ -68,8 +68,11 @@ pub struct ResidualBase {
     pub bound: f64,
 }
 
+/// [`ResidualBase::controller`] of the tracker's LQR baseline.
+pub const LQR_BASE: &str = "lqr";
+
 /// The base controllers a residual checkpoint may name.
-pub const RESIDUAL_BASES: [&str; 1] = ["lqr"];
+pub const RESIDUAL_BASES: [&str; 1] = [LQR_BASE];
 
 impl CheckpointMeta {
     /// Metadata of the current format for a `task` network acting in `env`: no preset, an empty

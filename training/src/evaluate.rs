@@ -68,20 +68,19 @@ pub fn evaluate_replanner(
         .into_par_iter()
         .map(|episode| {
             let forest = episode_forest(cfg, seed, episode);
+            let oracle = |objective| {
+                Oracle::new(OracleConfig {
+                    seed: derive(seed ^ 0x5EED, episode),
+                    objective,
+                    ..OracleConfig::default()
+                })
+            };
             let report = match agent {
                 ReplannerAgent::Heuristic => fly(cfg, &forest, &mut Heuristic),
                 ReplannerAgent::Trained(policy) => fly(cfg, &forest, &mut policy.clone()),
-                ReplannerAgent::Oracle | ReplannerAgent::MarginOracle => {
-                    let objective = match agent {
-                        ReplannerAgent::MarginOracle => OracleObjective::Margin,
-                        _ => OracleObjective::Reward,
-                    };
-                    let mut oracle = Oracle::new(OracleConfig {
-                        seed: derive(seed ^ 0x5EED, episode),
-                        objective,
-                        ..OracleConfig::default()
-                    });
-                    fly(cfg, &forest, &mut oracle)
+                ReplannerAgent::Oracle => fly(cfg, &forest, &mut oracle(OracleObjective::Reward)),
+                ReplannerAgent::MarginOracle => {
+                    fly(cfg, &forest, &mut oracle(OracleObjective::Margin))
                 }
             }?;
             Ok(EvaluatedFlight {

@@ -155,7 +155,7 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
             let bound = run.config.env.tracker_residual_bound;
             if bound > 0.0 {
                 let base = ResidualBase {
-                    controller: "lqr".into(),
+                    controller: knotfly_policies::checkpoint::LQR_BASE.into(),
                     bound,
                 };
                 let make_residual = || {

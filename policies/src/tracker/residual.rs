@@ -11,7 +11,7 @@
 //! residual or not, exactly as it was trained. Both build the observation and the command here.
 
 use super::{ControllerError, ControllerInput, FlatnessController, TrackerController};
-use crate::checkpoint::ResidualBase;
+use crate::checkpoint::{LQR_BASE, ResidualBase};
 use crate::fast_mlp::FastPolicy;
 use knotfly_envs::env::{Env, EnvError, EnvSpec, Step, check_len};
 use knotfly_envs::tracker::env::ACTION_DIM;
@@ -29,7 +29,7 @@ pub fn base_controller(
     task: &TrackerConfig,
 ) -> Result<FlatnessController, ControllerError> {
     match base.controller.as_str() {
-        "lqr" => FlatnessController::lqr(task),
+        LQR_BASE => FlatnessController::lqr(task),
         _ => Err(ControllerError::Policy(format!(
             "unknown residual base controller `{}`",
             base.controller
@@ -144,15 +144,8 @@ impl Env for ResidualTrackerEnv {
         let step = self
             .env
             .step(&[roll as f32, pitch as f32], &mut self.thesis_observation)?;
-        if step.terminated || step.truncated {
-            // The episode is over: the observation is only for bootstrapping a truncation.
-            self.observe(observation).or_else(|_| {
-                observation.fill(0.0);
-                Ok::<(), EnvError>(())
-            })?;
-        } else {
-            self.observe(observation)?;
-        }
+        // After the last step too: a truncated episode bootstraps from this observation.
+        self.observe(observation)?;
         Ok(step)
     }
 }
