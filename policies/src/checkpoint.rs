@@ -62,7 +62,8 @@ pub struct CheckpointMeta {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ResidualBase {
-    /// The base controller; `lqr` (the shipped LQR baseline of the tracker) is the only one.
+    /// The base controller, one of [`RESIDUAL_BASES`]: `lqr` (the tracker's tuned flatness LQR)
+    /// or `lqr-attitude` (the LQR on the attitude-loop model).
     pub controller: String,
     /// Command units (radians for the tracker) per unit of action.
     pub bound: f64,
@@ -71,8 +72,11 @@ pub struct ResidualBase {
 /// [`ResidualBase::controller`] of the tracker's LQR baseline.
 pub const LQR_BASE: &str = "lqr";
 
+/// [`ResidualBase::controller`] of the tracker's LQR on the attitude-loop model.
+pub const ATTITUDE_LQR_BASE: &str = "lqr-attitude";
+
 /// The base controllers a residual checkpoint may name.
-pub const RESIDUAL_BASES: [&str; 1] = [LQR_BASE];
+pub const RESIDUAL_BASES: [&str; 2] = [LQR_BASE, ATTITUDE_LQR_BASE];
 
 impl CheckpointMeta {
     /// Metadata of the current format for a `task` network acting in `env`: no preset, an empty

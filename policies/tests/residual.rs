@@ -1,22 +1,27 @@
 //! The residual tracker (`knotfly_policies::tracker::residual`): a policy with zero output flies
-//! exactly the LQR (its commands rounded to f32, as the environment receives every action); the embedding API commands exactly what the training environment applies;
+//! exactly its base controller, for every base (the commands rounded to f32, as the environment
+//! receives every action); the embedding API commands exactly what the training environment
+//! applies;
 //! a residual checkpoint round-trips and a bad `residual` field is a typed error naming it.
 
 use knotfly_envs::EnvSpec;
 use knotfly_envs::env::Env;
 use knotfly_envs::tracker::{TrackerConfig, TrackerEnv};
+use knotfly_policies::checkpoint::RESIDUAL_BASES;
 use knotfly_policies::network::{Mlp, linear};
 use knotfly_policies::policy::inference_device;
-use knotfly_policies::tracker::residual::{RESIDUAL_OBSERVATION_DIM, ResidualTrackerEnv};
-use knotfly_policies::tracker::{ControllerInput, FlatnessController, TrackerController};
+use knotfly_policies::tracker::residual::{
+    RESIDUAL_OBSERVATION_DIM, ResidualTrackerEnv, base_controller,
+};
+use knotfly_policies::tracker::{ControllerInput, TrackerController};
 use knotfly_policies::{
     ActorCritic, Checkpoint, CheckpointError, CheckpointMeta, FastPolicy, NetworkConfig,
     ResidualBase, RunningMeanStd, Tracker,
 };
 
-/// A residual tracker policy whose actor is `hidden`-wide with weights `w` everywhere and
-/// output weights `out` (0 makes the action exactly 0).
-fn residual_checkpoint(w: f32, out: f32, bound: f64) -> Checkpoint {
+/// A residual tracker policy on base controller `base` whose actor is `hidden`-wide with weights
+/// `w` everywhere and output weights `out` (0 makes the action exactly 0).
+fn residual_checkpoint(w: f32, out: f32, bound: f64, base: &str) -> Checkpoint {
     let network = NetworkConfig {
         hidden: vec![8, 8],
         ..NetworkConfig::cleanrl(RESIDUAL_OBSERVATION_DIM, 2)
@@ -55,7 +60,7 @@ fn residual_checkpoint(w: f32, out: f32, bound: f64) -> Checkpoint {
     let stats = RunningMeanStd::new(RESIDUAL_OBSERVATION_DIM, 10.0);
     let meta = CheckpointMeta {
         residual: Some(ResidualBase {
-            controller: "lqr".into(),
+            controller: base.into(),
             bound,
         }),
         ..CheckpointMeta::new("tracker", env, network, stats)
@@ -71,72 +76,79 @@ fn save(checkpoint: &Checkpoint, name: &str) -> std::path::PathBuf {
 }
 
 #[test]
-fn a_zero_residual_flies_exactly_the_lqr() {
+fn a_zero_residual_flies_exactly_its_base() {
     let cfg = TrackerConfig::thesis();
-    let dir = save(&residual_checkpoint(0.3, 0.0, 0.1), "zero");
-    let mut tracker = Tracker::load(&dir).unwrap();
-    let mut lqr = FlatnessController::lqr(&cfg).unwrap();
-    let mut env = TrackerEnv::new(cfg.clone(), 0).unwrap();
-    let mut obs = vec![0.0f32; 9];
-    env.reset(Some(5), &mut obs).unwrap();
-    let trajectory = env.trajectory().unwrap().clone();
-    for _ in 0..200 {
-        let s = env.snapshot().unwrap();
-        let command = tracker.command(&s.body, &trajectory, s.time).unwrap();
-        let input = ControllerInput {
-            observation: &obs,
-            state: &s,
-            trajectory: &trajectory,
-        };
-        let [roll, pitch] = lqr.command(&input).unwrap();
-        // The residual command travels as f32, like every action the environment receives.
-        let as_sent = [roll, pitch].map(|x| f64::from(x as f32));
-        let expected = knotfly_envs::tracker::applied_action(as_sent, cfg.action_limit);
-        assert_eq!(command, expected);
-        let step = env.step(&[roll as f32, pitch as f32], &mut obs).unwrap();
-        if step.terminated || step.truncated {
-            break;
+    for base in RESIDUAL_BASES {
+        let checkpoint = residual_checkpoint(0.3, 0.0, 0.1, base);
+        let dir = save(&checkpoint, &format!("zero-{base}"));
+        let mut tracker = Tracker::load(&dir).unwrap();
+        let mut reference =
+            base_controller(checkpoint.meta.residual.as_ref().unwrap(), &cfg).unwrap();
+        let mut env = TrackerEnv::new(cfg.clone(), 0).unwrap();
+        let mut obs = vec![0.0f32; 9];
+        env.reset(Some(5), &mut obs).unwrap();
+        let trajectory = env.trajectory().unwrap().clone();
+        for _ in 0..200 {
+            let s = env.snapshot().unwrap();
+            let command = tracker.command(&s.body, &trajectory, s.time).unwrap();
+            let input = ControllerInput {
+                observation: &obs,
+                state: &s,
+                trajectory: &trajectory,
+            };
+            let [roll, pitch] = reference.command(&input).unwrap();
+            // The residual command travels as f32, like every action the environment receives.
+            let as_sent = [roll, pitch].map(|x| f64::from(x as f32));
+            let expected = knotfly_envs::tracker::applied_action(as_sent, cfg.action_limit);
+            assert_eq!(command, expected, "{base}");
+            let step = env.step(&[roll as f32, pitch as f32], &mut obs).unwrap();
+            if step.terminated || step.truncated {
+                break;
+            }
         }
+        let _ = std::fs::remove_dir_all(&dir);
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn the_api_commands_what_the_training_environment_applies() {
     let cfg = TrackerConfig::thesis();
-    let checkpoint = residual_checkpoint(0.3, 0.4, 0.1);
-    let dir = save(&checkpoint, "api");
-    let mut tracker = Tracker::load(&dir).unwrap();
-    let mut fast = FastPolicy::new(&checkpoint);
-    let lqr = FlatnessController::lqr(&cfg).unwrap();
-    let mut env = ResidualTrackerEnv::new(TrackerEnv::new(cfg.clone(), 0).unwrap(), lqr, 0.1);
-    let mut obs = vec![0.0f32; RESIDUAL_OBSERVATION_DIM];
-    let mut differs_from_lqr = false;
-    for seed in [1, 2] {
-        env.reset(Some(seed), &mut obs).unwrap();
-        let trajectory = env.inner().trajectory().unwrap().clone();
-        tracker.reset();
-        for _ in 0..200 {
-            let s = env.inner().snapshot().unwrap();
-            let command = tracker.command(&s.body, &trajectory, s.time).unwrap();
-            let action = fast.act(&obs).unwrap();
-            differs_from_lqr |= action.iter().any(|a| a.abs() > 1e-3);
-            let step = env.step(&action, &mut obs).unwrap();
-            // What the vehicle received, clipped by the environment.
-            let applied = env.inner().snapshot().unwrap().last_action;
-            assert_eq!(command, applied);
-            if step.terminated || step.truncated {
-                break;
+    for base in RESIDUAL_BASES {
+        let checkpoint = residual_checkpoint(0.3, 0.4, 0.1, base);
+        let dir = save(&checkpoint, &format!("api-{base}"));
+        let mut tracker = Tracker::load(&dir).unwrap();
+        let mut fast = FastPolicy::new(&checkpoint);
+        let controller = base_controller(checkpoint.meta.residual.as_ref().unwrap(), &cfg).unwrap();
+        let inner = TrackerEnv::new(cfg.clone(), 0).unwrap();
+        let mut env = ResidualTrackerEnv::new(inner, controller, 0.1);
+        let mut obs = vec![0.0f32; RESIDUAL_OBSERVATION_DIM];
+        let mut differs_from_base = false;
+        for seed in [1, 2] {
+            env.reset(Some(seed), &mut obs).unwrap();
+            let trajectory = env.inner().trajectory().unwrap().clone();
+            tracker.reset();
+            for _ in 0..200 {
+                let s = env.inner().snapshot().unwrap();
+                let command = tracker.command(&s.body, &trajectory, s.time).unwrap();
+                let action = fast.act(&obs).unwrap();
+                differs_from_base |= action.iter().any(|a| a.abs() > 1e-3);
+                let step = env.step(&action, &mut obs).unwrap();
+                // What the vehicle received, clipped by the environment.
+                let applied = env.inner().snapshot().unwrap().last_action;
+                assert_eq!(command, applied, "{base}");
+                if step.terminated || step.truncated {
+                    break;
+                }
             }
         }
+        assert!(differs_from_base, "the test policy never corrected {base}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
-    assert!(differs_from_lqr, "the test policy never corrected the LQR");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn a_residual_checkpoint_round_trips_and_bad_fields_are_named() {
-    let checkpoint = residual_checkpoint(0.3, 0.4, 0.1);
+    let checkpoint = residual_checkpoint(0.3, 0.4, 0.1, "lqr");
     let dir = save(&checkpoint, "fields");
     let loaded = Checkpoint::load(&dir, &inference_device()).unwrap();
     assert_eq!(loaded.meta, checkpoint.meta);
@@ -161,7 +173,7 @@ fn a_residual_checkpoint_round_trips_and_bad_fields_are_named() {
 
 #[test]
 fn a_direct_tracker_with_the_residual_observation_is_refused() {
-    let mut checkpoint = residual_checkpoint(0.3, 0.4, 0.1);
+    let mut checkpoint = residual_checkpoint(0.3, 0.4, 0.1, "lqr");
     checkpoint.meta.residual = None;
     let dir = save(&checkpoint, "direct");
     let err = Tracker::load(&dir).unwrap_err();

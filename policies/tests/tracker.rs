@@ -6,7 +6,8 @@ use knotfly_envs::env::Env;
 use knotfly_envs::seeding::derive;
 use knotfly_envs::tracker::{OBSERVATION_DIM, TrackerConfig, TrackerEnv};
 use knotfly_policies::tracker::{
-    ControllerInput, FlatnessConfig, FlatnessController, TrackerController,
+    AttitudeLqr, AttitudeLqrConfig, ControllerInput, FlatnessConfig, FlatnessController,
+    TrackerController,
 };
 
 /// (RMS position error in m, terminated) of one episode.
@@ -55,6 +56,37 @@ fn tuned_baselines_track_gentle_trajectories_to_a_few_centimetres() {
             // Measured 3.5–5.4 cm RMS with the shipped gains.
             assert!(rms < 0.08, "{} episode {episode}: {rms} m", c.name());
         }
+    }
+}
+
+#[test]
+fn the_attitude_model_lqr_inverts_the_attitude_loop() {
+    // Where the ±30° bound never binds, the model-inverting feed-forward leaves little for the
+    // feedback: with the drag fed forward too, millimetres; the shipped weights (no drag
+    // feed-forward) about a centimetre, where the flatness LQR, which only leads the loop by a
+    // fixed preview, is off by several.
+    let mut cfg = TrackerConfig::thesis();
+    cfg.trajectory.limit_fraction = 0.3;
+    let mut shipped = AttitudeLqr::tuned(&cfg).unwrap();
+    let with_drag = AttitudeLqrConfig {
+        drag_feedforward: true,
+        ..AttitudeLqrConfig::tuned()
+    };
+    let mut with_drag = AttitudeLqr::new(with_drag, &cfg).unwrap();
+    let mut lqr = FlatnessController::lqr(&cfg).unwrap();
+    for episode in 0..10 {
+        let seed = derive(13, episode);
+        let (rms, terminated) = fly(&cfg, &mut shipped, seed);
+        let (drag_rms, _) = fly(&cfg, &mut with_drag, seed);
+        let (lqr_rms, _) = fly(&cfg, &mut lqr, seed);
+        assert!(!terminated, "episode {episode}");
+        // Measured on 100 such trajectories: 0.17 cm with the drag, 1.2 cm without, LQR 3.4 cm.
+        assert!(drag_rms < 0.004, "episode {episode}: {drag_rms} m");
+        assert!(rms < 0.025, "episode {episode}: {rms} m");
+        assert!(
+            rms < 0.6 * lqr_rms,
+            "episode {episode}: {rms} vs {lqr_rms} m"
+        );
     }
 }
 

@@ -11,14 +11,34 @@
 //! (defaults 100 trajectories, tuning seed 1000).
 
 use knotfly_envs::tracker::TrackerConfig;
-use knotfly_policies::tracker::{FlatnessConfig, FlatnessController, TrackerController};
+use knotfly_policies::tracker::{
+    AttitudeLqr, AttitudeLqrConfig, ControllerError, FlatnessConfig, FlatnessController,
+    TrackerController,
+};
 use knotfly_training::tracker_eval::{TrackerSummary, evaluate_tracker};
 
 fn score(cfg: &TrackerConfig, fc: &FlatnessConfig, episodes: u64, seed: u64) -> (u64, f64) {
-    let make = || {
+    score_with(cfg, episodes, seed, || {
         FlatnessController::new("tune", fc.clone(), cfg)
             .map(|c| Box::new(c) as Box<dyn TrackerController>)
-    };
+    })
+}
+
+fn attitude_score(
+    cfg: &TrackerConfig,
+    ac: &AttitudeLqrConfig,
+    episodes: u64,
+    seed: u64,
+) -> (u64, f64) {
+    score_with(cfg, episodes, seed, || {
+        AttitudeLqr::new(ac.clone(), cfg).map(|c| Box::new(c) as Box<dyn TrackerController>)
+    })
+}
+
+fn score_with<F>(cfg: &TrackerConfig, episodes: u64, seed: u64, make: F) -> (u64, f64)
+where
+    F: Fn() -> Result<Box<dyn TrackerController>, ControllerError> + Sync,
+{
     match evaluate_tracker(cfg, make, episodes, seed, None) {
         Ok(r) => {
             let s = TrackerSummary::new("tune", seed, &r);
@@ -99,6 +119,57 @@ fn main() {
         "LQI best: p {p:.4} v {v:.4} i {:.4} lead {lead:.3} drag {drag}: {ls:?}",
         i.unwrap_or(0.0)
     );
+    // Stage 4: the attitude-model LQR — Bryson's rule (4 cm, 0.5 m/s, the action bound as the
+    // acceptable command, no weight on the inner states), a grid on the acceptable position and
+    // velocity errors and the drag feed-forward, then a pattern search ×/÷ (1 + h) on both.
+    let attitude = |p: f64, v: f64, drag: bool| AttitudeLqrConfig {
+        q_position: p.powi(-2),
+        q_velocity: v.powi(-2),
+        q_tilt: 0.0,
+        q_integral: 0.0,
+        r_tilt: cfg.action_limit.powi(-2),
+        drag_feedforward: drag,
+    };
+    let s = attitude_score(&cfg, &attitude(0.04, 0.5, false), episodes, seed);
+    println!(
+        "lqr-attitude bryson: terminated {} position {:.2} cm",
+        s.0, s.1
+    );
+    let mut abest = ((u64::MAX, f64::INFINITY), (0.0, 0.0, false));
+    for p in [0.05, 0.1, 0.2, 0.4, 0.8, 1.6] {
+        for v in [0.25, 0.5, 1.0, 2.0, 4.0, 8.0] {
+            for drag in [false, true] {
+                let s = attitude_score(&cfg, &attitude(p, v, drag), episodes, seed);
+                if better(s, abest.0) {
+                    abest = (s, (p, v, drag));
+                    println!(
+                        "lqr-attitude p {p} v {v} drag {drag}: terminated {} position {:.2} cm",
+                        s.0, s.1
+                    );
+                }
+            }
+        }
+    }
+    let (mut best, (mut p, mut v, drag)) = abest;
+    let mut h = 0.5;
+    while h > 0.06 {
+        let f = 1.0 + h;
+        let mut moved = false;
+        for (cp, cv) in [(p * f, v), (p / f, v), (p, v * f), (p, v / f)] {
+            let s = attitude_score(&cfg, &attitude(cp, cv, drag), episodes, seed);
+            if better(s, best) {
+                (best, p, v, moved) = (s, cp, cv, true);
+                println!(
+                    "  refine p {cp:.4} v {cv:.4}: terminated {} position {:.2} cm",
+                    s.0, s.1
+                );
+            }
+        }
+        if !moved {
+            h /= 2.0;
+        }
+    }
+    println!("LQR-attitude best: p {p:.4} v {v:.4} drag {drag}: {best:?}");
 }
 
 type Point = (f64, f64, Option<f64>, f64);

@@ -16,6 +16,7 @@
 use clap::ValueEnum;
 use knotfly_agents::PpoConfig;
 use knotfly_envs::replanner::{EpisodeKind, Preset};
+use knotfly_policies::checkpoint::RESIDUAL_BASES;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -152,9 +153,12 @@ pub struct EnvOptions {
     /// under the thesis's value.
     pub tracker_termination_reward: f64,
     /// Tracker: 0 trains the thesis's policy, which commands roll and pitch itself; a positive
-    /// value trains a residual policy whose action corrects the LQR baseline by up to this many
-    /// radians (README, "Tracker"; `train tracker` uses 0.1).
+    /// value trains a residual policy whose action corrects a classical baseline by up to this
+    /// many radians (README, "Tracker"; `train tracker` uses 0.1).
     pub tracker_residual_bound: f64,
+    /// Tracker: the baseline a residual policy corrects, one of
+    /// [`knotfly_policies::checkpoint::RESIDUAL_BASES`] (`train tracker` uses `lqr-attitude`).
+    pub tracker_residual_base: String,
 }
 
 impl Default for EnvOptions {
@@ -164,6 +168,7 @@ impl Default for EnvOptions {
             replanner_infeasible_shaping: 0.0,
             tracker_termination_reward: THESIS_TERMINATION_REWARD,
             tracker_residual_bound: 0.0,
+            tracker_residual_base: knotfly_policies::checkpoint::ATTITUDE_LQR_BASE.into(),
         }
     }
 }
@@ -221,6 +226,13 @@ impl TrainConfig {
             return bad(
                 "env.tracker_residual_bound",
                 format!("{bound} must be in [0, 1] radians"),
+            );
+        }
+        let base = &self.env.tracker_residual_base;
+        if !RESIDUAL_BASES.contains(&base.as_str()) {
+            return bad(
+                "env.tracker_residual_base",
+                format!("`{base}`: expected one of {RESIDUAL_BASES:?}"),
             );
         }
         let termination = self.env.tracker_termination_reward;

@@ -14,9 +14,10 @@ use knotfly_envs::env::{Env, EnvError};
 use knotfly_envs::seeding::derive;
 use knotfly_envs::tracker::{OBSERVATION_DIM, TrackerConfig, TrackerConfigError, TrackerEnv};
 use knotfly_policies::FastPolicy;
+use knotfly_policies::checkpoint::ATTITUDE_LQR_BASE;
 use knotfly_policies::tracker::{
-    ControllerError, ControllerInput, FlatnessConfig, FlatnessController, TrackerController,
-    TrainedTracker,
+    AttitudeLqr, ControllerError, ControllerInput, FlatnessConfig, FlatnessController,
+    TrackerController, TrainedTracker,
 };
 use rayon::prelude::*;
 use serde::Serialize;
@@ -34,6 +35,9 @@ pub enum TrackerControllerKind {
     LqrBryson,
     /// The thesis's LQI: Bryson's rule, acceleration feed-forward only.
     LqiBryson,
+    /// The LQR on the attitude-loop model with its inverting feed-forward, tuned (beyond the
+    /// thesis; the residual policy's base).
+    LqrAttitude,
 }
 
 impl TrackerControllerKind {
@@ -43,23 +47,22 @@ impl TrackerControllerKind {
             Self::Lqi => "lqi",
             Self::LqrBryson => "lqr-bryson",
             Self::LqiBryson => "lqi-bryson",
-        }
-    }
-
-    pub fn flatness_config(self) -> FlatnessConfig {
-        match self {
-            Self::Lqr => FlatnessConfig::lqr_tuned(),
-            Self::Lqi => FlatnessConfig::lqi_tuned(),
-            Self::LqrBryson => FlatnessConfig::lqr_bryson(),
-            Self::LqiBryson => FlatnessConfig::lqi_bryson(),
+            Self::LqrAttitude => ATTITUDE_LQR_BASE,
         }
     }
 
     /// A fresh controller for task `cfg`.
     pub fn build(self, cfg: &TrackerConfig) -> Result<Box<dyn TrackerController>, ControllerError> {
+        let flatness = match self {
+            Self::Lqr => FlatnessConfig::lqr_tuned(),
+            Self::Lqi => FlatnessConfig::lqi_tuned(),
+            Self::LqrBryson => FlatnessConfig::lqr_bryson(),
+            Self::LqiBryson => FlatnessConfig::lqi_bryson(),
+            Self::LqrAttitude => return Ok(Box::new(AttitudeLqr::tuned(cfg)?)),
+        };
         Ok(Box::new(FlatnessController::new(
             self.name(),
-            self.flatness_config(),
+            flatness,
             cfg,
         )?))
     }

@@ -155,12 +155,12 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
             let bound = run.config.env.tracker_residual_bound;
             if bound > 0.0 {
                 let base = ResidualBase {
-                    controller: knotfly_policies::checkpoint::LQR_BASE.into(),
+                    controller: run.config.env.tracker_residual_base.clone(),
                     bound,
                 };
                 let make_residual = || {
-                    let lqr = base_controller(&base, &world)?;
-                    Ok(ResidualTrackerEnv::new(make_env()?, lqr, bound))
+                    let controller = base_controller(&base, &world)?;
+                    Ok(ResidualTrackerEnv::new(make_env()?, controller, bound))
                 };
                 train_on(
                     run,

@@ -84,6 +84,10 @@ fn config_values_train_cannot_use() {
             &["`env.tracker_residual_bound`: -0.1 must be in [0, 1] radians"],
         ),
         (
+            "[env]\ntracker_residual_base = \"pid\"\n",
+            &["`env.tracker_residual_base`: `pid`: expected one of [\"lqr\", \"lqr-attitude\"]"],
+        ),
+        (
             "[ppo]\nnum_minibatches = 0\n",
             &["PPO config field `num_minibatches`: must be at least 1"],
         ),

@@ -1,11 +1,14 @@
 //! What flies the tracker (SPEC §6): the [`TrackerController`] interface that every roll/pitch
-//! commander implements — the classical LQR and LQI of [`lqr`], a trained PPO checkpoint on the
+//! commander implements — the classical LQR and LQI of [`lqr`], the LQR on the attitude-loop
+//! model of [`attitude_lqr`] (beyond the thesis), a trained PPO checkpoint on the
 //! fast path ([`TrainedTracker`]: a direct policy, or a residual one that corrects the LQR,
 //! [`residual`]) — and [`Tracker`], the embedding API a flight stack calls at 100 Hz.
 
+pub mod attitude_lqr;
 pub mod lqr;
 pub mod residual;
 
+pub use attitude_lqr::{AttitudeLqr, AttitudeLqrConfig};
 pub use lqr::{FlatnessConfig, FlatnessController, design_gain, inverse_map};
 pub use residual::{ResidualTrackerEnv, TrainedTracker};
 
@@ -134,6 +137,13 @@ impl Tracker {
     pub fn lqi() -> Result<Self, TrackerError> {
         let config = TrackerConfig::thesis();
         let controller = FlatnessController::lqi(&config)?;
+        Self::new(config, controller)
+    }
+
+    /// The LQR on the attitude-loop model ([`AttitudeLqr`]) on the thesis's task.
+    pub fn lqr_attitude() -> Result<Self, TrackerError> {
+        let config = TrackerConfig::thesis();
+        let controller = AttitudeLqr::tuned(&config)?;
         Self::new(config, controller)
     }
 

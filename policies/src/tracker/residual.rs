@@ -1,7 +1,8 @@
 //! Residual tracking (beyond the thesis; README "Tracker"): the policy does not command roll and
-//! pitch itself but corrects the LQR baseline, command = LQR(state, reference) + bound × action.
-//! A fresh policy (mean ≈ 0) flies exactly the LQR, so PPO starts from a controller that tracks
-//! to ≈ 15 cm and never has to learn not to crash from scratch.
+//! pitch itself but corrects a classical baseline (the checkpoint names it: the flatness LQR or
+//! the LQR on the attitude-loop model), command = base(state, reference) + bound × action.
+//! A fresh policy (mean ≈ 0) flies exactly the base, so PPO starts from a controller that tracks
+//! to ≈ 8–15 cm and never has to learn not to crash from scratch.
 //!
 //! The policy sees the thesis's observation (4.21) extended by the base command and the
 //! reference's acceleration (the feed-forward the LQR already uses):
@@ -10,8 +11,8 @@
 //! [`ResidualTrackerEnv`] is the training environment; [`TrainedTracker`] flies a checkpoint,
 //! residual or not, exactly as it was trained. Both build the observation and the command here.
 
-use super::{ControllerError, ControllerInput, FlatnessController, TrackerController};
-use crate::checkpoint::{LQR_BASE, ResidualBase};
+use super::{AttitudeLqr, ControllerError, ControllerInput, FlatnessController, TrackerController};
+use crate::checkpoint::{ATTITUDE_LQR_BASE, LQR_BASE, ResidualBase};
 use crate::fast_mlp::FastPolicy;
 use knotfly_envs::env::{Env, EnvError, EnvSpec, Step, check_len};
 use knotfly_envs::tracker::env::ACTION_DIM;
@@ -23,13 +24,46 @@ pub const RESIDUAL_OBSERVATION_DIM: usize = OBSERVATION_DIM + 4;
 /// `train tracker`'s residual bound: radians of roll or pitch per unit of action (≈ 5.7°).
 pub const RESIDUAL_BOUND: f64 = 0.1;
 
+/// A controller a residual policy corrects.
+#[derive(Debug, Clone)]
+pub enum BaseController {
+    /// The tuned flatness LQR ([`FlatnessController::lqr`]).
+    Lqr(FlatnessController),
+    /// The LQR on the attitude-loop model ([`AttitudeLqr::tuned`]).
+    AttitudeLqr(AttitudeLqr),
+}
+
+impl TrackerController for BaseController {
+    fn name(&self) -> &str {
+        match self {
+            Self::Lqr(c) => c.name(),
+            Self::AttitudeLqr(c) => c.name(),
+        }
+    }
+
+    fn reset(&mut self) {
+        match self {
+            Self::Lqr(c) => c.reset(),
+            Self::AttitudeLqr(c) => c.reset(),
+        }
+    }
+
+    fn command(&mut self, input: &ControllerInput<'_>) -> Result<[f64; 2], ControllerError> {
+        match self {
+            Self::Lqr(c) => c.command(input),
+            Self::AttitudeLqr(c) => c.command(input),
+        }
+    }
+}
+
 /// The base controller a residual checkpoint names.
 pub fn base_controller(
     base: &ResidualBase,
     task: &TrackerConfig,
-) -> Result<FlatnessController, ControllerError> {
+) -> Result<BaseController, ControllerError> {
     match base.controller.as_str() {
-        LQR_BASE => FlatnessController::lqr(task),
+        LQR_BASE => Ok(BaseController::Lqr(FlatnessController::lqr(task)?)),
+        ATTITUDE_LQR_BASE => Ok(BaseController::AttitudeLqr(AttitudeLqr::tuned(task)?)),
         _ => Err(ControllerError::Policy(format!(
             "unknown residual base controller `{}`",
             base.controller
@@ -75,7 +109,7 @@ pub fn command(base_command: [f64; 2], action: &[f32], bound: f64) -> [f64; 2] {
 /// corrects.
 pub struct ResidualTrackerEnv {
     env: TrackerEnv,
-    base: FlatnessController,
+    base: BaseController,
     bound: f64,
     /// The inner environment's observation (4.21).
     thesis_observation: [f32; OBSERVATION_DIM],
@@ -84,7 +118,7 @@ pub struct ResidualTrackerEnv {
 }
 
 impl ResidualTrackerEnv {
-    pub fn new(env: TrackerEnv, base: FlatnessController, bound: f64) -> Self {
+    pub fn new(env: TrackerEnv, base: BaseController, bound: f64) -> Self {
         Self {
             env,
             base,
@@ -155,7 +189,7 @@ impl Env for ResidualTrackerEnv {
 #[derive(Debug, Clone)]
 pub struct TrainedTracker {
     policy: FastPolicy,
-    base: Option<(FlatnessController, f64)>,
+    base: Option<(BaseController, f64)>,
 }
 
 impl TrainedTracker {

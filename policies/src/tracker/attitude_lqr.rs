@@ -1,0 +1,275 @@
+//! A classical baseline beyond the thesis: the LQR designed on a model that includes the
+//! firmware's attitude loop, with a feed-forward that inverts it (README "Tracker").
+//!
+//! The thesis's LQR ([`super::lqr`]) treats the commanded tilt as the vehicle's acceleration, so
+//! the legacy attitude PI (K_P = 3.5, K_I = 2, time constant ≈ 0.3 s) is a lag it can only lead
+//! by a fixed preview. This controller models it instead.
+//!
+//! **Model.** Per horizontal axis, with the tilt τ that accelerates the vehicle along it (x:
+//! pitch θ; y: −roll φ, at the firmware's fixed yaw 0) and ξ the firmware's integral of the
+//! attitude error ((3.54)–(3.55) with an ideal rate loop, in radians):
+//!
+//! ṗ = v, v̇ = g τ (small tilt), τ̇ = K_P (τ_c − τ) + K_I ξ, ξ̇ = τ_c − τ,
+//!
+//! with input the command τ_c. It is discretised by zero-order hold at the agent's 100 Hz and K
+//! (1 × 4, the same for both axes) comes from our DARE solver ([`crate::riccati::dlqr`]).
+//!
+//! **Feed-forward (model inversion).** The reference's tilt τʳ(t) is the inverse map (3.50)–(3.53)
+//! of its acceleration plus gravity, and τ̇ʳ its central difference (1 ms). The command that
+//! makes the model's attitude follow τʳ exactly is τ_cʳ = τʳ + (τ̇ʳ − K_I ξʳ) / K_P, where ξʳ,
+//! the integral the firmware would hold on the reference, is advanced every step by
+//! ξʳ ← ξʳ + Δt (τ_cʳ − τʳ) from 0 (trajectories start at rest).
+//!
+//! **Control law.** τ_c = τ_cʳ − K (p − pʳ, v − vʳ, τ − τʳ, ξ̂ − ξʳ), clipped to the action
+//! bound, where τ is the measured tilt and ξ̂ the controller's estimate of the firmware's
+//! integral, ξ̂ ← clamp(ξ̂ + Δt (τ_c − τ)) at the firmware's limit (±20°·s). The controller
+//! therefore assumes it is called once per agent step, in order, from [`TrackerController::reset`].
+
+use nalgebra::{DMatrix, DVector, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::{ControllerError, ControllerInput, TrackerController, inverse_map};
+use crate::checkpoint::ATTITUDE_LQR_BASE;
+use crate::riccati::{dlqr, zoh};
+use knotfly_envs::flatness::GRAVITY;
+use knotfly_envs::tracker::{FirmwareGains, TrackerConfig, TrackerTrajectory};
+
+/// Step of the central difference that gives τ̇ʳ, seconds.
+const TILT_RATE_STEP_S: f64 = 1e-3;
+
+/// Weights of [`AttitudeLqr`]: Q = diag(q_position, q_velocity, q_tilt, q_integral), R = r_tilt,
+/// the same for both axes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AttitudeLqrConfig {
+    /// Q weight of the position error, 1/m².
+    pub q_position: f64,
+    /// Q weight of the velocity error, 1/(m/s)².
+    pub q_velocity: f64,
+    /// Q weight of the tilt error, 1/rad².
+    pub q_tilt: f64,
+    /// Q weight of the firmware-integral error, 1/(rad·s)².
+    pub q_integral: f64,
+    /// R weight of the tilt command, 1/rad².
+    pub r_tilt: f64,
+    /// Add the drag of the reference velocity, (ρ C_D A_eff / 2m) ‖v‖ v, to the acceleration
+    /// the reference tilt is computed from.
+    pub drag_feedforward: bool,
+}
+
+impl AttitudeLqrConfig {
+    /// The shipped weights, from Bryson's rule and a search on tuning trajectories disjoint from
+    /// the evaluation's (README "Tracker"): acceptable errors 0.3346 m and 1.793 m/s, no weight
+    /// on the inner states, and the action bound (30°) as the acceptable command.
+    pub fn tuned() -> Self {
+        Self {
+            q_position: 0.3346f64.powi(-2),
+            q_velocity: 1.7930f64.powi(-2),
+            q_tilt: 0.0,
+            q_integral: 0.0,
+            r_tilt: 30f64.to_radians().powi(-2),
+            drag_feedforward: false,
+        }
+    }
+
+    fn validate(&self) -> Result<(), ControllerError> {
+        let fields = [
+            ("q_position", self.q_position, self.q_position >= 0.0),
+            ("q_velocity", self.q_velocity, self.q_velocity >= 0.0),
+            ("q_tilt", self.q_tilt, self.q_tilt >= 0.0),
+            ("q_integral", self.q_integral, self.q_integral >= 0.0),
+            ("r_tilt", self.r_tilt, self.r_tilt > 0.0),
+        ];
+        for (field, value, ok) in fields {
+            if !(value.is_finite() && ok) {
+                return Err(ControllerError::Config { field, value });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The attitude-model LQR (module docs).
+#[derive(Debug, Clone)]
+pub struct AttitudeLqr {
+    cfg: AttitudeLqrConfig,
+    /// K on (position, velocity, tilt, integral) errors of one axis.
+    gain: [f64; 4],
+    kp: f64,
+    ki: f64,
+    integral_limit: f64,
+    dt: f64,
+    action_limit: f64,
+    /// ξʳ per axis (x, y).
+    reference_integral: [f64; 2],
+    /// ξ̂ per axis (x, y).
+    integral_estimate: [f64; 2],
+    /// ρ C_D A_eff / 2m when the drag is fed forward, else 0; 1/m.
+    drag_per_mass: f64,
+}
+
+impl AttitudeLqr {
+    /// Designs the gain for `task` (its firmware gains, agent rate and action bound).
+    pub fn new(cfg: AttitudeLqrConfig, task: &TrackerConfig) -> Result<Self, ControllerError> {
+        cfg.validate()?;
+        let dt = task.step_dt();
+        let gain = design_gain(&cfg, &task.firmware, dt)?;
+        let drag_per_mass = if cfg.drag_feedforward {
+            task.vehicle.drag_constant() / task.vehicle.mass
+        } else {
+            0.0
+        };
+        Ok(Self {
+            cfg,
+            gain,
+            kp: task.firmware.attitude_kp,
+            ki: task.firmware.attitude_ki,
+            integral_limit: task.firmware.attitude_integral_limit.to_radians(),
+            dt,
+            action_limit: task.action_limit,
+            reference_integral: [0.0; 2],
+            integral_estimate: [0.0; 2],
+            drag_per_mass,
+        })
+    }
+
+    /// The shipped weights ([`AttitudeLqrConfig::tuned`]).
+    pub fn tuned(task: &TrackerConfig) -> Result<Self, ControllerError> {
+        Self::new(AttitudeLqrConfig::tuned(), task)
+    }
+
+    /// The designed gain K on one axis's (position, velocity, tilt, integral) errors.
+    pub fn gain(&self) -> [f64; 4] {
+        self.gain
+    }
+
+    pub fn config(&self) -> &AttitudeLqrConfig {
+        &self.cfg
+    }
+}
+
+/// The model's (A, B) for one axis (module docs), continuous time.
+pub fn axis_model(firmware: &FirmwareGains) -> (DMatrix<f64>, DMatrix<f64>) {
+    let (kp, ki) = (firmware.attitude_kp, firmware.attitude_ki);
+    #[rustfmt::skip]
+    let a = DMatrix::from_row_slice(4, 4, &[
+        0.0, 1.0, 0.0, 0.0,
+        0.0, 0.0, GRAVITY, 0.0,
+        0.0, 0.0, -kp, ki,
+        0.0, 0.0, -1.0, 0.0,
+    ]);
+    let b = DMatrix::from_column_slice(4, 1, &[0.0, 0.0, kp, 1.0]);
+    (a, b)
+}
+
+/// K of the ZOH-discretised [`axis_model`] at step `dt` for the weights `cfg`.
+pub fn design_gain(
+    cfg: &AttitudeLqrConfig,
+    firmware: &FirmwareGains,
+    dt: f64,
+) -> Result<[f64; 4], ControllerError> {
+    let (a, b) = axis_model(firmware);
+    let (ad, bd) = zoh(&a, &b, dt)?;
+    let q = DMatrix::from_diagonal(&DVector::from_vec(vec![
+        cfg.q_position,
+        cfg.q_velocity,
+        cfg.q_tilt,
+        cfg.q_integral,
+    ]));
+    let r = DMatrix::from_element(1, 1, cfg.r_tilt);
+    let (k, _) = dlqr(&ad, &bd, &q, &r)?;
+    Ok([k[(0, 0)], k[(0, 1)], k[(0, 2)], k[(0, 3)]])
+}
+
+/// The reference's tilts (x: pitch, y: −roll) at time `t`: the inverse map of its acceleration
+/// plus gravity (plus the drag `drag_per_mass` ‖v‖ v it meets) at yaw 0.
+fn reference_tilt(
+    trajectory: &TrackerTrajectory,
+    t: f64,
+    drag_per_mass: f64,
+) -> Result<[f64; 2], ControllerError> {
+    let r = trajectory.reference(t)?;
+    let drag = r.velocity * (drag_per_mass * r.velocity.norm());
+    let u = r.acceleration + drag + Vector3::new(0.0, 0.0, GRAVITY);
+    let [roll, pitch] = inverse_map(&u, 0.0);
+    Ok([pitch, -roll])
+}
+
+impl TrackerController for AttitudeLqr {
+    fn name(&self) -> &str {
+        ATTITUDE_LQR_BASE
+    }
+
+    fn reset(&mut self) {
+        self.reference_integral = [0.0; 2];
+        self.integral_estimate = [0.0; 2];
+    }
+
+    fn command(&mut self, input: &ControllerInput<'_>) -> Result<[f64; 2], ControllerError> {
+        let s = input.state;
+        let t = s.time;
+        let h = TILT_RATE_STEP_S;
+        let d = self.drag_per_mass;
+        let tilt_ref = reference_tilt(input.trajectory, t, d)?;
+        let before = (t - h).max(0.0);
+        let tilt_before = reference_tilt(input.trajectory, before, d)?;
+        let tilt_after = reference_tilt(input.trajectory, t + h, d)?;
+        let tilt = [s.body.euler.y, -s.body.euler.x];
+        let mut command = [0.0; 2];
+        for axis in 0..2 {
+            let tilt_rate = (tilt_after[axis] - tilt_before[axis]) / (t + h - before);
+            let feedforward =
+                tilt_ref[axis] + (tilt_rate - self.ki * self.reference_integral[axis]) / self.kp;
+            let error = [
+                s.body.position[axis] - s.reference.position[axis],
+                s.velocity[axis] - s.reference.velocity[axis],
+                tilt[axis] - tilt_ref[axis],
+                self.integral_estimate[axis] - self.reference_integral[axis],
+            ];
+            let feedback: f64 = self.gain.iter().zip(error).map(|(k, e)| k * e).sum();
+            let c = (feedforward - feedback).clamp(-self.action_limit, self.action_limit);
+            command[axis] = c;
+            self.reference_integral[axis] += self.dt * (feedforward - tilt_ref[axis]);
+            self.integral_estimate[axis] = (self.integral_estimate[axis]
+                + self.dt * (c - tilt[axis]))
+                .clamp(-self.integral_limit, self.integral_limit);
+        }
+        Ok([-command[1], command[0]])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gain_stabilises_the_attitude_model() {
+        let task = TrackerConfig::thesis();
+        let ctrl = AttitudeLqr::tuned(&task).unwrap();
+        let (a, b) = axis_model(&task.firmware);
+        let (ad, bd) = zoh(&a, &b, task.step_dt()).unwrap();
+        let k = DMatrix::from_row_slice(1, 4, &ctrl.gain());
+        let radius = (ad - bd * k)
+            .complex_eigenvalues()
+            .iter()
+            .map(|e| e.norm())
+            .fold(0.0, f64::max);
+        assert!(radius < 1.0, "{radius}");
+        // Position and velocity errors push the command against themselves.
+        assert!(ctrl.gain()[0] > 0.0 && ctrl.gain()[1] > 0.0);
+    }
+
+    #[test]
+    fn bad_config_is_a_typed_error() {
+        let cfg = AttitudeLqrConfig {
+            r_tilt: f64::NAN,
+            ..AttitudeLqrConfig::tuned()
+        };
+        assert!(matches!(
+            AttitudeLqr::new(cfg, &TrackerConfig::thesis()),
+            Err(ControllerError::Config {
+                field: "r_tilt",
+                ..
+            })
+        ));
+    }
+}
