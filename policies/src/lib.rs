@@ -5,7 +5,7 @@
 //! * **Serving** — [`Replanner`] (`load`, `default_policy`, `replan`: detect → insert → relocate →
 //!   double-checked new spline, never an unchecked plan) and [`Tracker`] (`load`,
 //!   `default_policy`, `command`: the observation built exactly as in training, and for a
-//!   residual checkpoint the LQR it corrects, [`tracker::residual`]); the fast
+//!   residual checkpoint the classical controller it corrects, [`tracker::residual`]); the fast
 //!   allocation-free inference path [`FastPolicy`] ([`fast_mlp`]); the shipped default policies,
 //!   compiled in ([`pretrained`]).
 //! * **Learned policies** — the actor-critic network of SPEC §7 ([`network`], a Burn module used
@@ -14,8 +14,9 @@
 //!   [`Policy`] ([`policy`]).
 //! * **Baselines** behind the same interfaces — the replanner's heuristic and oracle
 //!   ([`replanner::baselines`], SPEC §5, implementing [`knotfly_envs::replanner::Relocator`]) and
-//!   the tracker's flatness-based LQR and LQI ([`tracker::lqr`], SPEC §6, implementing
-//!   [`tracker::TrackerController`]), with their own Riccati solver ([`riccati`]: ZOH
+//!   the tracker's flatness-based LQR and LQI ([`tracker::lqr`], SPEC §6) and the LQR on the
+//!   attitude-loop model ([`tracker::attitude_lqr`]), implementing
+//!   [`tracker::TrackerController`], with their own Riccati solver ([`riccati`]: ZOH
 //!   discretisation, DARE and CARE by structure-preserving doubling).
 
 pub mod checkpoint;

@@ -12,7 +12,7 @@ use knotfly_envs::replanner::flight::{CLEARANCE_TOLERANCE, LIMITS_TOLERANCE};
 use knotfly_envs::replanner::{Preset, ReplanError, ReplanOutcome, Verdict};
 use knotfly_envs::tracker::{TrackerConfig, TrackerEnv};
 use knotfly_policies::tracker::{
-    ControllerError, ControllerInput, ResidualTrackerEnv, TrackerController, residual,
+    AttitudeLqr, ControllerError, ControllerInput, ResidualTrackerEnv, TrackerController, residual,
 };
 use knotfly_policies::{FastPolicy, FlatnessController, Replanner, Tracker, pretrained};
 use proptest::prelude::*;
@@ -307,8 +307,8 @@ proptest! {
 
 #[test]
 fn tracker_commands_match_the_training_environment() {
-    // The shipped tracker flown through the environment it was trained in (residual on the LQR
-    // when its checkpoint says so): the API's command is what the environment applied.
+    // The shipped tracker flown through the environment it was trained in (residual on the base
+    // its checkpoint names): the API's command is what the environment applied.
     let cfg = TrackerConfig::thesis();
     let checkpoint = pretrained::TRACKER.checkpoint().unwrap();
     let mut fast = FastPolicy::new(&checkpoint);
@@ -352,24 +352,36 @@ fn tracker_lqr_is_the_baseline_and_bad_state_is_an_error() {
     let cfg = TrackerConfig::thesis();
     let mut env = TrackerEnv::new(cfg.clone(), 0).unwrap();
     let mut obs = vec![0.0f32; 9];
-    env.reset(Some(4), &mut obs).unwrap();
-    let trajectory = env.trajectory().unwrap().clone();
-    let mut tracker = Tracker::lqr().unwrap();
-    let mut lqr = FlatnessController::lqr(&cfg).unwrap();
-    for _ in 0..100 {
-        let s = env.snapshot().unwrap();
-        let ours = tracker.command(&s.body, &trajectory, s.time).unwrap();
-        let direct = lqr
-            .command(&ControllerInput {
-                observation: &obs,
-                state: &s,
-                trajectory: &trajectory,
-            })
-            .unwrap();
-        assert_eq!(ours, direct);
-        env.step(&[ours[0] as f32, ours[1] as f32], &mut obs)
-            .unwrap();
+    let pairs: [(Tracker, Box<dyn TrackerController>); 2] = [
+        (
+            Tracker::lqr().unwrap(),
+            Box::new(FlatnessController::lqr(&cfg).unwrap()),
+        ),
+        (
+            Tracker::lqr_attitude().unwrap(),
+            Box::new(AttitudeLqr::tuned(&cfg).unwrap()),
+        ),
+    ];
+    for (mut api, mut direct) in pairs {
+        env.reset(Some(4), &mut obs).unwrap();
+        let trajectory = env.trajectory().unwrap().clone();
+        for _ in 0..100 {
+            let s = env.snapshot().unwrap();
+            let ours = api.command(&s.body, &trajectory, s.time).unwrap();
+            let expected = direct
+                .command(&ControllerInput {
+                    observation: &obs,
+                    state: &s,
+                    trajectory: &trajectory,
+                })
+                .unwrap();
+            assert_eq!(ours, expected, "{}", api.name());
+            env.step(&[ours[0] as f32, ours[1] as f32], &mut obs)
+                .unwrap();
+        }
     }
+    let mut tracker = Tracker::lqr().unwrap();
+    let trajectory = env.trajectory().unwrap().clone();
     let mut s = env.snapshot().unwrap();
     s.body.position.x = f64::NAN;
     assert_eq!(

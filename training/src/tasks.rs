@@ -81,7 +81,7 @@ impl Task {
                     num_envs: 16,
                     num_steps: 256,
                     num_minibatches: 8,
-                    // σ = e⁻¹ of the residual bound (≈ 2°): exploration around the LQR that
+                    // σ = e⁻¹ of the residual bound (≈ 2°): exploration around the base that
                     // rarely throws the vehicle out of the box.
                     log_std_init: -1.0,
                     ..PpoConfig::default()

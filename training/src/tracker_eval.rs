@@ -72,7 +72,7 @@ impl TrackerControllerKind {
 #[derive(Debug, clap::Args)]
 pub struct TrackerArgs {
     /// Controllers to compare on the same trajectories (repeat, or a comma list; `--policy` is
-    /// SPEC §10's name for it). Default: lqr and lqi, plus the shipped default policy
+    /// SPEC §10's name for it). Default: lqr, lqi and lqr-attitude, plus the shipped default policy
     /// (policies/pretrained/tracker) when no --checkpoint is given.
     #[arg(long, visible_alias = "policy", value_enum, value_delimiter = ',')]
     pub controller: Vec<TrackerControllerKind>,
@@ -99,6 +99,11 @@ pub struct TrackerArgs {
     /// (1 = the thesis's limit).
     #[arg(long, default_value_t = 1.0)]
     pub limit_fraction: f64,
+    /// The roll and pitch command bound in degrees (30 = the thesis's). A what-if for the
+    /// classical controllers: a trained policy keeps the bound it was trained with only when
+    /// this is 30.
+    #[arg(long, default_value_t = 30.0)]
+    pub action_limit_deg: f64,
 }
 
 /// What can go wrong in `eval tracker`.
@@ -326,6 +331,7 @@ pub type Factory<'a> =
 pub fn run(args: TrackerArgs) -> Result<(), TrackerEvalError> {
     let mut cfg = TrackerConfig::thesis();
     cfg.trajectory.limit_fraction = args.limit_fraction;
+    cfg.action_limit = args.action_limit_deg.to_radians();
     cfg.validate()?;
     let started = std::time::Instant::now();
     let record = args.plot.as_ref().map(|_| args.plot_episode);
@@ -334,7 +340,11 @@ pub fn run(args: TrackerArgs) -> Result<(), TrackerEvalError> {
     let checkpoint_error =
         |e: knotfly_policies::CheckpointError| TrackerEvalError::Checkpoint(e.to_string());
     let kinds = if args.controller.is_empty() {
-        vec![TrackerControllerKind::Lqr, TrackerControllerKind::Lqi]
+        vec![
+            TrackerControllerKind::Lqr,
+            TrackerControllerKind::Lqi,
+            TrackerControllerKind::LqrAttitude,
+        ]
     } else {
         args.controller.clone()
     };

@@ -110,6 +110,8 @@ fn bad_input_exits_with_2() {
         vec!["tracker", "--episodes", "1", "--limit-fraction", "0"],
         vec!["tracker", "--episodes", "1", "--limit-fraction", "1.5"],
         vec!["tracker", "--episodes", "1", "--limit-fraction", "nan"],
+        vec!["tracker", "--episodes", "1", "--action-limit-deg", "0"],
+        vec!["tracker", "--episodes", "1", "--action-limit-deg", "85"],
         vec![
             "tracker",
             "--episodes",

@@ -5,8 +5,8 @@
 //! to ≈ 8–15 cm and never has to learn not to crash from scratch.
 //!
 //! The policy sees the thesis's observation (4.21) extended by the base command and the
-//! reference's acceleration (the feed-forward the LQR already uses):
-//! `[(4.21) × 9, φ_lqr, θ_lqr, P̈ₓ, P̈_y]` ([`RESIDUAL_OBSERVATION_DIM`]).
+//! reference's acceleration (what both bases feed forward):
+//! `[(4.21) × 9, φ_base, θ_base, P̈ₓ, P̈_y]` ([`RESIDUAL_OBSERVATION_DIM`]).
 //!
 //! [`ResidualTrackerEnv`] is the training environment; [`TrainedTracker`] flies a checkpoint,
 //! residual or not, exactly as it was trained. Both build the observation and the command here.
