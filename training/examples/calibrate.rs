@@ -2,7 +2,7 @@
 //! thesis's open choices (control-point count) and the three values the `default` preset may
 //! change (sensor range, jerk limit, relocated control points) vary.
 //!
-//!     cargo run --release --example calibrate -- <count|default|grid|focus|failures|world> [flights] [seed]
+//!     cargo run --release --example calibrate -- <count|default|grid|focus|four|failures|world> [flights] [seed]
 //!
 //! `failures` lists when the oracle's failing conflicts were seen (README, "Why 99 % is out of
 //! reach"); `world` measures how much of the gap the forest's start and goal zones explain.
@@ -118,6 +118,20 @@ fn main() {
                 }
             }
         }
+        "four" => {
+            // The most relocated points a decision supports (MAX_RELOCATED = 4) against the
+            // shipped three, at the shipped and at higher jerk limits and sensor ranges.
+            for (range, j_max) in [(10.0, 200.0), (10.0, 500.0), (15.0, 200.0)] {
+                for m in [3, 4] {
+                    let mut cfg = ReplannerConfig::default_preset();
+                    cfg.sensor.range = range;
+                    cfg.j_max = j_max;
+                    cfg.relocated_points = m;
+                    let label = format!("default, range {range} m, j_max {j_max}, m = {m}");
+                    row(&label, &run(&cfg, flights, seed));
+                }
+            }
+        }
         "failures" => failures(flights, seed),
         "world" => {
             for (start_view, keep_clear) in [(4.0, 1.5), (10.0, 1.5), (10.0, 3.0), (10.0, 5.0)] {
@@ -132,7 +146,7 @@ fn main() {
         }
         other => {
             eprintln!(
-                "calibrate: unknown mode `{other}` (count | default | grid | focus | failures | world)"
+                "calibrate: unknown mode `{other}` (count | default | grid | focus | four | failures | world)"
             );
             std::process::exit(2);
         }

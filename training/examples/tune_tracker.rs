@@ -6,9 +6,10 @@
 //! Objective (lexicographic): fewest terminated episodes, then the smallest RMS position error
 //! √(x² + y²) in cm.
 //!
-//!     cargo run --release -p knotfly-training --example tune_tracker -- [episodes] [seed]
+//!     cargo run --release -p knotfly-training --example tune_tracker -- [episodes] [seed] [attitude]
 //!
-//! (defaults 100 trajectories, tuning seed 1000).
+//! (defaults 100 trajectories, tuning seed 1000; `attitude` runs only the attitude-model LQR's
+//! stage).
 
 use knotfly_envs::tracker::TrackerConfig;
 use knotfly_policies::tracker::{
@@ -65,6 +66,11 @@ fn main() {
     let episodes = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(100);
     let seed = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1000);
     let cfg = TrackerConfig::thesis();
+    if args.get(3).map(String::as_str) == Some("attitude") {
+        println!("tuning the attitude-model LQR on {episodes} trajectories, seed {seed}");
+        tune_attitude(&cfg, episodes, seed);
+        return;
+    }
     let better = |a: (u64, f64), b: (u64, f64)| a.0 < b.0 || (a.0 == b.0 && a.1 < b.1);
     println!("tuning on {episodes} trajectories, seed {seed}");
     for (name, bryson) in [
@@ -119,57 +125,7 @@ fn main() {
         "LQI best: p {p:.4} v {v:.4} i {:.4} lead {lead:.3} drag {drag}: {ls:?}",
         i.unwrap_or(0.0)
     );
-    // Stage 4: the attitude-model LQR — Bryson's rule (4 cm, 0.5 m/s, the action bound as the
-    // acceptable command, no weight on the inner states), a grid on the acceptable position and
-    // velocity errors and the drag feed-forward, then a pattern search ×/÷ (1 + h) on both.
-    let attitude = |p: f64, v: f64, drag: bool| AttitudeLqrConfig {
-        q_position: p.powi(-2),
-        q_velocity: v.powi(-2),
-        q_tilt: 0.0,
-        q_integral: 0.0,
-        r_tilt: cfg.action_limit.powi(-2),
-        drag_feedforward: drag,
-    };
-    let s = attitude_score(&cfg, &attitude(0.04, 0.5, false), episodes, seed);
-    println!(
-        "lqr-attitude bryson: terminated {} position {:.2} cm",
-        s.0, s.1
-    );
-    let mut abest = ((u64::MAX, f64::INFINITY), (0.0, 0.0, false));
-    for p in [0.05, 0.1, 0.2, 0.4, 0.8, 1.6] {
-        for v in [0.25, 0.5, 1.0, 2.0, 4.0, 8.0] {
-            for drag in [false, true] {
-                let s = attitude_score(&cfg, &attitude(p, v, drag), episodes, seed);
-                if better(s, abest.0) {
-                    abest = (s, (p, v, drag));
-                    println!(
-                        "lqr-attitude p {p} v {v} drag {drag}: terminated {} position {:.2} cm",
-                        s.0, s.1
-                    );
-                }
-            }
-        }
-    }
-    let (mut best, (mut p, mut v, drag)) = abest;
-    let mut h = 0.5;
-    while h > 0.06 {
-        let f = 1.0 + h;
-        let mut moved = false;
-        for (cp, cv) in [(p * f, v), (p / f, v), (p, v * f), (p, v / f)] {
-            let s = attitude_score(&cfg, &attitude(cp, cv, drag), episodes, seed);
-            if better(s, best) {
-                (best, p, v, moved) = (s, cp, cv, true);
-                println!(
-                    "  refine p {cp:.4} v {cv:.4}: terminated {} position {:.2} cm",
-                    s.0, s.1
-                );
-            }
-        }
-        if !moved {
-            h /= 2.0;
-        }
-    }
-    println!("LQR-attitude best: p {p:.4} v {v:.4} drag {drag}: {best:?}");
+    tune_attitude(&cfg, episodes, seed);
 }
 
 type Point = (f64, f64, Option<f64>, f64);
@@ -218,4 +174,59 @@ fn refine(
         }
     }
     (x, best)
+}
+
+/// Stage 4: the attitude-model LQR — Bryson's rule (4 cm, 0.5 m/s, the action bound as the
+/// acceptable command, no weight on the inner states), a grid on the acceptable position and
+/// velocity errors and the drag feed-forward, then a pattern search ×/÷ (1 + h) on both.
+fn tune_attitude(cfg: &TrackerConfig, episodes: u64, seed: u64) {
+    let better = |a: (u64, f64), b: (u64, f64)| a.0 < b.0 || (a.0 == b.0 && a.1 < b.1);
+    let attitude = |p: f64, v: f64, drag: bool| AttitudeLqrConfig {
+        q_position: p.powi(-2),
+        q_velocity: v.powi(-2),
+        q_tilt: 0.0,
+        q_integral: 0.0,
+        r_tilt: cfg.action_limit.powi(-2),
+        drag_feedforward: drag,
+    };
+    let s = attitude_score(cfg, &attitude(0.04, 0.5, false), episodes, seed);
+    println!(
+        "lqr-attitude bryson: terminated {} position {:.2} cm",
+        s.0, s.1
+    );
+    let mut abest = ((u64::MAX, f64::INFINITY), (0.0, 0.0, false));
+    for p in [0.05, 0.1, 0.2, 0.4, 0.8, 1.6] {
+        for v in [0.25, 0.5, 1.0, 2.0, 4.0, 8.0] {
+            for drag in [false, true] {
+                let s = attitude_score(cfg, &attitude(p, v, drag), episodes, seed);
+                if better(s, abest.0) {
+                    abest = (s, (p, v, drag));
+                    println!(
+                        "lqr-attitude p {p} v {v} drag {drag}: terminated {} position {:.2} cm",
+                        s.0, s.1
+                    );
+                }
+            }
+        }
+    }
+    let (mut best, (mut p, mut v, drag)) = abest;
+    let mut h = 0.5;
+    while h > 0.06 {
+        let f = 1.0 + h;
+        let mut moved = false;
+        for (cp, cv) in [(p * f, v), (p / f, v), (p, v * f), (p, v / f)] {
+            let s = attitude_score(cfg, &attitude(cp, cv, drag), episodes, seed);
+            if better(s, best) {
+                (best, p, v, moved) = (s, cp, cv, true);
+                println!(
+                    "  refine p {cp:.4} v {cv:.4}: terminated {} position {:.2} cm",
+                    s.0, s.1
+                );
+            }
+        }
+        if !moved {
+            h /= 2.0;
+        }
+    }
+    println!("LQR-attitude best: p {p:.4} v {v:.4} drag {drag}: {best:?}");
 }
