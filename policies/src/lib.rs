@@ -35,7 +35,9 @@ pub use normalization::RunningMeanStd;
 pub use policy::{Policy, PolicyError};
 
 pub use fast_mlp::FastPolicy;
-pub use replanner::{Heuristic, Oracle, OracleConfig, OracleObjective, Replanner, ReplannerError};
+pub use replanner::{
+    Heuristic, Oracle, OracleConfig, OracleObjective, Replanner, ReplannerError, SmoothHeuristic,
+};
 pub use tracker::{
     ControllerError, ControllerInput, FlatnessConfig, FlatnessController, Tracker,
     TrackerController, TrackerError,

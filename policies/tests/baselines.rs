@@ -1,11 +1,13 @@
 //! The replanner baselines (SPEC §5): the oracle is a real search (it matches or beats a fine
 //! grid over the action), every relocation it calls feasible passes an independent check of the
-//! new spline, and the heuristic pushes away from the obstacle.
+//! new spline, the heuristic pushes away from the obstacle, and the smooth push moves the curve
+//! at ū by as much with less jerk.
 
+use knotfly_envs::bspline::{Point, Trajectory};
 use knotfly_envs::env::Env;
 use knotfly_envs::replanner::constraints::{Tolerance, check_plan};
 use knotfly_envs::replanner::{Decision, Relocator, ReplannerConfig, ReplannerEnv, Verdict};
-use knotfly_policies::{Heuristic, Oracle, OracleConfig, OracleObjective};
+use knotfly_policies::{Heuristic, Oracle, OracleConfig, OracleObjective, SmoothHeuristic};
 
 fn config(relocated: usize) -> ReplannerConfig {
     let mut cfg = ReplannerConfig::thesis();
@@ -184,4 +186,52 @@ fn heuristic_pushes_the_curve_away_from_the_obstacle() {
         let needed = d.target_radius + d.limits.clearance + 0.02 - (before - d.target).norm();
         assert!(((after - before).norm() - needed).abs() < 1e-9);
     }
+}
+
+/// ∫ ‖jerk‖² dt of `plan` over the normalised interval (a, b), by the midpoint rule on 4,000
+/// points.
+fn squared_jerk(plan: &Trajectory, (a, b): (f64, f64)) -> f64 {
+    let n = 4000;
+    let h = (b - a) / n as f64;
+    let mut state = [Point::zeros(); 4];
+    (0..n)
+        .map(|k| {
+            plan.state_at(a + h * (k as f64 + 0.5), &mut state).unwrap();
+            state[3].norm_squared() * h * plan.duration()
+        })
+        .sum()
+}
+
+#[test]
+fn smooth_push_moves_the_curve_at_u_bar_as_far_with_less_jerk() {
+    let cfg = config(3);
+    let mut pushed = 0;
+    for d in decisions(&cfg, 30) {
+        let push = d.push_away();
+        if push.norm() == 0.0 {
+            continue; // already clear at ū
+        }
+        pushed += 1;
+        let smooth = d.smooth_push();
+        let uniform = vec![push; d.moved.len()];
+        // Every point moves along the push-away's direction.
+        for v in &smooth {
+            assert!((v.x * push.y - v.y * push.x).abs() < 1e-9 * push.norm().max(1.0));
+        }
+        let (smooth_plan, uniform_plan) = (d.apply(&smooth).unwrap(), d.apply(&uniform).unwrap());
+        let at = |plan: &Trajectory| plan.spline.point(d.u_bar).unwrap();
+        assert!((at(&smooth_plan) - at(&uniform_plan)).norm() < 1e-9);
+        let interval = d.modified_interval();
+        let (js, ju) = (
+            squared_jerk(&smooth_plan, interval),
+            squared_jerk(&uniform_plan, interval),
+        );
+        assert!(js <= ju * (1.0 + 1e-3), "smooth {js} > uniform {ju}");
+        // It is the smooth heuristic's relocation (within the action's f32 rounding).
+        let a = SmoothHeuristic.relocate(&d, &[]);
+        for (x, y) in d.displacements(&a).iter().zip(&smooth) {
+            assert!((x - y).norm() < 1e-6);
+        }
+    }
+    assert!(pushed >= 10, "too few decisions need a push ({pushed})");
 }

@@ -64,6 +64,9 @@ pub struct ActArgs {
 pub enum ReplannerPolicy {
     /// Push the new control point away from the obstacle by the missing clearance.
     Heuristic,
+    /// The same displacement at the inserted knot, shaped over the moved points for the least
+    /// squared jerk (beyond SPEC §5).
+    SmoothHeuristic,
     /// Search (CEM + pattern search) for the best feasible relocation.
     Oracle,
     /// The same search for the feasible relocation with the largest constraint margin.
@@ -78,6 +81,7 @@ impl ReplannerPolicy {
     pub fn agent(self) -> crate::evaluate::ReplannerAgent<'static> {
         match self {
             ReplannerPolicy::Heuristic => crate::evaluate::ReplannerAgent::Heuristic,
+            ReplannerPolicy::SmoothHeuristic => crate::evaluate::ReplannerAgent::SmoothHeuristic,
             ReplannerPolicy::Oracle => crate::evaluate::ReplannerAgent::Oracle,
             ReplannerPolicy::MarginOracle => crate::evaluate::ReplannerAgent::MarginOracle,
         }

@@ -10,7 +10,7 @@ use knotfly_envs::bspline::SplineError;
 use knotfly_envs::forest::Forest;
 use knotfly_envs::replanner::{FlightReport, ReplannerConfig, fly};
 use knotfly_envs::seeding::derive;
-use knotfly_policies::{Heuristic, Oracle, OracleConfig, OracleObjective};
+use knotfly_policies::{Heuristic, Oracle, OracleConfig, OracleObjective, SmoothHeuristic};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rayon::prelude::*;
@@ -22,6 +22,8 @@ use knotfly_policies::{FastPolicy, Policy};
 #[derive(Debug, Clone, Copy)]
 pub enum ReplannerAgent<'a> {
     Heuristic,
+    /// The smooth-push heuristic (beyond SPEC §5).
+    SmoothHeuristic,
     /// The search that maximises the reward (3.39): the bar a policy is judged against.
     Oracle,
     /// The same search maximising the smallest constraint margin instead
@@ -36,6 +38,7 @@ impl ReplannerAgent<'_> {
     pub fn name(&self) -> &'static str {
         match self {
             ReplannerAgent::Heuristic => "heuristic",
+            ReplannerAgent::SmoothHeuristic => "smooth-heuristic",
             ReplannerAgent::Oracle => "oracle",
             ReplannerAgent::MarginOracle => "margin-oracle",
             ReplannerAgent::Trained(_) => "checkpoint",
@@ -77,6 +80,7 @@ pub fn evaluate_replanner(
             };
             let report = match agent {
                 ReplannerAgent::Heuristic => fly(cfg, &forest, &mut Heuristic),
+                ReplannerAgent::SmoothHeuristic => fly(cfg, &forest, &mut SmoothHeuristic),
                 ReplannerAgent::Trained(policy) => fly(cfg, &forest, &mut policy.clone()),
                 ReplannerAgent::Oracle => fly(cfg, &forest, &mut oracle(OracleObjective::Reward)),
                 ReplannerAgent::MarginOracle => {

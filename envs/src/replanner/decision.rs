@@ -193,8 +193,9 @@ pub struct Decision {
     nearby: Vec<Obstacle>,
     weights: super::AgilityWeights,
     action_bound: f64,
-    /// World-frame displacement a zero action means (zero, or [`Decision::push_away`]).
-    action_origin: Point,
+    /// World-frame displacement a zero action means, per moved point (zero,
+    /// [`Decision::push_away`] or [`Decision::smooth_push`]).
+    action_origin: Vec<Point>,
 }
 
 impl Decision {
@@ -289,11 +290,14 @@ impl Decision {
             &moved,
         );
         let action_origin = match cfg.action_origin {
-            super::ActionOrigin::Zero => Point::zeros(),
-            super::ActionOrigin::PushAway => push,
+            super::ActionOrigin::Zero => vec![Point::zeros(); moved.len()],
+            super::ActionOrigin::PushAway => vec![push; moved.len()],
+            super::ActionOrigin::SmoothPush => {
+                smooth_push(push, &samples, &basis_at(&inserted.spline, &moved, u_bar))
+            }
         };
-        let reach = (cfg.action_bound * std::f64::consts::SQRT_2 + action_origin.norm())
-            * moved.len() as f64;
+        let farthest = action_origin.iter().map(|o| o.norm()).fold(0.0, f64::max);
+        let reach = (cfg.action_bound * std::f64::consts::SQRT_2 + farthest) * moved.len() as f64;
         let (lo, hi) = bounding_box(samples.iter().map(|s| s.base[0]));
         let nearby = sensed
             .iter()
@@ -341,7 +345,7 @@ impl Decision {
         };
         (0..self.moved.len())
             .map(|j| {
-                self.action_origin
+                self.action_origin[j]
                     + self
                         .frame
                         .vector_to_world(Point::new(c(2 * j), c(2 * j + 1)))
@@ -349,9 +353,9 @@ impl Decision {
             .collect()
     }
 
-    /// The world-frame displacement a zero action means.
-    pub fn action_origin(&self) -> Point {
-        self.action_origin
+    /// The world-frame displacement a zero action means, per moved point.
+    pub fn action_origin(&self) -> &[Point] {
+        &self.action_origin
     }
 
     /// The push-away displacement (the same for every moved point): straight away from the
@@ -374,8 +378,9 @@ impl Decision {
     pub fn action_for(&self, displacements: &[Point]) -> Vec<f32> {
         displacements
             .iter()
-            .flat_map(|d| {
-                let l = self.frame.vector_to_local(*d - self.action_origin) / self.action_bound;
+            .zip(&self.action_origin)
+            .flat_map(|(d, origin)| {
+                let l = self.frame.vector_to_local(*d - origin) / self.action_bound;
                 [l.x as f32, l.y as f32]
             })
             .collect()
@@ -384,6 +389,19 @@ impl Decision {
     /// Value of the j-th moved basis function at ū (how far the curve follows Vⱼ there).
     pub fn basis_at_u_bar(&self, j: usize) -> f64 {
         basis_value(&self.inserted.spline, self.moved[j], self.u_bar)
+    }
+
+    /// The smooth push ([`super::ActionOrigin::SmoothPush`]): displacements αⱼ n of the moved
+    /// points along the push-away direction n, with the push-away's displacement of the curve at
+    /// ū (Σⱼ αⱼ Bⱼ(ū) = ‖push-away‖ Σⱼ Bⱼ(ū), by (3.29)), that minimise the squared jerk of the
+    /// new curve integrated over the modified interval, ∫ ‖j(t) + Σⱼ αⱼ Bⱼ‴(t) n‖² dt (the
+    /// constraint samples as quadrature). Zero when the clearance at ū already holds.
+    pub fn smooth_push(&self) -> Vec<Point> {
+        smooth_push(
+            self.push_away(),
+            &self.samples,
+            &basis_at(&self.inserted.spline, &self.moved, self.u_bar),
+        )
     }
 
     /// Scores the plan with the moved control points displaced by `displacements` (world frame,
@@ -490,6 +508,47 @@ fn basis_value(spline: &BSpline, i: usize, u: f64) -> f64 {
             }
         }
         Err(_) => 0.0,
+    }
+}
+
+/// B_i(ū) for each moved index i.
+fn basis_at(spline: &BSpline, moved: &[usize], u_bar: f64) -> Vec<f64> {
+    moved
+        .iter()
+        .map(|&i| basis_value(spline, i, u_bar))
+        .collect()
+}
+
+/// See [`Decision::smooth_push`]: the equality-constrained least squares
+/// min αᵀGα + 2cᵀα s.t. bᵀα = d, solved through its KKT system [G b; bᵀ 0] [α; λ] = [−c; d],
+/// with G = Σ dt B‴B‴ᵀ and c = Σ dt (j·n) B‴ over the samples. Falls back to the uniform push
+/// when the system is singular (no jerk on the interval).
+fn smooth_push(push: Point, samples: &[Sample], basis_at_u_bar: &[f64]) -> Vec<Point> {
+    let m = basis_at_u_bar.len();
+    let norm = push.norm();
+    if norm <= 0.0 {
+        return vec![Point::zeros(); m];
+    }
+    let n = push / norm;
+    let mut kkt = nalgebra::DMatrix::<f64>::zeros(m + 1, m + 1);
+    let mut rhs = nalgebra::DVector::<f64>::zeros(m + 1);
+    for s in samples {
+        let jerk_along = s.base[3].dot(&n);
+        for j in 0..m {
+            for k in 0..m {
+                kkt[(j, k)] += s.dt * s.basis[j][3] * s.basis[k][3];
+            }
+            rhs[j] -= s.dt * jerk_along * s.basis[j][3];
+        }
+    }
+    for (j, &b) in basis_at_u_bar.iter().enumerate() {
+        kkt[(j, m)] = b;
+        kkt[(m, j)] = b;
+    }
+    rhs[m] = norm * basis_at_u_bar.iter().sum::<f64>();
+    match kkt.lu().solve(&rhs) {
+        Some(x) if x.iter().all(|v| v.is_finite()) => (0..m).map(|j| n * x[j]).collect(),
+        _ => vec![push; m],
     }
 }
 

@@ -8,7 +8,7 @@
 //! | 3–4 | p_so, the conflicting obstacle(s)' centre | / sensor range |
 //! | 5 | its radius plus the clearance r_vehicle + d_safe | / 1 m |
 //! | 6 | time to ū, (ū − u0)·T | / (range / v_cruise) |
-//! | 7–8 | the action's origin (zero, or the push-away displacement) | / 1 m |
+//! | 7–8 | the action's origin, averaged over the moved points (zero, the push-away or the smooth push) | / 1 m |
 //! | 9 + 3j … | per relocated control point j: position, then support start time − t0 | / range, / (range / v_cruise) |
 //! | then 4 per slot | the other sensed obstacles nearest the vehicle: x, y, radius + clearance, mask (1 = present) | / range, / range, / 1 m |
 //!
@@ -33,7 +33,9 @@ pub fn write(decision: &Decision, cfg: &ReplannerConfig, out: &mut [f32]) {
     let t = decision.inserted.duration();
     let acc = f.vector_to_local(decision.state[2]);
     let target = f.to_local(decision.target);
-    let origin = f.vector_to_local(decision.action_origin());
+    let origins = decision.action_origin();
+    let mean_origin = origins.iter().sum::<crate::bspline::Point>() / origins.len().max(1) as f64;
+    let origin = f.vector_to_local(mean_origin);
     let head: [f64; HEAD] = [
         decision.state[1].norm() / cfg.v_max,
         acc.x / cfg.a_max,

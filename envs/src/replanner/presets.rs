@@ -80,11 +80,16 @@ pub struct AgilityWeights {
 ///   The policy learns the correction (residual learning): a freshly initialised policy (mean ≈ 0)
 ///   starts at the heuristic instead of on the obstacle, where almost every sampled action is
 ///   infeasible and the reward (3.39) is the same constant, so PPO gets no signal.
+/// * `SmoothPush`: V_j = smooth push_j + bound·a_j ([`super::Decision::smooth_push`]): the same
+///   displacement of the curve at ū as the push-away, shared among the moved points so that the
+///   new curve's squared jerk is smallest — the uniform push's bump breaks the jerk limit where a
+///   shaped one does not.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ActionOrigin {
     Zero,
     PushAway,
+    SmoothPush,
 }
 
 /// Everything that defines a replanning problem (SPEC §5).
@@ -169,7 +174,7 @@ impl ReplannerConfig {
             },
             infeasible_reward: -10.0,
             action_bound: 0.5,
-            action_origin: ActionOrigin::PushAway,
+            action_origin: ActionOrigin::SmoothPush,
             agility: AgilityWeights {
                 acceleration: 0.1,
                 jerk: 0.2,

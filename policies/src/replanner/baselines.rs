@@ -5,6 +5,9 @@
 //!   missing clearance ([`Decision::push_away`]). The curve at ū follows a displacement V by
 //!   V·Σⱼ B_{iⱼ}(ū) (3.29), so the push is the missing clearance divided by that basis sum (plus
 //!   2 cm), clipped to the bound.
+//! * [`SmoothHeuristic`] (beyond SPEC §5): the same displacement of the curve at ū, shared among
+//!   the moved points so that the new curve's squared jerk is smallest ([`Decision::smooth_push`]);
+//!   the zero action of the `SmoothPush` action origin both presets use.
 //! * [`Oracle`]: a real search over the action that maximises the same reward the agent gets
 //!   (3.39). Cross-entropy method from the heuristic and from zero, then a shrinking pattern
 //!   search around the best point. Infeasible candidates are ranked by their summed constraint
@@ -23,9 +26,24 @@ pub struct Heuristic;
 impl Relocator for Heuristic {
     fn relocate(&mut self, decision: &Decision, _observation: &[f32]) -> Vec<f32> {
         let v = decision.push_away();
-        let action = decision.action_for(&vec![v; decision.moved.len()]);
-        action.into_iter().map(|a| a.clamp(-1.0, 1.0)).collect()
+        clipped_action(decision, &vec![v; decision.moved.len()])
     }
+}
+
+/// The smooth-push heuristic.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SmoothHeuristic;
+
+impl Relocator for SmoothHeuristic {
+    fn relocate(&mut self, decision: &Decision, _observation: &[f32]) -> Vec<f32> {
+        clipped_action(decision, &decision.smooth_push())
+    }
+}
+
+/// The action that displaces the moved points by `displacements`, clipped to the bound.
+fn clipped_action(decision: &Decision, displacements: &[knotfly_envs::bspline::Point]) -> Vec<f32> {
+    let action = decision.action_for(displacements);
+    action.into_iter().map(|a| a.clamp(-1.0, 1.0)).collect()
 }
 
 /// Settings of the oracle's search.

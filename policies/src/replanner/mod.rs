@@ -21,7 +21,7 @@
 
 pub mod baselines;
 
-pub use baselines::{Heuristic, Oracle, OracleConfig, OracleObjective};
+pub use baselines::{Heuristic, Oracle, OracleConfig, OracleObjective, SmoothHeuristic};
 
 use crate::checkpoint::CheckpointError;
 use crate::fast_mlp::FastPolicy;
