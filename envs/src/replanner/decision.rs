@@ -530,16 +530,25 @@ fn smooth_push(push: Point, samples: &[Sample], basis_at_u_bar: &[f64]) -> Vec<P
         return vec![Point::zeros(); m];
     }
     let n = push / norm;
+    let mut gram = [[0.0; MAX_RELOCATED]; MAX_RELOCATED];
+    let mut linear = [0.0; MAX_RELOCATED];
+    for s in samples {
+        let jerk_along = s.dt * s.base[3].dot(&n);
+        for (j, (row, c)) in gram.iter_mut().zip(&mut linear).enumerate().take(m) {
+            let bj = s.dt * s.basis[j][3];
+            for (g, basis) in row.iter_mut().zip(&s.basis).take(m) {
+                *g += bj * basis[3];
+            }
+            *c -= jerk_along * s.basis[j][3];
+        }
+    }
     let mut kkt = nalgebra::DMatrix::<f64>::zeros(m + 1, m + 1);
     let mut rhs = nalgebra::DVector::<f64>::zeros(m + 1);
-    for s in samples {
-        let jerk_along = s.base[3].dot(&n);
-        for j in 0..m {
-            for k in 0..m {
-                kkt[(j, k)] += s.dt * s.basis[j][3] * s.basis[k][3];
-            }
-            rhs[j] -= s.dt * jerk_along * s.basis[j][3];
+    for j in 0..m {
+        for k in 0..m {
+            kkt[(j, k)] = gram[j][k];
         }
+        rhs[j] = linear[j];
     }
     for (j, &b) in basis_at_u_bar.iter().enumerate() {
         kkt[(j, m)] = b;
