@@ -93,7 +93,8 @@ pub enum TrackerError {
 
 /// A roll/pitch commander ready for a flight loop: call [`Tracker::command`] every agent step
 /// (10 ms for the thesis's task) with the vehicle's state and the reference trajectory; call
-/// [`Tracker::reset`] before a new trajectory. The observation (4.21) is built and normalised
+/// [`Tracker::reset`] before a new trajectory (controllers with memory — the LQI's integrator, the
+/// attitude-model LQR's integrals — advance once per call). The observation (4.21) is built and normalised
 /// inside exactly as in training ([`knotfly_envs::tracker::observation`]), including the action
 /// history A(t−1) − A(t−2), which the tracker keeps from its own commands.
 pub struct Tracker {
