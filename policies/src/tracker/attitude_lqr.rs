@@ -161,23 +161,65 @@ pub fn axis_model(firmware: &FirmwareGains) -> (DMatrix<f64>, DMatrix<f64>) {
     (a, b)
 }
 
+/// One axis's discrete design problem: the ZOH-discretised [`axis_model`] (A_d, B_d) and the
+/// weights (Q, R) of `cfg`.
+#[derive(Debug, Clone)]
+pub struct AxisDesign {
+    pub a: DMatrix<f64>,
+    pub b: DMatrix<f64>,
+    pub q: DMatrix<f64>,
+    pub r: DMatrix<f64>,
+}
+
+impl AxisDesign {
+    /// The design at step `dt` for the firmware `firmware` and the weights `cfg`.
+    pub fn new(
+        cfg: &AttitudeLqrConfig,
+        firmware: &FirmwareGains,
+        dt: f64,
+    ) -> Result<Self, ControllerError> {
+        let (a, b) = axis_model(firmware);
+        let (a, b) = zoh(&a, &b, dt)?;
+        let q = DMatrix::from_diagonal(&DVector::from_vec(vec![
+            cfg.q_position,
+            cfg.q_velocity,
+            cfg.q_tilt,
+            cfg.q_integral,
+        ]));
+        let r = DMatrix::from_element(1, 1, cfg.r_tilt);
+        Ok(Self { a, b, q, r })
+    }
+
+    /// The DARE's gain K (1 × 4) and solution X.
+    pub fn lqr(&self) -> Result<(DMatrix<f64>, DMatrix<f64>), ControllerError> {
+        Ok(dlqr(&self.a, &self.b, &self.q, &self.r)?)
+    }
+}
+
 /// K of the ZOH-discretised [`axis_model`] at step `dt` for the weights `cfg`.
 pub fn design_gain(
     cfg: &AttitudeLqrConfig,
     firmware: &FirmwareGains,
     dt: f64,
 ) -> Result<[f64; 4], ControllerError> {
-    let (a, b) = axis_model(firmware);
-    let (ad, bd) = zoh(&a, &b, dt)?;
-    let q = DMatrix::from_diagonal(&DVector::from_vec(vec![
-        cfg.q_position,
-        cfg.q_velocity,
-        cfg.q_tilt,
-        cfg.q_integral,
-    ]));
-    let r = DMatrix::from_element(1, 1, cfg.r_tilt);
-    let (k, _) = dlqr(&ad, &bd, &q, &r)?;
+    let (k, _) = AxisDesign::new(cfg, firmware, dt)?.lqr()?;
     Ok([k[(0, 0)], k[(0, 1)], k[(0, 2)], k[(0, 3)]])
+}
+
+/// The reference's tilts τʳ (x: pitch, y: −roll) at time `t` and their rates τ̇ʳ, by a central
+/// difference over ±[`TILT_RATE_STEP_S`] (one-sided before that time has passed).
+pub fn reference_tilt_and_rate(
+    trajectory: &TrackerTrajectory,
+    t: f64,
+    drag_per_mass: f64,
+) -> Result<([f64; 2], [f64; 2]), ControllerError> {
+    let h = TILT_RATE_STEP_S;
+    let tilt = reference_tilt(trajectory, t, drag_per_mass)?;
+    let before_t = (t - h).max(0.0);
+    let before = reference_tilt(trajectory, before_t, drag_per_mass)?;
+    let after = reference_tilt(trajectory, t + h, drag_per_mass)?;
+    let rate = [0, 1].map(|axis| (after[axis] - before[axis]) / (t + h - before_t));
+    Ok((tilt, rate))
 }
 
 /// The reference's tilts (x: pitch, y: −roll) at time `t`: the inverse map of its acceleration
@@ -206,19 +248,13 @@ impl TrackerController for AttitudeLqr {
 
     fn command(&mut self, input: &ControllerInput<'_>) -> Result<[f64; 2], ControllerError> {
         let s = input.state;
-        let t = s.time;
-        let h = TILT_RATE_STEP_S;
-        let d = self.drag_per_mass;
-        let tilt_ref = reference_tilt(input.trajectory, t, d)?;
-        let before = (t - h).max(0.0);
-        let tilt_before = reference_tilt(input.trajectory, before, d)?;
-        let tilt_after = reference_tilt(input.trajectory, t + h, d)?;
+        let (tilt_ref, tilt_rate) =
+            reference_tilt_and_rate(input.trajectory, s.time, self.drag_per_mass)?;
         let tilt = [s.body.euler.y, -s.body.euler.x];
         let mut command = [0.0; 2];
         for axis in 0..2 {
-            let tilt_rate = (tilt_after[axis] - tilt_before[axis]) / (t + h - before);
-            let feedforward =
-                tilt_ref[axis] + (tilt_rate - self.ki * self.reference_integral[axis]) / self.kp;
+            let feedforward = tilt_ref[axis]
+                + (tilt_rate[axis] - self.ki * self.reference_integral[axis]) / self.kp;
             let error = [
                 s.body.position[axis] - s.reference.position[axis],
                 s.velocity[axis] - s.reference.velocity[axis],
