@@ -79,12 +79,7 @@ impl AttitudeLqrConfig {
             ("q_integral", self.q_integral, self.q_integral >= 0.0),
             ("r_tilt", self.r_tilt, self.r_tilt > 0.0),
         ];
-        for (field, value, ok) in fields {
-            if !(value.is_finite() && ok) {
-                return Err(ControllerError::Config { field, value });
-            }
-        }
-        Ok(())
+        super::check_fields(&fields)
     }
 }
 

@@ -127,12 +127,7 @@ impl FlatnessConfig {
                 self.integral_limit >= 0.0,
             ),
         ];
-        for (field, value, ok) in fields {
-            if !(value.is_finite() && ok) {
-                return Err(ControllerError::Config { field, value });
-            }
-        }
-        Ok(())
+        super::check_fields(&fields)
     }
 }
 

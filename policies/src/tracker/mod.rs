@@ -50,6 +50,18 @@ pub enum ControllerError {
     NonFinite { what: &'static str },
 }
 
+/// The first config field (name, value, its own condition) that is not finite or breaks its
+/// condition, as a typed error.
+fn check_fields(fields: &[(&'static str, f64, bool)]) -> Result<(), ControllerError> {
+    match fields
+        .iter()
+        .find(|(_, value, ok)| !(value.is_finite() && *ok))
+    {
+        Some(&(field, value, _)) => Err(ControllerError::Config { field, value }),
+        None => Ok(()),
+    }
+}
+
 /// Anything that commands roll and pitch to the tracker: LQR, LQI, a trained policy.
 pub trait TrackerController: Send {
     /// A short name for tables ("lqr", "lqi", "ppo").
