@@ -13,7 +13,7 @@ use knotfly_envs::tracker::{TrackerConfig, TrackerEnv};
 use knotfly_envs::{Env, EnvError};
 use knotfly_policies::tracker::residual::base_controller;
 use knotfly_policies::tracker::{ResidualTrackerEnv, TrainedTracker};
-use knotfly_policies::{CheckpointError, FastPolicy, Policy, ResidualBase};
+use knotfly_policies::{Checkpoint, CheckpointError, FastPolicy, Policy, ResidualBase};
 use knotfly_policies::{ControllerError, TrackerController};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -152,15 +152,27 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                 ..world.clone()
             };
             let make_env = || TrackerEnv::new(training_world.clone(), 0).map_err(TrainError::from);
-            let bound = run.config.env.tracker_residual_bound;
-            if bound > 0.0 {
-                let base = ResidualBase {
-                    controller: run.config.env.tracker_residual_base.clone(),
-                    bound,
-                };
+            // A resumed run keeps the base its checkpoint was trained on, whatever the config says.
+            let residual = match &run.resume {
+                Some(dir) => {
+                    let device = knotfly_policies::policy::inference_device();
+                    Checkpoint::load(dir, &device)
+                        .map_err(PpoError::from)?
+                        .meta
+                        .residual
+                }
+                None => {
+                    let bound = run.config.env.tracker_residual_bound;
+                    (bound > 0.0).then(|| ResidualBase {
+                        controller: run.config.env.tracker_residual_base.clone(),
+                        bound,
+                    })
+                }
+            };
+            if let Some(base) = residual {
                 let make_residual = || {
                     let controller = base_controller(&base, &world)?;
-                    Ok(ResidualTrackerEnv::new(make_env()?, controller, bound))
+                    Ok(ResidualTrackerEnv::new(make_env()?, controller, base.bound))
                 };
                 train_on(
                     run,

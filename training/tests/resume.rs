@@ -2,7 +2,8 @@
 //! checkpoints (weights, statistics and trainer state), also when N falls in the middle of the
 //! environments' episodes. `optimizer.bpk` is not compared byte for byte — Burn writes its
 //! parameter states in hash-map order — but the weights after N further Adam steps can only be
-//! bit-identical if the restored moments and step counts are.
+//! bit-identical if the restored moments and step counts are. A resumed residual tracker keeps the
+//! base controller its checkpoint names, whatever the resuming config says.
 
 use knotfly_envs::replanner::Preset;
 use knotfly_training::tasks::{EvaluationConfig, Task, TrainConfig};
@@ -81,6 +82,55 @@ fn stop_and_resume_equals_one_run() {
                 assert!(x == y, "{name} differs after resume");
             }
         }
+        let _ = std::fs::remove_dir_all(&straight);
+        let _ = std::fs::remove_dir_all(&split);
+    });
+}
+
+/// A short residual tracker run on base controller `base`.
+fn small_tracker_run(out: PathBuf, base: &str) -> TrainRun {
+    let mut config: TrainConfig = Task::Tracker.default_config(Preset::Default);
+    config.ppo.num_envs = 2;
+    config.ppo.num_steps = 64;
+    config.ppo.num_minibatches = 2;
+    config.ppo.update_epochs = 1;
+    config.ppo.total_steps = 2 * 128;
+    config.evaluation = EvaluationConfig {
+        every_steps: 128,
+        episodes: 2,
+        seed: 7,
+    };
+    config.env.tracker_residual_base = base.into();
+    TrainRun {
+        task: Task::Tracker,
+        preset: Preset::Default,
+        config,
+        out,
+        resume: None,
+        stop_after: None,
+        interrupt: None,
+    }
+}
+
+#[test]
+fn a_resumed_tracker_keeps_its_residual_base() {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    pool.install(|| {
+        let straight = scratch("tracker-straight");
+        train(&small_tracker_run(straight.clone(), "lqr")).unwrap();
+        let split = scratch("tracker-split");
+        let mut first = small_tracker_run(split.clone(), "lqr");
+        first.stop_after = Some(128);
+        train(&first).unwrap();
+        // Resumed with the default base in its config (lqr-attitude): the checkpoint's wins.
+        let mut second = small_tracker_run(split.clone(), "lqr-attitude");
+        second.resume = Some(split.join("checkpoints/last"));
+        train(&second).unwrap();
+        let weights = |dir: &Path| std::fs::read(dir.join("checkpoints/last/policy.safetensors"));
+        assert!(weights(&straight).unwrap() == weights(&split).unwrap());
         let _ = std::fs::remove_dir_all(&straight);
         let _ = std::fs::remove_dir_all(&split);
     });
