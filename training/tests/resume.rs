@@ -16,20 +16,22 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-fn small_run(out: PathBuf) -> TrainRun {
-    let mut config: TrainConfig = Task::Pendulum.default_config(Preset::Default);
-    config.ppo.num_envs = 4;
+/// A short run of `task`: `num_envs` environments × 64 steps, `num_envs` minibatches, `epochs`
+/// epochs, evaluated every `every` steps and ending at the second evaluation.
+fn short_run(task: Task, out: PathBuf, num_envs: usize, epochs: usize, every: u64) -> TrainRun {
+    let mut config: TrainConfig = task.default_config(Preset::Default);
+    config.ppo.num_envs = num_envs;
     config.ppo.num_steps = 64;
-    config.ppo.num_minibatches = 4;
-    config.ppo.update_epochs = 2;
-    config.ppo.total_steps = 2 * 1280;
+    config.ppo.num_minibatches = num_envs;
+    config.ppo.update_epochs = epochs;
+    config.ppo.total_steps = 2 * every;
     config.evaluation = EvaluationConfig {
-        every_steps: 1280,
-        episodes: 4,
+        every_steps: every,
+        episodes: num_envs as u64,
         seed: 7,
     };
     TrainRun {
-        task: Task::Pendulum,
+        task,
         preset: Preset::Default,
         config,
         out,
@@ -37,6 +39,10 @@ fn small_run(out: PathBuf) -> TrainRun {
         stop_after: None,
         interrupt: None,
     }
+}
+
+fn small_run(out: PathBuf) -> TrainRun {
+    short_run(Task::Pendulum, out, 4, 2, 1280)
 }
 
 fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
@@ -89,27 +95,9 @@ fn stop_and_resume_equals_one_run() {
 
 /// A short residual tracker run on base controller `base`.
 fn small_tracker_run(out: PathBuf, base: &str) -> TrainRun {
-    let mut config: TrainConfig = Task::Tracker.default_config(Preset::Default);
-    config.ppo.num_envs = 2;
-    config.ppo.num_steps = 64;
-    config.ppo.num_minibatches = 2;
-    config.ppo.update_epochs = 1;
-    config.ppo.total_steps = 2 * 128;
-    config.evaluation = EvaluationConfig {
-        every_steps: 128,
-        episodes: 2,
-        seed: 7,
-    };
-    config.env.tracker_residual_base = base.into();
-    TrainRun {
-        task: Task::Tracker,
-        preset: Preset::Default,
-        config,
-        out,
-        resume: None,
-        stop_after: None,
-        interrupt: None,
-    }
+    let mut run = short_run(Task::Tracker, out, 2, 1, 128);
+    run.config.env.tracker_residual_base = base.into();
+    run
 }
 
 #[test]
