@@ -503,31 +503,38 @@ impl SpanPolynomials {
     }
 }
 
-/// Evaluates one spline at many parameters through [`SpanPolynomials`], keeping the polynomial
-/// of the span last used: sweeping u through a span costs one A2.3 for the span and a Horner
-/// evaluation per point.
+/// Evaluates one spline at many parameters through [`SpanPolynomials`], keeping the polynomials
+/// of the two spans last used: sweeping u through a span, or searching back and forth across a
+/// knot, costs one A2.3 per span and a Horner evaluation per point.
 #[derive(Debug, Clone)]
 pub struct SplineEvaluator<'a> {
     spline: &'a BSpline,
-    cached: Option<(SpanPolynomials, [Point; ORDER])>,
+    /// The most recently used span first.
+    cached: [Option<(SpanPolynomials, [Point; ORDER])>; 2],
 }
 
 impl<'a> SplineEvaluator<'a> {
     pub fn new(spline: &'a BSpline) -> Self {
         Self {
             spline,
-            cached: None,
+            cached: [None, None],
         }
     }
 
     fn span_at(&mut self, u: f64) -> Result<&(SpanPolynomials, [Point; ORDER]), SplineError> {
         let span = self.spline.find_span(u)?;
-        if self.cached.as_ref().is_none_or(|(p, _)| p.span != span) {
-            let poly = self.spline.span_polynomials(span)?;
-            let curve = poly.curve(&self.spline.control_points);
-            self.cached = Some((poly, curve));
+        let holds = |c: &Option<(SpanPolynomials, [Point; ORDER])>| {
+            c.as_ref().is_some_and(|(p, _)| p.span == span)
+        };
+        if !holds(&self.cached[0]) {
+            self.cached.swap(0, 1);
+            if !holds(&self.cached[0]) {
+                let poly = self.spline.span_polynomials(span)?;
+                let curve = poly.curve(&self.spline.control_points);
+                self.cached[0] = Some((poly, curve));
+            }
         }
-        match &self.cached {
+        match &self.cached[0] {
             Some(c) => Ok(c),
             None => Err(SplineError::IndexOutOfRange {
                 index: span,
@@ -673,7 +680,8 @@ fn find_span(knots: &[f64], degree: usize, n: usize, u: f64) -> usize {
 }
 
 /// A2.3 DersBasisFuns: `ders[k][j]` = k-th derivative of B_{span−p+j,p}(u), k ≤ order.
-/// Works on stack arrays only (no allocation), so it can run in a control loop.
+/// Works on stack arrays only (no allocation), so it can run in a control loop. The knot
+/// differences' reciprocals are taken once, so the derivative recurrences only multiply.
 fn ders_basis_funs(
     knots: &[f64],
     p: usize,
@@ -683,6 +691,8 @@ fn ders_basis_funs(
     ders: &mut [[f64; ORDER]; ORDER],
 ) {
     let mut ndu = [[0.0; ORDER]; ORDER];
+    // inverse[j][r] = 1 / ndu[j][r] on the lower triangle (the knot differences).
+    let mut inverse = [[0.0; ORDER]; ORDER];
     let mut left = [0.0; ORDER];
     let mut right = [0.0; ORDER];
     ndu[0][0] = 1.0;
@@ -693,7 +703,8 @@ fn ders_basis_funs(
         for r in 0..j {
             // Lower triangle: knot differences; upper triangle: basis functions.
             ndu[j][r] = right[r + 1] + left[j - r];
-            let temp = ndu[r][j - 1] / ndu[j][r];
+            inverse[j][r] = 1.0 / ndu[j][r];
+            let temp = ndu[r][j - 1] * inverse[j][r];
             ndu[r][j] = saved + right[r + 1] * temp;
             saved = left[j - r] * temp;
         }
@@ -715,7 +726,7 @@ fn ders_basis_funs(
             let rk = r as isize - k as isize;
             let pk = p - k;
             if r >= k {
-                a[s2][0] = a[s1][0] / ndu[pk + 1][rk as usize];
+                a[s2][0] = a[s1][0] * inverse[pk + 1][rk as usize];
                 d = a[s2][0] * ndu[rk as usize][pk];
             }
             let j1 = if rk >= -1 { 1 } else { (-rk) as usize };
@@ -726,11 +737,11 @@ fn ders_basis_funs(
             };
             for j in j1..=j2 {
                 let idx = (rk + j as isize) as usize;
-                a[s2][j] = (a[s1][j] - a[s1][j - 1]) / ndu[pk + 1][idx];
+                a[s2][j] = (a[s1][j] - a[s1][j - 1]) * inverse[pk + 1][idx];
                 d += a[s2][j] * ndu[idx][pk];
             }
             if r <= pk {
-                a[s2][k] = -a[s1][k - 1] / ndu[pk + 1][r];
+                a[s2][k] = -a[s1][k - 1] * inverse[pk + 1][r];
                 d += a[s2][k] * ndu[r][pk];
             }
             ders[k][r] = d;

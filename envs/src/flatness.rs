@@ -84,13 +84,16 @@ pub fn planar_flat_state(
 }
 
 /// [`planar_flat_state`]'s attitude and body rates for many samples at one constant yaw, with no
-/// trigonometry per sample (the replanner's constraint checks call it hundreds of times per
-/// candidate). Roll and pitch (3.18)–(3.19) are asin of their sines, which is monotonic, so a
-/// limit |φ|, |θ| ≤ tilt is checked on the sines; the angle itself is computed only when asked.
+/// trigonometry and no square root per sample (the replanner's constraint checks call it
+/// hundreds of times per candidate). In planar flight (f = (a, g)) with the yaw's axes
+/// e_φ = (sin ψ, −cos ψ) and e_θ = (cos ψ, sin ψ), (3.18)–(3.19) reduce to
+/// sin φ = a·e_φ / ‖f‖ and tan θ = a·e_θ / g (because ‖f‖ cos φ = √((a·e_θ)² + g²)), and
+/// ‖ż_B‖² = (‖j‖²‖f‖² − (j·a)²)/‖f‖⁴. Roll and pitch are asin of their sines, which is monotonic,
+/// so a limit |φ|, |θ| ≤ tilt is checked on squared sines; the angle is computed only when asked.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlanarAttitude {
-    sin_yaw: f64,
-    cos_yaw: f64,
+    roll_axis: nalgebra::Vector2<f64>,
+    pitch_axis: nalgebra::Vector2<f64>,
 }
 
 /// What [`PlanarAttitude::at`] returns for one sample.
@@ -111,33 +114,37 @@ impl TiltAndRate {
 
 impl PlanarAttitude {
     pub fn new(yaw: f64) -> Self {
-        let (sin_yaw, cos_yaw) = yaw.sin_cos();
-        Self { sin_yaw, cos_yaw }
+        let (s, c) = yaw.sin_cos();
+        Self {
+            roll_axis: nalgebra::Vector2::new(s, -c),
+            pitch_axis: nalgebra::Vector2::new(c, s),
+        }
+    }
+
+    /// sin²(max(|φ|, |θ|)) for acceleration `acc` (planar flight is never free fall: f has the
+    /// vertical component g).
+    pub fn tilt_sine_squared(&self, acc: nalgebra::Vector2<f64>) -> f64 {
+        let g2 = GRAVITY * GRAVITY;
+        let roll = acc.dot(&self.roll_axis);
+        let pitch = acc.dot(&self.pitch_axis);
+        let sin_roll2 = roll * roll / (acc.norm_squared() + g2);
+        let sin_pitch2 = pitch * pitch / (pitch * pitch + g2);
+        sin_roll2.max(sin_pitch2)
+    }
+
+    /// ‖(p, q, r)‖² = ‖ż_B‖² for acceleration `acc` and jerk `jerk` (r = 0 at constant yaw).
+    pub fn body_rate_squared(acc: nalgebra::Vector2<f64>, jerk: nalgebra::Vector2<f64>) -> f64 {
+        let f2 = acc.norm_squared() + GRAVITY * GRAVITY;
+        let along = jerk.dot(&acc);
+        ((jerk.norm_squared() * f2 - along * along) / (f2 * f2)).max(0.0)
     }
 
     /// Tilt and body rate of planar flight with acceleration `acc` and jerk `jerk`: the same
-    /// quantities as [`planar_flat_state`] (free fall gives zero).
+    /// quantities as [`planar_flat_state`].
     pub fn at(&self, acc: nalgebra::Vector2<f64>, jerk: nalgebra::Vector2<f64>) -> TiltAndRate {
-        let (s, c) = (self.sin_yaw, self.cos_yaw);
-        let f = Vector3::new(acc.x, acc.y, GRAVITY);
-        let norm = f.norm();
-        if norm <= f64::EPSILON {
-            return TiltAndRate {
-                tilt_sine: 0.0,
-                body_rate: 0.0,
-            };
-        }
-        let sin_roll = ((acc.x * s - acc.y * c) / norm).clamp(-1.0, 1.0);
-        let cos_roll = (1.0 - sin_roll * sin_roll).sqrt();
-        let sin_pitch = ((acc.x * c + acc.y * s) / (norm * cos_roll)).clamp(-1.0, 1.0);
-        let z_b = f / norm;
-        let y_b = z_b.cross(&Vector3::new(c, s, 0.0)).normalize();
-        let x_b = y_b.cross(&z_b);
-        let jerk = Vector3::new(jerk.x, jerk.y, 0.0);
-        let z_b_dot = (jerk - z_b * jerk.dot(&z_b)) / norm;
         TiltAndRate {
-            tilt_sine: sin_roll.abs().max(sin_pitch.abs()),
-            body_rate: z_b_dot.dot(&y_b).hypot(z_b_dot.dot(&x_b)),
+            tilt_sine: self.tilt_sine_squared(acc).sqrt(),
+            body_rate: Self::body_rate_squared(acc, jerk).sqrt(),
         }
     }
 }

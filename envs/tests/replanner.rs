@@ -71,7 +71,7 @@ fn env_continues_its_own_stream_without_a_seed() {
 }
 
 #[test]
-fn fast_scoring_agrees_with_a_direct_check_of_the_new_spline() {
+fn fast_scoring_and_the_scoring_of_the_new_spline_agree_with_a_direct_check() {
     let cfg = roomy();
     let mut rng = StdRng::seed_from_u64(11);
     let mut seen = std::collections::HashSet::new();
@@ -104,8 +104,21 @@ fn fast_scoring_agrees_with_a_direct_check_of_the_new_spline() {
             )
             .unwrap();
             assert_eq!(fast.verdict, direct, "seed {seed}, action {action:?}");
+            // The scoring `replan` returns plans on: the new spline's own polynomials.
+            let scored = d.score_plan(&plan).unwrap();
+            assert_eq!(scored.verdict, direct, "seed {seed}, action {action:?}");
+            let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * (1.0 + a.abs().max(b.abs()));
+            assert!(close(scored.agility_cost, fast.agility_cost), "seed {seed}");
+            assert!(close(scored.clearance_margin, fast.clearance_margin));
+            assert!(close(scored.limits_margin, fast.limits_margin));
+            assert!(close(scored.violation, fast.violation));
             seen.insert(fast.verdict);
         }
+        assert_eq!(
+            d.score_plan(&d.before).unwrap_err(),
+            DecisionError::OtherKnots,
+            "the plan before the insertion has other knots"
+        );
     }
     assert!(
         seen.contains(&Verdict::Accepted) && seen.len() >= 2,
@@ -322,4 +335,57 @@ fn bad_inputs_give_errors() {
     let mut bad = cfg.clone();
     bad.sensor.range = -1.0;
     assert_eq!(bad.validate().unwrap_err().field, "sensor.range");
+}
+
+/// Conflict detection skips the samples its speed bound shows cannot be inside a disc; it must
+/// find exactly what a test of every sample finds, on the same grid.
+#[test]
+fn conflict_detection_finds_what_testing_every_sample_finds() {
+    use knotfly_envs::bspline::{SplineEvaluator, Trajectory};
+    use knotfly_envs::replanner::conflict::{conflicts, span_samples};
+    let every_sample = |plan: &Trajectory, u0: f64, obstacles: &[Obstacle], clearance: f64| {
+        let per_span = ReplannerConfig::default_preset().samples_per_span;
+        let mut curve = SplineEvaluator::new(&plan.spline);
+        let mut found: Vec<(usize, f64)> = Vec::new();
+        for (_, a, b) in plan.spline.spans().filter(|&(_, _, b)| b >= u0) {
+            let a = a.max(u0);
+            let count = span_samples(plan, a, b, per_span);
+            let h = (b - a) / count as f64;
+            for s in 0..=count {
+                let u = (a + h * s as f64).min(1.0);
+                let p = curve.point(u).unwrap();
+                for (i, o) in obstacles.iter().enumerate() {
+                    let inside = (p - o.center).norm() < o.radius + clearance;
+                    if inside && !found.iter().any(|&(j, _)| j == i) {
+                        found.push((i, u));
+                    }
+                }
+            }
+        }
+        found.sort_by(|x, y| x.1.total_cmp(&y.1));
+        found
+    };
+    let cfg = ReplannerConfig::default_preset();
+    let mut rng = StdRng::seed_from_u64(5);
+    let mut hits = 0;
+    for seed in 0..30 {
+        let forest = cfg.sample_forest(&mut StdRng::seed_from_u64(seed));
+        let plan = Flight::new(&cfg, &forest).unwrap().plan;
+        let u0 = rng.random_range(0.0..0.5);
+        let found = conflicts(
+            &plan,
+            u0,
+            &forest.obstacles,
+            cfg.clearance(),
+            cfg.samples_per_span,
+        )
+        .unwrap();
+        let expected = every_sample(&plan, u0, &forest.obstacles, cfg.clearance());
+        assert_eq!(found, expected, "forest {seed}");
+        hits += found.len();
+    }
+    assert!(
+        hits > 10,
+        "the forests must put obstacles on the plans ({hits} found)"
+    );
 }

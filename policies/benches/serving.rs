@@ -15,7 +15,6 @@ use criterion::{Criterion, criterion_group};
 use knotfly_envs::bspline::Trajectory;
 use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::conflict::{conflicts, first_conflict_group};
-use knotfly_envs::replanner::constraints::{Tolerance, check_plan};
 use knotfly_envs::replanner::flight::{CONFLICT_GROUP_RADIUS, Event, Flight};
 use knotfly_envs::replanner::{Decision, Preset, Relocator, ReplannerConfig, observation};
 use knotfly_envs::tracker::TrackerEnv;
@@ -164,26 +163,17 @@ fn replan(c: &mut Criterion) {
             policy.relocate(d, &obs)
         })
     });
-    c.bench_function("replan/stage/evaluate", |b| {
+    c.bench_function("replan/stage/apply+check", |b| {
+        b.iter(|| {
+            let d = next_decision();
+            d.apply(&d.displacements(&[0.0; 6]))
+                .and_then(|plan| d.score_plan(&plan))
+        })
+    });
+    c.bench_function("search/evaluate-candidate", |b| {
         b.iter(|| {
             let d = next_decision();
             d.evaluate(&d.displacements(&[0.0; 6]))
-        })
-    });
-    c.bench_function("replan/stage/apply+recheck", |b| {
-        b.iter(|| {
-            let d = next_decision();
-            d.apply(&d.displacements(&[0.0; 6])).map(|plan| {
-                check_plan(
-                    &plan,
-                    d.modified_interval(),
-                    &d.sensed,
-                    &d.limits,
-                    d.yaw,
-                    cfg.samples_per_span,
-                    Tolerance::EXACT,
-                )
-            })
         })
     });
 }

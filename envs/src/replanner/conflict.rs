@@ -1,7 +1,8 @@
 //! Conflict detection (Alg. 4, line 1): which sensed obstacles' inflated discs the remaining plan
 //! p(u), u ≥ u0, enters. A span is sampled densely only when the bounding box of its p+1
 //! control points (which contains the span by the strong convex hull property) comes within an
-//! obstacle's inflated radius, so the check is cheap on a long plan.
+//! obstacle's inflated radius, and within it the samples the curve's speed bound shows cannot
+//! be inside a disc are skipped, so the check is cheap on a long plan.
 
 use crate::bspline::{Point, SplineError, SplineEvaluator, Trajectory};
 use crate::forest::Obstacle;
@@ -66,29 +67,53 @@ pub fn conflicts(
         if candidates.is_empty() {
             continue;
         }
-        // One dense pass over the span, each sample tested against every candidate.
+        // One pass over the span's samples, each tested against every candidate, skipping the
+        // samples the curve cannot reach an inflated disc by: |dp/du| ≤ `speed` on the span
+        // (the hull of its derivative control points), so a sample with a gap g to the nearest
+        // disc is followed by none inside it before g / speed.
+        let speed = hull_speed(spline, k);
         let a = a.max(u0);
         let count = span_samples(plan, a, b, samples_per_span);
         let h = (b - a) / count as f64;
         let mut pending = candidates;
-        for s in 0..=count {
+        let mut s = 0;
+        while s <= count && !pending.is_empty() {
             let u = (a + h * s as f64).min(1.0);
             let p = curve.point(u)?;
+            let mut gap = f64::INFINITY;
             pending.retain(|&i| {
                 let o = &obstacles[i];
-                let inside = (p - o.center).norm() < o.radius + clearance;
-                if inside {
+                let g = (p - o.center).norm() - (o.radius + clearance);
+                if g < 0.0 {
                     found.push((i, u));
                 }
-                !inside
+                gap = gap.min(g);
+                g >= 0.0
             });
-            if pending.is_empty() {
-                break;
-            }
+            // 0.999: the skipped samples stay strictly short of the bound despite rounding.
+            let skip = (0.999 * gap / (speed * h)).ceil();
+            s += if skip.is_finite() && skip > 1.0 {
+                skip.min(count as f64) as usize
+            } else {
+                1
+            };
         }
     }
     found.sort_by(|x, y| x.1.total_cmp(&y.1));
     Ok(found)
+}
+
+/// An upper bound on |dp/du| over knot span `k`: the largest derivative control point
+/// p (P_{i+1} − P_i)/(u_{i+p+1} − u_{i+1}), i = k−p … k−1 (A3.3), by the convex hull property.
+fn hull_speed(spline: &crate::bspline::BSpline, k: usize) -> f64 {
+    let p = spline.degree();
+    let (cps, knots) = (spline.control_points(), spline.knots());
+    (k - p..k)
+        .map(|i| {
+            let du = knots[i + p + 1] - knots[i + 1];
+            (cps[i + 1] - cps[i]).norm() * p as f64 / du
+        })
+        .fold(0.0, f64::max)
 }
 
 /// The conflict a decision handles: the first obstacle met along the plan together with the

@@ -9,13 +9,14 @@
 //! candidate relocation costs a few multiply-adds per sample. [`Decision::apply`] builds the
 //! actual new spline, and tests check that both agree.
 
+use super::score::{Scorer, obstacles_near};
 use super::{Limits, ReplannerConfig};
 use crate::bspline::{
     BSpline, MAX_DEGREE, Point, SpanPolynomials, SplineError, SplineEvaluator, Trajectory,
 };
-use crate::flatness::PlanarAttitude;
 use crate::forest::Obstacle;
 use serde::{Deserialize, Serialize};
+use std::sync::OnceLock;
 
 /// Most control points one action may relocate.
 pub const MAX_RELOCATED: usize = 4;
@@ -47,6 +48,8 @@ pub enum DecisionError {
     NoHeading,
     #[error("the conflict set is empty")]
     NoConflict,
+    #[error("the plan to score does not have the decision's knots and duration")]
+    OtherKnots,
 }
 
 /// The outcome of checking a relocated plan: accepted, or the first constraint it breaks.
@@ -88,7 +91,8 @@ pub struct Evaluation {
     pub verdict: Verdict,
     /// Agility cost (3.39) over the modified interval (≥ 0).
     pub agility_cost: f64,
-    /// Smallest distance to any sensed obstacle's inflated disc (negative inside), metres.
+    /// Smallest distance to any sensed obstacle's inflated disc (negative inside), metres,
+    /// capped at [`super::score::CLEARANCE_HORIZON_M`].
     pub clearance_margin: f64,
     /// Smallest normalised slack of the dynamic limits (speed, a, j, tilt); negative when broken.
     pub limits_margin: f64,
@@ -162,6 +166,16 @@ struct Sample {
     basis: [[f64; 4]; MAX_RELOCATED],
 }
 
+/// One knot span of the modified interval, with its constraint-sample grid: `count` samples
+/// `h` apart from `a` (normalised time).
+#[derive(Debug, Clone)]
+struct ModifiedSpan {
+    poly: SpanPolynomials,
+    a: f64,
+    h: f64,
+    count: usize,
+}
+
 /// A replanning decision, ready to score and apply relocations.
 #[derive(Debug, Clone)]
 pub struct Decision {
@@ -188,8 +202,13 @@ pub struct Decision {
     pub limits: Limits,
     /// Base state at u0: position, velocity, acceleration (real time).
     pub state: [Point; 3],
-    samples: Vec<Sample>,
-    /// Obstacles that any allowed relocation could reach (prefiltered from `sensed`).
+    /// The knot spans of the modified interval (they depend on the knots only, which no
+    /// relocation changes).
+    spans: Vec<ModifiedSpan>,
+    /// The constraint samples of [`Decision::evaluate`], computed on its first call.
+    samples: OnceLock<Vec<Sample>>,
+    /// Obstacles that any allowed relocation could bring within [`super::score::CLEARANCE_HORIZON_M`] of the
+    /// modified interval (prefiltered from `sensed`).
     nearby: Vec<Obstacle>,
     weights: super::AgilityWeights,
     action_bound: f64,
@@ -277,9 +296,7 @@ impl Decision {
             }
             None => choose_moved(&inserted.spline, u_bar, earliest, cfg.relocated_points)?,
         };
-        let samples = sample_interval(&inserted, &moved, cfg.samples_per_span)?;
-        // Prefilter: an obstacle is relevant if a relocation within the action bound could
-        // bring any sample of the modified interval within its inflated radius.
+        let spans = modified_spans(&inserted, &moved, cfg.samples_per_span)?;
         let push = push_away(
             frame.left(),
             &inserted,
@@ -292,24 +309,24 @@ impl Decision {
         let action_origin = match cfg.action_origin {
             super::ActionOrigin::Zero => vec![Point::zeros(); moved.len()],
             super::ActionOrigin::PushAway => vec![push; moved.len()],
-            super::ActionOrigin::SmoothPush => {
-                smooth_push(push, &samples, &basis_at(&inserted.spline, &moved, u_bar))
-            }
+            super::ActionOrigin::SmoothPush => smooth_push(
+                push,
+                &inserted,
+                &spans,
+                &moved,
+                &basis_at(&inserted.spline, &moved, u_bar),
+            ),
         };
+        // Prefilter: an obstacle is relevant if a relocation within the action bound could
+        // bring the modified interval (inside its control points' box) within the horizon.
         let farthest = action_origin.iter().map(|o| o.norm()).fold(0.0, f64::max);
         let reach = (cfg.action_bound * std::f64::consts::SQRT_2 + farthest) * moved.len() as f64;
-        let (lo, hi) = bounding_box(samples.iter().map(|s| s.base[0]));
-        let nearby = sensed
-            .iter()
-            .filter(|o| {
-                let pad = o.radius + cfg.clearance() + reach;
-                o.center.x >= lo.x - pad
-                    && o.center.x <= hi.x + pad
-                    && o.center.y >= lo.y - pad
-                    && o.center.y <= hi.y + pad
-            })
-            .copied()
-            .collect();
+        let hull = &inserted.spline.control_points()
+            [spans[0].poly.first()..=spans[spans.len() - 1].poly.span];
+        let (lo, hi) = bounding_box(hull.iter().copied());
+        let pad = Point::repeat(reach);
+        let mut nearby = Vec::new();
+        obstacles_near(sensed, cfg.clearance(), (lo - pad, hi + pad), &mut nearby);
         Ok(Self {
             before: plan.clone(),
             inserted,
@@ -323,7 +340,8 @@ impl Decision {
             yaw,
             limits: cfg.limits(),
             state,
-            samples,
+            spans,
+            samples: OnceLock::new(),
             nearby,
             weights: cfg.agility.clone(),
             action_bound: cfg.action_bound,
@@ -394,86 +412,116 @@ impl Decision {
     /// The smooth push ([`super::ActionOrigin::SmoothPush`]): displacements αⱼ n of the moved
     /// points along the push-away direction n, with the push-away's displacement of the curve at
     /// ū (Σⱼ αⱼ Bⱼ(ū) = ‖push-away‖ Σⱼ Bⱼ(ū), by (3.29)), that minimise the squared jerk of the
-    /// new curve integrated over the modified interval, ∫ ‖j(t) + Σⱼ αⱼ Bⱼ‴(t) n‖² dt (the
-    /// constraint samples as quadrature). Zero when the clearance at ū already holds.
+    /// new curve integrated over the modified interval, ∫ ‖j(t) + Σⱼ αⱼ Bⱼ‴(t) n‖² dt (exact:
+    /// Gauss–Legendre on each knot span). Zero when the clearance at ū already holds.
     pub fn smooth_push(&self) -> Vec<Point> {
         smooth_push(
             self.push_away(),
-            &self.samples,
+            &self.inserted,
+            &self.spans,
+            &self.moved,
             &basis_at(&self.inserted.spline, &self.moved, self.u_bar),
         )
     }
 
     /// Scores the plan with the moved control points displaced by `displacements` (world frame,
-    /// one per moved point) against every constraint on the modified interval.
+    /// one per moved point) against every constraint on the modified interval, by (3.29): the
+    /// base curve's samples plus each displacement times its basis function's. Fast for
+    /// searches that score many candidates of one decision.
     pub fn evaluate(&self, displacements: &[Point]) -> Evaluation {
-        let l = &self.limits;
-        let w = &self.weights;
-        let mut clearance_margin = f64::INFINITY;
-        let mut limits_margin = f64::INFINITY;
-        let mut violation = 0.0;
-        let mut verdict = Verdict::Accepted;
-        let mut cost = 0.0;
-        let attitude = PlanarAttitude::new(self.yaw);
-        let tilt_sine_limit = l.tilt_max.min(std::f64::consts::FRAC_PI_2).sin();
-        let mut max_tilt_sine: f64 = 0.0;
-        for s in &self.samples {
+        let samples = self.samples.get_or_init(|| self.constraint_samples());
+        let mut scorer = Scorer::new(&self.limits, &self.weights, self.yaw);
+        for s in samples {
             let mut d = s.base;
             for (j, v) in displacements.iter().enumerate().take(self.moved.len()) {
                 for (k, dk) in d.iter_mut().enumerate() {
                     *dk += v * s.basis[j][k];
                 }
             }
-            let [pos, vel, acc, jerk] = d;
-            for o in &self.nearby {
-                let m = (pos - o.center).norm() - o.radius - l.clearance;
-                clearance_margin = clearance_margin.min(m);
-                flag(
-                    Verdict::Collision,
-                    m / l.clearance,
-                    &mut verdict,
-                    &mut violation,
-                );
-            }
-            let speed = vel.norm();
-            let a = acc.norm();
-            let j = jerk.norm();
-            let flat = attitude.at(acc, jerk);
-            let slacks = [
-                (Verdict::TooSlow, speed / l.v_min - 1.0),
-                (Verdict::TooFast, 1.0 - speed / l.v_max),
-                (Verdict::Acceleration, 1.0 - a / l.a_max),
-                (Verdict::Jerk, 1.0 - j / l.j_max),
-            ];
-            for (v, slack) in slacks {
-                limits_margin = limits_margin.min(slack);
-                flag(v, slack, &mut verdict, &mut violation);
-            }
-            // The tilt's slack needs the angle (asin) only where the limit breaks; elsewhere the
-            // largest sine over the samples gives the margin at the end.
-            max_tilt_sine = max_tilt_sine.max(flat.tilt_sine);
-            if flat.tilt_sine > tilt_sine_limit {
-                flag(
-                    Verdict::Tilt,
-                    1.0 - flat.tilt() / l.tilt_max,
-                    &mut verdict,
-                    &mut violation,
-                );
-            }
-            let rate = flat.body_rate;
-            cost += s.dt
-                * (w.acceleration * (a / w.acceleration_ref).powi(2)
-                    + w.jerk * (j / w.jerk_ref).powi(2)
-                    + w.body_rate * (rate / w.body_rate_ref).powi(2));
+            scorer.add(s.dt, &d, &self.nearby);
         }
-        limits_margin = limits_margin.min(1.0 - max_tilt_sine.asin() / l.tilt_max);
-        Evaluation {
-            verdict,
-            agility_cost: cost,
-            clearance_margin,
-            limits_margin,
-            violation,
+        scorer.finish()
+    }
+
+    /// Scores `plan`, a relocation of this decision's inserted plan (same knots and duration,
+    /// any control points), by evaluating the plan itself at the same constraint samples as
+    /// [`Decision::evaluate`]: its own polynomial on each knot span, every sensed obstacle
+    /// that span's control-point box comes near. This is the check a plan is returned on.
+    pub fn score_plan(&self, plan: &Trajectory) -> Result<Evaluation, DecisionError> {
+        let (inserted, spline) = (&self.inserted.spline, &plan.spline);
+        if spline.degree() != inserted.degree()
+            || spline.knots() != inserted.knots()
+            || plan.duration() != self.inserted.duration()
+        {
+            return Err(DecisionError::OtherKnots);
         }
+        let scale = real_time_scale(plan.duration());
+        let cps = spline.control_points();
+        let mut scorer = Scorer::new(&self.limits, &self.weights, self.yaw);
+        let mut near = Vec::new();
+        let last = self.spans.len() - 1;
+        for (n, span) in self.spans.iter().enumerate() {
+            let curve = span.poly.curve(cps);
+            let hull = &cps[span.poly.first()..=span.poly.span];
+            obstacles_near(
+                &self.sensed,
+                self.limits.clearance,
+                bounding_box(hull.iter().copied()),
+                &mut near,
+            );
+            let ends = if n == last {
+                span.count + 1
+            } else {
+                span.count
+            };
+            for i in 0..ends {
+                let u = span.a + span.h * i as f64;
+                let mut d = span.poly.curve_derivatives(&curve, u);
+                for (dk, s) in d.iter_mut().zip(scale) {
+                    *dk *= s;
+                }
+                let dt = if i < span.count {
+                    span.h * plan.duration()
+                } else {
+                    0.0
+                };
+                scorer.add(dt, &d, &near);
+            }
+        }
+        Ok(scorer.finish())
+    }
+
+    /// The samples [`Decision::evaluate`] scores: per knot span of the modified interval its
+    /// grid, plus the interval's end, each with the base curve's and the moved basis functions'
+    /// real-time derivatives.
+    fn constraint_samples(&self) -> Vec<Sample> {
+        let t = self.inserted.duration();
+        let scale = real_time_scale(t);
+        let cps = self.inserted.spline.control_points();
+        let mut samples = Vec::new();
+        let last = self.spans.len() - 1;
+        for (n, span) in self.spans.iter().enumerate() {
+            let curve = span.poly.curve(cps);
+            let ends = if n == last {
+                span.count + 1
+            } else {
+                span.count
+            };
+            for i in 0..ends {
+                let u = span.a + span.h * i as f64;
+                let dt = if i < span.count { span.h * t } else { 0.0 };
+                let mut base = span.poly.curve_derivatives(&curve, u);
+                for (b, s) in base.iter_mut().zip(scale) {
+                    *b *= s;
+                }
+                let mut basis = [[0.0; 4]; MAX_RELOCATED];
+                for (slot, &i) in basis.iter_mut().zip(&self.moved) {
+                    *slot = moved_basis(&span.poly, i, u, &scale);
+                }
+                samples.push(Sample { dt, base, basis });
+            }
+        }
+        samples
     }
 
     /// The new plan: the inserted spline with the moved control points displaced (3.27).
@@ -519,27 +567,53 @@ fn basis_at(spline: &BSpline, moved: &[usize], u_bar: f64) -> Vec<f64> {
         .collect()
 }
 
+/// Gauss–Legendre nodes on [−1, 1] and weights, 4 points: exact for polynomials of degree ≤ 7,
+/// so for the product of two jerks of a degree-6 spline (cubic on each span).
+const GAUSS_LEGENDRE_4: [(f64, f64); 4] = [
+    (-0.861_136_311_594_052_6, 0.347_854_845_137_453_9),
+    (-0.339_981_043_584_856_3, 0.652_145_154_862_546_1),
+    (0.339_981_043_584_856_3, 0.652_145_154_862_546_1),
+    (0.861_136_311_594_052_6, 0.347_854_845_137_453_9),
+];
+
 /// See [`Decision::smooth_push`]: the equality-constrained least squares
 /// min αᵀGα + 2cᵀα s.t. bᵀα = d, solved through its KKT system [G b; bᵀ 0] [α; λ] = [−c; d],
-/// with G = Σ dt B‴B‴ᵀ and c = Σ dt (j·n) B‴ over the samples. Falls back to the uniform push
-/// when the system is singular (no jerk on the interval).
-fn smooth_push(push: Point, samples: &[Sample], basis_at_u_bar: &[f64]) -> Vec<Point> {
-    let m = basis_at_u_bar.len();
+/// with G = ∫ B‴B‴ᵀ dt and c = ∫ (j·n) B‴ dt over the modified interval. Falls back to the
+/// uniform push when the system is singular (no jerk on the interval).
+fn smooth_push(
+    push: Point,
+    inserted: &Trajectory,
+    spans: &[ModifiedSpan],
+    moved: &[usize],
+    basis_at_u_bar: &[f64],
+) -> Vec<Point> {
+    let m = moved.len();
     let norm = push.norm();
     if norm <= 0.0 {
         return vec![Point::zeros(); m];
     }
     let n = push / norm;
+    let t = inserted.duration();
+    let scale = real_time_scale(t);
     let mut gram = [[0.0; MAX_RELOCATED]; MAX_RELOCATED];
     let mut linear = [0.0; MAX_RELOCATED];
-    for s in samples {
-        let jerk_along = s.dt * s.base[3].dot(&n);
-        for (j, (row, c)) in gram.iter_mut().zip(&mut linear).enumerate().take(m) {
-            let bj = s.dt * s.basis[j][3];
-            for (g, basis) in row.iter_mut().zip(&s.basis).take(m) {
-                *g += bj * basis[3];
+    for span in spans {
+        let curve = span.poly.curve(inserted.spline.control_points());
+        let half = 0.5 * span.h * span.count as f64;
+        for (x, weight) in GAUSS_LEGENDRE_4 {
+            let u = span.a + half * (1.0 + x);
+            let dt = weight * half * t;
+            let jerk_along = span.poly.curve_derivatives(&curve, u)[3].dot(&n) * scale[3];
+            let mut jerks = [0.0; MAX_RELOCATED];
+            for (b, &i) in jerks.iter_mut().zip(moved) {
+                *b = moved_basis(&span.poly, i, u, &scale)[3];
             }
-            *c -= jerk_along * s.basis[j][3];
+            for j in 0..m {
+                for k in 0..m {
+                    gram[j][k] += dt * jerks[j] * jerks[k];
+                }
+                linear[j] -= dt * jerk_along * jerks[j];
+            }
         }
     }
     let mut kkt = nalgebra::DMatrix::<f64>::zeros(m + 1, m + 1);
@@ -595,7 +669,10 @@ fn push_away(
 }
 
 /// ū = argmin_{u ∈ [u0, 1]} ‖p(u) − target‖: a coarse scan of the remaining plan, then a
-/// golden-section refinement around the best sample.
+/// golden-section refinement around the best sample. The scan visits the knot spans nearest
+/// first and skips every span whose control points' box (which holds it, by the strong convex
+/// hull property) is no nearer than the best sample so far: the same best sample as a scan of
+/// every span, at a fraction of the evaluations.
 pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64, SplineError> {
     let u0 = u0.clamp(0.0, 1.0);
     let mut curve = SplineEvaluator::new(spline);
@@ -605,12 +682,39 @@ pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64
     if h <= 0.0 {
         return Ok(u0);
     }
+    let grid = |i: usize| (u0 + h * i as f64).min(1.0);
+    let p = spline.degree();
+    let cps = spline.control_points();
+    let mut spans: Vec<(f64, f64, f64)> = spline
+        .spans()
+        .filter(|&(_, _, b)| b > u0)
+        .map(|(k, a, b)| {
+            let (lo, hi) = bounding_box(cps[k - p..=k].iter().copied());
+            ((target.sup(&lo).inf(&hi) - target).norm_squared(), a, b)
+        })
+        .collect();
+    spans.sort_by(|x, y| x.0.total_cmp(&y.0));
+    // (u, squared distance) of the best grid sample; ties go to the smaller u, as in order.
     let mut best = (u0, dist(u0)?);
-    for i in 1..=steps {
-        let u = (u0 + h * i as f64).min(1.0);
-        let d = dist(u)?;
-        if d < best.1 {
-            best = (u, d);
+    for &(bound, a, b) in &spans {
+        if bound >= best.1 {
+            continue;
+        }
+        let first = (((a - u0) / h).floor().max(1.0) as usize)
+            .saturating_sub(1)
+            .max(1);
+        for i in first..=steps {
+            let u = grid(i);
+            if u >= b && b < 1.0 {
+                break;
+            }
+            if u < a {
+                continue;
+            }
+            let d = dist(u)?;
+            if d < best.1 || (d == best.1 && u < best.0) {
+                best = (u, d);
+            }
         }
     }
     let (mut a, mut b) = ((best.0 - h).max(u0), (best.0 + h).min(1.0));
@@ -634,16 +738,6 @@ pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64
     }
     let u = 0.5 * (a + b);
     Ok(if dist(u)? <= best.1 { u } else { best.0 })
-}
-
-/// Records a broken constraint: adds its excess to the violation and keeps the first verdict.
-fn flag(v: Verdict, slack: f64, verdict: &mut Verdict, violation: &mut f64) {
-    if slack < 0.0 {
-        *violation += -slack;
-        if *verdict == Verdict::Accepted {
-            *verdict = v;
-        }
-    }
 }
 
 /// Chooses `count` adjacent control points to relocate: among the windows whose every index
@@ -707,71 +801,53 @@ fn check_moved(spline: &BSpline, moved: &[usize], earliest: f64) -> Result<(), D
     Ok(())
 }
 
-/// Samples of the modified interval: `per_span` per non-empty knot span plus the interval's end,
-/// each with the base derivatives and the moved basis derivatives in real time.
-fn sample_interval(
+/// The non-empty knot spans of the modified interval [u_first, u_{last+p+1}) of `plan` with
+/// their sample grids ([`super::conflict::span_samples`] each, the interval's end added by the
+/// scorers).
+fn modified_spans(
     plan: &Trajectory,
     moved: &[usize],
     per_span: usize,
-) -> Result<Vec<Sample>, SplineError> {
+) -> Result<Vec<ModifiedSpan>, SplineError> {
     let spline = &plan.spline;
     let p = spline.degree();
     let knots = spline.knots();
     let first = moved[0];
     let last = *moved.last().unwrap_or(&first);
     let (start, end) = (knots[first], knots[last + p + 1]);
-    let t = plan.duration();
-    let scale = [1.0, 1.0 / t, 1.0 / (t * t), 1.0 / (t * t * t)];
-    let mut samples = Vec::new();
-    let mut last = None;
-    for (k, a, b) in spline.spans().filter(|&(_, a, b)| a >= start && b <= end) {
-        let poly = spline.span_polynomials(k)?;
-        let curve = poly.curve(spline.control_points());
-        let count = super::conflict::span_samples(plan, a, b, per_span);
-        let h = (b - a) / count as f64;
-        for s in 0..count {
-            samples.push(sample(
-                &poly,
-                &curve,
-                moved,
-                a + h * s as f64,
-                h * t,
-                &scale,
-            ));
-        }
-        last = Some((poly, curve));
-    }
-    if let Some((poly, curve)) = last {
-        samples.push(sample(&poly, &curve, moved, end, 0.0, &scale));
-    }
-    Ok(samples)
+    spline
+        .spans()
+        .filter(|&(_, a, b)| a >= start && b <= end)
+        .map(|(k, a, b)| {
+            let count = super::conflict::span_samples(plan, a, b, per_span);
+            Ok(ModifiedSpan {
+                poly: spline.span_polynomials(k)?,
+                a,
+                h: (b - a) / count as f64,
+                count,
+            })
+        })
+        .collect()
 }
 
-/// One constraint sample at u on the span of `poly` (whose curve polynomial is `curve`), in real
-/// time (`scale`[k] = 1/Tᵏ), with quadrature weight `dt`.
-fn sample(
-    poly: &SpanPolynomials,
-    curve: &[Point; MAX_DEGREE + 1],
-    moved: &[usize],
-    u: f64,
-    dt: f64,
-    scale: &[f64; 4],
-) -> Sample {
-    let mut base = poly.curve_derivatives(curve, u);
-    for (b, s) in base.iter_mut().zip(scale) {
-        *b *= *s;
+/// 1/Tᵏ, k = 0..3: normalised-time derivatives to real time.
+fn real_time_scale(t: f64) -> [f64; 4] {
+    [1.0, 1.0 / t, 1.0 / (t * t), 1.0 / (t * t * t)]
+}
+
+/// Value and first three real-time derivatives at u of basis function `i` on the span of
+/// `poly` (zero when `i` is not one of the span's p + 1 nonzero functions).
+fn moved_basis(poly: &SpanPolynomials, i: usize, u: f64, scale: &[f64; 4]) -> [f64; 4] {
+    if i < poly.first() || i > poly.span {
+        return [0.0; 4];
     }
-    let first = poly.first();
-    let mut basis = [[0.0; 4]; MAX_RELOCATED];
-    for (slot, &i) in basis.iter_mut().zip(moved) {
-        if i >= first && i <= poly.span {
-            let d = poly.basis(i - first, u);
-            for k in 0..4 {
-                slot[k] = d[k] * scale[k];
-            }
-        }
-    }
-    Sample { dt, base, basis }
+    let d = poly.basis(i - poly.first(), u);
+    [
+        d[0] * scale[0],
+        d[1] * scale[1],
+        d[2] * scale[2],
+        d[3] * scale[3],
+    ]
 }
 
 fn bounding_box(points: impl Iterator<Item = Point>) -> (Point, Point) {

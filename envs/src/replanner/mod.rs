@@ -1,7 +1,8 @@
 //! The replanner task (thesis ch. 3, SPEC §5): the world's numbers ([`presets`]), conflict
 //! detection ([`conflict`]), one replanning decision ([`decision`]), the policy's view of it
-//! ([`observation`]), one replan as a flight stack runs it ([`mod@replan`]), the one-decision
-//! training environment ([`mod@env`]) and the closed-loop forest flight ([`flight`]).
+//! ([`observation`]), the scoring of a relocation ([`score`]), one replan as a flight stack
+//! runs it ([`mod@replan`]), the one-decision training environment ([`mod@env`]) and the
+//! closed-loop forest flight ([`flight`]).
 
 pub mod conflict;
 pub mod constraints;
@@ -11,6 +12,7 @@ pub mod flight;
 pub mod observation;
 pub mod presets;
 pub mod replan;
+pub mod score;
 
 pub use decision::{Decision, DecisionError, Evaluation, MAX_RELOCATED, VehicleFrame, Verdict};
 pub use env::{EpisodeKind, ReplannerEnv};

@@ -1,9 +1,11 @@
 //! One replan as a flight stack runs it (thesis Alg. 4): detect a conflict on the remaining
-//! plan → insert the knot ū → let a [`Relocator`] move the control point(s) → check the result
-//! against every constraint (3.40)–(3.45), twice: the decision's fast scoring
-//! ([`Decision::evaluate`]) and then an independent direct evaluation of the new spline
-//! ([`check_plan`], A2.3 at every sample, every sensed obstacle). A plan is only ever returned as
-//! feasible when both accept it; otherwise the caller gets the unchanged plan and the reason.
+//! plan → insert the knot ū → let a [`Relocator`] move the control point(s) → build the new
+//! spline → check it against every constraint (3.40)–(3.45) by evaluating that spline itself at
+//! every constraint sample of the modified interval, against every sensed obstacle
+//! ([`Decision::score_plan`]). A plan is only ever returned when that check accepts it;
+//! otherwise the caller gets the unchanged plan and the reason. (The check is of the returned
+//! spline, not of a prediction: [`Decision::evaluate`]'s fast scoring, which searches use, is
+//! not consulted.)
 //!
 //! The new plan differs from the old one only on the modified interval (local support), which
 //! starts no earlier than u0 + δ (safety rule 3.33): the vehicle's next δ seconds never change.
@@ -11,7 +13,6 @@
 //! [`super::fly`] does on its next sensing tick) until the outcome is [`ReplanOutcome::Clear`].
 
 use super::conflict::{conflicts, first_conflict_group};
-use super::constraints::{Tolerance, check_plan};
 use super::flight::{CONFLICT_GROUP_RADIUS, Relocator};
 use super::{Decision, DecisionError, Evaluation, ReplannerConfig, Verdict, observation};
 use crate::bspline::{Point, SplineError, Trajectory};
@@ -63,8 +64,8 @@ pub struct Relocation {
     pub action: Vec<f32>,
     /// The world-frame displacement of each moved control point.
     pub displacements: Vec<Point>,
-    /// The fast scoring: verdict, agility cost (3.39), predicted clearance margin (m) and
-    /// limits margin (normalised slack of the tightest dynamic limit).
+    /// The check of the relocated spline: verdict, agility cost (3.39), clearance margin (m)
+    /// and limits margin (normalised slack of the tightest dynamic limit).
     pub evaluation: Evaluation,
 }
 
@@ -75,16 +76,13 @@ pub enum Rejection {
     SafetyRule,
     /// The relocated plan breaks this constraint.
     Constraint(Verdict),
-    /// The fast scoring accepted the plan but the direct check of the new spline found this
-    /// constraint broken (a borderline case decided by rounding); the plan is not returned.
-    Recheck(Verdict),
 }
 
 impl Rejection {
     pub fn name(self) -> &'static str {
         match self {
             Rejection::SafetyRule => "safety_rule",
-            Rejection::Constraint(v) | Rejection::Recheck(v) => v.name(),
+            Rejection::Constraint(v) => v.name(),
         }
     }
 }
@@ -166,7 +164,8 @@ pub fn replan(
     observation::write(&decision, cfg, observation);
     let action = relocator.relocate(&decision, observation);
     let displacements = decision.displacements(&action);
-    let evaluation = decision.evaluate(&displacements);
+    let new_plan = decision.apply(&displacements)?;
+    let evaluation = decision.score_plan(&new_plan)?;
     let relocation = Relocation {
         inserted_knot: decision.u_bar,
         moved: decision.moved.clone(),
@@ -179,19 +178,6 @@ pub fn replan(
             Rejection::Constraint(evaluation.verdict),
             Some(relocation),
         ));
-    }
-    let new_plan = decision.apply(&relocation.displacements)?;
-    let recheck = check_plan(
-        &new_plan,
-        decision.modified_interval(),
-        sensed,
-        &decision.limits,
-        decision.yaw,
-        cfg.samples_per_span,
-        Tolerance::EXACT,
-    )?;
-    if recheck != Verdict::Accepted {
-        return Ok(unchanged(Rejection::Recheck(recheck), Some(relocation)));
     }
     Ok(ReplanOutcome::Replanned {
         plan: new_plan,
