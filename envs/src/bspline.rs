@@ -399,15 +399,21 @@ impl BSpline {
     /// The spline with control point `index` moved by `v`, P̄ᵢ = Pᵢ + V (3.27); the curve
     /// becomes p̄(u) = p(u) + V B_{i,p}(u) (3.29).
     pub fn relocated(&self, index: usize, v: Point) -> Result<BSpline, SplineError> {
+        let mut moved = self.clone();
+        moved.relocate(index, v)?;
+        Ok(moved)
+    }
+
+    /// [`BSpline::relocated`] in place; on error the spline is unchanged.
+    pub fn relocate(&mut self, index: usize, v: Point) -> Result<(), SplineError> {
         self.check_index(index)?;
         if !v.iter().all(|c| c.is_finite()) {
             return Err(SplineError::NonFinite {
                 what: "a relocation vector",
             });
         }
-        let mut moved = self.clone();
-        moved.control_points[index] += v;
-        Ok(moved)
+        self.control_points[index] += v;
+        Ok(())
     }
 
     /// The nonzero basis functions of knot span `span` as polynomials in x = u − u_span

@@ -124,12 +124,20 @@ impl PlanarAttitude {
     /// sin²(max(|φ|, |θ|)) for acceleration `acc` (planar flight is never free fall: f has the
     /// vertical component g).
     pub fn tilt_sine_squared(&self, acc: nalgebra::Vector2<f64>) -> f64 {
+        let [(roll, f2), (pitch, pitch_f2)] = self.sine_squared_parts(acc);
+        (roll / f2).max(pitch / pitch_f2)
+    }
+
+    /// sin²φ and sin²θ as (numerator, denominator) pairs, ((a·e_φ)², ‖f‖²) and
+    /// ((a·e_θ)², (a·e_θ)² + g²), so that a caller comparing them with a limit need not divide.
+    pub fn sine_squared_parts(&self, acc: nalgebra::Vector2<f64>) -> [(f64, f64); 2] {
         let g2 = GRAVITY * GRAVITY;
         let roll = acc.dot(&self.roll_axis);
         let pitch = acc.dot(&self.pitch_axis);
-        let sin_roll2 = roll * roll / (acc.norm_squared() + g2);
-        let sin_pitch2 = pitch * pitch / (pitch * pitch + g2);
-        sin_roll2.max(sin_pitch2)
+        [
+            (roll * roll, acc.norm_squared() + g2),
+            (pitch * pitch, pitch * pitch + g2),
+        ]
     }
 
     /// ‖(p, q, r)‖² = ‖ż_B‖² for acceleration `acc` and jerk `jerk` (r = 0 at constant yaw).

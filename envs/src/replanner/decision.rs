@@ -297,6 +297,7 @@ impl Decision {
             None => choose_moved(&inserted.spline, u_bar, earliest, cfg.relocated_points)?,
         };
         let spans = modified_spans(&inserted, &moved, cfg.samples_per_span)?;
+        let basis_u_bar = basis_at(&inserted.spline, &moved, u_bar);
         let push = push_away(
             frame.left(),
             &inserted,
@@ -304,18 +305,14 @@ impl Decision {
             target,
             target_radius,
             cfg.clearance(),
-            &moved,
+            &basis_u_bar,
         );
         let action_origin = match cfg.action_origin {
             super::ActionOrigin::Zero => vec![Point::zeros(); moved.len()],
             super::ActionOrigin::PushAway => vec![push; moved.len()],
-            super::ActionOrigin::SmoothPush => smooth_push(
-                push,
-                &inserted,
-                &spans,
-                &moved,
-                &basis_at(&inserted.spline, &moved, u_bar),
-            ),
+            super::ActionOrigin::SmoothPush => {
+                smooth_push(push, &inserted, &spans, &moved, &basis_u_bar)
+            }
         };
         // Prefilter: an obstacle is relevant if a relocation within the action bound could
         // bring the modified interval (inside its control points' box) within the horizon.
@@ -388,7 +385,7 @@ impl Decision {
             self.target,
             self.target_radius,
             self.limits.clearance,
-            &self.moved,
+            &basis_at(&self.inserted.spline, &self.moved, self.u_bar),
         )
     }
 
@@ -528,7 +525,7 @@ impl Decision {
     pub fn apply(&self, displacements: &[Point]) -> Result<Trajectory, DecisionError> {
         let mut spline = self.inserted.spline.clone();
         for (&i, &v) in self.moved.iter().zip(displacements) {
-            spline = spline.relocated(i, v)?;
+            spline.relocate(i, v)?;
         }
         Ok(Trajectory::new(spline, self.inserted.duration())?)
     }
@@ -646,7 +643,7 @@ fn push_away(
     target: Point,
     target_radius: f64,
     clearance: f64,
-    moved: &[usize],
+    basis_at_u_bar: &[f64],
 ) -> Point {
     let spline = &inserted.spline;
     let Ok(at) = spline.point(u_bar) else {
@@ -661,7 +658,7 @@ fn push_away(
         left
     };
     let needed = target_radius + clearance + PUSH_AWAY_MARGIN - dist;
-    let basis: f64 = moved.iter().map(|&i| basis_value(spline, i, u_bar)).sum();
+    let basis: f64 = basis_at_u_bar.iter().sum();
     if needed <= 0.0 || basis <= 1e-9 {
         return Point::zeros();
     }

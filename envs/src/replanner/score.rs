@@ -90,12 +90,11 @@ impl<'a> Scorer<'a> {
         let speed2 = vel.norm_squared();
         let acc2 = acc.norm_squared();
         let jerk2 = jerk.norm_squared();
-        let tilt2 = self.attitude.tilt_sine_squared(*acc);
         self.min_speed2 = self.min_speed2.min(speed2);
         self.max_speed2 = self.max_speed2.max(speed2);
         self.max_acc2 = self.max_acc2.max(acc2);
         self.max_jerk2 = self.max_jerk2.max(jerk2);
-        self.max_tilt_sine2 = self.max_tilt_sine2.max(tilt2);
+
         if speed2 < l.v_min * l.v_min {
             self.flag(Verdict::TooSlow, speed2.sqrt() / l.v_min - 1.0);
         }
@@ -108,8 +107,19 @@ impl<'a> Scorer<'a> {
         if jerk2 > l.j_max * l.j_max {
             self.flag(Verdict::Jerk, 1.0 - jerk2.sqrt() / l.j_max);
         }
-        if tilt2 > self.tilt_sine2_limit {
-            self.flag(Verdict::Tilt, 1.0 - tilt2.sqrt().asin() / l.tilt_max);
+        // sin²φ = n/d and sin²θ: divide only where one raises the largest so far or breaks.
+        let parts = self.attitude.sine_squared_parts(*acc);
+        let mut broken = false;
+        for (n, d) in parts {
+            if n > self.max_tilt_sine2 * d {
+                self.max_tilt_sine2 = n / d;
+            }
+            broken |= n > self.tilt_sine2_limit * d;
+        }
+        if broken {
+            let [(rn, rd), (pn, pd)] = parts;
+            let tilt = (rn / rd).max(pn / pd).sqrt().asin();
+            self.flag(Verdict::Tilt, 1.0 - tilt / l.tilt_max);
         }
         let [ka, kj, kw] = self.cost_per_square;
         let rate2 = PlanarAttitude::body_rate_squared(*acc, *jerk);
