@@ -515,8 +515,9 @@ impl SpanPolynomials {
 #[derive(Debug, Clone)]
 pub struct SplineEvaluator<'a> {
     spline: &'a BSpline,
-    /// The most recently used span first.
     cached: [Option<(SpanPolynomials, [Point; ORDER])>; 2],
+    /// The slot used last.
+    recent: usize,
 }
 
 impl<'a> SplineEvaluator<'a> {
@@ -524,23 +525,26 @@ impl<'a> SplineEvaluator<'a> {
         Self {
             spline,
             cached: [None, None],
+            recent: 0,
         }
     }
 
     fn span_at(&mut self, u: f64) -> Result<&(SpanPolynomials, [Point; ORDER]), SplineError> {
         let span = self.spline.find_span(u)?;
-        let holds = |c: &Option<(SpanPolynomials, [Point; ORDER])>| {
-            c.as_ref().is_some_and(|(p, _)| p.span == span)
+        let holds = |slot: usize| {
+            self.cached[slot]
+                .as_ref()
+                .is_some_and(|(p, _)| p.span == span)
         };
-        if !holds(&self.cached[0]) {
-            self.cached.swap(0, 1);
-            if !holds(&self.cached[0]) {
+        if !holds(self.recent) {
+            self.recent = 1 - self.recent;
+            if !holds(self.recent) {
                 let poly = self.spline.span_polynomials(span)?;
                 let curve = poly.curve(&self.spline.control_points);
-                self.cached[0] = Some((poly, curve));
+                self.cached[self.recent] = Some((poly, curve));
             }
         }
-        match &self.cached[0] {
+        match &self.cached[self.recent] {
             Some(c) => Ok(c),
             None => Err(SplineError::IndexOutOfRange {
                 index: span,
