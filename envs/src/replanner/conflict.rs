@@ -105,7 +105,7 @@ pub fn conflicts(
 
 /// An upper bound on |dp/du| over knot span `k`: the largest derivative control point
 /// p (P_{i+1} − P_i)/(u_{i+p+1} − u_{i+1}), i = k−p … k−1 (A3.3), by the convex hull property.
-fn hull_speed(spline: &crate::bspline::BSpline, k: usize) -> f64 {
+pub fn hull_speed(spline: &crate::bspline::BSpline, k: usize) -> f64 {
     let p = spline.degree();
     let (cps, knots) = (spline.control_points(), spline.knots());
     (k - p..k)

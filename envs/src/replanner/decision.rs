@@ -665,42 +665,47 @@ fn push_away(
     dir * (needed / basis)
 }
 
-/// ū = argmin_{u ∈ [u0, 1]} ‖p(u) − target‖: a coarse scan of the remaining plan, then a
-/// golden-section refinement around the best sample. The scan visits the knot spans nearest
-/// first and skips every span whose control points' box (which holds it, by the strong convex
-/// hull property) is no nearer than the best sample so far: the same best sample as a scan of
-/// every span, at a fraction of the evaluations.
+/// ū = argmin_{u ∈ [u0, 1]} ‖p(u) − target‖: a coarse scan of the remaining plan, then
+/// Newton's method on d/du ‖p(u) − target‖² = 0 inside the scan's bracket around the best
+/// sample (bisection whenever a Newton step would leave it).
+///
+/// The scan visits the knot spans nearest first and skips every span that provably holds no
+/// point nearer than the best sample so far: its control points' box (which holds it, by the
+/// strong convex hull property) is no nearer, or its end points are too far for its speed bound
+/// V (‖p(u) − c‖ ≥ (‖p(a) − c‖ + ‖p(b) − c‖ − V (b − a))/2 on [a, b]). The best sample is the
+/// one a scan of every span finds, at a fraction of the evaluations.
 pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64, SplineError> {
     let u0 = u0.clamp(0.0, 1.0);
-    let mut curve = SplineEvaluator::new(spline);
-    let mut dist = |u: f64| curve.point(u).map(|p| (p - target).norm_squared());
     let steps = 8 * spline.len();
     let h = (1.0 - u0) / steps as f64;
     if h <= 0.0 {
         return Ok(u0);
     }
+    let mut curve = SplineEvaluator::new(spline);
     let grid = |i: usize| (u0 + h * i as f64).min(1.0);
     let p = spline.degree();
     let cps = spline.control_points();
-    let mut spans: Vec<(f64, f64, f64)> = spline
-        .spans()
-        .filter(|&(_, _, b)| b > u0)
-        .map(|(k, a, b)| {
-            let (lo, hi) = bounding_box(cps[k - p..=k].iter().copied());
-            ((target.sup(&lo).inf(&hi) - target).norm_squared(), a, b)
-        })
-        .collect();
+    let mut spans: Vec<(f64, f64, f64)> = Vec::new();
+    let mut at_start = (spline.point(u0)? - target).norm();
+    for (k, a, b) in spline.spans().filter(|&(_, _, b)| b > u0) {
+        let at_end = (spline.point(b)? - target).norm();
+        let (lo, hi) = bounding_box(cps[k - p..=k].iter().copied());
+        let to_box = (target.sup(&lo).inf(&hi) - target).norm();
+        let speed = super::conflict::hull_speed(spline, k);
+        let to_curve = 0.5 * (at_start + at_end - speed * (b - a.max(u0)));
+        let bound = to_box.max(to_curve).max(0.0);
+        spans.push((bound * bound, a, b));
+        at_start = at_end;
+    }
     spans.sort_by(|x, y| x.0.total_cmp(&y.0));
     // (u, squared distance) of the best grid sample; ties go to the smaller u, as in order.
-    let mut best = (u0, dist(u0)?);
+    let mut best = (u0, (curve.point(u0)? - target).norm_squared());
     for &(bound, a, b) in &spans {
         if bound >= best.1 {
             continue;
         }
-        let first = (((a - u0) / h).floor().max(1.0) as usize)
-            .saturating_sub(1)
-            .max(1);
-        for i in first..=steps {
+        let first = ((a - u0) / h).floor().max(1.0) as usize;
+        for i in first.saturating_sub(1).max(1)..=steps {
             let u = grid(i);
             if u >= b && b < 1.0 {
                 break;
@@ -708,33 +713,39 @@ pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64
             if u < a {
                 continue;
             }
-            let d = dist(u)?;
+            let d = (curve.point(u)? - target).norm_squared();
             if d < best.1 || (d == best.1 && u < best.0) {
                 best = (u, d);
             }
         }
     }
-    let (mut a, mut b) = ((best.0 - h).max(u0), (best.0 + h).min(1.0));
-    let g = 0.5 * (5f64.sqrt() - 1.0);
-    let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
-    let (mut fc, mut fd) = (dist(c)?, dist(d)?);
-    for _ in 0..60 {
-        if fc < fd {
-            b = d;
-            d = c;
-            fd = fc;
-            c = b - g * (b - a);
-            fc = dist(c)?;
+    // Newton on g(u) = (p − c)·p′ (half the derivative of the squared distance), safeguarded
+    // by the bracket [lo, hi] with g(lo) ≤ 0 ≤ g(hi) whenever the minimum is interior.
+    let (mut lo, mut hi) = ((best.0 - h).max(u0), (best.0 + h).min(1.0));
+    let mut u = best.0;
+    for _ in 0..50 {
+        let [q, dq, ddq, _] = curve.derivatives(u)?;
+        let g = (q - target).dot(&dq);
+        let slope = dq.norm_squared() + (q - target).dot(&ddq);
+        if g > 0.0 {
+            hi = u;
         } else {
-            a = c;
-            c = d;
-            fc = fd;
-            d = a + g * (b - a);
-            fd = dist(d)?;
+            lo = u;
+        }
+        let newton = u - g / slope;
+        let next = if slope > 0.0 && newton > lo && newton < hi {
+            newton
+        } else {
+            0.5 * (lo + hi)
+        };
+        let done = (next - u).abs() <= 1e-14 || hi - lo <= 1e-14;
+        u = next;
+        if done {
+            break;
         }
     }
-    let u = 0.5 * (a + b);
-    Ok(if dist(u)? <= best.1 { u } else { best.0 })
+    let d = (curve.point(u)? - target).norm_squared();
+    Ok(if d <= best.1 { u } else { best.0 })
 }
 
 /// Chooses `count` adjacent control points to relocate: among the windows whose every index
