@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 pub type Point = Vector2<f64>;
 
 /// Highest degree supported; evaluation works on fixed-size stack arrays of this bound.
-pub const MAX_DEGREE: usize = 9;
+pub const MAX_DEGREE: usize = 7;
 /// Smallest gap between distinct knots (the smallest normal f64, 2.2e-308): below it the
 /// reciprocal of a knot span overflows and evaluation would return NaN.
 pub const MIN_KNOT_GAP: f64 = f64::MIN_POSITIVE;

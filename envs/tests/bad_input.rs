@@ -26,7 +26,7 @@ fn degenerate_splines() {
     let cases: Vec<(Result<BSpline, SplineError>, &str)> = vec![
         (
             BSpline::clamped_uniform(0, pts(4)),
-            "degree 0 is not supported (1..=9)",
+            "degree 0 is not supported (1..=7)",
         ),
         (
             BSpline::clamped_uniform(3, pts(2)),

@@ -61,7 +61,7 @@ pub fn conflicts(
                 let o = &obstacles[i];
                 let nearest = o.center.sup(&lo).inf(&hi);
                 !found.iter().any(|&(j, _)| j == i)
-                    && (nearest - o.center).norm() < o.radius + clearance
+                    && (nearest - o.center).norm_squared() < (o.radius + clearance).powi(2)
             })
             .collect();
         if candidates.is_empty() {
@@ -73,6 +73,16 @@ pub fn conflicts(
         // disc is followed by none inside it before g / speed.
         let speed = hull_speed(spline, k);
         let a = a.max(u0);
+        // The whole span is out of reach when its start is farther from every candidate's disc
+        // than the span can travel: no polynomial needs building.
+        let start = spline.point(a)?;
+        let reach = speed * (b - a) * 1.001;
+        if candidates.iter().all(|&i| {
+            let o = &obstacles[i];
+            (start - o.center).norm() - (o.radius + clearance) > reach
+        }) {
+            continue;
+        }
         let count = span_samples(plan, a, b, samples_per_span);
         let h = (b - a) / count as f64;
         let mut pending = candidates;

@@ -71,7 +71,7 @@ impl<'a> Scorer<'a> {
 
     /// One sample: position, velocity, acceleration and jerk in real time, the quadrature weight
     /// `dt` (seconds) of the agility cost, and the obstacles it may be near.
-    #[inline]
+    #[inline(always)]
     pub fn add(&mut self, dt: f64, [pos, vel, acc, jerk]: &[Point; 4], obstacles: &[Obstacle]) {
         let l = self.limits;
         for o in obstacles {
@@ -163,6 +163,6 @@ pub fn obstacles_near(
     out.clear();
     out.extend(obstacles.iter().filter(|o| {
         let nearest = o.center.sup(&lo).inf(&hi);
-        (nearest - o.center).norm() < o.radius + clearance + CLEARANCE_HORIZON_M
+        (nearest - o.center).norm_squared() < (o.radius + clearance + CLEARANCE_HORIZON_M).powi(2)
     }));
 }
