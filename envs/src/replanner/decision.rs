@@ -176,6 +176,32 @@ struct ModifiedSpan {
     count: usize,
 }
 
+impl ModifiedSpan {
+    /// The span's constraint samples as (u, quadrature weight in seconds) for a plan lasting
+    /// `duration`; the last span of the interval adds its end, with weight 0.
+    fn samples(&self, last: bool, duration: f64) -> impl Iterator<Item = (f64, f64)> + '_ {
+        let ends = if last { self.count + 1 } else { self.count };
+        (0..ends).map(move |i| {
+            let dt = if i < self.count {
+                self.h * duration
+            } else {
+                0.0
+            };
+            (self.a + self.h * i as f64, dt)
+        })
+    }
+
+    /// Position, velocity, acceleration and jerk in real time (`scale` from
+    /// [`real_time_scale`]) at u of the curve whose polynomial on this span is `curve`.
+    fn state(&self, curve: &[Point; MAX_DEGREE + 1], u: f64, scale: &[f64; 4]) -> [Point; 4] {
+        let mut d = self.poly.curve_derivatives(curve, u);
+        for (dk, s) in d.iter_mut().zip(scale) {
+            *dk *= *s;
+        }
+        d
+    }
+}
+
 /// A replanning decision, ready to score and apply relocations.
 #[derive(Debug, Clone)]
 pub struct Decision {
@@ -466,23 +492,8 @@ impl Decision {
                 bounding_box(hull.iter().copied()),
                 &mut near,
             );
-            let ends = if n == last {
-                span.count + 1
-            } else {
-                span.count
-            };
-            for i in 0..ends {
-                let u = span.a + span.h * i as f64;
-                let mut d = span.poly.curve_derivatives(&curve, u);
-                for (dk, s) in d.iter_mut().zip(scale) {
-                    *dk *= s;
-                }
-                let dt = if i < span.count {
-                    span.h * plan.duration()
-                } else {
-                    0.0
-                };
-                scorer.add(dt, &d, &near);
+            for (u, dt) in span.samples(n == last, plan.duration()) {
+                scorer.add(dt, &span.state(&curve, u, &scale), &near);
             }
         }
         Ok(scorer.finish())
@@ -499,18 +510,8 @@ impl Decision {
         let last = self.spans.len() - 1;
         for (n, span) in self.spans.iter().enumerate() {
             let curve = span.poly.curve(cps);
-            let ends = if n == last {
-                span.count + 1
-            } else {
-                span.count
-            };
-            for i in 0..ends {
-                let u = span.a + span.h * i as f64;
-                let dt = if i < span.count { span.h * t } else { 0.0 };
-                let mut base = span.poly.curve_derivatives(&curve, u);
-                for (b, s) in base.iter_mut().zip(scale) {
-                    *b *= s;
-                }
+            for (u, dt) in span.samples(n == last, t) {
+                let base = span.state(&curve, u, &scale);
                 let mut basis = [[0.0; 4]; MAX_RELOCATED];
                 for (slot, &i) in basis.iter_mut().zip(&self.moved) {
                     *slot = moved_basis(&span.poly, i, u, &scale);
