@@ -4,9 +4,10 @@
 //! [`super::Decision::score_plan`] (the relocated spline itself, the check [`super::replan`]
 //! returns a plan on).
 //!
-//! A sample costs no square root and no trigonometry unless a constraint breaks there: speed,
-//! acceleration, jerk and obstacle distance are compared squared, the tilt on squared sines
-//! ([`PlanarAttitude`]), and the margins come from the extremes at the end.
+//! A sample costs no trigonometry, and a square root only where an obstacle distance lowers the
+//! clearance margin or a constraint breaks: speed, acceleration, jerk and obstacle distance are
+//! compared squared, the tilt on squared sines ([`PlanarAttitude`]), and the limits margin comes
+//! from the extremes at the end.
 
 use super::{AgilityWeights, Evaluation, Limits, Verdict};
 use crate::bspline::Point;
@@ -37,7 +38,7 @@ pub struct Scorer<'a> {
 }
 
 impl<'a> Scorer<'a> {
-    pub fn new(limits: &'a Limits, weights: &'a AgilityWeights, yaw: f64) -> Self {
+    pub fn new(limits: &'a Limits, weights: &AgilityWeights, yaw: f64) -> Self {
         let tilt_sine = limits.tilt_max.min(std::f64::consts::FRAC_PI_2).sin();
         let w = weights;
         Self {
