@@ -2,10 +2,11 @@
 //!
 //! * `inference/*`: one observation through a shipped policy on the fast path
 //!   ([`FastPolicy::act_into`]) and, for scale, Burn's forward ([`Policy::act`]).
-//! * `replan/*`: a full [`Replanner::replan`] — detection, knot insertion, the policy, the fast
-//!   constraint scoring, the new spline and the independent re-check — on the first conflicts
-//!   of real forest flights (`default` preset, ρ = 0.1), cycling through them; then its stages
-//!   one by one, to show where the time goes.
+//! * `replan/*`: a full [`Replanner::replan`] — detection, knot insertion, the policy, the new
+//!   spline and its check — on the first conflicts of real forest flights (`default` preset,
+//!   ρ = 0.1), cycling through them; then its stages one by one, to show where the time goes.
+//! * `search/evaluate-candidate`: one candidate scored by the fast path a search uses
+//!   ([`Decision::evaluate`], the decision's samples already built).
 //! * `tracker/command`: one [`Tracker::command`] of the shipped tracker.
 //!
 //! Before criterion runs, the per-call replan latency distribution (p50, p99, max over every
