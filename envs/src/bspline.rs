@@ -27,6 +27,23 @@ pub const MAX_DEGREE: usize = 7;
 pub const MIN_KNOT_GAP: f64 = f64::MIN_POSITIVE;
 const ORDER: usize = MAX_DEGREE + 1;
 
+/// Calls `$kernel::<P>(args)` for the degree `$p` in 1..=[`MAX_DEGREE`] (a compile-time P, so
+/// that the kernel's loops unroll), or evaluates `$otherwise` for any other degree.
+macro_rules! for_degree {
+    ($p:expr, $kernel:ident($($arg:expr),*), $otherwise:expr) => {
+        match $p {
+            1 => $kernel::<1>($($arg),*),
+            2 => $kernel::<2>($($arg),*),
+            3 => $kernel::<3>($($arg),*),
+            4 => $kernel::<4>($($arg),*),
+            5 => $kernel::<5>($($arg),*),
+            6 => $kernel::<6>($($arg),*),
+            7 => $kernel::<7>($($arg),*),
+            _ => $otherwise,
+        }
+    };
+}
+
 /// What can be wrong with a spline or with a request to one.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SplineError {
@@ -276,9 +293,7 @@ impl BSpline {
     /// BasisFuns (A2.2, thesis Alg. 2): `out[j]` = B_{span−p+j,p}(u) for j = 0..=p.
     pub fn basis_functions(&self, u: f64, out: &mut [f64; ORDER]) -> Result<usize, SplineError> {
         let span = self.find_span(u)?;
-        let mut ders = [[0.0; ORDER]; ORDER];
-        ders_basis_funs(&self.knots, self.degree, span, u, 0, &mut ders);
-        *out = ders[0];
+        *out = self.span_basis(self.degree, span)?.at(u);
         Ok(span)
     }
 
@@ -304,9 +319,13 @@ impl BSpline {
 
     /// The curve point p(u) (thesis Alg. 3).
     pub fn point(&self, u: f64) -> Result<Point, SplineError> {
-        let mut d = [Point::zeros(); 1];
-        self.derivatives(u, &mut d)?;
-        Ok(d[0])
+        let mut basis = [0.0; ORDER];
+        let span = self.basis_functions(u, &mut basis)?;
+        let first = span - self.degree;
+        Ok(self.control_points[first..=span]
+            .iter()
+            .zip(basis)
+            .fold(Point::zeros(), |acc, (c, b)| acc + c * b))
     }
 
     /// p(u) and its normalised derivatives (3.25): `out[k]` = dᵏp/duᵏ for k < out.len(),
@@ -447,6 +466,90 @@ impl BSpline {
         })
     }
 
+    /// The curve's own polynomial on the non-empty knot span `span` ([`SpanCurve`]): its
+    /// Taylor expansion at u_span, from the span's derivative control points (A3.3) and the
+    /// basis functions of every lower degree at u_span (the triangle of A2.2), as A3.4 combines
+    /// them — O(p²) work, against O(p³) for [`BSpline::span_polynomials`].
+    pub fn span_curve(&self, span: usize) -> Result<SpanCurve, SplineError> {
+        let p = self.degree;
+        let knots = &self.knots;
+        if span < p || span >= self.len() || knots[span + 1] <= knots[span] {
+            return Err(SplineError::IndexOutOfRange {
+                index: span,
+                count: self.len(),
+            });
+        }
+        let start = knots[span];
+        let window = knot_window(knots, p, span);
+        let mut points = [Point::zeros(); ORDER];
+        for (q, c) in points.iter_mut().zip(&self.control_points[span - p..=span]) {
+            *q = *c;
+        }
+        let coefficients = for_degree!(p, taylor_on_span(&window, points), points);
+        Ok(SpanCurve {
+            span,
+            start,
+            end: knots[span + 1],
+            degree: p,
+            coefficients,
+        })
+    }
+
+    /// The degree-q B-splines of this spline's knots that are nonzero on the non-empty knot
+    /// span `span` ([`SpanBasis`]; q ≤ p, so the knots around the span suffice). With
+    /// [`BasisDerivative`] they give a basis function's derivatives.
+    pub fn span_basis(&self, q: usize, span: usize) -> Result<SpanBasis, SplineError> {
+        if q > self.degree
+            || span < self.degree
+            || span >= self.len()
+            || self.knots[span + 1] <= self.knots[span]
+        {
+            return Err(SplineError::IndexOutOfRange {
+                index: span,
+                count: self.len(),
+            });
+        }
+        let window = knot_window(&self.knots, q, span);
+        let inverse = for_degree!(q, reciprocals(&window), [[0.0; ORDER]; ORDER]);
+        Ok(SpanBasis {
+            degree: q,
+            window,
+            inverse,
+        })
+    }
+
+    /// The `order`-th u-derivative of the basis function B_{i,p} as a combination of the
+    /// degree-(p−order) B-splines of the same knots ([`BasisDerivative`]).
+    pub fn basis_derivative(&self, i: usize, order: usize) -> Result<BasisDerivative, SplineError> {
+        self.check_index(i)?;
+        let p = self.degree;
+        if order > p {
+            return Err(SplineError::UnsupportedDegree { degree: order });
+        }
+        // (Σₗ cₗ B_{l,q})′ = Σₗ q (cₗ − cₗ₋₁)/(u_{l+q} − u_l) B_{l,q−1}, from B_{i,p} itself.
+        let mut weights = [0.0; ORDER];
+        weights[0] = 1.0;
+        for step in 1..=order {
+            let q = p + 1 - step;
+            for l in (0..=step).rev() {
+                let previous = if l > 0 { weights[l - 1] } else { 0.0 };
+                let du = self.knots[i + l + q] - self.knots[i + l];
+                // A zero difference belongs to a B_{l,q−1} that vanishes everywhere.
+                weights[l] = if du > 0.0 {
+                    q as f64 * (weights[l] - previous) / du
+                } else {
+                    0.0
+                };
+            }
+        }
+        Ok(BasisDerivative {
+            index: i,
+            order,
+            lower_degree: p - order,
+            weights,
+        })
+    }
+
     /// The non-empty knot spans as (span index k, u_k, u_{k+1}).
     pub fn spans(&self) -> impl Iterator<Item = (usize, f64, f64)> + '_ {
         (self.degree..self.len())
@@ -509,13 +612,136 @@ impl SpanPolynomials {
     }
 }
 
-/// Evaluates one spline at many parameters through [`SpanPolynomials`], keeping the polynomials
-/// of the two spans last used: sweeping u through a span, or searching back and forth across a
-/// knot, costs one A2.3 per span and a Horner evaluation per point.
+/// The degree-q B-splines nonzero on one knot span ([`BSpline::span_basis`]), with the knot
+/// differences' reciprocals taken once for evaluating them at many parameters.
+#[derive(Debug, Clone)]
+pub struct SpanBasis {
+    degree: usize,
+    window: [f64; 2 * ORDER],
+    inverse: [[f64; ORDER]; ORDER],
+}
+
+impl SpanBasis {
+    /// `out[r]` = B_{span−q+r, q}(u), r = 0..=q (A2.2).
+    pub fn at(&self, u: f64) -> [f64; ORDER] {
+        let (window, inverse) = (&self.window, &self.inverse);
+        let mut constant = [0.0; ORDER];
+        constant[0] = 1.0;
+        for_degree!(self.degree, basis_on_span(window, inverse, u), constant)
+    }
+}
+
+/// B_{i,p}⁽ᵏ⁾ = Σₗ wₗ B_{i+l, p−k}, l = 0..=k ([`BSpline::basis_derivative`]): evaluated from
+/// the degree-(p−k) basis functions of a span ([`SpanBasis`]), a basis
+/// function's derivative costs k+1 multiply-adds at each parameter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BasisDerivative {
+    index: usize,
+    order: usize,
+    /// p − order: the degree of the B-splines it combines.
+    lower_degree: usize,
+    weights: [f64; ORDER],
+}
+
+impl BasisDerivative {
+    /// The degree of the B-splines it combines, p − order.
+    pub fn lower_degree(&self) -> usize {
+        self.lower_degree
+    }
+
+    /// The derivative at the parameter where `lower` = [`SpanBasis::at`] of
+    /// [`Self::lower_degree`] on knot span `span`.
+    pub fn at(&self, span: usize, lower: &[f64; ORDER]) -> f64 {
+        let q = self.lower_degree;
+        // lower[r] is B_{span−q+r, q}; weight l belongs to B_{index+l, q}.
+        (0..=self.order)
+            .filter_map(|l| {
+                let m = self.index + l;
+                (m + q >= span && m <= span).then(|| self.weights[l] * lower[m + q - span])
+            })
+            .sum()
+    }
+}
+
+/// The curve on one knot span k as a polynomial: p(u) = Σₘ cₘ xᵐ, x = u − u_k, with
+/// cₘ = p⁽ᵐ⁾(u_k)/m! ([`BSpline::span_curve`]). Exact on the span; a sample costs a Horner
+/// evaluation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpanCurve {
+    pub span: usize,
+    /// The span [u_k, u_{k+1}).
+    pub start: f64,
+    pub end: f64,
+    degree: usize,
+    coefficients: [Point; ORDER],
+}
+
+impl SpanCurve {
+    /// p(u).
+    pub fn point(&self, u: f64) -> Point {
+        let x = u - self.start;
+        self.coefficients[..=self.degree]
+            .iter()
+            .rev()
+            .fold(Point::zeros(), |acc, c| acc * x + c)
+    }
+
+    /// p(u) and its first three u-derivatives.
+    pub fn derivatives(&self, u: f64) -> [Point; 4] {
+        horner_derivatives(&self.coefficients[..=self.degree], u - self.start)
+    }
+
+    /// The degree.
+    pub fn degree(&self) -> usize {
+        self.degree
+    }
+
+    /// The Bézier control points b₀…b_p of the curve on [start, end] (the first p+1 entries):
+    /// p(u) = Σₖ bₖ C(p,k) tᵏ(1−t)ᵖ⁻ᵏ, t = (u − start)/(end − start), so the span lies in
+    /// their convex hull, a tighter one than the B-spline control points'. From the Taylor
+    /// coefficients: bₖ = Σ_{i≤k} C(k,i)/C(p,i) cᵢ Lⁱ, L = end − start.
+    pub fn bezier(&self) -> [Point; ORDER] {
+        let p = self.degree;
+        let length = self.end - self.start;
+        let mut scaled = self.coefficients;
+        let mut power = 1.0;
+        for c in scaled.iter_mut().take(p + 1) {
+            *c *= power;
+            power *= length;
+        }
+        let mut out = [Point::zeros(); ORDER];
+        for (k, b) in out.iter_mut().enumerate().take(p + 1) {
+            for (i, c) in scaled.iter().enumerate().take(k + 1) {
+                *b += c * (BINOMIAL[k][i] / BINOMIAL[p][i]);
+            }
+        }
+        out
+    }
+}
+
+/// BINOMIAL[n][k] = C(n, k) for n < ORDER (Pascal's triangle).
+const BINOMIAL: [[f64; ORDER]; ORDER] = {
+    let mut t = [[0.0; ORDER]; ORDER];
+    let mut n = 0;
+    while n < ORDER {
+        t[n][0] = 1.0;
+        let mut k = 1;
+        while k <= n {
+            t[n][k] = t[n - 1][k - 1] + t[n - 1][k];
+            k += 1;
+        }
+        n += 1;
+    }
+    t
+};
+
+/// Evaluates one spline at many parameters through [`SpanCurve`]s, keeping the two spans last
+/// used: sweeping u through a span, or searching back and forth across a knot, costs one
+/// [`BSpline::span_curve`] per span and a Horner evaluation per point.
 #[derive(Debug, Clone)]
 pub struct SplineEvaluator<'a> {
     spline: &'a BSpline,
-    cached: [Option<(SpanPolynomials, [Point; ORDER])>; 2],
+    cached: [Option<SpanCurve>; 2],
     /// The slot used last.
     recent: usize,
 }
@@ -529,44 +755,33 @@ impl<'a> SplineEvaluator<'a> {
         }
     }
 
-    fn span_at(&mut self, u: f64) -> Result<&(SpanPolynomials, [Point; ORDER]), SplineError> {
-        let span = self.spline.find_span(u)?;
-        let holds = |slot: usize| {
-            self.cached[slot]
-                .as_ref()
-                .is_some_and(|(p, _)| p.span == span)
+    fn span_at(&mut self, u: f64) -> Result<&SpanCurve, SplineError> {
+        // The span FindSpan would give: [start, end), or the last span's end u = 1.
+        let holds = |slot: &Option<SpanCurve>| {
+            slot.as_ref()
+                .is_some_and(|c| c.start <= u && (u < c.end || (u == 1.0 && c.end == 1.0)))
         };
-        if !holds(self.recent) {
+        if !holds(&self.cached[self.recent]) {
             self.recent = 1 - self.recent;
-            if !holds(self.recent) {
-                let poly = self.spline.span_polynomials(span)?;
-                let curve = poly.curve(&self.spline.control_points);
-                self.cached[self.recent] = Some((poly, curve));
+            if !holds(&self.cached[self.recent]) {
+                let span = self.spline.find_span(u)?;
+                self.cached[self.recent] = Some(self.spline.span_curve(span)?);
             }
         }
         match &self.cached[self.recent] {
             Some(c) => Ok(c),
-            None => Err(SplineError::IndexOutOfRange {
-                index: span,
-                count: self.spline.len(),
-            }),
+            None => Err(SplineError::ParameterOutOfRange { u }),
         }
     }
 
     /// p(u).
     pub fn point(&mut self, u: f64) -> Result<Point, SplineError> {
-        let (poly, curve) = self.span_at(u)?;
-        let x = u - poly.start;
-        Ok(curve[..=poly.degree]
-            .iter()
-            .rev()
-            .fold(Point::zeros(), |acc, c| acc * x + c))
+        Ok(self.span_at(u)?.point(u))
     }
 
     /// p(u) and its first three u-derivatives.
     pub fn derivatives(&mut self, u: f64) -> Result<[Point; 4], SplineError> {
-        let (poly, curve) = self.span_at(u)?;
-        Ok(poly.curve_derivatives(curve, u))
+        Ok(self.span_at(u)?.derivatives(u))
     }
 }
 
@@ -687,6 +902,95 @@ fn find_span(knots: &[f64], degree: usize, n: usize, u: f64) -> usize {
         mid = (low + high) / 2;
     }
     mid
+}
+
+/// The knots a degree-p basis on knot span `span` depends on, u_{span−p+1} … u_{span+p}, as
+/// `window[j]` = u_{span−p+1+j} (so u_{span+e} = window[p − 1 + e]).
+fn knot_window(knots: &[f64], p: usize, span: usize) -> [f64; 2 * ORDER] {
+    let mut window = [0.0; 2 * ORDER];
+    if p > 0 {
+        for (w, k) in window.iter_mut().zip(&knots[span + 1 - p..=span + p]) {
+            *w = *k;
+        }
+    }
+    window
+}
+
+/// `out[l][e]` = 1/(u_{span+e+1} − u_{span+e+1−l}) for 0 ≤ e < l ≤ P, from a [`knot_window`]:
+/// the knot differences both A2.2 and A3.3 divide by. Each spans [u_span, u_span+1], so none is
+/// zero on a non-empty span.
+fn reciprocals<const P: usize>(window: &[f64; 2 * ORDER]) -> [[f64; ORDER]; ORDER] {
+    let mut inverse = [[0.0; ORDER]; ORDER];
+    for l in 1..=P {
+        for e in 0..l {
+            inverse[l][e] = 1.0 / (window[P + e] - window[P + e - l]);
+        }
+    }
+    inverse
+}
+
+/// AllBasisFuns (P&T §3, A2.2's recurrence): `out[q][r]` = B_{span−q+r, q}(u) for every degree
+/// q ≤ P, from a [`knot_window`] and its [`reciprocals`].
+fn basis_triangle<const P: usize>(
+    window: &[f64; 2 * ORDER],
+    inverse: &[[f64; ORDER]; ORDER],
+    u: f64,
+) -> [[f64; ORDER]; ORDER] {
+    let mut out = [[0.0; ORDER]; ORDER];
+    out[0][0] = 1.0;
+    for q in 1..=P {
+        let mut saved = 0.0;
+        for r in 0..q {
+            // right + left = u_{span+r+1} − u_{span+r+1−q}.
+            let (right, left) = (window[P + r] - u, u - window[P + r - q]);
+            let temp = out[q - 1][r] * inverse[q][r];
+            out[q][r] = saved + right * temp;
+            saved = left * temp;
+        }
+        out[q][q] = saved;
+    }
+    out
+}
+
+/// The degree-P basis functions nonzero on a knot span at u ([`SpanBasis::at`]).
+fn basis_on_span<const P: usize>(
+    window: &[f64; 2 * ORDER],
+    inverse: &[[f64; ORDER]; ORDER],
+    u: f64,
+) -> [f64; ORDER] {
+    basis_triangle::<P>(window, inverse, u)[P]
+}
+
+/// The Taylor coefficients at u_span of a degree-P curve on knot span `span`
+/// ([`BSpline::span_curve`]), from its [`knot_window`] and `points[i]` = P_{span−P+i}, i ≤ P:
+///
+/// * lower[q][r] = B_{span−q+r, q}(u_span) for every degree q ≤ P ([`basis_triangle`]);
+/// * the m-th derivative's control points, updated in place (A3.3):
+///   Q⁽ᵐ⁾ᵢ = (P−m+1)(Q⁽ᵐ⁻¹⁾ᵢ₊₁ − Q⁽ᵐ⁻¹⁾ᵢ)/(u_{span+i+1} − u_{span+i+m−P});
+/// * p⁽ᵐ⁾(u_span) = Σᵢ Q⁽ᵐ⁾ᵢ B_{·, P−m}(u_span) (A3.4), and cₘ = p⁽ᵐ⁾(u_span)/m!.
+fn taylor_on_span<const P: usize>(
+    window: &[f64; 2 * ORDER],
+    mut points: [Point; ORDER],
+) -> [Point; ORDER] {
+    let inverse = reciprocals::<P>(window);
+    let lower = basis_triangle::<P>(window, &inverse, window[P - 1]);
+    let mut coefficients = [Point::zeros(); ORDER];
+    let mut factorial = 1.0;
+    for m in 0..=P {
+        let l = P - m + 1;
+        if m > 0 {
+            for i in 0..l {
+                points[i] = (points[i + 1] - points[i]) * (l as f64 * inverse[l][i]);
+            }
+            factorial *= m as f64;
+        }
+        let mut derivative = Point::zeros();
+        for i in 0..l {
+            derivative += points[i] * lower[P - m][i];
+        }
+        coefficients[m] = derivative / factorial;
+    }
+    coefficients
 }
 
 /// A2.3 DersBasisFuns: `ders[k][j]` = k-th derivative of B_{span−p+j,p}(u), k ≤ order.

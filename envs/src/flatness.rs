@@ -140,6 +140,20 @@ impl PlanarAttitude {
         ]
     }
 
+    /// An upper bound on sin²(max(|φ|, |θ|)) for every acceleration in the convex hull of
+    /// `hull`: with X = max |b·e| over the hull's points for e = e_φ or e_θ, sin² ≤ X²/(X² + g²)
+    /// for both (‖f‖² ≥ (a·e_φ)² + g², and x²/(x² + g²) grows with |x|).
+    pub fn tilt_sine_squared_bound(&self, hull: &[nalgebra::Vector2<f64>]) -> f64 {
+        let g2 = GRAVITY * GRAVITY;
+        [self.roll_axis, self.pitch_axis]
+            .into_iter()
+            .map(|axis| {
+                let x = hull.iter().map(|b| b.dot(&axis).abs()).fold(0.0, f64::max);
+                x * x / (x * x + g2)
+            })
+            .fold(0.0, f64::max)
+    }
+
     /// ‖(p, q, r)‖² = ‖ż_B‖² for acceleration `acc` and jerk `jerk` (r = 0 at constant yaw).
     pub fn body_rate_squared(acc: nalgebra::Vector2<f64>, jerk: nalgebra::Vector2<f64>) -> f64 {
         let f2 = acc.norm_squared() + GRAVITY * GRAVITY;

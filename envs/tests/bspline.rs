@@ -615,8 +615,10 @@ proptest! {
             let mut d = [[0.0; ORDER]; ORDER];
             let span2 = s.basis_derivatives(u, 5, &mut d).unwrap();
             prop_assert_eq!(span2, span);
+            // The same values up to rounding (A2.2 takes the knot differences directly, A2.3
+            // as the sum of its left and right differences).
             for j in 0..=p {
-                prop_assert!((d[0][j] - b[j]).abs() <= 1e-15);
+                prop_assert!((d[0][j] - b[j]).abs() <= 1e-14);
             }
             for (k, row) in d.iter().enumerate().take(6).skip(1) {
                 let sum: f64 = row[..=p].iter().sum();
@@ -1141,7 +1143,8 @@ fn end_knot_multiplicity_above_p_plus_one_is_rejected() {
 }
 
 /// The per-span polynomials (Taylor expansion at the span start) give the same basis functions
-/// and curve derivatives as A2.3, everywhere on every span.
+/// and curve derivatives as A2.3, everywhere on every span, and so does the curve's own
+/// polynomial built from the derivative control points (`span_curve`).
 #[test]
 fn span_polynomials_equal_a2_3() {
     let points: Vec<Point> = (0..11)
@@ -1159,7 +1162,13 @@ fn span_polynomials_equal_a2_3() {
             let mut want = [Point::zeros(); 4];
             spline.derivatives(u.min(1.0), &mut want).unwrap();
             let got = poly.curve_derivatives(&curve, u);
-            for (order, (g, w)) in got.iter().zip(&want).enumerate() {
+            let direct = spline.span_curve(k).unwrap().derivatives(u);
+            for (order, ((g, d), w)) in got.iter().zip(&direct).zip(&want).enumerate() {
+                let tol = 1e-9 * (1.0 + w.norm());
+                assert!(
+                    (d - w).norm() < tol,
+                    "span_curve: span {k}, u {u}, order {order}: {d} vs {w}"
+                );
                 let tol = 1e-9 * (1.0 + w.norm());
                 assert!(
                     (g - w).norm() < tol,
@@ -1182,6 +1191,8 @@ fn span_polynomials_equal_a2_3() {
             }
         }
     }
+    // Not a non-empty span: the clamped start's empty spans, and past the end.
+    assert!(spline.span_curve(0).is_err() && spline.span_curve(spline.len()).is_err());
 }
 
 /// The span-caching evaluator agrees with A2.3 at arbitrary parameters in any order.
@@ -1206,4 +1217,47 @@ fn spline_evaluator_equals_a2_3() {
         assert!((evaluator.point(u).unwrap() - want[0]).norm() < 1e-9);
     }
     assert!(evaluator.point(1.5).is_err() && evaluator.point(f64::NAN).is_err());
+}
+
+/// A basis function's derivatives as combinations of the lower-degree B-splines equal A2.3's,
+/// on every span, for every basis function and order.
+#[test]
+fn basis_derivatives_from_lower_degree_equal_a2_3() {
+    let points: Vec<Point> = (0..10)
+        .map(|i| Point::new(i as f64, ((i * 5) % 3) as f64))
+        .collect();
+    let spline = BSpline::clamped_uniform(6, points)
+        .unwrap()
+        .insert_knot(0.61)
+        .unwrap()
+        .insert_knot(0.61)
+        .unwrap();
+    let p = spline.degree();
+    for order in 0..=3 {
+        for i in 0..spline.len() {
+            let derivative = spline.basis_derivative(i, order).unwrap();
+            assert_eq!(derivative.lower_degree(), p - order);
+            for (k, a, b) in spline.spans() {
+                for s in 0..7 {
+                    let u = a + (b - a) * s as f64 / 7.0;
+                    let lower = spline.span_basis(p - order, k).unwrap().at(u);
+                    let mut ders = [[0.0; MAX_DEGREE + 1]; MAX_DEGREE + 1];
+                    spline.basis_derivatives(u, order, &mut ders).unwrap();
+                    let want = if i + p >= k && i <= k {
+                        ders[order][i + p - k]
+                    } else {
+                        0.0
+                    };
+                    let got = derivative.at(k, &lower);
+                    assert!(
+                        (got - want).abs() <= 1e-9 * (1.0 + want.abs()),
+                        "B_{i} order {order}, span {k}, u {u}: {got} vs {want}"
+                    );
+                }
+            }
+        }
+    }
+    assert!(spline.basis_derivative(spline.len(), 1).is_err());
+    assert!(spline.basis_derivative(0, p + 1).is_err());
+    assert!(spline.span_basis(p + 1, p).is_err() && spline.span_basis(p, 0).is_err());
 }

@@ -75,6 +75,7 @@ fn fast_scoring_and_the_scoring_of_the_new_spline_agree_with_a_direct_check() {
     let cfg = roomy();
     let mut rng = StdRng::seed_from_u64(11);
     let mut seen = std::collections::HashSet::new();
+    let (mut certified, mut tightest) = (0, 0.0f64);
     for seed in 0..40 {
         let d = decision_for(&cfg, seed);
         // Random actions of several sizes, and a lateral sweep (the same sideways push on every
@@ -109,9 +110,16 @@ fn fast_scoring_and_the_scoring_of_the_new_spline_agree_with_a_direct_check() {
             assert_eq!(scored.verdict, direct, "seed {seed}, action {action:?}");
             let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * (1.0 + a.abs().max(b.abs()));
             assert!(close(scored.agility_cost, fast.agility_cost), "seed {seed}");
-            assert!(close(scored.clearance_margin, fast.clearance_margin));
-            assert!(close(scored.limits_margin, fast.limits_margin));
             assert!(close(scored.violation, fast.violation));
+            // Where the Bézier hulls prove a span, its margins are their bounds: never above the
+            // sampled ones.
+            let at_most = |a: f64, b: f64| a <= b + 1e-9 * (1.0 + b.abs());
+            assert!(at_most(scored.clearance_margin, fast.clearance_margin));
+            assert!(at_most(scored.limits_margin, fast.limits_margin));
+            if scored.is_feasible() {
+                certified += 1;
+                tightest = tightest.max(fast.limits_margin - scored.limits_margin);
+            }
             seen.insert(fast.verdict);
         }
         assert_eq!(
@@ -123,6 +131,11 @@ fn fast_scoring_and_the_scoring_of_the_new_spline_agree_with_a_direct_check() {
     assert!(
         seen.contains(&Verdict::Accepted) && seen.len() >= 2,
         "verdicts seen: {seen:?}"
+    );
+    // The proofs' bounds stay close to the samples (0.068 of the normalised slack at most here).
+    assert!(
+        certified > 0 && tightest < 0.1,
+        "{certified} feasible, limits margins up to {tightest} below the sampled"
     );
 }
 

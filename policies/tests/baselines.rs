@@ -212,7 +212,7 @@ fn smooth_push_moves_the_curve_at_u_bar_as_far_with_less_jerk() {
             continue; // already clear at ū
         }
         pushed += 1;
-        let smooth = d.smooth_push();
+        let smooth = d.smooth_push().unwrap();
         let uniform = vec![push; d.moved.len()];
         // Every point moves along the push-away's direction.
         for v in &smooth {

@@ -12,7 +12,8 @@
 use super::score::{Scorer, obstacles_near};
 use super::{Limits, ReplannerConfig};
 use crate::bspline::{
-    BSpline, MAX_DEGREE, Point, SpanPolynomials, SplineError, SplineEvaluator, Trajectory,
+    BSpline, MAX_DEGREE, Point, SpanCurve, SpanPolynomials, SplineError, SplineEvaluator,
+    Trajectory,
 };
 use crate::forest::Obstacle;
 use serde::{Deserialize, Serialize};
@@ -155,11 +156,11 @@ impl VehicleFrame {
     }
 }
 
-/// Precomputed values at one constraint sample.
+/// Precomputed values at one constraint sample or quadrature node.
 #[derive(Debug, Clone)]
 struct Sample {
-    /// Quadrature weight, seconds.
-    dt: f64,
+    /// Quadrature weight, seconds (0 at a constraint sample).
+    weight: f64,
     /// Base curve's position, velocity, acceleration, jerk (real time).
     base: [Point; 4],
     /// basis[j][k]: k-th real-time derivative of the j-th moved basis function.
@@ -170,31 +171,36 @@ struct Sample {
 /// `h` apart from `a` (normalised time).
 #[derive(Debug, Clone)]
 struct ModifiedSpan {
-    poly: SpanPolynomials,
+    /// The knot span's index k.
+    span: usize,
+    /// The inserted plan's curve on the span.
+    base: SpanCurve,
     a: f64,
     h: f64,
     count: usize,
 }
 
 impl ModifiedSpan {
-    /// The span's constraint samples as (u, quadrature weight in seconds) for a plan lasting
-    /// `duration`; the last span of the interval adds its end, with weight 0.
-    fn samples(&self, last: bool, duration: f64) -> impl Iterator<Item = (f64, f64)> + '_ {
+    /// The span's constraint samples (normalised time); the last span of the interval adds its
+    /// end.
+    fn samples(&self, last: bool) -> impl Iterator<Item = f64> + '_ {
         let ends = if last { self.count + 1 } else { self.count };
-        (0..ends).map(move |i| {
-            let dt = if i < self.count {
-                self.h * duration
-            } else {
-                0.0
-            };
-            (self.a + self.h * i as f64, dt)
-        })
+        (0..ends).map(move |i| self.a + self.h * i as f64)
+    }
+
+    /// The span's Gauss–Legendre nodes for the agility cost (3.39): (u, weight in seconds) for
+    /// a plan lasting `duration`.
+    fn quadrature(&self, duration: f64) -> impl Iterator<Item = (f64, f64)> + '_ {
+        let half = 0.5 * self.h * self.count as f64;
+        GAUSS_LEGENDRE_5
+            .iter()
+            .map(move |&(x, w)| (self.a + half * (1.0 + x), w * half * duration))
     }
 
     /// Position, velocity, acceleration and jerk in real time (`scale` from
-    /// [`real_time_scale`]) at u of the curve whose polynomial on this span is `curve`.
-    fn state(&self, curve: &[Point; MAX_DEGREE + 1], u: f64, scale: &[f64; 4]) -> [Point; 4] {
-        let mut d = self.poly.curve_derivatives(curve, u);
+    /// [`real_time_scale`]) at u of `curve`, a curve on this span.
+    fn state(curve: &SpanCurve, u: f64, scale: &[f64; 4]) -> [Point; 4] {
+        let mut d = curve.derivatives(u);
         for (dk, s) in d.iter_mut().zip(scale) {
             *dk *= *s;
         }
@@ -231,8 +237,9 @@ pub struct Decision {
     /// The knot spans of the modified interval (they depend on the knots only, which no
     /// relocation changes).
     spans: Vec<ModifiedSpan>,
-    /// The constraint samples of [`Decision::evaluate`], computed on its first call.
-    samples: OnceLock<Vec<Sample>>,
+    /// The constraint samples and quadrature nodes of [`Decision::evaluate`], computed on its
+    /// first call.
+    samples: OnceLock<[Vec<Sample>; 2]>,
     /// Obstacles that any allowed relocation could bring within [`super::score::CLEARANCE_HORIZON_M`] of the
     /// modified interval (prefiltered from `sensed`).
     nearby: Vec<Obstacle>,
@@ -337,7 +344,7 @@ impl Decision {
             super::ActionOrigin::Zero => vec![Point::zeros(); moved.len()],
             super::ActionOrigin::PushAway => vec![push; moved.len()],
             super::ActionOrigin::SmoothPush => {
-                smooth_push(push, &inserted, &spans, &moved, &basis_u_bar)
+                smooth_push(push, &inserted, &spans, &moved, &basis_u_bar)?
             }
         };
         // Prefilter: an obstacle is relevant if a relocation within the action bound could
@@ -345,7 +352,7 @@ impl Decision {
         let farthest = action_origin.iter().map(|o| o.norm()).fold(0.0, f64::max);
         let reach = (cfg.action_bound * std::f64::consts::SQRT_2 + farthest) * moved.len() as f64;
         let hull = &inserted.spline.control_points()
-            [spans[0].poly.first()..=spans[spans.len() - 1].poly.span];
+            [spans[0].span - inserted.spline.degree()..=spans[spans.len() - 1].span];
         let (lo, hi) = bounding_box(hull.iter().copied());
         let pad = Point::repeat(reach);
         let mut nearby = Vec::new();
@@ -429,7 +436,7 @@ impl Decision {
 
     /// Value of the j-th moved basis function at ū (how far the curve follows Vⱼ there).
     pub fn basis_at_u_bar(&self, j: usize) -> f64 {
-        basis_value(&self.inserted.spline, self.moved[j], self.u_bar)
+        basis_at(&self.inserted.spline, &self.moved[j..=j], self.u_bar)[0]
     }
 
     /// The smooth push ([`super::ActionOrigin::SmoothPush`]): displacements αⱼ n of the moved
@@ -437,14 +444,14 @@ impl Decision {
     /// ū (Σⱼ αⱼ Bⱼ(ū) = ‖push-away‖ Σⱼ Bⱼ(ū), by (3.29)), that minimise the squared jerk of the
     /// new curve integrated over the modified interval, ∫ ‖j(t) + Σⱼ αⱼ Bⱼ‴(t) n‖² dt (exact:
     /// Gauss–Legendre on each knot span). Zero when the clearance at ū already holds.
-    pub fn smooth_push(&self) -> Vec<Point> {
-        smooth_push(
+    pub fn smooth_push(&self) -> Result<Vec<Point>, DecisionError> {
+        Ok(smooth_push(
             self.push_away(),
             &self.inserted,
             &self.spans,
             &self.moved,
             &basis_at(&self.inserted.spline, &self.moved, self.u_bar),
-        )
+        )?)
     }
 
     /// Scores the plan with the moved control points displaced by `displacements` (world frame,
@@ -452,24 +459,35 @@ impl Decision {
     /// base curve's samples plus each displacement times its basis function's. Fast for
     /// searches that score many candidates of one decision.
     pub fn evaluate(&self, displacements: &[Point]) -> Evaluation {
-        let samples = self.samples.get_or_init(|| self.constraint_samples());
-        let mut scorer = Scorer::new(&self.limits, &self.weights, self.yaw);
-        for s in samples {
+        let [samples, nodes] = self.samples.get_or_init(|| self.constraint_samples());
+        let moved = self.moved.len();
+        let state = |s: &Sample| {
             let mut d = s.base;
-            for (j, v) in displacements.iter().enumerate().take(self.moved.len()) {
-                for (k, dk) in d.iter_mut().enumerate() {
-                    *dk += v * s.basis[j][k];
+            for (v, basis) in displacements.iter().zip(&s.basis).take(moved) {
+                for (dk, b) in d.iter_mut().zip(basis) {
+                    *dk += v * *b;
                 }
             }
-            scorer.add(s.dt, &d, &self.nearby);
+            d
+        };
+        let mut scorer = Scorer::new(&self.limits, &self.weights, self.yaw);
+        for s in samples {
+            scorer.constrain(&state(s), &self.nearby);
+        }
+        for s in nodes {
+            let [_, _, acc, jerk] = state(s);
+            scorer.integrate(s.weight, acc, jerk);
         }
         scorer.finish()
     }
 
     /// Scores `plan`, a relocation of this decision's inserted plan (same knots and duration,
-    /// any control points), by evaluating the plan itself at the same constraint samples as
-    /// [`Decision::evaluate`]: its own polynomial on each knot span, every sensed obstacle
-    /// that span's control-point box comes near. This is the check a plan is returned on.
+    /// any control points), from the plan itself: on each knot span of the modified interval
+    /// its own polynomial, every sensed obstacle near the span's box, a proof of the span from
+    /// its Bézier hulls ([`Scorer::certify_clearance`], [`Scorer::certify_dynamics`]) or else every constraint sample of
+    /// [`Decision::evaluate`]'s grid, and the same quadrature of the agility cost. This is the
+    /// check a plan is returned on: the verdict, cost and violation are `evaluate`'s, the
+    /// margins never above its.
     pub fn score_plan(&self, plan: &Trajectory) -> Result<Evaluation, DecisionError> {
         let (inserted, spline) = (&self.inserted.spline, &plan.spline);
         if spline.degree() != inserted.degree()
@@ -478,48 +496,74 @@ impl Decision {
         {
             return Err(DecisionError::OtherKnots);
         }
-        let scale = real_time_scale(plan.duration());
-        let cps = spline.control_points();
+        let t = plan.duration();
+        let scale = real_time_scale(t);
         let mut scorer = Scorer::new(&self.limits, &self.weights, self.yaw);
         let mut near = Vec::new();
         let last = self.spans.len() - 1;
         for (n, span) in self.spans.iter().enumerate() {
-            let curve = span.poly.curve(cps);
-            let hull = &cps[span.poly.first()..=span.poly.span];
+            let curve = spline.span_curve(span.span)?;
+            let bounds = scorer.span_bounds(&curve, t);
             obstacles_near(
                 &self.sensed,
                 self.limits.clearance,
-                bounding_box(hull.iter().copied()),
+                (bounds.lo, bounds.hi),
                 &mut near,
             );
-            for (u, dt) in span.samples(n == last, plan.duration()) {
-                scorer.add(dt, &span.state(&curve, u, &scale), &near);
+            // Only what the bounds cannot prove is sampled. Both in one pass, so that the first
+            // constraint broken is the first in sample order, as `evaluate` finds it.
+            let clear = scorer.certify_clearance(&bounds, &near);
+            let dynamic = scorer.certify_dynamics(&bounds);
+            let samples = span.samples(n == last);
+            match (clear, dynamic) {
+                (true, true) => {}
+                (true, false) => samples.for_each(|u| {
+                    let [_, vel, acc, jerk] = ModifiedSpan::state(&curve, u, &scale);
+                    scorer.dynamics(vel, acc, jerk);
+                }),
+                (false, true) => samples.for_each(|u| scorer.clearance(curve.point(u), &near)),
+                (false, false) => samples.for_each(|u| {
+                    scorer.constrain(&ModifiedSpan::state(&curve, u, &scale), &near);
+                }),
+            }
+            for (u, weight) in span.quadrature(t) {
+                let [_, _, acc, jerk] = ModifiedSpan::state(&curve, u, &scale);
+                scorer.integrate(weight, acc, jerk);
             }
         }
         Ok(scorer.finish())
     }
 
     /// The samples [`Decision::evaluate`] scores: per knot span of the modified interval its
-    /// grid, plus the interval's end, each with the base curve's and the moved basis functions'
-    /// real-time derivatives.
-    fn constraint_samples(&self) -> Vec<Sample> {
+    /// constraint grid (plus the interval's end), and its quadrature nodes, each with the base
+    /// curve's and the moved basis functions' real-time derivatives.
+    fn constraint_samples(&self) -> [Vec<Sample>; 2] {
         let t = self.inserted.duration();
         let scale = real_time_scale(t);
-        let cps = self.inserted.spline.control_points();
-        let mut samples = Vec::new();
-        let last = self.spans.len() - 1;
-        for (n, span) in self.spans.iter().enumerate() {
-            let curve = span.poly.curve(cps);
-            for (u, dt) in span.samples(n == last, t) {
-                let base = span.state(&curve, u, &scale);
-                let mut basis = [[0.0; 4]; MAX_RELOCATED];
-                for (slot, &i) in basis.iter_mut().zip(&self.moved) {
-                    *slot = moved_basis(&span.poly, i, u, &scale);
-                }
-                samples.push(Sample { dt, base, basis });
+        let at = |span: &ModifiedSpan, poly: &SpanPolynomials, u: f64, weight: f64| {
+            let base = ModifiedSpan::state(&span.base, u, &scale);
+            let mut basis = [[0.0; 4]; MAX_RELOCATED];
+            for (slot, &i) in basis.iter_mut().zip(&self.moved) {
+                *slot = moved_basis(poly, i, u, &scale);
             }
+            Sample {
+                weight,
+                base,
+                basis,
+            }
+        };
+        let last = self.spans.len() - 1;
+        let mut samples = Vec::new();
+        let mut nodes = Vec::new();
+        for (n, span) in self.spans.iter().enumerate() {
+            // The spans were validated when the decision was built.
+            let Ok(poly) = self.inserted.spline.span_polynomials(span.span) else {
+                continue;
+            };
+            samples.extend(span.samples(n == last).map(|u| at(span, &poly, u, 0.0)));
+            nodes.extend(span.quadrature(t).map(|(u, w)| at(span, &poly, u, w)));
         }
-        samples
+        [samples, nodes]
     }
 
     /// The new plan: the inserted spline with the moved control points displaced (3.27).
@@ -541,37 +585,33 @@ impl Decision {
     }
 }
 
-/// B_i(u) of `spline` (0 outside its support or on error).
-fn basis_value(spline: &BSpline, i: usize, u: f64) -> f64 {
-    let mut out = [[0.0; MAX_DEGREE + 1]; MAX_DEGREE + 1];
-    match spline.basis_derivatives(u, 0, &mut out) {
-        Ok(span) => {
-            let p = spline.degree();
+/// B_i(u) of `spline` for each index i (0 outside its support or on error).
+fn basis_at(spline: &BSpline, indices: &[usize], u: f64) -> Vec<f64> {
+    let mut out = [0.0; MAX_DEGREE + 1];
+    let Ok(span) = spline.basis_functions(u, &mut out) else {
+        return vec![0.0; indices.len()];
+    };
+    let p = spline.degree();
+    indices
+        .iter()
+        .map(|&i| {
             if i + p >= span && i <= span {
-                out[0][i + p - span]
+                out[i + p - span]
             } else {
                 0.0
             }
-        }
-        Err(_) => 0.0,
-    }
-}
-
-/// B_i(ū) for each moved index i.
-fn basis_at(spline: &BSpline, moved: &[usize], u_bar: f64) -> Vec<f64> {
-    moved
-        .iter()
-        .map(|&i| basis_value(spline, i, u_bar))
+        })
         .collect()
 }
 
-/// Gauss–Legendre nodes on [−1, 1] and weights, 4 points: exact for polynomials of degree ≤ 7,
-/// so for the product of two jerks of a degree-6 spline (cubic on each span).
-const GAUSS_LEGENDRE_4: [(f64, f64); 4] = [
-    (-0.861_136_311_594_052_6, 0.347_854_845_137_453_9),
-    (-0.339_981_043_584_856_3, 0.652_145_154_862_546_1),
-    (0.339_981_043_584_856_3, 0.652_145_154_862_546_1),
-    (0.861_136_311_594_052_6, 0.347_854_845_137_453_9),
+/// Gauss–Legendre nodes on [−1, 1] and weights, 5 points: exact for polynomials of degree ≤ 9,
+/// so for ‖a‖² (degree 8 on a span of a degree-6 spline) and ‖j‖² (degree 6).
+const GAUSS_LEGENDRE_5: [(f64, f64); 5] = [
+    (-0.906_179_845_938_664, 0.236_926_885_056_189_1),
+    (-0.538_469_310_105_683_1, 0.478_628_670_499_366_5),
+    (0.0, 0.568_888_888_888_888_9),
+    (0.538_469_310_105_683_1, 0.478_628_670_499_366_5),
+    (0.906_179_845_938_664, 0.236_926_885_056_189_1),
 ];
 
 /// See [`Decision::smooth_push`]: the equality-constrained least squares
@@ -584,33 +624,41 @@ fn smooth_push(
     spans: &[ModifiedSpan],
     moved: &[usize],
     basis_at_u_bar: &[f64],
-) -> Vec<Point> {
+) -> Result<Vec<Point>, SplineError> {
     let m = moved.len();
     let norm = push.norm();
     if norm <= 0.0 {
-        return vec![Point::zeros(); m];
+        return Ok(vec![Point::zeros(); m]);
     }
     let n = push / norm;
+    let spline = &inserted.spline;
+    if spline.degree() < 3 {
+        // No jerk on the interval: every share is as good, and the uniform push is the answer.
+        return Ok(vec![push; m]);
+    }
     let t = inserted.duration();
     let scale = real_time_scale(t);
+    let jerks = moved
+        .iter()
+        .map(|&i| spline.basis_derivative(i, 3))
+        .collect::<Result<Vec<_>, _>>()?;
+    let q = spline.degree() - 3;
     let mut gram = [[0.0; MAX_RELOCATED]; MAX_RELOCATED];
     let mut linear = [0.0; MAX_RELOCATED];
     for span in spans {
-        let curve = span.poly.curve(inserted.spline.control_points());
-        let half = 0.5 * span.h * span.count as f64;
-        for (x, weight) in GAUSS_LEGENDRE_4 {
-            let u = span.a + half * (1.0 + x);
-            let dt = weight * half * t;
-            let jerk_along = span.poly.curve_derivatives(&curve, u)[3].dot(&n) * scale[3];
-            let mut jerks = [0.0; MAX_RELOCATED];
-            for (b, &i) in jerks.iter_mut().zip(moved) {
-                *b = moved_basis(&span.poly, i, u, &scale)[3];
+        let basis = spline.span_basis(q, span.span)?;
+        for (u, dt) in span.quadrature(t) {
+            let jerk_along = span.base.derivatives(u)[3].dot(&n) * scale[3];
+            let lower = basis.at(u);
+            let mut b = [0.0; MAX_RELOCATED];
+            for (slot, jerk) in b.iter_mut().zip(&jerks) {
+                *slot = jerk.at(span.span, &lower) * scale[3];
             }
             for j in 0..m {
                 for k in 0..m {
-                    gram[j][k] += dt * jerks[j] * jerks[k];
+                    gram[j][k] += dt * b[j] * b[k];
                 }
-                linear[j] -= dt * jerk_along * jerks[j];
+                linear[j] -= dt * jerk_along * b[j];
             }
         }
     }
@@ -627,10 +675,10 @@ fn smooth_push(
         kkt[(m, j)] = b;
     }
     rhs[m] = norm * basis_at_u_bar.iter().sum::<f64>();
-    match kkt.lu().solve(&rhs) {
+    Ok(match kkt.lu().solve(&rhs) {
         Some(x) if x.iter().all(|v| v.is_finite()) => (0..m).map(|j| n * x[j]).collect(),
         _ => vec![push; m],
-    }
+    })
 }
 
 /// Margin added to the push-away displacement, metres.
@@ -670,11 +718,10 @@ fn push_away(
 /// Newton's method on d/du ‖p(u) − target‖² = 0 inside the scan's bracket around the best
 /// sample (bisection whenever a Newton step would leave it).
 ///
-/// The scan visits the knot spans nearest first and skips every span that provably holds no
-/// point nearer than the best sample so far: its control points' box (which holds it, by the
-/// strong convex hull property) is no nearer, or its end points are too far for its speed bound
-/// V (‖p(u) − c‖ ≥ (‖p(a) − c‖ + ‖p(b) − c‖ − V (b − a))/2 on [a, b]). The best sample is the
-/// one a scan of every span finds, at a fraction of the evaluations.
+/// The scan visits the knot spans nearest first and stops at the first span that provably holds
+/// no point nearer than the best sample so far: its control points' box (which holds it, by the
+/// strong convex hull property) is no nearer. The best sample is the one a scan of every span
+/// finds, at a fraction of the evaluations.
 pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64, SplineError> {
     let u0 = u0.clamp(0.0, 1.0);
     let steps = 8 * spline.len();
@@ -686,24 +733,20 @@ pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64
     let grid = |i: usize| (u0 + h * i as f64).min(1.0);
     let p = spline.degree();
     let cps = spline.control_points();
-    let mut spans: Vec<(f64, f64, f64)> = Vec::new();
-    let mut at_start = (spline.point(u0)? - target).norm();
-    for (k, a, b) in spline.spans().filter(|&(_, _, b)| b > u0) {
-        let at_end = (spline.point(b)? - target).norm();
-        let (lo, hi) = bounding_box(cps[k - p..=k].iter().copied());
-        let to_box = (target.sup(&lo).inf(&hi) - target).norm();
-        let speed = super::conflict::hull_speed(spline, k);
-        let to_curve = 0.5 * (at_start + at_end - speed * (b - a.max(u0)));
-        let bound = to_box.max(to_curve).max(0.0);
-        spans.push((bound * bound, a, b));
-        at_start = at_end;
-    }
+    let mut spans: Vec<(f64, f64, f64)> = spline
+        .spans()
+        .filter(|&(_, _, b)| b > u0)
+        .map(|(k, a, b)| {
+            let (lo, hi) = bounding_box(cps[k - p..=k].iter().copied());
+            ((target.sup(&lo).inf(&hi) - target).norm_squared(), a, b)
+        })
+        .collect();
     spans.sort_by(|x, y| x.0.total_cmp(&y.0));
     // (u, squared distance) of the best grid sample; ties go to the smaller u, as in order.
     let mut best = (u0, (curve.point(u0)? - target).norm_squared());
     for &(bound, a, b) in &spans {
         if bound >= best.1 {
-            continue;
+            break;
         }
         let first = ((a - u0) / h).floor().max(1.0) as usize;
         for i in first.saturating_sub(1).max(1)..=steps {
@@ -772,11 +815,11 @@ pub fn choose_moved(
         Some(i) if i + count - 1 <= last_movable => i,
         _ => return Err(DecisionError::NoSafeControlPoint),
     };
-    let mut basis = [[0.0; MAX_DEGREE + 1]; MAX_DEGREE + 1];
-    let span = spline.basis_derivatives(u_bar, 0, &mut basis)?;
+    let mut basis = [0.0; MAX_DEGREE + 1];
+    let span = spline.basis_functions(u_bar, &mut basis)?;
     let value = |i: usize| {
         if i + p >= span && i <= span {
-            basis[0][i + p - span]
+            basis[i + p - span]
         } else {
             0.0
         }
@@ -830,7 +873,8 @@ fn modified_spans(
         .map(|(k, a, b)| {
             let count = super::conflict::span_samples(plan, a, b, per_span);
             Ok(ModifiedSpan {
-                poly: spline.span_polynomials(k)?,
+                span: k,
+                base: spline.span_curve(k)?,
                 a,
                 h: (b - a) / count as f64,
                 count,

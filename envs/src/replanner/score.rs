@@ -1,16 +1,25 @@
-//! The constraints (3.40)–(3.45) and the agility cost (3.39) at constraint samples, in one
+//! The constraints (3.40)–(3.45) and the agility cost (3.39) of a relocation, in one
 //! accumulator that both scorers of a relocation feed: [`super::Decision::evaluate`] (the base
 //! curve plus the moved basis functions, for searches that score many candidates) and
 //! [`super::Decision::score_plan`] (the relocated spline itself, the check [`super::replan`]
 //! returns a plan on).
 //!
-//! A sample costs no trigonometry, and a square root only where an obstacle distance lowers the
-//! clearance margin or a constraint breaks: speed, acceleration, jerk and obstacle distance are
-//! compared squared, the tilt on squared sines ([`PlanarAttitude`]), and the limits margin comes
-//! from the extremes at the end.
+//! * Constraints hold at the constraint samples ([`Scorer::constrain`]). A sample costs no
+//!   trigonometry, and a square root only where an obstacle distance lowers the clearance margin
+//!   or a constraint breaks: speed, acceleration, jerk and obstacle distance are compared
+//!   squared, the tilt on squared sines ([`PlanarAttitude`]), and the limits margin comes from
+//!   the extremes at the end. `score_plan` first tries to prove a whole knot span feasible from
+//!   the convex hulls of its Bézier control points and of its derivatives' ([`SpanBounds`],
+//!   [`Scorer::certify_dynamics`], [`Scorer::certify_clearance`]): a proof covers every sample of the span (and every point between), so
+//!   the verdict is the one sampling would give, and only spans it cannot prove are sampled.
+//!   Where a proof stands for the samples, the margins it records are its bounds, which are never
+//!   above the sampled values: the margins `score_plan` reports are conservative.
+//! * The agility cost is an integral over the modified interval, taken by 5-point
+//!   Gauss–Legendre quadrature on each knot span ([`Scorer::integrate`]; exact for the ‖a‖² and
+//!   ‖j‖² terms of a degree-6 spline, polynomials of degree 8 and 6 on a span).
 
 use super::{AgilityWeights, Evaluation, Limits, Verdict};
-use crate::bspline::Point;
+use crate::bspline::{MAX_DEGREE, Point, SpanCurve};
 use crate::flatness::PlanarAttitude;
 use crate::forest::Obstacle;
 
@@ -70,10 +79,17 @@ impl<'a> Scorer<'a> {
         }
     }
 
-    /// One sample: position, velocity, acceleration and jerk in real time, the quadrature weight
-    /// `dt` (seconds) of the agility cost, and the obstacles it may be near.
+    /// One constraint sample: position, velocity, acceleration and jerk in real time, and the
+    /// obstacles it may be near.
     #[inline(always)]
-    pub fn add(&mut self, dt: f64, [pos, vel, acc, jerk]: &[Point; 4], obstacles: &[Obstacle]) {
+    pub fn constrain(&mut self, [pos, vel, acc, jerk]: &[Point; 4], obstacles: &[Obstacle]) {
+        self.clearance(*pos, obstacles);
+        self.dynamics(*vel, *acc, *jerk);
+    }
+
+    /// The clearance constraint (3.40) at one sample's position.
+    #[inline(always)]
+    pub fn clearance(&mut self, pos: Point, obstacles: &[Obstacle]) {
         let l = self.limits;
         for o in obstacles {
             let reach = o.radius + l.clearance;
@@ -88,6 +104,12 @@ impl<'a> Scorer<'a> {
                 }
             }
         }
+    }
+
+    /// The dynamic limits (3.41)–(3.45) at one sample's velocity, acceleration and jerk.
+    #[inline(always)]
+    pub fn dynamics(&mut self, vel: Point, acc: Point, jerk: Point) {
+        let l = self.limits;
         let speed2 = vel.norm_squared();
         let acc2 = acc.norm_squared();
         let jerk2 = jerk.norm_squared();
@@ -109,7 +131,7 @@ impl<'a> Scorer<'a> {
             self.flag(Verdict::Jerk, 1.0 - jerk2.sqrt() / l.j_max);
         }
         // sin²φ = n/d and sin²θ: divide only where one raises the largest so far or breaks.
-        let parts = self.attitude.sine_squared_parts(*acc);
+        let parts = self.attitude.sine_squared_parts(acc);
         let mut broken = false;
         for (n, d) in parts {
             if n > self.max_tilt_sine2 * d {
@@ -122,12 +144,61 @@ impl<'a> Scorer<'a> {
             let tilt = (rn / rd).max(pn / pd).sqrt().asin();
             self.flag(Verdict::Tilt, 1.0 - tilt / l.tilt_max);
         }
-        let [ka, kj, kw] = self.cost_per_square;
-        let rate2 = PlanarAttitude::body_rate_squared(*acc, *jerk);
-        self.cost += dt * (ka * acc2 + kj * jerk2 + kw * rate2);
     }
 
-    /// The evaluation of every sample added (a plan with none is accepted at zero cost).
+    /// One quadrature node of the agility cost (3.39): its weight (seconds), acceleration and
+    /// jerk in real time.
+    #[inline(always)]
+    pub fn integrate(&mut self, weight: f64, acc: Point, jerk: Point) {
+        let [ka, kj, kw] = self.cost_per_square;
+        let rate2 = PlanarAttitude::body_rate_squared(acc, jerk);
+        self.cost += weight * (ka * acc.norm_squared() + kj * jerk.norm_squared() + kw * rate2);
+    }
+
+    /// The bounds of `curve` (one knot span of a plan lasting `duration` seconds) that the
+    /// proofs take.
+    pub fn span_bounds(&self, curve: &SpanCurve, duration: f64) -> SpanBounds {
+        SpanBounds::new(curve, duration, &self.attitude)
+    }
+
+    /// Proves the dynamic limits on a whole knot span from its bounds: then records the bounds
+    /// as the span's extremes and returns true. Returns false, recording nothing, when the
+    /// bounds prove nothing; the span's samples must then be checked.
+    pub fn certify_dynamics(&mut self, bounds: &SpanBounds) -> bool {
+        let l = self.limits;
+        let proved = bounds.min_speed >= l.v_min
+            && bounds.max_speed2 <= l.v_max * l.v_max
+            && bounds.max_acc2 <= l.a_max * l.a_max
+            && bounds.max_jerk2 <= l.j_max * l.j_max
+            && bounds.max_tilt_sine2 <= self.tilt_sine2_limit;
+        if proved {
+            self.min_speed2 = self.min_speed2.min(bounds.min_speed * bounds.min_speed);
+            self.max_speed2 = self.max_speed2.max(bounds.max_speed2);
+            self.max_acc2 = self.max_acc2.max(bounds.max_acc2);
+            self.max_jerk2 = self.max_jerk2.max(bounds.max_jerk2);
+            self.max_tilt_sine2 = self.max_tilt_sine2.max(bounds.max_tilt_sine2);
+        }
+        proved
+    }
+
+    /// Proves the clearance on a whole knot span from its box, against `obstacles` (every
+    /// sensed obstacle near it): then records each one's distance to the box as the span's
+    /// clearance and returns true. Returns false, recording nothing, otherwise.
+    pub fn certify_clearance(&mut self, bounds: &SpanBounds, obstacles: &[Obstacle]) -> bool {
+        let mut clearance = self.clearance_margin;
+        for o in obstacles {
+            let nearest = o.center.sup(&bounds.lo).inf(&bounds.hi);
+            let m = (nearest - o.center).norm() - (o.radius + self.limits.clearance);
+            if m < 0.0 {
+                return false;
+            }
+            clearance = clearance.min(m);
+        }
+        self.clearance_margin = clearance;
+        true
+    }
+
+    /// The evaluation of everything added (a plan with nothing is accepted at zero cost).
     pub fn finish(self) -> Evaluation {
         let l = self.limits;
         let limits_margin = if self.min_speed2.is_finite() {
@@ -166,4 +237,82 @@ pub fn obstacles_near(
         let nearest = o.center.sup(&lo).inf(&hi);
         (nearest - o.center).norm_squared() < (o.radius + clearance + CLEARANCE_HORIZON_M).powi(2)
     }));
+}
+
+/// Bounds on one knot span of a plan in real time, from the Bézier control points of its curve
+/// and of its velocity, acceleration and jerk, whose convex hulls hold them on the whole span.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpanBounds {
+    /// The box of the curve's Bézier points.
+    pub lo: Point,
+    pub hi: Point,
+    /// A lower bound on the speed: the smallest projection of the velocity's Bézier points on
+    /// their mean direction (0 when that proves nothing).
+    pub min_speed: f64,
+    /// Upper bounds on ‖v‖², ‖a‖², ‖j‖² (the largest over each hull's points) and on the
+    /// squared sine of the tilt ([`PlanarAttitude::tilt_sine_squared_bound`]).
+    pub max_speed2: f64,
+    pub max_acc2: f64,
+    pub max_jerk2: f64,
+    pub max_tilt_sine2: f64,
+}
+
+impl SpanBounds {
+    fn new(curve: &SpanCurve, duration: f64, attitude: &PlanarAttitude) -> Self {
+        let p = curve.degree();
+        let mut points = curve.bezier();
+        let (lo, hi) = points[..=p].iter().fold(
+            (
+                Point::repeat(f64::INFINITY),
+                Point::repeat(f64::NEG_INFINITY),
+            ),
+            |(lo, hi), b| (lo.inf(b), hi.sup(b)),
+        );
+        // The derivative of a degree-n Bézier curve on [start, end] has the points
+        // n (bₖ₊₁ − bₖ)/(end − start); divided by the duration for real time.
+        let step = 1.0 / ((curve.end - curve.start) * duration);
+        let differentiate = |n: usize, points: &mut [Point; MAX_DEGREE + 1]| {
+            for k in 0..n {
+                points[k] = (points[k + 1] - points[k]) * (n as f64 * step);
+            }
+        };
+        let largest =
+            |points: &[Point]| points.iter().map(|b| b.norm_squared()).fold(0.0, f64::max);
+        let mut bounds = Self {
+            lo,
+            hi,
+            min_speed: 0.0,
+            max_speed2: 0.0,
+            max_acc2: 0.0,
+            max_jerk2: 0.0,
+            max_tilt_sine2: 0.0,
+        };
+        if p < 1 {
+            return bounds;
+        }
+        differentiate(p, &mut points);
+        let velocity = &points[..p];
+        bounds.max_speed2 = largest(velocity);
+        let mean = velocity.iter().sum::<Point>();
+        if mean.norm() > 0.0 {
+            let direction = mean.normalize();
+            let slowest = velocity
+                .iter()
+                .map(|b| b.dot(&direction))
+                .fold(f64::INFINITY, f64::min);
+            bounds.min_speed = slowest.max(0.0);
+        }
+        if p < 2 {
+            return bounds;
+        }
+        differentiate(p - 1, &mut points);
+        bounds.max_acc2 = largest(&points[..p - 1]);
+        bounds.max_tilt_sine2 = attitude.tilt_sine_squared_bound(&points[..p - 1]);
+        if p < 3 {
+            return bounds;
+        }
+        differentiate(p - 2, &mut points);
+        bounds.max_jerk2 = largest(&points[..p - 2]);
+        bounds
+    }
 }

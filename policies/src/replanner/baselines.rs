@@ -36,7 +36,12 @@ pub struct SmoothHeuristic;
 
 impl Relocator for SmoothHeuristic {
     fn relocate(&mut self, decision: &Decision, _observation: &[f32]) -> Vec<f32> {
-        clipped_action(decision, &decision.smooth_push())
+        // The decision's spans were validated when it was built; should the smooth push still
+        // fail, the uniform push is the heuristic it refines.
+        let push = decision
+            .smooth_push()
+            .unwrap_or_else(|_| vec![decision.push_away(); decision.moved.len()]);
+        clipped_action(decision, &push)
     }
 }
 
