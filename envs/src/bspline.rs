@@ -27,18 +27,18 @@ pub const MAX_DEGREE: usize = 7;
 pub const MIN_KNOT_GAP: f64 = f64::MIN_POSITIVE;
 const ORDER: usize = MAX_DEGREE + 1;
 
-/// Calls `$kernel::<P>(args)` for the degree `$p` in 1..=[`MAX_DEGREE`] (a compile-time P, so
+/// Calls `$kernel::<P, generics…>(args)` for the degree `$p` in 1..=[`MAX_DEGREE`] (a compile-time P, so
 /// that the kernel's loops unroll), or evaluates `$otherwise` for any other degree.
 macro_rules! for_degree {
-    ($p:expr, $kernel:ident($($arg:expr),*), $otherwise:expr) => {
+    ($p:expr, $kernel:ident $([$($generic:ty),*])? ($($arg:expr),*), $otherwise:expr) => {
         match $p {
-            1 => $kernel::<1>($($arg),*),
-            2 => $kernel::<2>($($arg),*),
-            3 => $kernel::<3>($($arg),*),
-            4 => $kernel::<4>($($arg),*),
-            5 => $kernel::<5>($($arg),*),
-            6 => $kernel::<6>($($arg),*),
-            7 => $kernel::<7>($($arg),*),
+            1 => $kernel::<1 $($(, $generic)*)?>($($arg),*),
+            2 => $kernel::<2 $($(, $generic)*)?>($($arg),*),
+            3 => $kernel::<3 $($(, $generic)*)?>($($arg),*),
+            4 => $kernel::<4 $($(, $generic)*)?>($($arg),*),
+            5 => $kernel::<5 $($(, $generic)*)?>($($arg),*),
+            6 => $kernel::<6 $($(, $generic)*)?>($($arg),*),
+            7 => $kernel::<7 $($(, $generic)*)?>($($arg),*),
             _ => $otherwise,
         }
     };
@@ -293,7 +293,10 @@ impl BSpline {
     /// BasisFuns (A2.2, thesis Alg. 2): `out[j]` = B_{span−p+j,p}(u) for j = 0..=p.
     pub fn basis_functions(&self, u: f64, out: &mut [f64; ORDER]) -> Result<usize, SplineError> {
         let span = self.find_span(u)?;
-        *out = self.span_basis(self.degree, span)?.at(u);
+        let window = knot_window(&self.knots, self.degree, span);
+        let mut constant = [0.0; ORDER];
+        constant[0] = 1.0;
+        *out = for_degree!(self.degree, basis_on_span(&window, u), constant);
         Ok(span)
     }
 
@@ -467,55 +470,55 @@ impl BSpline {
     }
 
     /// The curve's own polynomial on the non-empty knot span `span` ([`SpanCurve`]): its
-    /// Taylor expansion at u_span, from the span's derivative control points (A3.3) and the
-    /// basis functions of every lower degree at u_span (the triangle of A2.2), as A3.4 combines
-    /// them — O(p²) work, against O(p³) for [`BSpline::span_polynomials`].
+    /// Taylor expansion at u_span ([`BSpline::span_polynomial`] of its control points) — O(p²)
+    /// work, against O(p³) for [`BSpline::span_polynomials`].
     pub fn span_curve(&self, span: usize) -> Result<SpanCurve, SplineError> {
         let p = self.degree;
-        let knots = &self.knots;
-        if span < p || span >= self.len() || knots[span + 1] <= knots[span] {
-            return Err(SplineError::IndexOutOfRange {
-                index: span,
-                count: self.len(),
-            });
-        }
-        let start = knots[span];
-        let window = knot_window(knots, p, span);
         let mut points = [Point::zeros(); ORDER];
-        for (q, c) in points.iter_mut().zip(&self.control_points[span - p..=span]) {
-            *q = *c;
+        if span >= p && span < self.len() {
+            for (q, c) in points.iter_mut().zip(&self.control_points[span - p..=span]) {
+                *q = *c;
+            }
         }
-        let coefficients = for_degree!(p, taylor_on_span(&window, points), points);
         Ok(SpanCurve {
             span,
-            start,
-            end: knots[span + 1],
+            start: self.knots[span],
+            end: self.knots[span + 1],
             degree: p,
-            coefficients,
+            coefficients: self.span_polynomial(p, span, points)?,
         })
     }
 
-    /// The degree-q B-splines of this spline's knots that are nonzero on the non-empty knot
-    /// span `span` ([`SpanBasis`]; q ≤ p, so the knots around the span suffice). With
-    /// [`BasisDerivative`] they give a basis function's derivatives.
-    pub fn span_basis(&self, q: usize, span: usize) -> Result<SpanBasis, SplineError> {
+    /// The Taylor coefficients cₘ (x = u − u_span) on the non-empty knot span `span` of
+    /// Σᵣ bᵣ B_{span−q+r, q}(u), r = 0..=q, a combination of the degree-q B-splines of this
+    /// spline's knots (q ≤ p): the curve itself for q = p and bᵣ = P_{span−p+r}
+    /// ([`BSpline::span_curve`]), or a derivative of a basis function
+    /// ([`BasisDerivative::on_span`]). From the derivative control points of the combination
+    /// (A3.3) and the basis functions of every lower degree at u_span (A2.2's triangle), as A3.4
+    /// combines them; degree-specific kernels, so that the loops unroll.
+    pub fn span_polynomial<T: Coefficient>(
+        &self,
+        q: usize,
+        span: usize,
+        combination: [T; ORDER],
+    ) -> Result<[T; ORDER], SplineError> {
+        let knots = &self.knots;
         if q > self.degree
             || span < self.degree
             || span >= self.len()
-            || self.knots[span + 1] <= self.knots[span]
+            || knots[span + 1] <= knots[span]
         {
             return Err(SplineError::IndexOutOfRange {
                 index: span,
                 count: self.len(),
             });
         }
-        let window = knot_window(&self.knots, q, span);
-        let inverse = for_degree!(q, reciprocals(&window), [[0.0; ORDER]; ORDER]);
-        Ok(SpanBasis {
-            degree: q,
-            window,
-            inverse,
-        })
+        let window = knot_window(knots, q, span);
+        Ok(for_degree!(
+            q,
+            taylor_on_span[T](&window, combination),
+            combination
+        ))
     }
 
     /// The `order`-th u-derivative of the basis function B_{i,p} as a combination of the
@@ -612,28 +615,8 @@ impl SpanPolynomials {
     }
 }
 
-/// The degree-q B-splines nonzero on one knot span ([`BSpline::span_basis`]), with the knot
-/// differences' reciprocals taken once for evaluating them at many parameters.
-#[derive(Debug, Clone)]
-pub struct SpanBasis {
-    degree: usize,
-    window: [f64; 2 * ORDER],
-    inverse: [[f64; ORDER]; ORDER],
-}
-
-impl SpanBasis {
-    /// `out[r]` = B_{span−q+r, q}(u), r = 0..=q (A2.2).
-    pub fn at(&self, u: f64) -> [f64; ORDER] {
-        let (window, inverse) = (&self.window, &self.inverse);
-        let mut constant = [0.0; ORDER];
-        constant[0] = 1.0;
-        for_degree!(self.degree, basis_on_span(window, inverse, u), constant)
-    }
-}
-
-/// B_{i,p}⁽ᵏ⁾ = Σₗ wₗ B_{i+l, p−k}, l = 0..=k ([`BSpline::basis_derivative`]): evaluated from
-/// the degree-(p−k) basis functions of a span ([`SpanBasis`]), a basis
-/// function's derivative costs k+1 multiply-adds at each parameter.
+/// B_{i,p}⁽ᵏ⁾ = Σₗ wₗ B_{i+l, p−k}, l = 0..=k ([`BSpline::basis_derivative`]); on a knot span
+/// [`BasisDerivative::on_span`] and [`BSpline::span_polynomial`] make it a polynomial.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BasisDerivative {
     index: usize,
@@ -649,17 +632,18 @@ impl BasisDerivative {
         self.lower_degree
     }
 
-    /// The derivative at the parameter where `lower` = [`SpanBasis::at`] of
-    /// [`Self::lower_degree`] on knot span `span`.
-    pub fn at(&self, span: usize, lower: &[f64; ORDER]) -> f64 {
+    /// Its combination on knot span `span`: `out[r]` is the weight of B_{span−q+r, q},
+    /// q = [`Self::lower_degree`], r = 0..=q (for [`BSpline::span_polynomial`]).
+    pub fn on_span(&self, span: usize) -> [f64; ORDER] {
         let q = self.lower_degree;
-        // lower[r] is B_{span−q+r, q}; weight l belongs to B_{index+l, q}.
-        (0..=self.order)
-            .filter_map(|l| {
-                let m = self.index + l;
-                (m + q >= span && m <= span).then(|| self.weights[l] * lower[m + q - span])
-            })
-            .sum()
+        let mut out = [0.0; ORDER];
+        for (l, w) in self.weights.iter().enumerate().take(self.order + 1) {
+            let m = self.index + l;
+            if m + q >= span && m <= span {
+                out[m + q - span] = *w;
+            }
+        }
+        out
     }
 }
 
@@ -786,10 +770,7 @@ impl<'a> SplineEvaluator<'a> {
 }
 
 /// f(x), f′(x), f″(x), f‴(x) of f(x) = Σₘ cₘ xᵐ by repeated synthetic division (Horner).
-fn horner_derivatives<T>(c: &[T], x: f64) -> [T; 4]
-where
-    T: Copy + std::ops::Add<Output = T> + std::ops::Mul<f64, Output = T>,
-{
+fn horner_derivatives<T: Coefficient>(c: &[T], x: f64) -> [T; 4] {
     let top = c[c.len() - 1];
     let zero = top * 0.0;
     let (mut d0, mut d1, mut d2, mut d3) = (top, zero, zero, zero);
@@ -952,29 +933,27 @@ fn basis_triangle<const P: usize>(
     out
 }
 
-/// The degree-P basis functions nonzero on a knot span at u ([`SpanBasis::at`]).
-fn basis_on_span<const P: usize>(
-    window: &[f64; 2 * ORDER],
-    inverse: &[[f64; ORDER]; ORDER],
-    u: f64,
-) -> [f64; ORDER] {
-    basis_triangle::<P>(window, inverse, u)[P]
+/// The degree-P basis functions nonzero on a knot span at u, from its [`knot_window`] (A2.2).
+fn basis_on_span<const P: usize>(window: &[f64; 2 * ORDER], u: f64) -> [f64; ORDER] {
+    basis_triangle::<P>(window, &reciprocals::<P>(window), u)[P]
 }
 
-/// The Taylor coefficients at u_span of a degree-P curve on knot span `span`
-/// ([`BSpline::span_curve`]), from its [`knot_window`] and `points[i]` = P_{span−P+i}, i ≤ P:
+/// The Taylor coefficients at u_span of Σᵢ bᵢ B_{span−P+i, P} on knot span `span`
+/// ([`BSpline::span_polynomial`]), from its [`knot_window`] and `points[i]` = bᵢ, i ≤ P (for the
+/// curve, its control points P_{span−P+i}):
 ///
 /// * lower[q][r] = B_{span−q+r, q}(u_span) for every degree q ≤ P ([`basis_triangle`]);
 /// * the m-th derivative's control points, updated in place (A3.3):
 ///   Q⁽ᵐ⁾ᵢ = (P−m+1)(Q⁽ᵐ⁻¹⁾ᵢ₊₁ − Q⁽ᵐ⁻¹⁾ᵢ)/(u_{span+i+1} − u_{span+i+m−P});
 /// * p⁽ᵐ⁾(u_span) = Σᵢ Q⁽ᵐ⁾ᵢ B_{·, P−m}(u_span) (A3.4), and cₘ = p⁽ᵐ⁾(u_span)/m!.
-fn taylor_on_span<const P: usize>(
+fn taylor_on_span<const P: usize, T: Coefficient>(
     window: &[f64; 2 * ORDER],
-    mut points: [Point; ORDER],
-) -> [Point; ORDER] {
+    mut points: [T; ORDER],
+) -> [T; ORDER] {
     let inverse = reciprocals::<P>(window);
     let lower = basis_triangle::<P>(window, &inverse, window[P - 1]);
-    let mut coefficients = [Point::zeros(); ORDER];
+    let zero = points[0] * 0.0;
+    let mut coefficients = [zero; ORDER];
     let mut factorial = 1.0;
     for m in 0..=P {
         let l = P - m + 1;
@@ -984,13 +963,30 @@ fn taylor_on_span<const P: usize>(
             }
             factorial *= m as f64;
         }
-        let mut derivative = Point::zeros();
+        let mut derivative = zero;
         for i in 0..l {
-            derivative += points[i] * lower[P - m][i];
+            derivative = derivative + points[i] * lower[P - m][i];
         }
-        coefficients[m] = derivative / factorial;
+        coefficients[m] = derivative * (1.0 / factorial);
     }
     coefficients
+}
+
+/// What a polynomial's coefficients can be: a point, a scalar, or several scalars at once.
+pub trait Coefficient:
+    Copy
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<f64, Output = Self>
+{
+}
+
+impl<T> Coefficient for T where
+    T: Copy
+        + std::ops::Add<Output = T>
+        + std::ops::Sub<Output = T>
+        + std::ops::Mul<f64, Output = T>
+{
 }
 
 /// A2.3 DersBasisFuns: `ders[k][j]` = k-th derivative of B_{span−p+j,p}(u), k ≤ order.

@@ -1219,8 +1219,8 @@ fn spline_evaluator_equals_a2_3() {
     assert!(evaluator.point(1.5).is_err() && evaluator.point(f64::NAN).is_err());
 }
 
-/// A basis function's derivatives as combinations of the lower-degree B-splines equal A2.3's,
-/// on every span, for every basis function and order.
+/// A basis function's derivatives as combinations of the lower-degree B-splines, made
+/// polynomials on each span, equal A2.3's, on every span, for every basis function and order.
 #[test]
 fn basis_derivatives_from_lower_degree_equal_a2_3() {
     let points: Vec<Point> = (0..10)
@@ -1236,11 +1236,12 @@ fn basis_derivatives_from_lower_degree_equal_a2_3() {
     for order in 0..=3 {
         for i in 0..spline.len() {
             let derivative = spline.basis_derivative(i, order).unwrap();
-            assert_eq!(derivative.lower_degree(), p - order);
+            let q = derivative.lower_degree();
+            assert_eq!(q, p - order);
             for (k, a, b) in spline.spans() {
+                let poly = spline.span_polynomial(q, k, derivative.on_span(k)).unwrap();
                 for s in 0..7 {
                     let u = a + (b - a) * s as f64 / 7.0;
-                    let lower = spline.span_basis(p - order, k).unwrap().at(u);
                     let mut ders = [[0.0; MAX_DEGREE + 1]; MAX_DEGREE + 1];
                     spline.basis_derivatives(u, order, &mut ders).unwrap();
                     let want = if i + p >= k && i <= k {
@@ -1248,7 +1249,10 @@ fn basis_derivatives_from_lower_degree_equal_a2_3() {
                     } else {
                         0.0
                     };
-                    let got = derivative.at(k, &lower);
+                    let got = poly[..=q]
+                        .iter()
+                        .rev()
+                        .fold(0.0, |acc, c| acc * (u - a) + c);
                     assert!(
                         (got - want).abs() <= 1e-9 * (1.0 + want.abs()),
                         "B_{i} order {order}, span {k}, u {u}: {got} vs {want}"
@@ -1259,5 +1263,10 @@ fn basis_derivatives_from_lower_degree_equal_a2_3() {
     }
     assert!(spline.basis_derivative(spline.len(), 1).is_err());
     assert!(spline.basis_derivative(0, p + 1).is_err());
-    assert!(spline.span_basis(p + 1, p).is_err() && spline.span_basis(p, 0).is_err());
+    assert!(
+        spline
+            .span_polynomial(p + 1, p, [0.0; MAX_DEGREE + 1])
+            .is_err()
+    );
+    assert!(spline.span_polynomial(p, 0, [0.0; MAX_DEGREE + 1]).is_err());
 }

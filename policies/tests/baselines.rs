@@ -227,6 +227,19 @@ fn smooth_push_moves_the_curve_at_u_bar_as_far_with_less_jerk() {
             squared_jerk(&uniform_plan, interval),
         );
         assert!(js <= ju * (1.0 + 1e-3), "smooth {js} > uniform {ju}");
+        // And it is the least-jerk such push: shifting displacement between two moved points
+        // while keeping the curve at ū where it is only adds jerk.
+        let n = push / push.norm();
+        let (b0, b1) = (d.basis_at_u_bar(0), d.basis_at_u_bar(1));
+        for step in [-0.02, 0.02] {
+            let mut shifted = smooth.clone();
+            shifted[0] += n * (step * b1);
+            shifted[1] -= n * (step * b0);
+            let plan = d.apply(&shifted).unwrap();
+            assert!((at(&plan) - at(&smooth_plan)).norm() < 1e-9);
+            let jp = squared_jerk(&plan, interval);
+            assert!(js <= jp * (1.0 + 1e-6), "smooth {js} > shifted {jp}");
+        }
         // It is the smooth heuristic's relocation (within the action's f32 rounding).
         let a = SmoothHeuristic.relocate(&d, &[]);
         for (x, y) in d.displacements(&a).iter().zip(&smooth) {

@@ -42,6 +42,7 @@ pub fn conflicts(
     let p = spline.degree();
     let cps = spline.control_points();
     let mut found: Vec<(usize, f64)> = Vec::new();
+    let mut pending: Vec<usize> = Vec::new();
     let mut curve = SplineEvaluator::new(spline);
     for (k, a, b) in spline.spans() {
         if b < u0 {
@@ -56,15 +57,14 @@ pub fn conflicts(
             |(lo, hi), q| (lo.inf(q), hi.sup(q)),
         );
         // Obstacles whose inflated disc reaches this span's hull, not yet found on earlier spans.
-        let candidates: Vec<usize> = (0..obstacles.len())
-            .filter(|&i| {
-                let o = &obstacles[i];
-                let nearest = o.center.sup(&lo).inf(&hi);
-                !found.iter().any(|&(j, _)| j == i)
-                    && (nearest - o.center).norm_squared() < (o.radius + clearance).powi(2)
-            })
-            .collect();
-        if candidates.is_empty() {
+        pending.clear();
+        pending.extend((0..obstacles.len()).filter(|&i| {
+            let o = &obstacles[i];
+            let nearest = o.center.sup(&lo).inf(&hi);
+            !found.iter().any(|&(j, _)| j == i)
+                && (nearest - o.center).norm_squared() < (o.radius + clearance).powi(2)
+        }));
+        if pending.is_empty() {
             continue;
         }
         // One pass over the span's samples, each tested against every candidate, skipping the
@@ -77,7 +77,7 @@ pub fn conflicts(
         // than the span can travel: no polynomial needs building.
         let start = spline.point(a)?;
         let reach = speed * (b - a) * 1.001;
-        if candidates.iter().all(|&i| {
+        if pending.iter().all(|&i| {
             let o = &obstacles[i];
             (start - o.center).norm() - (o.radius + clearance) > reach
         }) {
@@ -85,7 +85,6 @@ pub fn conflicts(
         }
         let count = span_samples(plan, a, b, samples_per_span);
         let h = (b - a) / count as f64;
-        let mut pending = candidates;
         let mut s = 0;
         while s <= count && !pending.is_empty() {
             let u = (a + h * s as f64).min(1.0);
@@ -118,12 +117,13 @@ pub fn conflicts(
 pub fn hull_speed(spline: &crate::bspline::BSpline, k: usize) -> f64 {
     let p = spline.degree();
     let (cps, knots) = (spline.control_points(), spline.knots());
-    (k - p..k)
+    let largest_squared = (k - p..k)
         .map(|i| {
             let du = knots[i + p + 1] - knots[i + 1];
-            (cps[i + 1] - cps[i]).norm() * p as f64 / du
+            ((cps[i + 1] - cps[i]) * (p as f64 / du)).norm_squared()
         })
-        .fold(0.0, f64::max)
+        .fold(0.0, f64::max);
+    largest_squared.sqrt()
 }
 
 /// The conflict a decision handles: the first obstacle met along the plan together with the

@@ -173,8 +173,6 @@ struct Sample {
 struct ModifiedSpan {
     /// The knot span's index k.
     span: usize,
-    /// The inserted plan's curve on the span.
-    base: SpanCurve,
     a: f64,
     h: f64,
     count: usize,
@@ -329,7 +327,7 @@ impl Decision {
             }
             None => choose_moved(&inserted.spline, u_bar, earliest, cfg.relocated_points)?,
         };
-        let spans = modified_spans(&inserted, &moved, cfg.samples_per_span)?;
+        let spans = modified_spans(&inserted, &moved, cfg.samples_per_span);
         let basis_u_bar = basis_at(&inserted.spline, &moved, u_bar);
         let push = push_away(
             frame.left(),
@@ -540,8 +538,8 @@ impl Decision {
     fn constraint_samples(&self) -> [Vec<Sample>; 2] {
         let t = self.inserted.duration();
         let scale = real_time_scale(t);
-        let at = |span: &ModifiedSpan, poly: &SpanPolynomials, u: f64, weight: f64| {
-            let base = ModifiedSpan::state(&span.base, u, &scale);
+        let at = |curve: &SpanCurve, poly: &SpanPolynomials, u: f64, weight: f64| {
+            let base = ModifiedSpan::state(curve, u, &scale);
             let mut basis = [[0.0; 4]; MAX_RELOCATED];
             for (slot, &i) in basis.iter_mut().zip(&self.moved) {
                 *slot = moved_basis(poly, i, u, &scale);
@@ -557,11 +555,15 @@ impl Decision {
         let mut nodes = Vec::new();
         for (n, span) in self.spans.iter().enumerate() {
             // The spans were validated when the decision was built.
-            let Ok(poly) = self.inserted.spline.span_polynomials(span.span) else {
+            let spline = &self.inserted.spline;
+            let (Ok(curve), Ok(poly)) = (
+                spline.span_curve(span.span),
+                spline.span_polynomials(span.span),
+            ) else {
                 continue;
             };
-            samples.extend(span.samples(n == last).map(|u| at(span, &poly, u, 0.0)));
-            nodes.extend(span.quadrature(t).map(|(u, w)| at(span, &poly, u, w)));
+            samples.extend(span.samples(n == last).map(|u| at(&curve, &poly, u, 0.0)));
+            nodes.extend(span.quadrature(t).map(|(u, w)| at(&curve, &poly, u, w)));
         }
         [samples, nodes]
     }
@@ -638,27 +640,49 @@ fn smooth_push(
     }
     let t = inserted.duration();
     let scale = real_time_scale(t);
-    let jerks = moved
-        .iter()
-        .map(|&i| spline.basis_derivative(i, 3))
-        .collect::<Result<Vec<_>, _>>()?;
-    let q = spline.degree() - 3;
+    let (p, cps) = (spline.degree(), spline.control_points());
+    // On each knot span the jerks of the moved basis functions and of the curve along n are
+    // combinations of the degree-(p−3) B-splines (B_i‴ = Σₗ wₗ B_{i+l, p−3}, and the curve's
+    // jerk is Σᵢ Pᵢ B_i‴): one polynomial per span whose coefficients carry them all at once,
+    // the moved ones in the first m slots and the curve's along n in the last.
+    let (first, last) = (spans[0].span - p, spans[spans.len() - 1].span);
+    // Per basis function B_i of the window: its third derivative, and what its slots carry.
+    let third = (first..=last)
+        .map(|i| {
+            let mut carried = Jerks::zeros();
+            carried[MAX_RELOCATED] = cps[i].dot(&n);
+            if let Some(j) = moved.iter().position(|&moved| moved == i) {
+                carried[j] = 1.0;
+            }
+            Ok((spline.basis_derivative(i, 3)?, carried))
+        })
+        .collect::<Result<Vec<_>, SplineError>>()?;
+    let q = p - 3;
     let mut gram = [[0.0; MAX_RELOCATED]; MAX_RELOCATED];
     let mut linear = [0.0; MAX_RELOCATED];
     for span in spans {
-        let basis = spline.span_basis(q, span.span)?;
-        for (u, dt) in span.quadrature(t) {
-            let jerk_along = span.base.derivatives(u)[3].dot(&n) * scale[3];
-            let lower = basis.at(u);
-            let mut b = [0.0; MAX_RELOCATED];
-            for (slot, jerk) in b.iter_mut().zip(&jerks) {
-                *slot = jerk.at(span.span, &lower) * scale[3];
+        let k = span.span;
+        let mut combination = [Jerks::zeros(); MAX_DEGREE + 1];
+        for (derivative, carried) in &third[k - p - first..=k - first] {
+            let weights = derivative.on_span(k);
+            for (slot, w) in combination.iter_mut().zip(&weights[..=q]) {
+                *slot += carried * *w;
             }
+        }
+        let poly = spline.span_polynomial(q, k, combination)?;
+        for (u, dt) in span.quadrature(t) {
+            let x = u - span.a;
+            let jerks = poly[..=q]
+                .iter()
+                .rev()
+                .fold(Jerks::zeros(), |acc, c| acc * x + c)
+                * scale[3];
+            let along = jerks[MAX_RELOCATED];
             for j in 0..m {
-                for k in 0..m {
-                    gram[j][k] += dt * b[j] * b[k];
+                for l in 0..m {
+                    gram[j][l] += dt * jerks[j] * jerks[l];
                 }
-                linear[j] -= dt * jerk_along * b[j];
+                linear[j] -= dt * along * jerks[j];
             }
         }
     }
@@ -680,6 +704,10 @@ fn smooth_push(
         _ => vec![push; m],
     })
 }
+
+/// The jerks [`smooth_push`] carries through one polynomial: the moved basis functions' and,
+/// last, the curve's along the push direction.
+type Jerks = nalgebra::SVector<f64, { MAX_RELOCATED + 1 }>;
 
 /// Margin added to the push-away displacement, metres.
 pub const PUSH_AWAY_MARGIN: f64 = 0.02;
@@ -856,11 +884,7 @@ fn check_moved(spline: &BSpline, moved: &[usize], earliest: f64) -> Result<(), D
 /// The non-empty knot spans of the modified interval [u_first, u_{last+p+1}) of `plan` with
 /// their sample grids ([`super::conflict::span_samples`] each, the interval's end added by the
 /// scorers).
-fn modified_spans(
-    plan: &Trajectory,
-    moved: &[usize],
-    per_span: usize,
-) -> Result<Vec<ModifiedSpan>, SplineError> {
+fn modified_spans(plan: &Trajectory, moved: &[usize], per_span: usize) -> Vec<ModifiedSpan> {
     let spline = &plan.spline;
     let p = spline.degree();
     let knots = spline.knots();
@@ -872,13 +896,12 @@ fn modified_spans(
         .filter(|&(_, a, b)| a >= start && b <= end)
         .map(|(k, a, b)| {
             let count = super::conflict::span_samples(plan, a, b, per_span);
-            Ok(ModifiedSpan {
+            ModifiedSpan {
                 span: k,
-                base: spline.span_curve(k)?,
                 a,
                 h: (b - a) / count as f64,
                 count,
-            })
+            }
         })
         .collect()
 }
