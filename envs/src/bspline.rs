@@ -492,8 +492,8 @@ impl BSpline {
     /// The Taylor coefficients cₘ (x = u − u_span) on the non-empty knot span `span` of
     /// Σᵣ bᵣ B_{span−q+r, q}(u), r = 0..=q, a combination of the degree-q B-splines of this
     /// spline's knots (q ≤ p): the curve itself for q = p and bᵣ = P_{span−p+r}
-    /// ([`BSpline::span_curve`]), or a derivative of a basis function
-    /// ([`BasisDerivative::on_span`]). From the derivative control points of the combination
+    /// ([`BSpline::span_curve`]), or of a derivative
+    /// ([`BSpline::derivative_coefficients`]). From the derivative control points of the combination
     /// (A3.3) and the basis functions of every lower degree at u_span (A2.2's triangle), as A3.4
     /// combines them; degree-specific kernels, so that the loops unroll.
     pub fn span_polynomial<T: Coefficient>(
@@ -521,36 +521,44 @@ impl BSpline {
         ))
     }
 
-    /// The `order`-th u-derivative of the basis function B_{i,p} as a combination of the
-    /// degree-(p−order) B-splines of the same knots ([`BasisDerivative`]).
-    pub fn basis_derivative(&self, i: usize, order: usize) -> Result<BasisDerivative, SplineError> {
-        self.check_index(i)?;
+    /// The `order`-th u-derivative of Σᵢ cᵢ B_{i,p}, i = first … first + n − 1, a combination of
+    /// this spline's basis functions (any coefficients: points, scalars, packed vectors), as a
+    /// combination of the degree-(p − order) B-splines: `out[j]` is the weight of
+    /// B_{first+order+j, p−order}, j < n − order. A3.3's recurrence,
+    /// (Σᵢ cᵢ B_{i,q})′ = Σᵢ q (cᵢ₊₁ − cᵢ)/(u_{i+q+1} − u_{i+1}) B_{i+1,q−1}, without the terms the
+    /// combination's two ends add: the result holds on every knot span k whose basis functions
+    /// all lie in it (first ≤ k − p, k ≤ first + n − 1).
+    pub fn derivative_coefficients<T: Coefficient>(
+        &self,
+        order: usize,
+        first: usize,
+        coefficients: &[T],
+    ) -> Result<Vec<T>, SplineError> {
         let p = self.degree;
         if order > p {
             return Err(SplineError::UnsupportedDegree { degree: order });
         }
-        // (Σₗ cₗ B_{l,q})′ = Σₗ q (cₗ − cₗ₋₁)/(u_{l+q} − u_l) B_{l,q−1}, from B_{i,p} itself.
-        let mut weights = [0.0; ORDER];
-        weights[0] = 1.0;
-        for step in 1..=order {
-            let q = p + 1 - step;
-            for l in (0..=step).rev() {
-                let previous = if l > 0 { weights[l - 1] } else { 0.0 };
-                let du = self.knots[i + l + q] - self.knots[i + l];
-                // A zero difference belongs to a B_{l,q−1} that vanishes everywhere.
-                weights[l] = if du > 0.0 {
-                    q as f64 * (weights[l] - previous) / du
+        if first + coefficients.len() > self.len() {
+            return Err(SplineError::IndexOutOfRange {
+                index: first + coefficients.len(),
+                count: self.len(),
+            });
+        }
+        let mut out = coefficients.to_vec();
+        for step in 0..order {
+            let (q, start) = (p - step, first + step);
+            for j in 0..out.len().saturating_sub(1) {
+                let du = self.knots[start + j + q + 1] - self.knots[start + j + 1];
+                // A zero difference belongs to a B_{·,q−1} that vanishes everywhere.
+                out[j] = if du > 0.0 {
+                    (out[j + 1] - out[j]) * (q as f64 / du)
                 } else {
-                    0.0
+                    out[j] * 0.0
                 };
             }
+            out.pop();
         }
-        Ok(BasisDerivative {
-            index: i,
-            order,
-            lower_degree: p - order,
-            weights,
-        })
+        Ok(out)
     }
 
     /// The non-empty knot spans as (span index k, u_k, u_{k+1}).
@@ -612,38 +620,6 @@ impl SpanPolynomials {
     /// Value and first three u-derivatives at u of a curve polynomial from [`Self::curve`].
     pub fn curve_derivatives(&self, curve: &[Point; ORDER], u: f64) -> [Point; 4] {
         horner_derivatives(&curve[..=self.degree], u - self.start)
-    }
-}
-
-/// B_{i,p}⁽ᵏ⁾ = Σₗ wₗ B_{i+l, p−k}, l = 0..=k ([`BSpline::basis_derivative`]); on a knot span
-/// [`BasisDerivative::on_span`] and [`BSpline::span_polynomial`] make it a polynomial.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BasisDerivative {
-    index: usize,
-    order: usize,
-    /// p − order: the degree of the B-splines it combines.
-    lower_degree: usize,
-    weights: [f64; ORDER],
-}
-
-impl BasisDerivative {
-    /// The degree of the B-splines it combines, p − order.
-    pub fn lower_degree(&self) -> usize {
-        self.lower_degree
-    }
-
-    /// Its combination on knot span `span`: `out[r]` is the weight of B_{span−q+r, q},
-    /// q = [`Self::lower_degree`], r = 0..=q (for [`BSpline::span_polynomial`]).
-    pub fn on_span(&self, span: usize) -> [f64; ORDER] {
-        let q = self.lower_degree;
-        let mut out = [0.0; ORDER];
-        for (l, w) in self.weights.iter().enumerate().take(self.order + 1) {
-            let m = self.index + l;
-            if m + q >= span && m <= span {
-                out[m + q - span] = *w;
-            }
-        }
-        out
     }
 }
 

@@ -1234,12 +1234,18 @@ fn basis_derivatives_from_lower_degree_equal_a2_3() {
         .unwrap();
     let p = spline.degree();
     for order in 0..=3 {
+        let q = p - order;
         for i in 0..spline.len() {
-            let derivative = spline.basis_derivative(i, order).unwrap();
-            let q = derivative.lower_degree();
-            assert_eq!(q, p - order);
+            let unit: Vec<f64> = (0..spline.len()).map(|j| f64::from(j == i)).collect();
+            // weights[j] is the weight of B_{order+j, q}.
+            let weights = spline.derivative_coefficients(order, 0, &unit).unwrap();
+            assert_eq!(weights.len(), spline.len() - order);
             for (k, a, b) in spline.spans() {
-                let poly = spline.span_polynomial(q, k, derivative.on_span(k)).unwrap();
+                let mut combination = [0.0; MAX_DEGREE + 1];
+                for (r, c) in combination.iter_mut().enumerate().take(q + 1) {
+                    *c = weights[k - q + r - order];
+                }
+                let poly = spline.span_polynomial(q, k, combination).unwrap();
                 for s in 0..7 {
                     let u = a + (b - a) * s as f64 / 7.0;
                     let mut ders = [[0.0; MAX_DEGREE + 1]; MAX_DEGREE + 1];
@@ -1249,10 +1255,7 @@ fn basis_derivatives_from_lower_degree_equal_a2_3() {
                     } else {
                         0.0
                     };
-                    let got = poly[..=q]
-                        .iter()
-                        .rev()
-                        .fold(0.0, |acc, c| acc * (u - a) + c);
+                    let got = poly[..=q].iter().rev().fold(0.0, |acc, c| acc * (u - a) + c);
                     assert!(
                         (got - want).abs() <= 1e-9 * (1.0 + want.abs()),
                         "B_{i} order {order}, span {k}, u {u}: {got} vs {want}"
@@ -1261,12 +1264,8 @@ fn basis_derivatives_from_lower_degree_equal_a2_3() {
             }
         }
     }
-    assert!(spline.basis_derivative(spline.len(), 1).is_err());
-    assert!(spline.basis_derivative(0, p + 1).is_err());
-    assert!(
-        spline
-            .span_polynomial(p + 1, p, [0.0; MAX_DEGREE + 1])
-            .is_err()
-    );
+    assert!(spline.derivative_coefficients(p + 1, 0, &[0.0]).is_err());
+    assert!(spline.derivative_coefficients(1, 1, &vec![0.0; spline.len()]).is_err());
+    assert!(spline.span_polynomial(p + 1, p, [0.0; MAX_DEGREE + 1]).is_err());
     assert!(spline.span_polynomial(p, 0, [0.0; MAX_DEGREE + 1]).is_err());
 }

@@ -641,33 +641,32 @@ fn smooth_push(
     let t = inserted.duration();
     let scale = real_time_scale(t);
     let (p, cps) = (spline.degree(), spline.control_points());
-    // On each knot span the jerks of the moved basis functions and of the curve along n are
-    // combinations of the degree-(p−3) B-splines (B_i‴ = Σₗ wₗ B_{i+l, p−3}, and the curve's
-    // jerk is Σᵢ Pᵢ B_i‴): one polynomial per span whose coefficients carry them all at once,
-    // the moved ones in the first m slots and the curve's along n in the last.
+    // The jerks of the moved basis functions and of the curve along n (Σᵢ (Pᵢ·n) B_i‴) are
+    // combinations of the degree-(p−3) B-splines, carried together: the moved ones in the first
+    // m slots, the curve's in the last. Their coefficients come from differentiating the
+    // window of basis functions the modified spans use three times; on each span they make one
+    // polynomial.
     let (first, last) = (spans[0].span - p, spans[spans.len() - 1].span);
-    // Per basis function B_i of the window: its third derivative, and what its slots carry.
-    let third = (first..=last)
+    let carried: Vec<Jerks> = (first..=last)
         .map(|i| {
-            let mut carried = Jerks::zeros();
-            carried[MAX_RELOCATED] = cps[i].dot(&n);
+            let mut c = Jerks::zeros();
+            c[MAX_RELOCATED] = cps[i].dot(&n);
             if let Some(j) = moved.iter().position(|&moved| moved == i) {
-                carried[j] = 1.0;
+                c[j] = 1.0;
             }
-            Ok((spline.basis_derivative(i, 3)?, carried))
+            c
         })
-        .collect::<Result<Vec<_>, SplineError>>()?;
+        .collect();
+    let third = spline.derivative_coefficients(3, first, &carried)?;
     let q = p - 3;
     let mut gram = [[0.0; MAX_RELOCATED]; MAX_RELOCATED];
     let mut linear = [0.0; MAX_RELOCATED];
     for span in spans {
         let k = span.span;
+        // third[j] weighs B_{first+3+j, q}; the span needs B_{k−q}, …, B_k.
         let mut combination = [Jerks::zeros(); MAX_DEGREE + 1];
-        for (derivative, carried) in &third[k - p - first..=k - first] {
-            let weights = derivative.on_span(k);
-            for (slot, w) in combination.iter_mut().zip(&weights[..=q]) {
-                *slot += carried * *w;
-            }
+        for (slot, c) in combination.iter_mut().zip(&third[k - q - first - 3..=k - first - 3]) {
+            *slot = *c;
         }
         let poly = spline.span_polynomial(q, k, combination)?;
         for (u, dt) in span.quadrature(t) {
