@@ -808,6 +808,18 @@ impl Trajectory {
     }
 }
 
+/// The axis-aligned box [lo, hi] of `points` (by the convex hull property, it holds the part of
+/// a curve those are the control points of).
+pub fn bounding_box(points: &[Point]) -> (Point, Point) {
+    points.iter().fold(
+        (
+            Point::repeat(f64::INFINITY),
+            Point::repeat(f64::NEG_INFINITY),
+        ),
+        |(lo, hi), q| (lo.inf(q), hi.sup(q)),
+    )
+}
+
 /// Uniform clamped knot vector on [0, 1] for `count` control points of degree p (3.24).
 /// Returns an empty vector when `count < degree + 1` (validation reports it).
 pub fn uniform_clamped_knots(degree: usize, count: usize) -> Vec<f64> {

@@ -1255,7 +1255,10 @@ fn basis_derivatives_from_lower_degree_equal_a2_3() {
                     } else {
                         0.0
                     };
-                    let got = poly[..=q].iter().rev().fold(0.0, |acc, c| acc * (u - a) + c);
+                    let got = poly[..=q]
+                        .iter()
+                        .rev()
+                        .fold(0.0, |acc, c| acc * (u - a) + c);
                     assert!(
                         (got - want).abs() <= 1e-9 * (1.0 + want.abs()),
                         "B_{i} order {order}, span {k}, u {u}: {got} vs {want}"
@@ -1265,7 +1268,15 @@ fn basis_derivatives_from_lower_degree_equal_a2_3() {
         }
     }
     assert!(spline.derivative_coefficients(p + 1, 0, &[0.0]).is_err());
-    assert!(spline.derivative_coefficients(1, 1, &vec![0.0; spline.len()]).is_err());
-    assert!(spline.span_polynomial(p + 1, p, [0.0; MAX_DEGREE + 1]).is_err());
+    assert!(
+        spline
+            .derivative_coefficients(1, 1, &vec![0.0; spline.len()])
+            .is_err()
+    );
+    assert!(
+        spline
+            .span_polynomial(p + 1, p, [0.0; MAX_DEGREE + 1])
+            .is_err()
+    );
     assert!(spline.span_polynomial(p, 0, [0.0; MAX_DEGREE + 1]).is_err());
 }

@@ -109,16 +109,19 @@ fn fast_scoring_and_the_scoring_of_the_new_spline_agree_with_a_direct_check() {
             let scored = d.score_plan(&plan).unwrap();
             assert_eq!(scored.verdict, direct, "seed {seed}, action {action:?}");
             let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * (1.0 + a.abs().max(b.abs()));
-            assert!(close(scored.agility_cost, fast.agility_cost), "seed {seed}");
-            assert!(close(scored.violation, fast.violation));
-            // Where the Bézier hulls prove a span, its margins are their bounds: never above the
-            // sampled ones.
-            let at_most = |a: f64, b: f64| a <= b + 1e-9 * (1.0 + b.abs());
-            assert!(at_most(scored.clearance_margin, fast.clearance_margin));
-            assert!(at_most(scored.limits_margin, fast.limits_margin));
+            // An accepted plan's check is complete: the same cost and violation, and, where the
+            // Bézier hulls prove a span, its bounds as margins, never above the sampled ones. A
+            // rejected one stops at its first broken constraint.
             if scored.is_feasible() {
+                assert!(close(scored.agility_cost, fast.agility_cost), "seed {seed}");
+                assert_eq!(scored.violation, 0.0);
+                let at_most = |a: f64, b: f64| a <= b + 1e-9 * (1.0 + b.abs());
+                assert!(at_most(scored.clearance_margin, fast.clearance_margin));
+                assert!(at_most(scored.limits_margin, fast.limits_margin));
                 certified += 1;
                 tightest = tightest.max(fast.limits_margin - scored.limits_margin);
+            } else {
+                assert!(scored.violation > 0.0 && scored.violation <= fast.violation + 1e-9);
             }
             seen.insert(fast.verdict);
         }

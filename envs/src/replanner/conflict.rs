@@ -4,7 +4,7 @@
 //! obstacle's inflated radius, and within it the samples the curve's speed bound shows cannot
 //! be inside a disc are skipped, so the check is cheap on a long plan.
 
-use crate::bspline::{Point, SplineError, SplineEvaluator, Trajectory};
+use crate::bspline::{Point, SplineError, SplineEvaluator, Trajectory, bounding_box};
 use crate::forest::Obstacle;
 
 /// Longest time between constraint samples, seconds: at up to v_max ≈ 11 m/s consecutive
@@ -44,26 +44,32 @@ pub fn conflicts(
     let mut found: Vec<(usize, f64)> = Vec::new();
     let mut pending: Vec<usize> = Vec::new();
     let mut curve = SplineEvaluator::new(spline);
+    // Only obstacles whose inflated disc reaches the box of the remaining plan's control points
+    // can be entered (most of what the sensor has seen is behind the vehicle).
+    let Some((first_span, _, _)) = spline.spans().find(|&(_, _, b)| b >= u0) else {
+        return Ok(found);
+    };
+    let reaches = |o: &Obstacle, (lo, hi): (Point, Point)| {
+        let nearest = o.center.sup(&lo).inf(&hi);
+        (nearest - o.center).norm_squared() < (o.radius + clearance).powi(2)
+    };
+    let remaining = bounding_box(&cps[first_span - p..]);
+    let relevant: Vec<usize> = (0..obstacles.len())
+        .filter(|&i| reaches(&obstacles[i], remaining))
+        .collect();
     for (k, a, b) in spline.spans() {
         if b < u0 {
             continue;
         }
-        let hull = &cps[k - p..=k];
-        let (lo, hi) = hull.iter().fold(
-            (
-                Point::repeat(f64::INFINITY),
-                Point::repeat(f64::NEG_INFINITY),
-            ),
-            |(lo, hi), q| (lo.inf(q), hi.sup(q)),
-        );
+        let hull = bounding_box(&cps[k - p..=k]);
         // Obstacles whose inflated disc reaches this span's hull, not yet found on earlier spans.
         pending.clear();
-        pending.extend((0..obstacles.len()).filter(|&i| {
-            let o = &obstacles[i];
-            let nearest = o.center.sup(&lo).inf(&hi);
-            !found.iter().any(|&(j, _)| j == i)
-                && (nearest - o.center).norm_squared() < (o.radius + clearance).powi(2)
-        }));
+        pending.extend(
+            relevant
+                .iter()
+                .copied()
+                .filter(|&i| !found.iter().any(|&(j, _)| j == i) && reaches(&obstacles[i], hull)),
+        );
         if pending.is_empty() {
             continue;
         }

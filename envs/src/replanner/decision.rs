@@ -3,17 +3,23 @@
 //! the safety rule (3.33), and score any relocation against the constraints (3.40)–(3.45) and the
 //! agility cost (3.39).
 //!
-//! Scoring is fast because the knots do not change after the insertion: by (3.29) the relocated
-//! curve is p̄(u) = p(u) + Σⱼ Vⱼ B_{iⱼ,p}(u), so the base curve's derivatives and the moved basis
-//! functions' derivatives are computed once per decision at the constraint samples, and each
-//! candidate relocation costs a few multiply-adds per sample. [`Decision::apply`] builds the
-//! actual new spline, and tests check that both agree.
+//! Two scorers share one accumulator ([`super::score`]):
+//!
+//! * [`Decision::evaluate`], for searches that score many candidates: the knots do not change
+//!   after the insertion, so by (3.29) the relocated curve is p̄(u) = p(u) + Σⱼ Vⱼ B_{iⱼ,p}(u);
+//!   the base curve's and the moved basis functions' derivatives are computed once per decision
+//!   at the constraint samples and quadrature nodes, and a candidate costs a few multiply-adds
+//!   per sample.
+//! * [`Decision::score_plan`], the check [`super::replan`] returns a plan on: the new spline's
+//!   own polynomial on each knot span, proved from its Bézier hulls or sampled.
+//!
+//! [`Decision::apply`] builds the actual new spline, and tests check that both agree.
 
 use super::score::{Scorer, obstacles_near};
 use super::{Limits, ReplannerConfig};
 use crate::bspline::{
     BSpline, MAX_DEGREE, Point, SpanCurve, SpanPolynomials, SplineError, SplineEvaluator,
-    Trajectory,
+    Trajectory, bounding_box,
 };
 use crate::forest::Obstacle;
 use serde::{Deserialize, Serialize};
@@ -241,6 +247,9 @@ pub struct Decision {
     /// Obstacles that any allowed relocation could bring within [`super::score::CLEARANCE_HORIZON_M`] of the
     /// modified interval (prefiltered from `sensed`).
     nearby: Vec<Obstacle>,
+    /// The box `nearby` was taken for: the modified interval's control points' box, padded by
+    /// the farthest any allowed relocation moves them.
+    nearby_box: (Point, Point),
     weights: super::AgilityWeights,
     action_bound: f64,
     /// World-frame displacement a zero action means, per moved point (zero,
@@ -351,10 +360,11 @@ impl Decision {
         let reach = (cfg.action_bound * std::f64::consts::SQRT_2 + farthest) * moved.len() as f64;
         let hull = &inserted.spline.control_points()
             [spans[0].span - inserted.spline.degree()..=spans[spans.len() - 1].span];
-        let (lo, hi) = bounding_box(hull.iter().copied());
+        let (lo, hi) = bounding_box(hull);
         let pad = Point::repeat(reach);
+        let nearby_box = (lo - pad, hi + pad);
         let mut nearby = Vec::new();
-        obstacles_near(sensed, cfg.clearance(), (lo - pad, hi + pad), &mut nearby);
+        obstacles_near(sensed, cfg.clearance(), nearby_box, &mut nearby);
         Ok(Self {
             before: plan.clone(),
             inserted,
@@ -371,6 +381,7 @@ impl Decision {
             spans,
             samples: OnceLock::new(),
             nearby,
+            nearby_box,
             weights: cfg.agility.clone(),
             action_bound: cfg.action_bound,
             action_origin,
@@ -479,13 +490,18 @@ impl Decision {
         scorer.finish()
     }
 
-    /// Scores `plan`, a relocation of this decision's inserted plan (same knots and duration,
+    /// Checks `plan`, a relocation of this decision's inserted plan (same knots and duration,
     /// any control points), from the plan itself: on each knot span of the modified interval
-    /// its own polynomial, every sensed obstacle near the span's box, a proof of the span from
-    /// its Bézier hulls ([`Scorer::certify_clearance`], [`Scorer::certify_dynamics`]) or else every constraint sample of
-    /// [`Decision::evaluate`]'s grid, and the same quadrature of the agility cost. This is the
-    /// check a plan is returned on: the verdict, cost and violation are `evaluate`'s, the
-    /// margins never above its.
+    /// its own polynomial and every sensed obstacle near the span's box; a proof of the span
+    /// from its Bézier hulls ([`Scorer::certify_clearance`], [`Scorer::certify_dynamics`]) or
+    /// else every constraint sample of [`Decision::evaluate`]'s grid; and the same quadrature of
+    /// the agility cost. This is the check a plan is returned on.
+    ///
+    /// An accepted plan gets `evaluate`'s verdict, cost and violation (0), and margins never
+    /// above its (a proved span contributes its bounds). A plan that breaks a constraint is
+    /// rejected at the first broken sample, in sample order, as `evaluate` would find it: the
+    /// verdict is that constraint, the violation that sample's excess, and the cost and margins
+    /// cover only what was checked before it.
     pub fn score_plan(&self, plan: &Trajectory) -> Result<Evaluation, DecisionError> {
         let (inserted, spline) = (&self.inserted.spline, &plan.spline);
         if spline.degree() != inserted.degree()
@@ -496,6 +512,16 @@ impl Decision {
         }
         let t = plan.duration();
         let scale = real_time_scale(t);
+        // Every span lies in the box of the modified interval's control points: when that box
+        // is inside the one `nearby` was taken for (any relocation within the action bound),
+        // `nearby` holds every obstacle a span can come near.
+        let p = spline.degree();
+        let hull = &spline.control_points()
+            [self.spans[0].span - p..=self.spans[self.spans.len() - 1].span];
+        let (lo, hi) = bounding_box(hull);
+        let (near_lo, near_hi) = self.nearby_box;
+        let inside = (0..2).all(|c| lo[c] >= near_lo[c] && hi[c] <= near_hi[c]);
+        let candidates = if inside { &self.nearby } else { &self.sensed };
         let mut scorer = Scorer::new(&self.limits, &self.weights, self.yaw);
         let mut near = Vec::new();
         let last = self.spans.len() - 1;
@@ -503,7 +529,7 @@ impl Decision {
             let curve = spline.span_curve(span.span)?;
             let bounds = scorer.span_bounds(&curve, t);
             obstacles_near(
-                &self.sensed,
+                candidates,
                 self.limits.clearance,
                 (bounds.lo, bounds.hi),
                 &mut near,
@@ -512,17 +538,22 @@ impl Decision {
             // constraint broken is the first in sample order, as `evaluate` finds it.
             let clear = scorer.certify_clearance(&bounds, &near);
             let dynamic = scorer.certify_dynamics(&bounds);
-            let samples = span.samples(n == last);
-            match (clear, dynamic) {
-                (true, true) => {}
-                (true, false) => samples.for_each(|u| {
-                    let [_, vel, acc, jerk] = ModifiedSpan::state(&curve, u, &scale);
-                    scorer.dynamics(vel, acc, jerk);
-                }),
-                (false, true) => samples.for_each(|u| scorer.clearance(curve.point(u), &near)),
-                (false, false) => samples.for_each(|u| {
-                    scorer.constrain(&ModifiedSpan::state(&curve, u, &scale), &near);
-                }),
+            let proved = clear && dynamic;
+            for u in span.samples(n == last).take_while(|_| !proved) {
+                match (clear, dynamic) {
+                    (false, true) => scorer.clearance(curve.point(u), &near),
+                    (true, _) => {
+                        let [_, vel, acc, jerk] = ModifiedSpan::state(&curve, u, &scale);
+                        scorer.dynamics(vel, acc, jerk);
+                    }
+                    (false, false) => {
+                        scorer.constrain(&ModifiedSpan::state(&curve, u, &scale), &near);
+                    }
+                }
+                if !scorer.is_feasible() {
+                    // Rejected at its first broken constraint: the rest cannot change that.
+                    return Ok(scorer.finish());
+                }
             }
             for (u, weight) in span.quadrature(t) {
                 let [_, _, acc, jerk] = ModifiedSpan::state(&curve, u, &scale);
@@ -665,7 +696,10 @@ fn smooth_push(
         let k = span.span;
         // third[j] weighs B_{first+3+j, q}; the span needs B_{k−q}, …, B_k.
         let mut combination = [Jerks::zeros(); MAX_DEGREE + 1];
-        for (slot, c) in combination.iter_mut().zip(&third[k - q - first - 3..=k - first - 3]) {
+        for (slot, c) in combination
+            .iter_mut()
+            .zip(&third[k - q - first - 3..=k - first - 3])
+        {
             *slot = *c;
         }
         let poly = spline.span_polynomial(q, k, combination)?;
@@ -760,21 +794,22 @@ pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64
     let grid = |i: usize| (u0 + h * i as f64).min(1.0);
     let p = spline.degree();
     let cps = spline.control_points();
-    let mut spans: Vec<(f64, f64, f64)> = spline
+    let mut spans: Vec<(f64, usize, f64, f64)> = spline
         .spans()
         .filter(|&(_, _, b)| b > u0)
         .map(|(k, a, b)| {
-            let (lo, hi) = bounding_box(cps[k - p..=k].iter().copied());
-            ((target.sup(&lo).inf(&hi) - target).norm_squared(), a, b)
+            let (lo, hi) = bounding_box(&cps[k - p..=k]);
+            ((target.sup(&lo).inf(&hi) - target).norm_squared(), k, a, b)
         })
         .collect();
     spans.sort_by(|x, y| x.0.total_cmp(&y.0));
     // (u, squared distance) of the best grid sample; ties go to the smaller u, as in order.
     let mut best = (u0, (curve.point(u0)? - target).norm_squared());
-    for &(bound, a, b) in &spans {
+    for &(bound, k, a, b) in &spans {
         if bound >= best.1 {
             break;
         }
+        let on_span = spline.span_curve(k)?;
         let first = ((a - u0) / h).floor().max(1.0) as usize;
         for i in first.saturating_sub(1).max(1)..=steps {
             let u = grid(i);
@@ -784,7 +819,7 @@ pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64
             if u < a {
                 continue;
             }
-            let d = (curve.point(u)? - target).norm_squared();
+            let d = (on_span.point(u) - target).norm_squared();
             if d < best.1 || (d == best.1 && u < best.0) {
                 best = (u, d);
             }
@@ -923,14 +958,4 @@ fn moved_basis(poly: &SpanPolynomials, i: usize, u: f64, scale: &[f64; 4]) -> [f
         d[2] * scale[2],
         d[3] * scale[3],
     ]
-}
-
-fn bounding_box(points: impl Iterator<Item = Point>) -> (Point, Point) {
-    points.fold(
-        (
-            Point::repeat(f64::INFINITY),
-            Point::repeat(f64::NEG_INFINITY),
-        ),
-        |(lo, hi), p| (lo.inf(&p), hi.sup(&p)),
-    )
 }

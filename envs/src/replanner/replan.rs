@@ -1,11 +1,11 @@
 //! One replan as a flight stack runs it (thesis Alg. 4): detect a conflict on the remaining
 //! plan → insert the knot ū → let a [`Relocator`] move the control point(s) → build the new
-//! spline → check it against every constraint (3.40)–(3.45) by evaluating that spline itself at
-//! every constraint sample of the modified interval, against every sensed obstacle
-//! ([`Decision::score_plan`]). A plan is only ever returned when that check accepts it;
-//! otherwise the caller gets the unchanged plan and the reason. (The check is of the returned
-//! spline, not of a prediction: [`Decision::evaluate`]'s fast scoring, which searches use, is
-//! not consulted.)
+//! spline → check it against every constraint (3.40)–(3.45) and every sensed obstacle on the
+//! modified interval ([`Decision::score_plan`]: each knot span of that spline is proved
+//! feasible from its Bézier hulls, or checked at every constraint sample). A plan is only ever
+//! returned when that check accepts it; otherwise the caller gets the unchanged plan and the
+//! reason. (The check is of the returned spline, not of a prediction: [`Decision::evaluate`]'s
+//! fast scoring, which searches use, is not consulted.)
 //!
 //! The new plan differs from the old one only on the modified interval (local support), which
 //! starts no earlier than u0 + δ (safety rule 3.33): the vehicle's next δ seconds never change.
@@ -64,8 +64,10 @@ pub struct Relocation {
     pub action: Vec<f32>,
     /// The world-frame displacement of each moved control point.
     pub displacements: Vec<Point>,
-    /// The check of the relocated spline: verdict, agility cost (3.39), clearance margin (m)
-    /// and limits margin (normalised slack of the tightest dynamic limit).
+    /// The check of the relocated spline ([`Decision::score_plan`]): verdict, agility cost
+    /// (3.39), clearance margin (m) and limits margin (normalised slack of the tightest dynamic
+    /// limit), both margins conservative. A rejected relocation's check stopped at its first
+    /// broken constraint: only its verdict is complete.
     pub evaluation: Evaluation,
 }
 

@@ -19,7 +19,7 @@
 //!   ‖j‖² terms of a degree-6 spline, polynomials of degree 8 and 6 on a span).
 
 use super::{AgilityWeights, Evaluation, Limits, Verdict};
-use crate::bspline::{MAX_DEGREE, Point, SpanCurve};
+use crate::bspline::{MAX_DEGREE, Point, SpanCurve, bounding_box};
 use crate::flatness::PlanarAttitude;
 use crate::forest::Obstacle;
 
@@ -198,6 +198,11 @@ impl<'a> Scorer<'a> {
         true
     }
 
+    /// Whether every constraint added so far holds.
+    pub fn is_feasible(&self) -> bool {
+        self.verdict == Verdict::Accepted
+    }
+
     /// The evaluation of everything added (a plan with nothing is accepted at zero cost).
     pub fn finish(self) -> Evaluation {
         let l = self.limits;
@@ -261,13 +266,7 @@ impl SpanBounds {
     fn new(curve: &SpanCurve, duration: f64, attitude: &PlanarAttitude) -> Self {
         let p = curve.degree();
         let mut points = curve.bezier();
-        let (lo, hi) = points[..=p].iter().fold(
-            (
-                Point::repeat(f64::INFINITY),
-                Point::repeat(f64::NEG_INFINITY),
-            ),
-            |(lo, hi), b| (lo.inf(b), hi.sup(b)),
-        );
+        let (lo, hi) = bounding_box(&points[..=p]);
         // The derivative of a degree-n Bézier curve on [start, end] has the points
         // n (bₖ₊₁ − bₖ)/(end − start); divided by the duration for real time.
         let step = 1.0 / ((curve.end - curve.start) * duration);
