@@ -7,17 +7,21 @@
 //! 1. normalise the observation with the checkpoint's frozen statistics, in f64 as
 //!    [`crate::RunningMeanStd::normalize`] does: clip((x − mean)/√(var + ε), ±clip);
 //! 2. each hidden layer y = tanh(x·W + b), with tanh(x) = 1 − 2/(exp(2x) + 1) in f32 as
-//!    [`crate::network::tanh`] computes it;
+//!    [`crate::network::tanh`] computes it (the exponential by a polynomial that vectorises,
+//!    within 2e-7 of f32's);
 //! 3. the linear head gives the Gaussian's mean μ(s) (thesis §3.4), clipped to the action bounds.
 //!
 //! Weights are kept in the checkpoint's `[d_in, d_out]` row-major layout, so x·W is computed as
 //! Σᵢ xᵢ·Wᵢ: a sum of rows scaled by one input each, whose inner loop over the outputs has no
-//! reduction and vectorises.
+//! reduction and vectorises; a block of outputs stays in registers over all the inputs.
 
 use crate::checkpoint::{Checkpoint, CheckpointError, CheckpointMeta, named_tensors};
 use crate::network::ActorCritic;
 use crate::policy::{Policy, PolicyError, inference_device};
 use std::path::Path;
+
+/// Outputs of a layer accumulated together ([`Dense::forward`]): 16 f32 fill four SSE registers.
+const OUTPUT_BLOCK: usize = 16;
 
 /// One dense layer, `y = x·W + b`, W row-major `[d_in, d_out]`.
 #[derive(Debug, Clone)]
@@ -29,21 +33,78 @@ struct Dense {
 }
 
 impl Dense {
-    /// `out = x·W + b` (`x.len() == d_in`, `out.len() == d_out`).
+    /// `out = x·W + b` (`x.len() == d_in`, `out.len() == d_out`). Outputs are accumulated
+    /// [`OUTPUT_BLOCK`] at a time in registers, over every input in order: each output sums
+    /// b + x₀W₀ + x₁W₁ + … in the same order as a row-by-row pass would.
     fn forward(&self, x: &[f32], out: &mut [f32]) {
-        out.iter_mut().zip(&self.bias).for_each(|(o, b)| *o = *b);
         // A zero-width layer only comes from a hand-built, unvalidated checkpoint: no output.
-        for (xi, row) in x.iter().zip(self.weight.chunks_exact(self.d_out.max(1))) {
-            for (o, w) in out.iter_mut().zip(row) {
-                *o += xi * w;
+        let width = self.d_out.max(1);
+        for (block, (outs, bias)) in out
+            .chunks_mut(OUTPUT_BLOCK)
+            .zip(self.bias.chunks(OUTPUT_BLOCK))
+            .enumerate()
+        {
+            let (start, n) = (block * OUTPUT_BLOCK, outs.len());
+            let mut sums = [0.0f32; OUTPUT_BLOCK];
+            sums[..n].copy_from_slice(bias);
+            let rows = x.iter().zip(self.weight.chunks_exact(width));
+            if n == OUTPUT_BLOCK {
+                for (xi, row) in rows {
+                    let weights = &row[start..start + OUTPUT_BLOCK];
+                    for k in 0..OUTPUT_BLOCK {
+                        sums[k] += xi * weights[k];
+                    }
+                }
+            } else {
+                for (xi, row) in rows {
+                    for (s, w) in sums.iter_mut().zip(&row[start..start + n]) {
+                        *s += xi * w;
+                    }
+                }
             }
+            outs.copy_from_slice(&sums[..n]);
         }
     }
 }
 
-/// tanh(x) = 1 − 2/(exp(2x) + 1), the network's own formula ([`crate::network::tanh`]).
+/// tanh(x) = 1 − 2/(exp(2x) + 1), the network's own formula ([`crate::network::tanh`]), with
+/// [`exp`] for the exponential.
 fn tanh(x: f32) -> f32 {
-    1.0 - 2.0 / ((2.0 * x).exp() + 1.0)
+    1.0 - 2.0 / (exp(2.0 * x) + 1.0)
+}
+
+/// eˣ in f32 without a call into libm, so that a layer's tanh loop vectorises: x = n ln 2 + r
+/// with n = round(x / ln 2) and |r| ≤ ln 2 / 2 (Cody–Waite: ln 2 in two parts), eʳ by its Taylor
+/// polynomial of degree 7 (truncation below 5e-9 relative), times 2ⁿ built from its exponent
+/// bits — integer and float arithmetic only, no conversion that would stop vectorising. x is clamped to [−87, 88], where eˣ is a normal f32: tanh is ±1 there to f32 precision
+/// anyway. Within 2e-7 relative of f32's `exp` (test).
+fn exp(x: f32) -> f32 {
+    const LN_2_HI: f32 = 0.693_145_75;
+    const LN_2_LO: f32 = 1.428_606_8e-6;
+    // Adding and subtracting 1.5 · 2²³ rounds to the nearest integer with plain arithmetic.
+    const ROUND: f32 = 12_582_912.0;
+    let x = x.clamp(-87.0, 88.0);
+    let shifted = x * std::f32::consts::LOG2_E + ROUND;
+    let n = shifted - ROUND;
+    let r = (x - n * LN_2_HI) - n * LN_2_LO;
+    // 1/k!, k = 7 … 0.
+    const TAYLOR: [f32; 8] = [
+        1.0 / 5040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ];
+    let p = TAYLOR.iter().fold(0.0, |p, c| p * r + c);
+    // The shifted sum holds n in its low mantissa bits: 2ⁿ's exponent field is n + 127.
+    let exponent = shifted
+        .to_bits()
+        .wrapping_sub(ROUND.to_bits())
+        .wrapping_add(127);
+    p * f32::from_bits(exponent << 23)
 }
 
 /// A checkpoint's actor, ready for allocation-free deterministic inference.
@@ -180,5 +241,31 @@ impl FastPolicy {
 impl From<&Policy> for FastPolicy {
     fn from(policy: &Policy) -> Self {
         Self::from_parts(&policy.meta, policy.model())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_polynomial_exponential_is_within_2e_7_of_f32_exp() {
+        let mut worst = 0.0f64;
+        for i in 0..=200_000 {
+            let x = -87.0 + 175.0 * i as f32 / 200_000.0;
+            let (got, want) = (f64::from(exp(x)), f64::from(x.exp()));
+            worst = worst.max((got - want).abs() / want);
+        }
+        assert!(worst <= 2e-7, "relative error {worst}");
+        // tanh saturates to ±1 beyond the clamp, and is odd within f32 precision.
+        assert_eq!(tanh(100.0), 1.0);
+        assert_eq!(tanh(-100.0), -1.0);
+        for x in [0.0f32, 0.1, 0.5, 1.0, 3.0, 9.0] {
+            assert!(
+                (f64::from(tanh(x)) - f64::from(x).tanh()).abs() < 1e-6,
+                "tanh({x})"
+            );
+            assert!((tanh(x) + tanh(-x)).abs() < 1e-6);
+        }
     }
 }
