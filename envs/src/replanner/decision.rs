@@ -192,12 +192,15 @@ impl ModifiedSpan {
         (0..ends).map(move |i| self.a + self.h * i as f64)
     }
 
-    /// The span's Gauss–Legendre nodes for the agility cost (3.39): (u, weight in seconds) for
-    /// a plan lasting `duration`.
-    fn quadrature(&self, duration: f64) -> impl Iterator<Item = (f64, f64)> + '_ {
+    /// The span's Gauss–Legendre nodes of `rule` (on [−1, 1]): (u, weight in seconds) for a
+    /// plan lasting `duration`.
+    fn quadrature<'r>(
+        &'r self,
+        rule: &'r [(f64, f64)],
+        duration: f64,
+    ) -> impl Iterator<Item = (f64, f64)> + 'r {
         let half = 0.5 * self.h * self.count as f64;
-        GAUSS_LEGENDRE_5
-            .iter()
+        rule.iter()
             .map(move |&(x, w)| (self.a + half * (1.0 + x), w * half * duration))
     }
 
@@ -555,7 +558,7 @@ impl Decision {
                     return Ok(scorer.finish());
                 }
             }
-            for (u, weight) in span.quadrature(t) {
+            for (u, weight) in span.quadrature(&GAUSS_LEGENDRE_5, t) {
                 let [_, _, acc, jerk] = ModifiedSpan::state(&curve, u, &scale);
                 scorer.integrate(weight, acc, jerk);
             }
@@ -594,7 +597,10 @@ impl Decision {
                 continue;
             };
             samples.extend(span.samples(n == last).map(|u| at(&curve, &poly, u, 0.0)));
-            nodes.extend(span.quadrature(t).map(|(u, w)| at(&curve, &poly, u, w)));
+            nodes.extend(
+                span.quadrature(&GAUSS_LEGENDRE_5, t)
+                    .map(|(u, w)| at(&curve, &poly, u, w)),
+            );
         }
         [samples, nodes]
     }
@@ -636,6 +642,15 @@ fn basis_at(spline: &BSpline, indices: &[usize], u: f64) -> Vec<f64> {
         })
         .collect()
 }
+
+/// Gauss–Legendre nodes on [−1, 1] and weights, 4 points: exact for polynomials of degree ≤ 7,
+/// so for the product of two jerks of a degree-6 spline (cubic on each span).
+const GAUSS_LEGENDRE_4: [(f64, f64); 4] = [
+    (-0.861_136_311_594_052_6, 0.347_854_845_137_453_9),
+    (-0.339_981_043_584_856_3, 0.652_145_154_862_546_1),
+    (0.339_981_043_584_856_3, 0.652_145_154_862_546_1),
+    (0.861_136_311_594_052_6, 0.347_854_845_137_453_9),
+];
 
 /// Gauss–Legendre nodes on [−1, 1] and weights, 5 points: exact for polynomials of degree ≤ 9,
 /// so for ‖a‖² (degree 8 on a span of a degree-6 spline) and ‖j‖² (degree 6).
@@ -703,7 +718,7 @@ fn smooth_push(
             *slot = *c;
         }
         let poly = spline.span_polynomial(q, k, combination)?;
-        for (u, dt) in span.quadrature(t) {
+        for (u, dt) in span.quadrature(&GAUSS_LEGENDRE_4, t) {
             let x = u - span.a;
             let jerks = poly[..=q]
                 .iter()
@@ -805,11 +820,14 @@ pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64
     spans.sort_by(|x, y| x.0.total_cmp(&y.0));
     // (u, squared distance) of the best grid sample; ties go to the smaller u, as in order.
     let mut best = (u0, (curve.point(u0)? - target).norm_squared());
+    // The curve on the best sample's span, for the refinement.
+    let mut best_curve = None;
     for &(bound, k, a, b) in &spans {
         if bound >= best.1 {
             break;
         }
         let on_span = spline.span_curve(k)?;
+        let before = best;
         let first = ((a - u0) / h).floor().max(1.0) as usize;
         for i in first.saturating_sub(1).max(1)..=steps {
             let u = grid(i);
@@ -824,13 +842,20 @@ pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64
                 best = (u, d);
             }
         }
+        if best != before {
+            best_curve = Some(on_span);
+        }
     }
+    let mut derivatives = |u: f64| match &best_curve {
+        Some(c) if c.start <= u && u < c.end => Ok(c.derivatives(u)),
+        _ => curve.derivatives(u),
+    };
     // Newton on g(u) = (p − c)·p′ (half the derivative of the squared distance), safeguarded
     // by the bracket [lo, hi] with g(lo) ≤ 0 ≤ g(hi) whenever the minimum is interior.
     let (mut lo, mut hi) = ((best.0 - h).max(u0), (best.0 + h).min(1.0));
     let mut u = best.0;
     for _ in 0..50 {
-        let [q, dq, ddq, _] = curve.derivatives(u)?;
+        let [q, dq, ddq, _] = derivatives(u)?;
         let g = (q - target).dot(&dq);
         let slope = dq.norm_squared() + (q - target).dot(&ddq);
         if g > 0.0 {
@@ -850,7 +875,7 @@ pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64
             break;
         }
     }
-    let d = (curve.point(u)? - target).norm_squared();
+    let d = (derivatives(u)?[0] - target).norm_squared();
     Ok(if d <= best.1 { u } else { best.0 })
 }
 
