@@ -80,8 +80,8 @@ pub fn conflicts(
         let speed = hull_speed(spline, k);
         let a = a.max(u0);
         // The whole span is out of reach when its start is farther from every candidate's disc
-        // than the span can travel: no polynomial needs building.
-        let start = spline.point(a)?;
+        // than the span can travel: no sample needs testing.
+        let start = curve.point(a)?;
         let reach = speed * (b - a) * 1.001;
         if pending.iter().all(|&i| {
             let o = &obstacles[i];

@@ -818,8 +818,9 @@ pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64
         })
         .collect();
     spans.sort_by(|x, y| x.0.total_cmp(&y.0));
-    // (u, squared distance) of the best grid sample; ties go to the smaller u, as in order.
-    let mut best = (u0, (curve.point(u0)? - target).norm_squared());
+    // (u, squared distance) of the best grid sample (u0 is the grid's first, on the first span);
+    // ties go to the smaller u, as in order.
+    let mut best = (u0, f64::INFINITY);
     // The curve on the best sample's span, for the refinement.
     let mut best_curve = None;
     for &(bound, k, a, b) in &spans {
@@ -829,7 +830,7 @@ pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64
         let on_span = spline.span_curve(k)?;
         let before = best;
         let first = ((a - u0) / h).floor().max(1.0) as usize;
-        for i in first.saturating_sub(1).max(1)..=steps {
+        for i in first.saturating_sub(1)..=steps {
             let u = grid(i);
             if u >= b && b < 1.0 {
                 break;
