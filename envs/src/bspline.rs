@@ -27,18 +27,18 @@ pub const MAX_DEGREE: usize = 7;
 pub const MIN_KNOT_GAP: f64 = f64::MIN_POSITIVE;
 const ORDER: usize = MAX_DEGREE + 1;
 
-/// Calls `$kernel::<P, generics…>(args)` for the degree `$p` in 1..=[`MAX_DEGREE`] (a compile-time P, so
+/// Calls `$kernel::<P, P + 1, generics…>(args)` for the degree `$p` in 1..=[`MAX_DEGREE`] (a compile-time P, so
 /// that the kernel's loops unroll), or evaluates `$otherwise` for any other degree.
 macro_rules! for_degree {
     ($p:expr, $kernel:ident $([$($generic:ty),*])? ($($arg:expr),*), $otherwise:expr) => {
         match $p {
-            1 => $kernel::<1 $($(, $generic)*)?>($($arg),*),
-            2 => $kernel::<2 $($(, $generic)*)?>($($arg),*),
-            3 => $kernel::<3 $($(, $generic)*)?>($($arg),*),
-            4 => $kernel::<4 $($(, $generic)*)?>($($arg),*),
-            5 => $kernel::<5 $($(, $generic)*)?>($($arg),*),
-            6 => $kernel::<6 $($(, $generic)*)?>($($arg),*),
-            7 => $kernel::<7 $($(, $generic)*)?>($($arg),*),
+            1 => $kernel::<1, 2 $($(, $generic)*)?>($($arg),*),
+            2 => $kernel::<2, 3 $($(, $generic)*)?>($($arg),*),
+            3 => $kernel::<3, 4 $($(, $generic)*)?>($($arg),*),
+            4 => $kernel::<4, 5 $($(, $generic)*)?>($($arg),*),
+            5 => $kernel::<5, 6 $($(, $generic)*)?>($($arg),*),
+            6 => $kernel::<6, 7 $($(, $generic)*)?>($($arg),*),
+            7 => $kernel::<7, 8 $($(, $generic)*)?>($($arg),*),
             _ => $otherwise,
         }
     };
@@ -888,8 +888,8 @@ fn knot_window(knots: &[f64], p: usize, span: usize) -> [f64; 2 * ORDER] {
 /// `out[l][e]` = 1/(u_{span+e+1} − u_{span+e+1−l}) for 0 ≤ e < l ≤ P, from a [`knot_window`]:
 /// the knot differences both A2.2 and A3.3 divide by. Each spans [u_span, u_span+1], so none is
 /// zero on a non-empty span.
-fn reciprocals<const P: usize>(window: &[f64; 2 * ORDER]) -> [[f64; ORDER]; ORDER] {
-    let mut inverse = [[0.0; ORDER]; ORDER];
+fn reciprocals<const P: usize, const N: usize>(window: &[f64; 2 * ORDER]) -> [[f64; N]; N] {
+    let mut inverse = [[0.0; N]; N];
     for l in 1..=P {
         for e in 0..l {
             inverse[l][e] = 1.0 / (window[P + e] - window[P + e - l]);
@@ -900,12 +900,12 @@ fn reciprocals<const P: usize>(window: &[f64; 2 * ORDER]) -> [[f64; ORDER]; ORDE
 
 /// AllBasisFuns (P&T §3, A2.2's recurrence): `out[q][r]` = B_{span−q+r, q}(u) for every degree
 /// q ≤ P, from a [`knot_window`] and its [`reciprocals`].
-fn basis_triangle<const P: usize>(
+fn basis_triangle<const P: usize, const N: usize>(
     window: &[f64; 2 * ORDER],
-    inverse: &[[f64; ORDER]; ORDER],
+    inverse: &[[f64; N]; N],
     u: f64,
-) -> [[f64; ORDER]; ORDER] {
-    let mut out = [[0.0; ORDER]; ORDER];
+) -> [[f64; N]; N] {
+    let mut out = [[0.0; N]; N];
     out[0][0] = 1.0;
     for q in 1..=P {
         let mut saved = 0.0;
@@ -922,8 +922,13 @@ fn basis_triangle<const P: usize>(
 }
 
 /// The degree-P basis functions nonzero on a knot span at u, from its [`knot_window`] (A2.2).
-fn basis_on_span<const P: usize>(window: &[f64; 2 * ORDER], u: f64) -> [f64; ORDER] {
-    basis_triangle::<P>(window, &reciprocals::<P>(window), u)[P]
+fn basis_on_span<const P: usize, const N: usize>(
+    window: &[f64; 2 * ORDER],
+    u: f64,
+) -> [f64; ORDER] {
+    let mut out = [0.0; ORDER];
+    out[..N].copy_from_slice(&basis_triangle::<P, N>(window, &reciprocals::<P, N>(window), u)[P]);
+    out
 }
 
 /// The Taylor coefficients at u_span of Σᵢ bᵢ B_{span−P+i, P} on knot span `span`
@@ -934,12 +939,12 @@ fn basis_on_span<const P: usize>(window: &[f64; 2 * ORDER], u: f64) -> [f64; ORD
 /// * the m-th derivative's control points, updated in place (A3.3):
 ///   Q⁽ᵐ⁾ᵢ = (P−m+1)(Q⁽ᵐ⁻¹⁾ᵢ₊₁ − Q⁽ᵐ⁻¹⁾ᵢ)/(u_{span+i+1} − u_{span+i+m−P});
 /// * p⁽ᵐ⁾(u_span) = Σᵢ Q⁽ᵐ⁾ᵢ B_{·, P−m}(u_span) (A3.4), and cₘ = p⁽ᵐ⁾(u_span)/m!.
-fn taylor_on_span<const P: usize, T: Coefficient>(
+fn taylor_on_span<const P: usize, const N: usize, T: Coefficient>(
     window: &[f64; 2 * ORDER],
     mut points: [T; ORDER],
 ) -> [T; ORDER] {
-    let inverse = reciprocals::<P>(window);
-    let lower = basis_triangle::<P>(window, &inverse, window[P - 1]);
+    let inverse = reciprocals::<P, N>(window);
+    let lower = basis_triangle::<P, N>(window, &inverse, window[P - 1]);
     let zero = points[0] * 0.0;
     let mut coefficients = [zero; ORDER];
     let mut factorial = 1.0;
