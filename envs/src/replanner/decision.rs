@@ -541,22 +541,28 @@ impl Decision {
             // constraint broken is the first in sample order, as `evaluate` finds it.
             let clear = scorer.certify_clearance(&bounds, &near);
             let dynamic = scorer.certify_dynamics(&bounds);
-            let proved = clear && dynamic;
-            for u in span.samples(n == last).take_while(|_| !proved) {
-                match (clear, dynamic) {
-                    (false, true) => scorer.clearance(curve.point(u), &near),
-                    (true, _) => {
-                        let [_, vel, acc, jerk] = ModifiedSpan::state(&curve, u, &scale);
-                        scorer.dynamics(vel, acc, jerk);
-                    }
-                    (false, false) => {
-                        scorer.constrain(&ModifiedSpan::state(&curve, u, &scale), &near);
-                    }
-                }
-                if !scorer.is_feasible() {
-                    // Rejected at its first broken constraint: the rest cannot change that.
-                    return Ok(scorer.finish());
-                }
+            // Each sampled kind in its own loop, which stops at the first broken sample: a
+            // rejected plan is rejected there, and the rest cannot change that.
+            let mut samples = span.samples(n == last);
+            let state = |u: f64| ModifiedSpan::state(&curve, u, &scale);
+            let broken = match (clear, dynamic) {
+                (true, true) => false,
+                (false, true) => samples.any(|u| {
+                    scorer.clearance(curve.point(u), &near);
+                    !scorer.is_feasible()
+                }),
+                (true, false) => samples.any(|u| {
+                    let [_, vel, acc, jerk] = state(u);
+                    scorer.dynamics(vel, acc, jerk);
+                    !scorer.is_feasible()
+                }),
+                (false, false) => samples.any(|u| {
+                    scorer.constrain(&state(u), &near);
+                    !scorer.is_feasible()
+                }),
+            };
+            if broken {
+                return Ok(scorer.finish());
             }
             for (u, weight) in span.quadrature(&GAUSS_LEGENDRE_5, t) {
                 let [_, _, acc, jerk] = ModifiedSpan::state(&curve, u, &scale);
