@@ -135,9 +135,10 @@ fn fast_scoring_and_the_scoring_of_the_new_spline_agree_with_a_direct_check() {
         seen.contains(&Verdict::Accepted) && seen.len() >= 2,
         "verdicts seen: {seen:?}"
     );
-    // The proofs' bounds stay close to the samples (0.068 of the normalised slack at most here).
+    // Proofs stood for samples (margins below the sampled ones), and their bounds stay close to
+    // the samples (0.068 of the normalised slack at most here).
     assert!(
-        certified > 0 && tightest < 0.1,
+        certified > 0 && tightest > 1e-6 && tightest < 0.1,
         "{certified} feasible, limits margins up to {tightest} below the sampled"
     );
 }

@@ -315,3 +315,68 @@ impl SpanBounds {
         bounds
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bspline::{BSpline, Trajectory};
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
+
+    /// Every sample of every span lies within the span's bounds: position in the box, speed
+    /// between the bounds, ‖a‖², ‖j‖² and the tilt's sin² below theirs.
+    #[test]
+    fn span_bounds_hold_everywhere_on_the_span() {
+        let mut rng = StdRng::seed_from_u64(5);
+        for _ in 0..50 {
+            let degree = rng.random_range(3..=7);
+            let count = rng.random_range(degree + 1..degree + 12);
+            // A wiggly path forward, so that the speed bound has something to prove.
+            let points: Vec<Point> = (0..count)
+                .map(|i| {
+                    Point::new(
+                        i as f64 + rng.random_range(-0.3..0.3),
+                        rng.random_range(-1.0..1.0),
+                    )
+                })
+                .collect();
+            let Ok(spline) = BSpline::clamped_uniform(degree, points) else {
+                continue;
+            };
+            let duration = rng.random_range(0.5..5.0);
+            let plan = Trajectory::new(spline, duration).unwrap();
+            let attitude = PlanarAttitude::new(rng.random_range(-3.0..3.0));
+            for (k, a, b) in plan.spline.spans() {
+                let curve = plan.spline.span_curve(k).unwrap();
+                let bounds = SpanBounds::new(&curve, duration, &attitude);
+                for s in 0..=100 {
+                    let u = a + (b - a) * s as f64 / 100.0;
+                    // The span's own polynomial: at u = b the spline itself already follows the
+                    // next span (whose jerk may jump there, for degree 3).
+                    let [pos, du, ddu, dddu] = curve.derivatives(u);
+                    let (vel, acc, jerk) = (
+                        du / duration,
+                        ddu / duration.powi(2),
+                        dddu / duration.powi(3),
+                    );
+                    let slack = |x: f64| 1e-9 * (1.0 + x.abs());
+                    for c in 0..2 {
+                        assert!(pos[c] >= bounds.lo[c] - slack(pos[c]));
+                        assert!(pos[c] <= bounds.hi[c] + slack(pos[c]));
+                    }
+                    let speed = vel.norm();
+                    assert!(
+                        speed >= bounds.min_speed - slack(speed),
+                        "{speed} < {}",
+                        bounds.min_speed
+                    );
+                    assert!(vel.norm_squared() <= bounds.max_speed2 + slack(bounds.max_speed2));
+                    assert!(acc.norm_squared() <= bounds.max_acc2 + slack(bounds.max_acc2));
+                    assert!(jerk.norm_squared() <= bounds.max_jerk2 + slack(bounds.max_jerk2));
+                    let tilt = attitude.tilt_sine_squared(acc);
+                    assert!(tilt <= bounds.max_tilt_sine2 + slack(tilt));
+                }
+            }
+        }
+    }
+}
