@@ -302,12 +302,12 @@ impl Decision {
                 what: "a sensed obstacle",
             });
         }
-        let conflicting: Vec<&Obstacle> = conflict.iter().filter_map(|&i| sensed.get(i)).collect();
-        if conflicting.is_empty() {
+        let conflicting = || conflict.iter().filter_map(|&i| sensed.get(i));
+        let Some(first) = conflicting().next() else {
             return Err(DecisionError::NoConflict);
-        }
-        let target = conflicting.iter().map(|o| o.center).sum::<Point>() / conflicting.len() as f64;
-        let target_radius = conflicting[0].radius;
+        };
+        let target = conflicting().map(|o| o.center).sum::<Point>() / conflicting().count() as f64;
+        let target_radius = first.radius;
         let mut state = [Point::zeros(); 3];
         plan.state_at(u0, &mut state)?;
         let speed = state[1].norm();
@@ -740,19 +740,24 @@ fn smooth_push(
             }
         }
     }
-    let mut kkt = nalgebra::DMatrix::<f64>::zeros(m + 1, m + 1);
-    let mut rhs = nalgebra::DVector::<f64>::zeros(m + 1);
+    // The KKT system on the stack, at its largest size: the multiplier is the last unknown, and
+    // the slots of points not moved (m < MAX_RELOCATED) are identity rows that solve to zero.
+    const LAMBDA: usize = MAX_RELOCATED;
+    let mut kkt =
+        nalgebra::SMatrix::<f64, { MAX_RELOCATED + 1 }, { MAX_RELOCATED + 1 }>::identity();
+    let mut rhs = nalgebra::SVector::<f64, { MAX_RELOCATED + 1 }>::zeros();
     for j in 0..m {
         for k in 0..m {
             kkt[(j, k)] = gram[j][k];
         }
         rhs[j] = linear[j];
     }
-    for (j, &b) in basis_at_u_bar.iter().enumerate() {
-        kkt[(j, m)] = b;
-        kkt[(m, j)] = b;
+    kkt[(LAMBDA, LAMBDA)] = 0.0;
+    for (j, &b) in basis_at_u_bar.iter().enumerate().take(m) {
+        kkt[(j, LAMBDA)] = b;
+        kkt[(LAMBDA, j)] = b;
     }
-    rhs[m] = norm * basis_at_u_bar.iter().sum::<f64>();
+    rhs[LAMBDA] = norm * basis_at_u_bar.iter().sum::<f64>();
     Ok(match kkt.lu().solve(&rhs) {
         Some(x) if x.iter().all(|v| v.is_finite()) => (0..m).map(|j| n * x[j]).collect(),
         _ => vec![push; m],
