@@ -359,7 +359,10 @@ fn bad_inputs_give_errors() {
 #[test]
 fn conflict_detection_finds_what_testing_every_sample_finds() {
     use knotfly_envs::bspline::{SplineEvaluator, Trajectory};
-    use knotfly_envs::replanner::conflict::{conflicts, span_samples};
+    use knotfly_envs::replanner::conflict::{
+        conflict_group, conflicts, first_conflict_group, span_samples,
+    };
+    use knotfly_envs::replanner::flight::CONFLICT_GROUP_RADIUS;
     let every_sample = |plan: &Trajectory, u0: f64, obstacles: &[Obstacle], clearance: f64| {
         let per_span = ReplannerConfig::default_preset().samples_per_span;
         let mut curve = SplineEvaluator::new(&plan.spline);
@@ -384,8 +387,11 @@ fn conflict_detection_finds_what_testing_every_sample_finds() {
     };
     let cfg = ReplannerConfig::default_preset();
     let mut rng = StdRng::seed_from_u64(5);
-    let mut hits = 0;
+    let (mut hits, mut groups_of_several) = (0, 0);
     for seed in 0..30 {
+        // Denser forests on odd seeds, so that some conflicts group several obstacles.
+        let mut cfg = cfg.clone();
+        cfg.forest.density *= 1.0 + 3.0 * (seed % 2) as f64;
         let forest = cfg.sample_forest(&mut StdRng::seed_from_u64(seed));
         let plan = Flight::new(&cfg, &forest).unwrap().plan;
         let u0 = rng.random_range(0.0..0.5);
@@ -400,9 +406,27 @@ fn conflict_detection_finds_what_testing_every_sample_finds() {
         let expected = every_sample(&plan, u0, &forest.obstacles, cfg.clearance());
         assert_eq!(found, expected, "forest {seed}");
         hits += found.len();
+        // The replan's narrowed scan finds the same group as the full one.
+        let group = conflict_group(
+            &plan,
+            u0,
+            &forest.obstacles,
+            cfg.clearance(),
+            cfg.samples_per_span,
+            CONFLICT_GROUP_RADIUS,
+        )
+        .unwrap();
+        let expected_group =
+            first_conflict_group(&expected, &forest.obstacles, CONFLICT_GROUP_RADIUS);
+        assert_eq!(group, expected_group, "forest {seed}");
+        groups_of_several += usize::from(group.len() > 1);
     }
     assert!(
         hits > 10,
         "the forests must put obstacles on the plans ({hits} found)"
+    );
+    assert!(
+        groups_of_several > 0,
+        "some conflicts must group several obstacles"
     );
 }

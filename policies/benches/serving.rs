@@ -15,7 +15,7 @@
 use criterion::{Criterion, criterion_group};
 use knotfly_envs::bspline::Trajectory;
 use knotfly_envs::forest::Obstacle;
-use knotfly_envs::replanner::conflict::{conflicts, first_conflict_group};
+use knotfly_envs::replanner::conflict::conflict_group;
 use knotfly_envs::replanner::flight::{CONFLICT_GROUP_RADIUS, Event, Flight};
 use knotfly_envs::replanner::{Decision, Preset, Relocator, ReplannerConfig, observation};
 use knotfly_envs::tracker::TrackerEnv;
@@ -125,14 +125,14 @@ fn replan(c: &mut Criterion) {
     c.bench_function("replan/stage/detect", |b| {
         b.iter(|| {
             let s = next();
-            conflicts(
+            conflict_group(
                 &s.plan,
                 s.u0,
                 &s.sensed,
                 cfg.clearance(),
                 cfg.samples_per_span,
+                CONFLICT_GROUP_RADIUS,
             )
-            .map(|found| first_conflict_group(&found, &s.sensed, CONFLICT_GROUP_RADIUS))
         })
     });
     c.bench_function("replan/stage/decision", |b| {

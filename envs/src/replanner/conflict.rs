@@ -30,6 +30,42 @@ pub fn conflicts(
     clearance: f64,
     samples_per_span: usize,
 ) -> Result<Vec<(usize, f64)>, SplineError> {
+    scan(plan, u0, obstacles, clearance, samples_per_span, None)
+}
+
+/// The conflict a replan handles, [`first_conflict_group`] of [`conflicts`], found with less
+/// work: once the knot span holding the first contact is scanned, the rest of the plan is only
+/// scanned for the obstacles that could join the group (centres within `group_radius` of the
+/// first one's), and not at all when there are none.
+pub fn conflict_group(
+    plan: &Trajectory,
+    u0: f64,
+    obstacles: &[Obstacle],
+    clearance: f64,
+    samples_per_span: usize,
+    group_radius: f64,
+) -> Result<Vec<usize>, SplineError> {
+    let found = scan(
+        plan,
+        u0,
+        obstacles,
+        clearance,
+        samples_per_span,
+        Some(group_radius),
+    )?;
+    Ok(first_conflict_group(&found, obstacles, group_radius))
+}
+
+/// [`conflicts`]; with a group radius, the scan narrows to the first conflict's group (see
+/// [`conflict_group`]). An obstacle's contact u is the first sample inside its disc either way.
+fn scan(
+    plan: &Trajectory,
+    u0: f64,
+    obstacles: &[Obstacle],
+    clearance: f64,
+    samples_per_span: usize,
+    group_radius: Option<f64>,
+) -> Result<Vec<(usize, f64)>, SplineError> {
     if obstacles
         .iter()
         .any(|o| !(o.center.iter().all(|c| c.is_finite()) && o.radius.is_finite()))
@@ -54,12 +90,25 @@ pub fn conflicts(
         (nearest - o.center).norm_squared() < (o.radius + clearance).powi(2)
     };
     let remaining = bounding_box(&cps[first_span - p..]);
-    let relevant: Vec<usize> = (0..obstacles.len())
+    let mut relevant: Vec<usize> = (0..obstacles.len())
         .filter(|&i| reaches(&obstacles[i], remaining))
         .collect();
+    let mut narrowed = false;
     for (k, a, b) in spline.spans() {
         if b < u0 {
             continue;
+        }
+        if let (Some(radius), false, Some(first)) = (group_radius, narrowed, earliest(&found)) {
+            // Every contact on later spans comes after the first one, found on an earlier span:
+            // only obstacles that could join its group are still of interest.
+            let c = obstacles[first].center;
+            relevant.retain(|&i| {
+                (obstacles[i].center - c).norm() <= radius && !found.iter().any(|&(j, _)| j == i)
+            });
+            narrowed = true;
+        }
+        if narrowed && relevant.is_empty() {
+            break;
         }
         let hull = bounding_box(&cps[k - p..=k]);
         // Obstacles whose inflated disc reaches this span's hull, not yet found on earlier spans.
@@ -116,6 +165,17 @@ pub fn conflicts(
     }
     found.sort_by(|x, y| x.1.total_cmp(&y.1));
     Ok(found)
+}
+
+/// The obstacle of the earliest contact in `found` (the first pushed among equal ones).
+fn earliest(found: &[(usize, f64)]) -> Option<usize> {
+    found
+        .iter()
+        .fold(None, |best: Option<(usize, f64)>, &(i, u)| match best {
+            Some((_, v)) if v <= u => best,
+            _ => Some((i, u)),
+        })
+        .map(|(i, _)| i)
 }
 
 /// An upper bound on |dp/du| over knot span `k`: the largest derivative control point

@@ -14,7 +14,7 @@
 //!   between the samples at which every accepted modification was checked;
 //! * otherwise `success`.
 
-use super::conflict::{conflicts, first_conflict_group};
+use super::conflict::{conflict_group, conflicts};
 use super::constraints::{Tolerance, check_plan, plan_yaw};
 use super::replan::{Relocation, ReplanError, ReplanOutcome, replan};
 use super::{Decision, ReplannerConfig, Verdict};
@@ -175,14 +175,14 @@ impl Flight {
                 self.dirty = false;
                 let detected_at = Instant::now();
                 let sensed = self.sensed();
-                let found = conflicts(
+                let group = conflict_group(
                     &self.plan,
                     self.u,
                     &sensed,
                     self.cfg.clearance(),
                     self.cfg.samples_per_span,
+                    CONFLICT_GROUP_RADIUS,
                 )?;
-                let group = first_conflict_group(&found, &sensed, CONFLICT_GROUP_RADIUS);
                 if !group.is_empty() {
                     return Ok(Event::Conflict {
                         sensed,

@@ -12,7 +12,7 @@
 //! One call handles the first conflict along the plan; call again (as the closed-loop
 //! [`super::fly`] does on its next sensing tick) until the outcome is [`ReplanOutcome::Clear`].
 
-use super::conflict::{conflicts, first_conflict_group};
+use super::conflict::conflict_group;
 use super::flight::{CONFLICT_GROUP_RADIUS, Relocator};
 use super::{Decision, DecisionError, Evaluation, ReplannerConfig, Verdict, observation};
 use crate::bspline::{Point, SplineError, Trajectory};
@@ -145,8 +145,14 @@ pub fn replan(
             duration: plan.duration(),
         });
     }
-    let found = conflicts(plan, u0, sensed, cfg.clearance(), cfg.samples_per_span)?;
-    let group = first_conflict_group(&found, sensed, CONFLICT_GROUP_RADIUS);
+    let group = conflict_group(
+        plan,
+        u0,
+        sensed,
+        cfg.clearance(),
+        cfg.samples_per_span,
+        CONFLICT_GROUP_RADIUS,
+    )?;
     if group.is_empty() {
         return Ok(ReplanOutcome::Clear);
     }
