@@ -633,6 +633,9 @@ pub struct SpanCurve {
     pub start: f64,
     pub end: f64,
     degree: usize,
+    /// c₀ … c_p, then zeros: Horner over the whole array gives bit for bit what it gives over
+    /// the first p + 1 (each leading zero step yields an exact 0), with a loop of fixed length
+    /// that unrolls.
     coefficients: [Point; ORDER],
 }
 
@@ -640,7 +643,7 @@ impl SpanCurve {
     /// p(u).
     pub fn point(&self, u: f64) -> Point {
         let x = u - self.start;
-        self.coefficients[..=self.degree]
+        self.coefficients
             .iter()
             .rev()
             .fold(Point::zeros(), |acc, c| acc * x + c)
@@ -648,7 +651,7 @@ impl SpanCurve {
 
     /// p(u) and its first three u-derivatives.
     pub fn derivatives(&self, u: f64) -> [Point; 4] {
-        horner_derivatives(&self.coefficients[..=self.degree], u - self.start)
+        horner_derivatives(&self.coefficients, u - self.start)
     }
 
     /// The degree.

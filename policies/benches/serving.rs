@@ -201,7 +201,28 @@ fn tracker(c: &mut Criterion) {
 
 criterion_group!(benches, inference, replan, tracker);
 
+/// `KNOTFLY_REPLAN_ROUNDS=N cargo bench --bench serving` replans every scenario N times and
+/// exits: a fixed amount of work, for `perf stat` (cycles and instructions are steadier than
+/// wall time on a shared machine) and `perf record`.
+fn replan_rounds(rounds: usize) {
+    let scenarios = scenarios(&Preset::Default.config(), 200);
+    let Ok(mut replanner) = Replanner::default_policy() else {
+        return;
+    };
+    for _ in 0..rounds {
+        for s in &scenarios {
+            black_box(replanner.replan(&s.plan, s.u0, &s.sensed)).ok();
+        }
+    }
+}
+
 fn main() {
+    if let Some(rounds) = std::env::var("KNOTFLY_REPLAN_ROUNDS")
+        .ok()
+        .and_then(|r| r.parse().ok())
+    {
+        return replan_rounds(rounds);
+    }
     benches();
     Criterion::default().configure_from_args().final_summary();
 }

@@ -5,7 +5,7 @@
 
 use super::conflict::span_samples;
 use super::{Limits, Verdict};
-use crate::bspline::{Point, SplineError, SplineEvaluator, Trajectory};
+use crate::bspline::{SplineError, SplineEvaluator, Trajectory};
 use crate::flatness::PlanarAttitude;
 use crate::forest::Obstacle;
 
@@ -85,9 +85,15 @@ pub fn check_plan(
     Ok(Verdict::Accepted)
 }
 
-/// The constant yaw of a plan: the heading of its initial velocity.
+/// The constant yaw of a plan: the heading of its initial velocity, which on a clamped spline
+/// points along P₁ − P₀ (p′(0) = p (P₁ − P₀)/u_{p+1}); 0 when the plan starts at rest.
 pub fn plan_yaw(plan: &Trajectory) -> Result<f64, SplineError> {
-    let mut s = [Point::zeros(); 2];
-    plan.state_at(0.0, &mut s)?;
-    Ok(s[1].y.atan2(s[1].x))
+    let spline = &plan.spline;
+    Ok(match spline.control_points() {
+        [p0, p1, ..] if spline.degree() > 0 => {
+            let v = p1 - p0;
+            v.y.atan2(v.x)
+        }
+        _ => 0.0,
+    })
 }

@@ -308,8 +308,10 @@ impl Decision {
         };
         let target = conflicting().map(|o| o.center).sum::<Point>() / conflicting().count() as f64;
         let target_radius = first.radius;
-        let mut state = [Point::zeros(); 3];
-        plan.state_at(u0, &mut state)?;
+        let scale = real_time_scale(plan.duration());
+        let [position, velocity, acceleration, _] =
+            SplineEvaluator::new(&plan.spline).derivatives(u0)?;
+        let state = [position, velocity * scale[1], acceleration * scale[2]];
         let speed = state[1].norm();
         if speed <= 0.0 {
             return Err(DecisionError::NoHeading);
