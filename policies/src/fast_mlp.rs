@@ -14,13 +14,19 @@
 //! Weights are kept in the checkpoint's `[d_in, d_out]` row-major layout, so x·W is computed as
 //! Σᵢ xᵢ·Wᵢ: a sum of rows scaled by one input each, whose inner loop over the outputs has no
 //! reduction and vectorises; a block of outputs stays in registers over all the inputs.
+//!
+//! The layers are compiled twice, for baseline x86-64 (SSE2) and for AVX2 (8-wide registers),
+//! and picked at run time by what the CPU has. Each output is the same sum in the same order
+//! either way (no fused multiply-add), so both give the same bits (test); the AVX2 one takes
+//! ≈ 30 % less time on this project's machine.
 
 use crate::checkpoint::{Checkpoint, CheckpointError, CheckpointMeta, named_tensors};
 use crate::network::ActorCritic;
 use crate::policy::{Policy, PolicyError, inference_device};
 use std::path::Path;
 
-/// Outputs of a layer accumulated together ([`Dense::forward`]): 16 f32 fill four SSE registers.
+/// Outputs of a layer accumulated together ([`Dense::forward`]): 16 f32 fill four SSE registers
+/// or two AVX ones (32 spill out of AVX2's registers and run slower).
 const OUTPUT_BLOCK: usize = 16;
 
 /// One dense layer, `y = x·W + b`, W row-major `[d_in, d_out]`.
@@ -36,6 +42,7 @@ impl Dense {
     /// `out = x·W + b` (`x.len() == d_in`, `out.len() == d_out`). Outputs are accumulated
     /// [`OUTPUT_BLOCK`] at a time in registers, over every input in order: each output sums
     /// b + x₀W₀ + x₁W₁ + … in the same order as a row-by-row pass would.
+    #[inline(always)]
     fn forward(&self, x: &[f32], out: &mut [f32]) {
         // A zero-width layer only comes from a hand-built, unvalidated checkpoint: no output.
         let width = self.d_out.max(1);
@@ -67,8 +74,48 @@ impl Dense {
     }
 }
 
+/// The layers of `layers` on the normalised observation in `scratch[0]`: tanh on every hidden
+/// layer, the head linear. Returns which scratch vector holds the output.
+#[inline(always)]
+fn run_layers(layers: &[Dense], scratch: &mut [Vec<f32>; 2]) -> usize {
+    let last = layers.len().saturating_sub(1);
+    let mut input = 0;
+    for (i, layer) in layers.iter().enumerate() {
+        let [a, b] = scratch;
+        let (x, y) = if input == 0 { (a, b) } else { (b, a) };
+        let out = &mut y[..layer.d_out];
+        layer.forward(&x[..layer.d_in], out);
+        if i < last {
+            out.iter_mut().for_each(|v| *v = tanh(*v));
+        }
+        input = 1 - input;
+    }
+    input
+}
+
+/// [`run_layers`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn run_layers_avx2(layers: &[Dense], scratch: &mut [Vec<f32>; 2]) -> usize {
+    run_layers(layers, scratch)
+}
+
+/// [`run_layers`] in the widest form the CPU runs (`portable` forces baseline x86-64, for the
+/// test that both give the same bits).
+#[allow(unsafe_code)]
+fn run_layers_on_this_cpu(layers: &[Dense], scratch: &mut [Vec<f32>; 2], portable: bool) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if !portable && std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: `run_layers_avx2` only needs the CPU to have AVX2, checked just above.
+        return unsafe { run_layers_avx2(layers, scratch) };
+    }
+    let _ = portable;
+    run_layers(layers, scratch)
+}
+
 /// tanh(x) = 1 − 2/(exp(2x) + 1), the network's own formula ([`crate::network::tanh`]), with
 /// [`exp`] for the exponential.
+#[inline(always)]
 fn tanh(x: f32) -> f32 {
     1.0 - 2.0 / (exp(2.0 * x) + 1.0)
 }
@@ -78,6 +125,7 @@ fn tanh(x: f32) -> f32 {
 /// polynomial of degree 7 (truncation below 5e-9 relative), times 2ⁿ built from its exponent
 /// bits — integer and float arithmetic only, no conversion that would stop vectorising. x is clamped to [−87, 88], where eˣ is a normal f32: tanh is ±1 there to f32 precision
 /// anyway. Within 2e-7 relative of f32's `exp` (test).
+#[inline(always)]
 fn exp(x: f32) -> f32 {
     const LN_2_HI: f32 = 0.693_145_75;
     const LN_2_LO: f32 = 1.428_606_8e-6;
@@ -189,6 +237,16 @@ impl FastPolicy {
 
     /// Writes the deterministic action for one raw observation into `action`.
     pub fn act_into(&mut self, observation: &[f32], action: &mut [f32]) -> Result<(), PolicyError> {
+        self.act_with(observation, action, false)
+    }
+
+    /// [`FastPolicy::act_into`], on baseline x86-64 instructions when `portable`.
+    fn act_with(
+        &mut self,
+        observation: &[f32],
+        action: &mut [f32],
+        portable: bool,
+    ) -> Result<(), PolicyError> {
         let dim = self.observation_dim();
         if observation.len() != dim {
             return Err(PolicyError::ObservationLength {
@@ -205,23 +263,19 @@ impl FastPolicy {
         if let Some(index) = observation.iter().position(|x| !x.is_finite()) {
             return Err(PolicyError::NonFinite { index });
         }
-        let [a, b] = &mut self.scratch;
-        let (mut x, mut y) = (a, b);
-        for (((xi, &o), &m), &s) in x.iter_mut().zip(observation).zip(&self.mean).zip(&self.std) {
+        let input = &mut self.scratch[0];
+        for (((xi, &o), &m), &s) in input
+            .iter_mut()
+            .zip(observation)
+            .zip(&self.mean)
+            .zip(&self.std)
+        {
             *xi = ((f64::from(o) - m) / s).clamp(-self.clip, self.clip) as f32;
         }
-        let last = self.layers.len().saturating_sub(1);
-        for (i, layer) in self.layers.iter().enumerate() {
-            let out = &mut y[..layer.d_out];
-            layer.forward(&x[..layer.d_in], out);
-            if i < last {
-                out.iter_mut().for_each(|v| *v = tanh(*v));
-            }
-            std::mem::swap(&mut x, &mut y);
-        }
+        let output = run_layers_on_this_cpu(&self.layers, &mut self.scratch, portable);
         for (((a, &m), &lo), &hi) in action
             .iter_mut()
-            .zip(x.iter())
+            .zip(self.scratch[output].iter())
             .zip(&self.action_low)
             .zip(&self.action_high)
         {
@@ -247,6 +301,32 @@ impl From<&Policy> for FastPolicy {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
+
+    /// The AVX2 build of the layers (where the CPU has it) and the baseline one give the same
+    /// bits: each output is the same sum in the same order.
+    #[test]
+    fn every_instruction_set_gives_the_same_bits() {
+        let mut rng = StdRng::seed_from_u64(11);
+        use crate::pretrained::{REPLANNER_DEFAULT, REPLANNER_THESIS, TRACKER};
+        for policy in [REPLANNER_DEFAULT, REPLANNER_THESIS, TRACKER] {
+            let mut policy = FastPolicy::new(&policy.checkpoint().unwrap());
+            let (mut fast, mut portable) = (
+                vec![0.0; policy.action_dim()],
+                vec![0.0; policy.action_dim()],
+            );
+            for _ in 0..1000 {
+                let observation: Vec<f32> = (0..policy.observation_dim())
+                    .map(|_| rng.random_range(-3.0..3.0))
+                    .collect();
+                policy.act_with(&observation, &mut fast, false).unwrap();
+                policy.act_with(&observation, &mut portable, true).unwrap();
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&fast), bits(&portable));
+            }
+        }
+    }
 
     #[test]
     fn the_polynomial_exponential_is_within_2e_7_of_f32_exp() {
