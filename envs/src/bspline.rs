@@ -947,7 +947,7 @@ fn taylor_on_span<const P: usize, const N: usize, T: Coefficient>(
     mut points: [T; ORDER],
 ) -> [T; ORDER] {
     let inverse = reciprocals::<P, N>(window);
-    let lower = basis_triangle::<P, N>(window, &inverse, window[P - 1]);
+    let lower = basis_at_span_start::<P, N>(window, &inverse);
     let zero = points[0] * 0.0;
     let mut coefficients = [zero; ORDER];
     let mut factorial = 1.0;
@@ -959,13 +959,41 @@ fn taylor_on_span<const P: usize, const N: usize, T: Coefficient>(
             }
             factorial *= m as f64;
         }
+        // B_{span, P−m}(u_span) = 0 unless P − m = 0: the last term only counts for m = P.
+        let terms = if m == P { 1 } else { l - 1 };
         let mut derivative = zero;
-        for i in 0..l {
+        for i in 0..terms {
             derivative = derivative + points[i] * lower[P - m][i];
         }
         coefficients[m] = derivative * (1.0 / factorial);
     }
     coefficients
+}
+
+/// [`basis_triangle`] at u = u_span, the span's start, where B_{span,q}(u_span) = 0 for q ≥ 1:
+/// each row's last entry is left zero, and the recurrence skips the products with it.
+fn basis_at_span_start<const P: usize, const N: usize>(
+    window: &[f64; 2 * ORDER],
+    inverse: &[[f64; N]; N],
+) -> [[f64; N]; N] {
+    let u = window[P - 1];
+    let mut out = [[0.0; N]; N];
+    out[0][0] = 1.0;
+    for q in 1..=P {
+        let mut saved = 0.0;
+        // out[q − 1][q − 1] = 0 for q ≥ 2: its term only carries `saved` on.
+        let live = if q == 1 { 1 } else { q - 1 };
+        for r in 0..live {
+            let (right, left) = (window[P + r] - u, u - window[P + r - q]);
+            let temp = out[q - 1][r] * inverse[q][r];
+            out[q][r] = saved + right * temp;
+            saved = left * temp;
+        }
+        if q >= 2 {
+            out[q][q - 1] = saved;
+        }
+    }
+    out
 }
 
 /// What a polynomial's coefficients can be: a point, a scalar, or several scalars at once.

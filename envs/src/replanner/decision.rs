@@ -692,56 +692,13 @@ fn smooth_push(
         // No jerk on the interval: every share is as good, and the uniform push is the answer.
         return Ok(vec![push; m]);
     }
-    let t = inserted.duration();
-    let scale = real_time_scale(t);
-    let (p, cps) = (spline.degree(), spline.control_points());
-    // The jerks of the moved basis functions and of the curve along n (Σᵢ (Pᵢ·n) B_i‴) are
-    // combinations of the degree-(p−3) B-splines, carried together: the moved ones in the first
-    // m slots, the curve's in the last. Their coefficients come from differentiating the
-    // window of basis functions the modified spans use three times; on each span they make one
-    // polynomial.
-    let (first, last) = (spans[0].span - p, spans[spans.len() - 1].span);
-    let carried: Vec<Jerks> = (first..=last)
-        .map(|i| {
-            let mut c = Jerks::zeros();
-            c[MAX_RELOCATED] = cps[i].dot(&n);
-            if let Some(j) = moved.iter().position(|&moved| moved == i) {
-                c[j] = 1.0;
-            }
-            c
-        })
-        .collect();
-    let third = spline.derivative_coefficients(3, first, &carried)?;
-    let q = p - 3;
-    let mut gram = [[0.0; MAX_RELOCATED]; MAX_RELOCATED];
-    let mut linear = [0.0; MAX_RELOCATED];
-    for span in spans {
-        let k = span.span;
-        // third[j] weighs B_{first+3+j, q}; the span needs B_{k−q}, …, B_k.
-        let mut combination = [Jerks::zeros(); MAX_DEGREE + 1];
-        for (slot, c) in combination
-            .iter_mut()
-            .zip(&third[k - q - first - 3..=k - first - 3])
-        {
-            *slot = *c;
-        }
-        let poly = spline.span_polynomial(q, k, combination)?;
-        for (u, dt) in span.quadrature(&GAUSS_LEGENDRE_4, t) {
-            let x = u - span.a;
-            let jerks = poly[..=q]
-                .iter()
-                .rev()
-                .fold(Jerks::zeros(), |acc, c| acc * x + c)
-                * scale[3];
-            let along = jerks[MAX_RELOCATED];
-            for j in 0..m {
-                for l in 0..m {
-                    gram[j][l] += dt * jerks[j] * jerks[l];
-                }
-                linear[j] -= dt * along * jerks[j];
-            }
-        }
-    }
+    // One lane per moved point and one for the curve: as many as there are moved points + 1.
+    let (gram, linear) = match m {
+        1 => jerk_integrals::<2>(n, inserted, spans, moved)?,
+        2 => jerk_integrals::<3>(n, inserted, spans, moved)?,
+        3 => jerk_integrals::<4>(n, inserted, spans, moved)?,
+        _ => jerk_integrals::<{ MAX_RELOCATED + 1 }>(n, inserted, spans, moved)?,
+    };
     // The KKT system on the stack, at its largest size: the multiplier is the last unknown, and
     // the slots of points not moved (m < MAX_RELOCATED) are identity rows that solve to zero.
     const LAMBDA: usize = MAX_RELOCATED;
@@ -766,9 +723,75 @@ fn smooth_push(
     })
 }
 
+/// The integrals [`smooth_push`] solves with, over the modified interval: G_jl = ∫ Bⱼ‴ B_l‴ dt
+/// for the moved basis functions and c_j = −∫ (j·n) Bⱼ‴ dt for the curve's jerk j along `n`
+/// (exact: Gauss–Legendre on each knot span). `L` is the number of moved points + 1, the lanes
+/// of [`Jerks`].
+#[allow(clippy::type_complexity)]
+fn jerk_integrals<const L: usize>(
+    n: Point,
+    inserted: &Trajectory,
+    spans: &[ModifiedSpan],
+    moved: &[usize],
+) -> Result<([[f64; MAX_RELOCATED]; MAX_RELOCATED], [f64; MAX_RELOCATED]), SplineError> {
+    let spline = &inserted.spline;
+    let m = L - 1;
+    let t = inserted.duration();
+    let scale = real_time_scale(t);
+    let (p, cps) = (spline.degree(), spline.control_points());
+    // The jerks of the moved basis functions and of the curve along n (Σᵢ (Pᵢ·n) B_i‴) are
+    // combinations of the degree-(p−3) B-splines, carried together: the moved ones in the first
+    // m lanes, the curve's in the last. Their coefficients come from differentiating the
+    // window of basis functions the modified spans use three times; on each span they make one
+    // polynomial.
+    let (first, last) = (spans[0].span - p, spans[spans.len() - 1].span);
+    let carried: Vec<Jerks<L>> = (first..=last)
+        .map(|i| {
+            let mut c = Jerks::<L>::zeros();
+            c[m] = cps[i].dot(&n);
+            if let Some(j) = moved.iter().position(|&moved| moved == i) {
+                c[j] = 1.0;
+            }
+            c
+        })
+        .collect();
+    let third = spline.derivative_coefficients(3, first, &carried)?;
+    let q = p - 3;
+    let mut gram = [[0.0; MAX_RELOCATED]; MAX_RELOCATED];
+    let mut linear = [0.0; MAX_RELOCATED];
+    for span in spans {
+        let k = span.span;
+        // third[j] weighs B_{first+3+j, q}; the span needs B_{k−q}, …, B_k.
+        let mut combination = [Jerks::<L>::zeros(); MAX_DEGREE + 1];
+        for (slot, c) in combination
+            .iter_mut()
+            .zip(&third[k - q - first - 3..=k - first - 3])
+        {
+            *slot = *c;
+        }
+        let poly = spline.span_polynomial(q, k, combination)?;
+        for (u, dt) in span.quadrature(&GAUSS_LEGENDRE_4, t) {
+            let x = u - span.a;
+            let jerks = poly[..=q]
+                .iter()
+                .rev()
+                .fold(Jerks::<L>::zeros(), |acc, c| acc * x + c)
+                * scale[3];
+            let along = jerks[m];
+            for j in 0..m {
+                for l in 0..m {
+                    gram[j][l] += dt * jerks[j] * jerks[l];
+                }
+                linear[j] -= dt * along * jerks[j];
+            }
+        }
+    }
+    Ok((gram, linear))
+}
+
 /// The jerks [`smooth_push`] carries through one polynomial: the moved basis functions' and,
-/// last, the curve's along the push direction.
-type Jerks = nalgebra::SVector<f64, { MAX_RELOCATED + 1 }>;
+/// last, the curve's along the push direction (`L` = moved points + 1).
+type Jerks<const L: usize> = nalgebra::SVector<f64, L>;
 
 /// Margin added to the push-away displacement, metres.
 pub const PUSH_AWAY_MARGIN: f64 = 0.02;
