@@ -902,8 +902,10 @@ fn reciprocals<const P: usize, const N: usize>(window: &[f64; 2 * ORDER]) -> [[f
 }
 
 /// AllBasisFuns (P&T §3, A2.2's recurrence): `out[q][r]` = B_{span−q+r, q}(u) for every degree
-/// q ≤ P, from a [`knot_window`] and its [`reciprocals`].
-fn basis_triangle<const P: usize, const N: usize>(
+/// q ≤ P, from a [`knot_window`] and its [`reciprocals`]. `AT_START`: u is the span's start
+/// u_span, where B_{span,q}(u_span) = 0 for q ≥ 1, so the recurrence skips the products with
+/// those zeros (the same values).
+fn basis_triangle<const P: usize, const N: usize, const AT_START: bool>(
     window: &[f64; 2 * ORDER],
     inverse: &[[f64; N]; N],
     u: f64,
@@ -912,14 +914,16 @@ fn basis_triangle<const P: usize, const N: usize>(
     out[0][0] = 1.0;
     for q in 1..=P {
         let mut saved = 0.0;
-        for r in 0..q {
+        // At the start, out[q − 1][q − 1] = 0 for q ≥ 2: its term would only carry `saved` on.
+        let live = if AT_START && q >= 2 { q - 1 } else { q };
+        for r in 0..live {
             // right + left = u_{span+r+1} − u_{span+r+1−q}.
             let (right, left) = (window[P + r] - u, u - window[P + r - q]);
             let temp = out[q - 1][r] * inverse[q][r];
             out[q][r] = saved + right * temp;
             saved = left * temp;
         }
-        out[q][q] = saved;
+        out[q][live] = saved;
     }
     out
 }
@@ -930,7 +934,9 @@ fn basis_on_span<const P: usize, const N: usize>(
     u: f64,
 ) -> [f64; ORDER] {
     let mut out = [0.0; ORDER];
-    out[..N].copy_from_slice(&basis_triangle::<P, N>(window, &reciprocals::<P, N>(window), u)[P]);
+    out[..N].copy_from_slice(
+        &basis_triangle::<P, N, false>(window, &reciprocals::<P, N>(window), u)[P],
+    );
     out
 }
 
@@ -947,7 +953,7 @@ fn taylor_on_span<const P: usize, const N: usize, T: Coefficient>(
     mut points: [T; ORDER],
 ) -> [T; ORDER] {
     let inverse = reciprocals::<P, N>(window);
-    let lower = basis_at_span_start::<P, N>(window, &inverse);
+    let lower = basis_triangle::<P, N, true>(window, &inverse, window[P - 1]);
     let zero = points[0] * 0.0;
     let mut coefficients = [zero; ORDER];
     let mut factorial = 1.0;
@@ -968,32 +974,6 @@ fn taylor_on_span<const P: usize, const N: usize, T: Coefficient>(
         coefficients[m] = derivative * (1.0 / factorial);
     }
     coefficients
-}
-
-/// [`basis_triangle`] at u = u_span, the span's start, where B_{span,q}(u_span) = 0 for q ≥ 1:
-/// each row's last entry is left zero, and the recurrence skips the products with it.
-fn basis_at_span_start<const P: usize, const N: usize>(
-    window: &[f64; 2 * ORDER],
-    inverse: &[[f64; N]; N],
-) -> [[f64; N]; N] {
-    let u = window[P - 1];
-    let mut out = [[0.0; N]; N];
-    out[0][0] = 1.0;
-    for q in 1..=P {
-        let mut saved = 0.0;
-        // out[q − 1][q − 1] = 0 for q ≥ 2: its term only carries `saved` on.
-        let live = if q == 1 { 1 } else { q - 1 };
-        for r in 0..live {
-            let (right, left) = (window[P + r] - u, u - window[P + r - q]);
-            let temp = out[q - 1][r] * inverse[q][r];
-            out[q][r] = saved + right * temp;
-            saved = left * temp;
-        }
-        if q >= 2 {
-            out[q][q - 1] = saved;
-        }
-    }
-    out
 }
 
 /// What a polynomial's coefficients can be: a point, a scalar, or several scalars at once.
