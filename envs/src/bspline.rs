@@ -438,40 +438,9 @@ impl BSpline {
         Ok(())
     }
 
-    /// The nonzero basis functions of knot span `span` as polynomials in x = u − u_span
-    /// ([`SpanPolynomials`]): the fast way to evaluate many samples of one span.
-    pub fn span_polynomials(&self, span: usize) -> Result<SpanPolynomials, SplineError> {
-        let p = self.degree;
-        if span < p || span >= self.len() {
-            return Err(SplineError::IndexOutOfRange {
-                index: span,
-                count: self.len(),
-            });
-        }
-        let start = self.knots[span];
-        let mut ders = [[0.0; ORDER]; ORDER];
-        ders_basis_funs(&self.knots, p, span, start, p, &mut ders);
-        let mut coefficients = [[0.0; ORDER]; ORDER];
-        let mut factorial = 1.0;
-        for (m, row) in ders.iter().enumerate().take(p + 1) {
-            if m > 0 {
-                factorial *= m as f64;
-            }
-            for (j, d) in row.iter().enumerate().take(p + 1) {
-                coefficients[j][m] = d / factorial;
-            }
-        }
-        Ok(SpanPolynomials {
-            span,
-            start,
-            degree: p,
-            coefficients,
-        })
-    }
-
     /// The curve's own polynomial on the non-empty knot span `span` ([`SpanCurve`]): its
-    /// Taylor expansion at u_span ([`BSpline::span_polynomial`] of its control points) — O(p²)
-    /// work, against O(p³) for [`BSpline::span_polynomials`].
+    /// Taylor expansion at u_span ([`BSpline::span_polynomial`] of its control points), in O(p²)
+    /// work.
     pub fn span_curve(&self, span: usize) -> Result<SpanCurve, SplineError> {
         let p = self.degree;
         let mut points = [Point::zeros(); ORDER];
@@ -580,49 +549,6 @@ impl BSpline {
     }
 }
 
-/// The p+1 basis functions B_{k−p}, …, B_k that are nonzero on knot span k, each written as
-/// its Taylor expansion at the span's start u_k: B(u) = Σₘ cₘ xᵐ, x = u − u_k, cₘ = B⁽ᵐ⁾(u_k)/m!
-/// (from A2.3). On the span each basis function *is* a degree-p polynomial, so this is exact, and
-/// a sample then costs a few multiply-adds (Horner) instead of the recurrences of A2.3.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SpanPolynomials {
-    pub span: usize,
-    pub start: f64,
-    degree: usize,
-    /// coefficients[j][m]: the xᵐ coefficient of B_{span−p+j}.
-    coefficients: [[f64; ORDER]; ORDER],
-}
-
-impl SpanPolynomials {
-    /// Index of the first nonzero basis function, span − p.
-    pub fn first(&self) -> usize {
-        self.span - self.degree
-    }
-
-    /// Value and first three u-derivatives of B_{span−p+j} at u (j in 0..=p).
-    pub fn basis(&self, j: usize, u: f64) -> [f64; 4] {
-        horner_derivatives(&self.coefficients[j][..=self.degree], u - self.start)
-    }
-
-    /// The curve's own polynomial on this span, Σⱼ Pⱼ B_{span−p+j}, from the spline's control
-    /// points.
-    pub fn curve(&self, control_points: &[Point]) -> [Point; ORDER] {
-        let first = self.span - self.degree;
-        let mut out = [Point::zeros(); ORDER];
-        for (j, q) in control_points[first..=self.span].iter().enumerate() {
-            for (o, c) in out.iter_mut().zip(&self.coefficients[j]) {
-                *o += q * *c;
-            }
-        }
-        out
-    }
-
-    /// Value and first three u-derivatives at u of a curve polynomial from [`Self::curve`].
-    pub fn curve_derivatives(&self, curve: &[Point; ORDER], u: f64) -> [Point; 4] {
-        horner_derivatives(&curve[..=self.degree], u - self.start)
-    }
-}
-
 /// The curve on one knot span k as a polynomial: p(u) = Σₘ cₘ xᵐ, x = u − u_k, with
 /// cₘ = p⁽ᵐ⁾(u_k)/m! ([`BSpline::span_curve`]). Exact on the span; a sample costs a Horner
 /// evaluation.
@@ -651,7 +577,7 @@ impl SpanCurve {
 
     /// p(u) and its first three u-derivatives.
     pub fn derivatives(&self, u: f64) -> [Point; 4] {
-        horner_derivatives(&self.coefficients, u - self.start)
+        taylor_derivatives(&self.coefficients, u - self.start)
     }
 
     /// The degree.
@@ -748,8 +674,9 @@ impl<'a> SplineEvaluator<'a> {
     }
 }
 
-/// f(x), f′(x), f″(x), f‴(x) of f(x) = Σₘ cₘ xᵐ by repeated synthetic division (Horner).
-fn horner_derivatives<T: Coefficient>(c: &[T], x: f64) -> [T; 4] {
+/// f(x), f′(x), f″(x), f‴(x) of f(x) = Σₘ cₘ xᵐ (for instance a [`BSpline::span_polynomial`]
+/// at x = u − u_span) by repeated synthetic division (Horner).
+pub fn taylor_derivatives<T: Coefficient>(c: &[T], x: f64) -> [T; 4] {
     let top = c[c.len() - 1];
     let zero = top * 0.0;
     let (mut d0, mut d1, mut d2, mut d3) = (top, zero, zero, zero);

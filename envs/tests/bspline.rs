@@ -1142,11 +1142,13 @@ fn end_knot_multiplicity_above_p_plus_one_is_rejected() {
     }
 }
 
-/// The per-span polynomials (Taylor expansion at the span start) give the same basis functions
-/// and curve derivatives as A2.3, everywhere on every span, and so does the curve's own
-/// polynomial built from the derivative control points (`span_curve`).
+/// The per-span polynomials (Taylor expansion at the span start, `span_polynomial`) give the same
+/// curve derivatives (`span_curve`) and basis function derivatives (one lane per basis function)
+/// as A2.3, everywhere on every span.
 #[test]
 fn span_polynomials_equal_a2_3() {
+    use knotfly_envs::bspline::taylor_derivatives;
+    type Lanes = nalgebra::SVector<f64, { MAX_DEGREE + 1 }>;
     let points: Vec<Point> = (0..11)
         .map(|i| Point::new(i as f64, ((i * 7) % 5) as f64 - 2.0))
         .collect();
@@ -1154,36 +1156,34 @@ fn span_polynomials_equal_a2_3() {
         .unwrap()
         .insert_knot(0.437)
         .unwrap();
+    let p = spline.degree();
     for (k, a, b) in spline.spans() {
-        let poly = spline.span_polynomials(k).unwrap();
-        let curve = poly.curve(spline.control_points());
+        let curve = spline.span_curve(k).unwrap();
+        let mut unit = [Lanes::zeros(); MAX_DEGREE + 1];
+        for (j, lanes) in unit.iter_mut().enumerate().take(p + 1) {
+            lanes[j] = 1.0;
+        }
+        let basis = spline.span_polynomial(p, k, unit).unwrap();
         for s in 0..=10 {
             let u = a + (b - a) * s as f64 / 10.0;
             let mut want = [Point::zeros(); 4];
             spline.derivatives(u.min(1.0), &mut want).unwrap();
-            let got = poly.curve_derivatives(&curve, u);
-            let direct = spline.span_curve(k).unwrap().derivatives(u);
-            for (order, ((g, d), w)) in got.iter().zip(&direct).zip(&want).enumerate() {
+            for (order, (d, w)) in curve.derivatives(u).iter().zip(&want).enumerate() {
                 let tol = 1e-9 * (1.0 + w.norm());
                 assert!(
                     (d - w).norm() < tol,
                     "span_curve: span {k}, u {u}, order {order}: {d} vs {w}"
                 );
-                let tol = 1e-9 * (1.0 + w.norm());
-                assert!(
-                    (g - w).norm() < tol,
-                    "span {k}, u {u}, order {order}: {g} vs {w}"
-                );
             }
             let mut ders = [[0.0; MAX_DEGREE + 1]; MAX_DEGREE + 1];
             if u < b {
                 spline.basis_derivatives(u, 3, &mut ders).unwrap();
-                for j in 0..=6 {
-                    let got = poly.basis(j, u);
+                let got = taylor_derivatives(&basis, u - a);
+                for j in 0..=p {
                     for (order, (g, row)) in got.iter().zip(&ders).enumerate() {
                         let w = row[j];
                         assert!(
-                            (g - w).abs() < 1e-9 * (1.0 + w.abs()),
+                            (g[j] - w).abs() < 1e-9 * (1.0 + w.abs()),
                             "{k} {u} {j} {order}"
                         );
                     }

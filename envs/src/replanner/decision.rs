@@ -18,8 +18,8 @@
 use super::score::{Scorer, obstacles_near};
 use super::{Limits, ReplannerConfig};
 use crate::bspline::{
-    BSpline, MAX_DEGREE, Point, SpanCurve, SpanPolynomials, SplineError, SplineEvaluator,
-    Trajectory, bounding_box,
+    BSpline, MAX_DEGREE, Point, SpanCurve, SplineError, SplineEvaluator, Trajectory, bounding_box,
+    taylor_derivatives,
 };
 use crate::forest::Obstacle;
 use serde::{Deserialize, Serialize};
@@ -580,11 +580,14 @@ impl Decision {
     fn constraint_samples(&self) -> [Vec<Sample>; 2] {
         let t = self.inserted.duration();
         let scale = real_time_scale(t);
-        let at = |curve: &SpanCurve, poly: &SpanPolynomials, u: f64, weight: f64| {
+        let at = |curve: &SpanCurve, moved: &[MovedBasis; MAX_DEGREE + 1], u: f64, weight: f64| {
             let base = ModifiedSpan::state(curve, u, &scale);
+            let d = taylor_derivatives(moved, u - curve.start);
             let mut basis = [[0.0; 4]; MAX_RELOCATED];
-            for (slot, &i) in basis.iter_mut().zip(&self.moved) {
-                *slot = moved_basis(poly, i, u, &scale);
+            for (j, slot) in basis.iter_mut().enumerate().take(self.moved.len()) {
+                for (order, value) in slot.iter_mut().enumerate() {
+                    *value = d[order][j] * scale[order];
+                }
             }
             Sample {
                 weight,
@@ -595,19 +598,27 @@ impl Decision {
         let last = self.spans.len() - 1;
         let mut samples = Vec::new();
         let mut nodes = Vec::new();
+        let spline = &self.inserted.spline;
+        let p = spline.degree();
         for (n, span) in self.spans.iter().enumerate() {
+            // The moved basis functions on this span, one lane each: B_{k−p+r} weighs lane j
+            // when it is the j-th moved one.
+            let k = span.span;
+            let mut unit = [MovedBasis::zeros(); MAX_DEGREE + 1];
+            for (r, lanes) in unit.iter_mut().enumerate().take(p + 1) {
+                if let Some(j) = self.moved.iter().position(|&i| i + p == k + r) {
+                    lanes[j] = 1.0;
+                }
+            }
             // The spans were validated when the decision was built.
-            let spline = &self.inserted.spline;
-            let (Ok(curve), Ok(poly)) = (
-                spline.span_curve(span.span),
-                spline.span_polynomials(span.span),
-            ) else {
+            let (Ok(curve), Ok(moved)) = (spline.span_curve(k), spline.span_polynomial(p, k, unit))
+            else {
                 continue;
             };
-            samples.extend(span.samples(n == last).map(|u| at(&curve, &poly, u, 0.0)));
+            samples.extend(span.samples(n == last).map(|u| at(&curve, &moved, u, 0.0)));
             nodes.extend(
                 span.quadrature(&GAUSS_LEGENDRE_5, t)
-                    .map(|(u, w)| at(&curve, &poly, u, w)),
+                    .map(|(u, w)| at(&curve, &moved, u, w)),
             );
         }
         [samples, nodes]
@@ -1002,22 +1013,10 @@ fn modified_spans(plan: &Trajectory, moved: &[usize], per_span: usize) -> Vec<Mo
         .collect()
 }
 
+/// The moved basis functions' values at once, one lane each (see [`Decision::evaluate`]).
+type MovedBasis = nalgebra::SVector<f64, MAX_RELOCATED>;
+
 /// 1/Tᵏ, k = 0..3: normalised-time derivatives to real time.
 fn real_time_scale(t: f64) -> [f64; 4] {
     [1.0, 1.0 / t, 1.0 / (t * t), 1.0 / (t * t * t)]
-}
-
-/// Value and first three real-time derivatives at u of basis function `i` on the span of
-/// `poly` (zero when `i` is not one of the span's p + 1 nonzero functions).
-fn moved_basis(poly: &SpanPolynomials, i: usize, u: f64, scale: &[f64; 4]) -> [f64; 4] {
-    if i < poly.first() || i > poly.span {
-        return [0.0; 4];
-    }
-    let d = poly.basis(i - poly.first(), u);
-    [
-        d[0] * scale[0],
-        d[1] * scale[1],
-        d[2] * scale[2],
-        d[3] * scale[3],
-    ]
 }
