@@ -750,6 +750,12 @@ pub fn bounding_box(points: &[Point]) -> (Point, Point) {
     )
 }
 
+/// The squared distance from `point` to the box [lo, hi] (0 inside): a lower bound on its
+/// squared distance to whatever the box holds.
+pub fn box_distance_squared(point: Point, (lo, hi): (Point, Point)) -> f64 {
+    (point.sup(&lo).inf(&hi) - point).norm_squared()
+}
+
 /// Uniform clamped knot vector on [0, 1] for `count` control points of degree p (3.24).
 /// Returns an empty vector when `count < degree + 1` (validation reports it).
 pub fn uniform_clamped_knots(degree: usize, count: usize) -> Vec<f64> {

@@ -4,7 +4,9 @@
 //! obstacle's inflated radius, and within it the samples the curve's speed bound shows cannot
 //! be inside a disc are skipped, so the check is cheap on a long plan.
 
-use crate::bspline::{Point, SplineError, SplineEvaluator, Trajectory, bounding_box};
+use crate::bspline::{
+    Point, SplineError, SplineEvaluator, Trajectory, bounding_box, box_distance_squared,
+};
 use crate::forest::Obstacle;
 
 /// Longest time between constraint samples, seconds: at up to v_max ≈ 11 m/s consecutive
@@ -86,8 +88,7 @@ fn scan(
         return Ok(found);
     };
     let reaches = |o: &Obstacle, (lo, hi): (Point, Point)| {
-        let nearest = o.center.sup(&lo).inf(&hi);
-        (nearest - o.center).norm_squared() < (o.radius + clearance).powi(2)
+        box_distance_squared(o.center, (lo, hi)) < (o.radius + clearance).powi(2)
     };
     let remaining = bounding_box(&cps[first_span - p..]);
     let mut relevant: Vec<usize> = (0..obstacles.len())

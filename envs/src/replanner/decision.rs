@@ -19,7 +19,7 @@ use super::score::{Scorer, obstacles_near};
 use super::{Limits, ReplannerConfig};
 use crate::bspline::{
     BSpline, MAX_DEGREE, Point, SpanCurve, SplineError, SplineEvaluator, Trajectory, bounding_box,
-    taylor_derivatives,
+    box_distance_squared, taylor_derivatives,
 };
 use crate::forest::Obstacle;
 use serde::{Deserialize, Serialize};
@@ -860,8 +860,8 @@ pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64
         .spans()
         .filter(|&(_, _, b)| b > u0)
         .map(|(k, a, b)| {
-            let (lo, hi) = bounding_box(&cps[k - p..=k]);
-            ((target.sup(&lo).inf(&hi) - target).norm_squared(), k, a, b)
+            let bound = box_distance_squared(target, bounding_box(&cps[k - p..=k]));
+            (bound, k, a, b)
         })
         .collect();
     spans.sort_by(|x, y| x.0.total_cmp(&y.0));

@@ -10,8 +10,9 @@
 //!   squared, the tilt on squared sines ([`PlanarAttitude`]), and the limits margin comes from
 //!   the extremes at the end. `score_plan` first tries to prove a whole knot span feasible from
 //!   the convex hulls of its Bézier control points and of its derivatives' ([`SpanBounds`],
-//!   [`Scorer::certify_dynamics`], [`Scorer::certify_clearance`]): a proof covers every sample of the span (and every point between), so
-//!   the verdict is the one sampling would give, and only spans it cannot prove are sampled.
+//!   [`Scorer::certify_dynamics`], [`Scorer::certify_clearance`]): a proof covers every sample
+//!   of the span (and every point between), so the verdict is the one sampling would give, and
+//!   only spans it cannot prove are sampled.
 //!   Where a proof stands for the samples, the margins it records are its bounds, which are never
 //!   above the sampled values: the margins `score_plan` reports are conservative.
 //! * The agility cost is an integral over the modified interval, taken by 5-point
@@ -19,7 +20,7 @@
 //!   ‖j‖² terms of a degree-6 spline, polynomials of degree 8 and 6 on a span).
 
 use super::{AgilityWeights, Evaluation, Limits, Verdict};
-use crate::bspline::{MAX_DEGREE, Point, SpanCurve, bounding_box};
+use crate::bspline::{MAX_DEGREE, Point, SpanCurve, bounding_box, box_distance_squared};
 use crate::flatness::PlanarAttitude;
 use crate::forest::Obstacle;
 
@@ -187,8 +188,8 @@ impl<'a> Scorer<'a> {
     pub fn certify_clearance(&mut self, bounds: &SpanBounds, obstacles: &[Obstacle]) -> bool {
         let mut clearance = self.clearance_margin;
         for o in obstacles {
-            let nearest = o.center.sup(&bounds.lo).inf(&bounds.hi);
-            let m = (nearest - o.center).norm() - (o.radius + self.limits.clearance);
+            let to_box = box_distance_squared(o.center, (bounds.lo, bounds.hi)).sqrt();
+            let m = to_box - (o.radius + self.limits.clearance);
             if m < 0.0 {
                 return false;
             }
@@ -239,8 +240,8 @@ pub fn obstacles_near(
 ) {
     out.clear();
     out.extend(obstacles.iter().filter(|o| {
-        let nearest = o.center.sup(&lo).inf(&hi);
-        (nearest - o.center).norm_squared() < (o.radius + clearance + CLEARANCE_HORIZON_M).powi(2)
+        box_distance_squared(o.center, (lo, hi))
+            < (o.radius + clearance + CLEARANCE_HORIZON_M).powi(2)
     }));
 }
 
