@@ -624,14 +624,18 @@ const BINOMIAL: [[f64; ORDER]; ORDER] = {
     t
 };
 
-/// Evaluates one spline at many parameters through [`SpanCurve`]s, keeping the two spans last
-/// used: sweeping u through a span, or searching back and forth across a knot, costs one
-/// [`BSpline::span_curve`] per span and a Horner evaluation per point.
+/// Evaluates one spline at many parameters through [`SpanCurve`]s, each span's built the first
+/// time it is needed and then kept: sweeping u, searching back and forth across knots, or the
+/// stages of one replan sharing an evaluator, cost one [`BSpline::span_curve`] per span visited
+/// and a Horner evaluation per point.
 #[derive(Debug, Clone)]
 pub struct SplineEvaluator<'a> {
     spline: &'a BSpline,
-    cached: [Option<SpanCurve>; 2],
-    /// The slot used last.
+    /// built[k]: 1 + the index in `curves` of knot span k's curve, 0 while not built (sized on
+    /// first use).
+    built: Vec<usize>,
+    curves: Vec<SpanCurve>,
+    /// The index in `curves` of the curve used last.
     recent: usize,
 }
 
@@ -639,28 +643,43 @@ impl<'a> SplineEvaluator<'a> {
     pub fn new(spline: &'a BSpline) -> Self {
         Self {
             spline,
-            cached: [None, None],
+            built: Vec::new(),
+            curves: Vec::new(),
             recent: 0,
         }
     }
 
+    /// The spline evaluated.
+    pub fn spline(&self) -> &'a BSpline {
+        self.spline
+    }
+
+    /// The curve on the non-empty knot span `k` ([`BSpline::span_curve`]), built once.
+    pub fn span(&mut self, k: usize) -> Result<&SpanCurve, SplineError> {
+        if self.built.is_empty() {
+            self.built = vec![0; self.spline.len()];
+        }
+        let index = match self.built.get(k) {
+            Some(&slot) if slot > 0 => slot - 1,
+            _ => {
+                let curve = self.spline.span_curve(k)?;
+                self.curves.push(curve);
+                self.built[k] = self.curves.len();
+                self.curves.len() - 1
+            }
+        };
+        self.recent = index;
+        Ok(&self.curves[index])
+    }
+
     fn span_at(&mut self, u: f64) -> Result<&SpanCurve, SplineError> {
         // The span FindSpan would give: [start, end), or the last span's end u = 1.
-        let holds = |slot: &Option<SpanCurve>| {
-            slot.as_ref()
-                .is_some_and(|c| c.start <= u && (u < c.end || (u == 1.0 && c.end == 1.0)))
-        };
-        if !holds(&self.cached[self.recent]) {
-            self.recent = 1 - self.recent;
-            if !holds(&self.cached[self.recent]) {
-                let span = self.spline.find_span(u)?;
-                self.cached[self.recent] = Some(self.spline.span_curve(span)?);
-            }
+        let holds = |c: &SpanCurve| c.start <= u && (u < c.end || (u == 1.0 && c.end == 1.0));
+        if self.curves.get(self.recent).is_some_and(holds) {
+            return Ok(&self.curves[self.recent]);
         }
-        match &self.cached[self.recent] {
-            Some(c) => Ok(c),
-            None => Err(SplineError::ParameterOutOfRange { u }),
-        }
+        let k = self.spline.find_span(u)?;
+        self.span(k)
     }
 
     /// p(u).

@@ -32,7 +32,16 @@ pub fn conflicts(
     clearance: f64,
     samples_per_span: usize,
 ) -> Result<Vec<(usize, f64)>, SplineError> {
-    scan(plan, u0, obstacles, clearance, samples_per_span, None)
+    let mut curve = SplineEvaluator::new(&plan.spline);
+    scan(
+        &mut curve,
+        plan,
+        u0,
+        obstacles,
+        clearance,
+        samples_per_span,
+        None,
+    )
 }
 
 /// The conflict a replan handles, [`first_conflict_group`] of [`conflicts`], found with less
@@ -47,7 +56,31 @@ pub fn conflict_group(
     samples_per_span: usize,
     group_radius: f64,
 ) -> Result<Vec<usize>, SplineError> {
+    let mut curve = SplineEvaluator::new(&plan.spline);
+    conflict_group_on(
+        &mut curve,
+        plan,
+        u0,
+        obstacles,
+        clearance,
+        samples_per_span,
+        group_radius,
+    )
+}
+
+/// [`conflict_group`] evaluating the plan through `curve` (an evaluator of `plan.spline`), whose
+/// span polynomials the caller may use again.
+pub(crate) fn conflict_group_on(
+    curve: &mut SplineEvaluator,
+    plan: &Trajectory,
+    u0: f64,
+    obstacles: &[Obstacle],
+    clearance: f64,
+    samples_per_span: usize,
+    group_radius: f64,
+) -> Result<Vec<usize>, SplineError> {
     let found = scan(
+        curve,
         plan,
         u0,
         obstacles,
@@ -61,6 +94,7 @@ pub fn conflict_group(
 /// [`conflicts`]; with a group radius, the scan narrows to the first conflict's group (see
 /// [`conflict_group`]). An obstacle's contact u is the first sample inside its disc either way.
 fn scan(
+    curve: &mut SplineEvaluator,
     plan: &Trajectory,
     u0: f64,
     obstacles: &[Obstacle],
@@ -81,7 +115,6 @@ fn scan(
     let cps = spline.control_points();
     let mut found: Vec<(usize, f64)> = Vec::new();
     let mut pending: Vec<usize> = Vec::new();
-    let mut curve = SplineEvaluator::new(spline);
     // Only obstacles whose inflated disc reaches the box of the remaining plan's control points
     // can be entered (most of what the sensor has seen is behind the vehicle).
     let Some((first_span, _, _)) = spline.spans().find(|&(_, _, b)| b >= u0) else {

@@ -270,7 +270,15 @@ impl Decision {
         conflict: &[usize],
         cfg: &ReplannerConfig,
     ) -> Result<Self, DecisionError> {
-        Self::build(plan, u0, sensed, conflict, cfg, None)
+        Self::build(
+            &mut SplineEvaluator::new(&plan.spline),
+            plan,
+            u0,
+            sensed,
+            conflict,
+            cfg,
+            None,
+        )
     }
 
     /// As [`Decision::new`] but with the relocated indices (in the spline after insertion)
@@ -283,10 +291,21 @@ impl Decision {
         cfg: &ReplannerConfig,
         moved: Vec<usize>,
     ) -> Result<Self, DecisionError> {
-        Self::build(plan, u0, sensed, conflict, cfg, Some(moved))
+        Self::build(
+            &mut SplineEvaluator::new(&plan.spline),
+            plan,
+            u0,
+            sensed,
+            conflict,
+            cfg,
+            Some(moved),
+        )
     }
 
-    fn build(
+    /// [`Decision::new`] or [`Decision::with_moved`], evaluating the plan through `curve` (an
+    /// evaluator of `plan.spline`, whose span polynomials detection may have built already).
+    pub(crate) fn build(
+        curve: &mut SplineEvaluator,
         plan: &Trajectory,
         u0: f64,
         sensed: &[Obstacle],
@@ -294,6 +313,7 @@ impl Decision {
         cfg: &ReplannerConfig,
         moved: Option<Vec<usize>>,
     ) -> Result<Self, DecisionError> {
+        debug_assert!(std::ptr::eq(curve.spline(), &plan.spline));
         if !u0.is_finite() {
             return Err(DecisionError::NonFinite { what: "u0" });
         }
@@ -309,8 +329,7 @@ impl Decision {
         let target = conflicting().map(|o| o.center).sum::<Point>() / conflicting().count() as f64;
         let target_radius = first.radius;
         let scale = real_time_scale(plan.duration());
-        let [position, velocity, acceleration, _] =
-            SplineEvaluator::new(&plan.spline).derivatives(u0)?;
+        let [position, velocity, acceleration, _] = curve.derivatives(u0)?;
         let state = [position, velocity * scale[1], acceleration * scale[2]];
         let speed = state[1].norm();
         if speed <= 0.0 {
@@ -322,7 +341,7 @@ impl Decision {
         };
         let yaw = super::constraints::plan_yaw(plan)?;
 
-        let u_bar = closest_parameter(&plan.spline, target, u0)?;
+        let u_bar = closest_parameter_on(curve, target, u0)?;
         let spline = if u_bar > 0.0 && u_bar < 1.0 {
             plan.spline.insert_knot(u_bar).or_else(|e| match e {
                 // ū already at full multiplicity: the curve has the flexibility already.
@@ -846,13 +865,23 @@ fn push_away(
 /// strong convex hull property) is no nearer. The best sample is the one a scan of every span
 /// finds, at a fraction of the evaluations.
 pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64, SplineError> {
+    closest_parameter_on(&mut SplineEvaluator::new(spline), target, u0)
+}
+
+/// [`closest_parameter`] evaluating the spline through `curve`, whose span polynomials the
+/// caller may have built already (detection builds those near the conflict).
+fn closest_parameter_on(
+    curve: &mut SplineEvaluator,
+    target: Point,
+    u0: f64,
+) -> Result<f64, SplineError> {
+    let spline = curve.spline();
     let u0 = u0.clamp(0.0, 1.0);
     let steps = 8 * spline.len();
     let h = (1.0 - u0) / steps as f64;
     if h <= 0.0 {
         return Ok(u0);
     }
-    let mut curve = SplineEvaluator::new(spline);
     let grid = |i: usize| (u0 + h * i as f64).min(1.0);
     let p = spline.degree();
     let cps = spline.control_points();
@@ -868,14 +897,11 @@ pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64
     // (u, squared distance) of the best grid sample (u0 is the grid's first, on the first span);
     // ties go to the smaller u, as in order.
     let mut best = (u0, f64::INFINITY);
-    // The curve on the best sample's span, for the refinement.
-    let mut best_curve = None;
     for &(bound, k, a, b) in &spans {
         if bound >= best.1 {
             break;
         }
-        let on_span = spline.span_curve(k)?;
-        let before = best;
+        let on_span = curve.span(k)?;
         let first = ((a - u0) / h).floor().max(1.0) as usize;
         for i in first.saturating_sub(1)..=steps {
             let u = grid(i);
@@ -890,20 +916,13 @@ pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64
                 best = (u, d);
             }
         }
-        if best != before {
-            best_curve = Some(on_span);
-        }
     }
-    let mut derivatives = |u: f64| match &best_curve {
-        Some(c) if c.start <= u && u < c.end => Ok(c.derivatives(u)),
-        _ => curve.derivatives(u),
-    };
     // Newton on g(u) = (p − c)·p′ (half the derivative of the squared distance), safeguarded
     // by the bracket [lo, hi] with g(lo) ≤ 0 ≤ g(hi) whenever the minimum is interior.
     let (mut lo, mut hi) = ((best.0 - h).max(u0), (best.0 + h).min(1.0));
     let mut u = best.0;
     for _ in 0..50 {
-        let [q, dq, ddq, _] = derivatives(u)?;
+        let [q, dq, ddq, _] = curve.derivatives(u)?;
         let g = (q - target).dot(&dq);
         let slope = dq.norm_squared() + (q - target).dot(&ddq);
         if g > 0.0 {
@@ -923,7 +942,7 @@ pub fn closest_parameter(spline: &BSpline, target: Point, u0: f64) -> Result<f64
             break;
         }
     }
-    let d = (derivatives(u)?[0] - target).norm_squared();
+    let d = (curve.point(u)? - target).norm_squared();
     Ok(if d <= best.1 { u } else { best.0 })
 }
 

@@ -12,10 +12,10 @@
 //! One call handles the first conflict along the plan; call again (as the closed-loop
 //! [`super::fly`] does on its next sensing tick) until the outcome is [`ReplanOutcome::Clear`].
 
-use super::conflict::conflict_group;
+use super::conflict::conflict_group_on;
 use super::flight::{CONFLICT_GROUP_RADIUS, Relocator};
 use super::{Decision, DecisionError, Evaluation, ReplannerConfig, Verdict, observation};
-use crate::bspline::{Point, SplineError, Trajectory};
+use crate::bspline::{Point, SplineError, SplineEvaluator, Trajectory};
 use crate::forest::Obstacle;
 
 /// Longest plan [`replan`] accepts, seconds. Constraint samples are at most 5 ms apart, so
@@ -145,7 +145,10 @@ pub fn replan(
             duration: plan.duration(),
         });
     }
-    let group = conflict_group(
+    // Detection and the decision's set-up share the plan's span polynomials.
+    let mut curve = SplineEvaluator::new(&plan.spline);
+    let group = conflict_group_on(
+        &mut curve,
         plan,
         u0,
         sensed,
@@ -161,7 +164,7 @@ pub fn replan(
         rejection,
         relocation,
     };
-    let decision = match Decision::new(plan, u0, sensed, &group, cfg) {
+    let decision = match Decision::build(&mut curve, plan, u0, sensed, &group, cfg, None) {
         Ok(d) => d,
         Err(DecisionError::NoSafeControlPoint | DecisionError::SafetyRule { .. }) => {
             return Ok(unchanged(Rejection::SafetyRule, None));
