@@ -639,6 +639,9 @@ pub struct SplineEvaluator<'a> {
     recent: usize,
 }
 
+/// Span curves a [`SplineEvaluator`] makes room for at once.
+const SPAN_CURVES_RESERVED: usize = 32;
+
 impl<'a> SplineEvaluator<'a> {
     pub fn new(spline: &'a BSpline) -> Self {
         Self {
@@ -658,6 +661,9 @@ impl<'a> SplineEvaluator<'a> {
     pub fn span(&mut self, k: usize) -> Result<&SpanCurve, SplineError> {
         if self.built.is_empty() {
             self.built = vec![0; self.spline.len()];
+            // A replan builds about twenty.
+            self.curves
+                .reserve(SPAN_CURVES_RESERVED.min(self.spline.len()));
         }
         let index = match self.built.get(k) {
             Some(&slot) if slot > 0 => slot - 1,
