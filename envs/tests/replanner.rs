@@ -6,9 +6,11 @@ use knotfly_envs::bspline::Point;
 use knotfly_envs::env::{Env, EnvError};
 use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::constraints::{Tolerance, check_plan};
+use knotfly_envs::replanner::decision::choose_moved;
 use knotfly_envs::replanner::flight::{Event, Flight};
 use knotfly_envs::replanner::{
-    Decision, DecisionError, Outcome, Relocator, ReplannerConfig, ReplannerEnv, Verdict, fly,
+    Decision, DecisionError, MAX_RELOCATED, Outcome, Relocator, ReplannerConfig, ReplannerEnv,
+    Verdict, fly, observation,
 };
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -196,6 +198,39 @@ fn moved_points_obey_the_safety_rule_and_violations_are_rejected() {
         let r = Decision::with_moved(&d.before, d.u0, &d.sensed, &[0], &cfg, vec![last]);
         assert!(matches!(r, Err(DecisionError::NotMovable { .. })));
     }
+}
+
+#[test]
+fn near_the_goal_every_point_the_safety_rule_allows_moves() {
+    let cfg = roomy();
+    let d = decision_for(&cfg, 0);
+    let spline = &d.inserted.spline;
+    let (n, knots) = (spline.len() - 1, spline.knots());
+    // With room, exactly the configured count moves.
+    let earliest = d.u0 + cfg.latency_budget_s / d.before.duration();
+    let room = choose_moved(spline, d.u_bar, earliest, MAX_RELOCATED).unwrap();
+    assert_eq!(room.len(), MAX_RELOCATED);
+    // Near the goal only P_{n−2} and P_{n−1} obey (3.33) (P_n, the goal, never moves): both move.
+    let late = choose_moved(spline, 1.0 - 1e-3, knots[n - 2], MAX_RELOCATED).unwrap();
+    assert_eq!(late, vec![n - 2, n - 1]);
+    assert!(matches!(
+        choose_moved(spline, 1.0 - 1e-3, knots[n] + 1e-9, 3),
+        Err(DecisionError::NoSafeControlPoint)
+    ));
+    // The observation keeps its layout: the missing point's slots are zero and the other
+    // obstacles stay in their own slots.
+    let fewer = Decision::with_moved(&d.before, d.u0, &d.sensed, &[0], &cfg, vec![d.moved[0]]);
+    let fewer = fewer.unwrap();
+    let (mut full_obs, mut fewer_obs) = (
+        vec![1.0; cfg.observation_dim()],
+        vec![1.0; cfg.observation_dim()],
+    );
+    observation::write(&d, &cfg, &mut full_obs);
+    observation::write(&fewer, &cfg, &mut fewer_obs);
+    let points = 9 + 3 * cfg.relocated_points;
+    assert_eq!(fewer_obs[9..12], full_obs[9..12]);
+    assert!(fewer_obs[12..points].iter().all(|&x| x == 0.0));
+    assert_eq!(fewer_obs[points..], full_obs[points..]);
 }
 
 #[test]

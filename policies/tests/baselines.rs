@@ -6,7 +6,9 @@
 use knotfly_envs::bspline::{Point, Trajectory};
 use knotfly_envs::env::Env;
 use knotfly_envs::replanner::constraints::{Tolerance, check_plan};
-use knotfly_envs::replanner::{Decision, Relocator, ReplannerConfig, ReplannerEnv, Verdict};
+use knotfly_envs::replanner::{
+    Decision, MAX_RELOCATED, Relocator, ReplannerConfig, ReplannerEnv, Verdict,
+};
 use knotfly_policies::{Heuristic, Oracle, OracleConfig, OracleObjective, SmoothHeuristic};
 
 fn config(relocated: usize) -> ReplannerConfig {
@@ -204,12 +206,18 @@ fn squared_jerk(plan: &Trajectory, (a, b): (f64, f64)) -> f64 {
 
 #[test]
 fn smooth_push_moves_the_curve_at_u_bar_as_far_with_less_jerk() {
-    let cfg = config(3);
+    // The default's three points, and the most a decision moves (each size has its own KKT).
+    for relocated in [3, MAX_RELOCATED] {
+        smooth_push_is_the_least_jerk_push(&config(relocated));
+    }
+}
+
+fn smooth_push_is_the_least_jerk_push(cfg: &ReplannerConfig) {
     let mut pushed = 0;
-    for d in decisions(&cfg, 30) {
+    for d in decisions(cfg, 30) {
         let push = d.push_away();
-        if push.norm() == 0.0 {
-            continue; // already clear at ū
+        if push.norm() == 0.0 || d.moved.len() < 2 {
+            continue; // already clear at ū, or one point left to move
         }
         pushed += 1;
         let smooth = d.smooth_push().unwrap();
@@ -246,5 +254,9 @@ fn smooth_push_moves_the_curve_at_u_bar_as_far_with_less_jerk() {
             assert!((x - y).norm() < 1e-6);
         }
     }
-    assert!(pushed >= 10, "too few decisions need a push ({pushed})");
+    assert!(
+        pushed >= 10,
+        "m = {}: too few decisions need a push ({pushed})",
+        cfg.relocated_points
+    );
 }

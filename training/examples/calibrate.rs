@@ -2,18 +2,29 @@
 //! thesis's open choices (control-point count) and the three values the `default` preset may
 //! change (sensor range, jerk limit, relocated control points) vary.
 //!
-//!     cargo run --release --example calibrate -- <count|default|grid|focus|four|failures|world> [flights] [seed]
+//!     cargo run --release --example calibrate -- <count|default|grid|focus|four|relocated|failures|world> [flights] [seed]
 //!
+//! `relocated` compares m = 3 … 8 relocated control points for every non-learned relocator;
 //! `failures` lists when the oracle's failing conflicts were seen (README, "Why 99 % is out of
 //! reach"); `world` measures how much of the gap the forest's start and goal zones explain.
 
-use knotfly_envs::replanner::{Outcome, ReplannerConfig};
+use knotfly_envs::replanner::{MAX_RELOCATED, Outcome, ReplannerConfig};
 use knotfly_training::evaluate::{EvaluatedFlight, ReplannerAgent, evaluate_replanner};
 use knotfly_training::report::ReplannerSummary;
 
 /// The oracle's flights (a simulation error ends the program).
 fn oracle_flights(cfg: &ReplannerConfig, flights: u64, seed: u64) -> Vec<EvaluatedFlight> {
-    match evaluate_replanner(cfg, ReplannerAgent::Oracle, flights, seed) {
+    flights_of(cfg, ReplannerAgent::Oracle, flights, seed)
+}
+
+/// An agent's flights (a simulation error ends the program).
+fn flights_of(
+    cfg: &ReplannerConfig,
+    agent: ReplannerAgent,
+    flights: u64,
+    seed: u64,
+) -> Vec<EvaluatedFlight> {
+    match evaluate_replanner(cfg, agent, flights, seed) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("calibrate: simulation failed: {e}");
@@ -119,8 +130,8 @@ fn main() {
             }
         }
         "four" => {
-            // The most relocated points a decision supports (MAX_RELOCATED = 4) against the
-            // shipped three, at the shipped and at higher jerk limits and sensor ranges.
+            // Four relocated points against the shipped three, at the shipped and at higher jerk
+            // limits and sensor ranges.
             for (range, j_max) in [(10.0, 200.0), (10.0, 500.0), (15.0, 200.0)] {
                 for m in [3, 4] {
                     let mut cfg = ReplannerConfig::default_preset();
@@ -132,6 +143,7 @@ fn main() {
                 }
             }
         }
+        "relocated" => relocated(flights, seed),
         "failures" => failures(flights, seed),
         "world" => {
             for (start_view, keep_clear) in [(4.0, 1.5), (10.0, 1.5), (10.0, 3.0), (10.0, 5.0)] {
@@ -146,9 +158,29 @@ fn main() {
         }
         other => {
             eprintln!(
-                "calibrate: unknown mode `{other}` (count | default | grid | focus | four | failures | world)"
+                "calibrate: unknown mode `{other}` (count | default | grid | focus | four | relocated | failures | world)"
             );
             std::process::exit(2);
+        }
+    }
+}
+
+/// The `default` preset with m = 3 … [`MAX_RELOCATED`] relocated control points: the oracle,
+/// the margin oracle, the smooth push and the SPEC heuristic on the same forests.
+fn relocated(flights: u64, seed: u64) {
+    for m in 3..=MAX_RELOCATED {
+        let mut cfg = ReplannerConfig::default_preset();
+        cfg.relocated_points = m;
+        for agent in [
+            ReplannerAgent::Oracle,
+            ReplannerAgent::MarginOracle,
+            ReplannerAgent::SmoothHeuristic,
+            ReplannerAgent::Heuristic,
+        ] {
+            let name = agent.name();
+            let summary =
+                ReplannerSummary::new(&cfg, name, seed, &flights_of(&cfg, agent, flights, seed));
+            row(&format!("default, m = {m}, {name}"), &summary);
         }
     }
 }

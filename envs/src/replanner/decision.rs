@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 use std::sync::OnceLock;
 
 /// Most control points one action may relocate.
-pub const MAX_RELOCATED: usize = 4;
+pub const MAX_RELOCATED: usize = 8;
 
 /// Why a decision could not be set up.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -722,48 +722,61 @@ fn smooth_push(
         // No jerk on the interval: every share is as good, and the uniform push is the answer.
         return Ok(vec![push; m]);
     }
-    // One lane per moved point and one for the curve: as many as there are moved points + 1.
-    let (gram, linear) = match m {
-        1 => jerk_integrals::<2>(n, inserted, spans, moved)?,
-        2 => jerk_integrals::<3>(n, inserted, spans, moved)?,
-        3 => jerk_integrals::<4>(n, inserted, spans, moved)?,
-        _ => jerk_integrals::<{ MAX_RELOCATED + 1 }>(n, inserted, spans, moved)?,
-    };
-    // The KKT system on the stack, at its largest size: the multiplier is the last unknown, and
-    // the slots of points not moved (m < MAX_RELOCATED) are identity rows that solve to zero.
-    const LAMBDA: usize = MAX_RELOCATED;
-    let mut kkt =
-        nalgebra::SMatrix::<f64, { MAX_RELOCATED + 1 }, { MAX_RELOCATED + 1 }>::identity();
-    let mut rhs = nalgebra::SVector::<f64, { MAX_RELOCATED + 1 }>::zeros();
-    for j in 0..m {
-        for k in 0..m {
-            kkt[(j, k)] = gram[j][k];
+    // One lane per moved point and one for the curve (L = m + 1), and the KKT system of the same
+    // size, on the stack.
+    match m {
+        1 => smooth_shares::<2>(n, norm, inserted, spans, moved, basis_at_u_bar),
+        2 => smooth_shares::<3>(n, norm, inserted, spans, moved, basis_at_u_bar),
+        3 => smooth_shares::<4>(n, norm, inserted, spans, moved, basis_at_u_bar),
+        4 => smooth_shares::<5>(n, norm, inserted, spans, moved, basis_at_u_bar),
+        5 => smooth_shares::<6>(n, norm, inserted, spans, moved, basis_at_u_bar),
+        6 => smooth_shares::<7>(n, norm, inserted, spans, moved, basis_at_u_bar),
+        7 => smooth_shares::<8>(n, norm, inserted, spans, moved, basis_at_u_bar),
+        _ => {
+            smooth_shares::<{ MAX_RELOCATED + 1 }>(n, norm, inserted, spans, moved, basis_at_u_bar)
         }
-        rhs[j] = linear[j];
     }
-    kkt[(LAMBDA, LAMBDA)] = 0.0;
+}
+
+/// The shares of [`smooth_push`] for `L − 1` moved points along the unit direction `n`, the
+/// push's length `norm`: the KKT system [G b; bᵀ 0] [α; λ] = [−c; d] of size `L`, the
+/// multiplier last.
+fn smooth_shares<const L: usize>(
+    n: Point,
+    norm: f64,
+    inserted: &Trajectory,
+    spans: &[ModifiedSpan],
+    moved: &[usize],
+    basis_at_u_bar: &[f64],
+) -> Result<Vec<Point>, SplineError>
+where
+    nalgebra::Const<L>: nalgebra::DimMin<nalgebra::Const<L>, Output = nalgebra::Const<L>>,
+{
+    let m = L - 1;
+    let (mut kkt, mut rhs) = jerk_integrals::<L>(n, inserted, spans, moved)?;
     for (j, &b) in basis_at_u_bar.iter().enumerate().take(m) {
-        kkt[(j, LAMBDA)] = b;
-        kkt[(LAMBDA, j)] = b;
+        kkt[(j, m)] = b;
+        kkt[(m, j)] = b;
     }
-    rhs[LAMBDA] = norm * basis_at_u_bar.iter().sum::<f64>();
+    kkt[(m, m)] = 0.0;
+    rhs[m] = norm * basis_at_u_bar.iter().sum::<f64>();
     Ok(match kkt.lu().solve(&rhs) {
         Some(x) if x.iter().all(|v| v.is_finite()) => (0..m).map(|j| n * x[j]).collect(),
-        _ => vec![push; m],
+        _ => vec![n * norm; m],
     })
 }
 
 /// The integrals [`smooth_push`] solves with, over the modified interval: G_jl = ∫ Bⱼ‴ B_l‴ dt
 /// for the moved basis functions and c_j = −∫ (j·n) Bⱼ‴ dt for the curve's jerk j along `n`
 /// (exact: Gauss–Legendre on each knot span). `L` is the number of moved points + 1, the lanes
-/// of [`Jerks`].
-#[allow(clippy::type_complexity)]
+/// of [`Jerks`]; G and c fill the first L − 1 rows (and columns) of the returned matrix and
+/// vector, the rest is zero.
 fn jerk_integrals<const L: usize>(
     n: Point,
     inserted: &Trajectory,
     spans: &[ModifiedSpan],
     moved: &[usize],
-) -> Result<([[f64; MAX_RELOCATED]; MAX_RELOCATED], [f64; MAX_RELOCATED]), SplineError> {
+) -> Result<(nalgebra::SMatrix<f64, L, L>, Jerks<L>), SplineError> {
     let spline = &inserted.spline;
     let m = L - 1;
     let t = inserted.duration();
@@ -787,8 +800,8 @@ fn jerk_integrals<const L: usize>(
         .collect();
     let third = spline.derivative_coefficients(3, first, &carried)?;
     let q = p - 3;
-    let mut gram = [[0.0; MAX_RELOCATED]; MAX_RELOCATED];
-    let mut linear = [0.0; MAX_RELOCATED];
+    let mut gram = nalgebra::SMatrix::<f64, L, L>::zeros();
+    let mut linear = Jerks::<L>::zeros();
     for span in spans {
         let k = span.span;
         // third[j] weighs B_{first+3+j, q}; the span needs B_{k−q}, …, B_k.
@@ -810,7 +823,7 @@ fn jerk_integrals<const L: usize>(
             let along = jerks[m];
             for j in 0..m {
                 for l in 0..m {
-                    gram[j][l] += dt * jerks[j] * jerks[l];
+                    gram[(j, l)] += dt * jerks[j] * jerks[l];
                 }
                 linear[j] -= dt * along * jerks[j];
             }
@@ -950,7 +963,9 @@ fn closest_parameter_on(
 /// obeys the safety rule (support start u_i ≥ u0 + δ, (3.33)) and leaves the goal fixed
 /// (i ≤ n − 1; the arrival velocity may change), the one whose basis functions sum highest at ū.
 /// For one point this is P_new, the control point whose basis is largest at ū after insertion
-/// among those the safety rule lets move (SPEC §5).
+/// among those the safety rule lets move (SPEC §5). When fewer than `count` points obey the
+/// rule (near the goal), every one that does moves; an action's components beyond them are
+/// ignored ([`Decision::displacements`]).
 pub fn choose_moved(
     spline: &BSpline,
     u_bar: f64,
@@ -966,9 +981,11 @@ pub fn choose_moved(
     let first_safe = (1..=n).find(|&i| knots[i] >= earliest);
     let last_movable = n - 1;
     let first_safe = match first_safe {
-        Some(i) if i + count - 1 <= last_movable => i,
+        Some(i) if i <= last_movable => i,
         _ => return Err(DecisionError::NoSafeControlPoint),
     };
+    // Near the goal fewer than `count` points may obey the rule: then all of those move.
+    let count = count.min(last_movable + 1 - first_safe);
     let mut basis = [0.0; MAX_DEGREE + 1];
     let span = spline.basis_functions(u_bar, &mut basis)?;
     let value = |i: usize| {

@@ -9,7 +9,7 @@
 //! | 5 | its radius plus the clearance r_vehicle + d_safe | / 1 m |
 //! | 6 | time to ū, (ū − u0)·T | / (range / v_cruise) |
 //! | 7–8 | the action's origin, averaged over the moved points (zero, the push-away or the smooth push) | / 1 m |
-//! | 9 + 3j … | per relocated control point j: position, then support start time − t0 | / range, / (range / v_cruise) |
+//! | 9 + 3j … | per relocated control point j: position, then support start time − t0 (zero for slots beyond the points that move) | / range, / (range / v_cruise) |
 //! | then 4 per slot | the other sensed obstacles nearest the vehicle: x, y, radius + clearance, mask (1 = present) | / range, / range, / 1 m |
 //!
 //! p(u0) is the frame's origin, so it is not repeated. Missing obstacles are zero with mask 0.
@@ -63,6 +63,11 @@ pub fn write(decision: &Decision, cfg: &ReplannerConfig, out: &mut [f32]) {
         push(q.x / range, out);
         push(q.y / range, out);
         push((spline.knots()[i] - decision.u0) * t / horizon, out);
+    }
+    // Fewer points move than configured only near the goal ([`super::decision::choose_moved`]):
+    // their slots stay zero.
+    for _ in 3 * decision.moved.len()..3 * cfg.relocated_points {
+        push(0.0, out);
     }
     let mut others: Vec<_> = decision
         .sensed
