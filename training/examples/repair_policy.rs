@@ -9,8 +9,9 @@
 //!
 //! Prints the held-out validation success during training (200 flights), then the flight
 //! success on 500 forests of seeds 1 and 2000 for the untrained, the best and the last policy,
-//! beside the smooth push and the oracle on the same forests. The feature block costs 2m + 1
-//! scorings of a candidate per rejected decision (≈ 50 µs), which is why it is not shipped yet.
+//! beside the smooth push and the oracle on the same forests, and the mean time the feature
+//! block (2m + 1 scorings of a candidate per rejected decision) took while flying them, which
+//! is why the policy is not shipped yet.
 
 use knotfly_agents::Ppo;
 use knotfly_envs::bspline::SplineError;
@@ -22,6 +23,7 @@ use knotfly_policies::FastPolicy;
 use knotfly_training::evaluate::{ReplannerAgent, episode_forest, evaluate_replanner};
 use knotfly_training::tasks::{Task, VALIDATION_SEED};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// The forward-difference step, in action units (1 cm at the 0.5 m action bound).
 const DIFFERENCE_STEP: f32 = 0.02;
@@ -29,6 +31,9 @@ const DIFFERENCE_STEP: f32 = 0.02;
 const VALIDATION_FLIGHTS: u64 = 200;
 /// Updates between two validations.
 const VALIDATE_EVERY: u64 = 10;
+/// Time spent writing feature blocks while flying, and how many were written.
+static BLOCK_NANOS: AtomicU64 = AtomicU64::new(0);
+static BLOCKS: AtomicU64 = AtomicU64::new(0);
 
 /// What the block reports of one scoring: the clearance and limits margins in units of
 /// 0.1 m and 0.1, and the constraint excess, each clipped to ±5.
@@ -135,7 +140,10 @@ impl Relocator for RepairPolicy {
         }
         let mut extended = observation.to_vec();
         extended.resize(observation.len() + block_dim(action_dim), 0.0);
+        let started = std::time::Instant::now();
         write_block(decision, action_dim, &mut extended[observation.len()..]);
+        BLOCK_NANOS.fetch_add(started.elapsed().as_nanos() as u64, Ordering::Relaxed);
+        BLOCKS.fetch_add(1, Ordering::Relaxed);
         self.policy
             .act(&extended)
             .unwrap_or_else(|_| vec![0.0; action_dim])
@@ -208,6 +216,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     let last = current(&ppo);
+    BLOCK_NANOS.store(0, Ordering::Relaxed);
+    BLOCKS.store(0, Ordering::Relaxed);
     println!("| policy | seed 1 | seed 2000 |\n|---|---|---|");
     let row = |name: &str, s1: f64, s2: f64| {
         println!("| {name} | {:.1} % | {:.1} % |", 100.0 * s1, 100.0 * s2)
@@ -233,5 +243,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             success(&cfg, policy, 500, 2000)?,
         );
     }
+    let blocks = BLOCKS.load(Ordering::Relaxed).max(1);
+    println!(
+        "feature block: {:.1} µs per rejected decision on average ({blocks} blocks, timed in the flights above)",
+        BLOCK_NANOS.load(Ordering::Relaxed) as f64 / blocks as f64 / 1e3
+    );
     Ok(())
 }
