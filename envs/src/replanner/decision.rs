@@ -169,8 +169,41 @@ struct Sample {
     weight: f64,
     /// Base curve's position, velocity, acceleration, jerk (real time).
     base: [Point; 4],
-    /// basis[j][k]: k-th real-time derivative of the j-th moved basis function.
-    basis: [[f64; 4]; MAX_RELOCATED],
+}
+
+/// Samples with the moved basis functions' real-time derivatives, stored flat: `basis[i·m + j][k]`
+/// is the k-th derivative of the j-th of the m moved basis functions at sample i.
+#[derive(Debug, Clone, Default)]
+struct SampleSet {
+    samples: Vec<Sample>,
+    basis: Vec<[f64; 4]>,
+    /// m, the moved points.
+    moved: usize,
+}
+
+impl SampleSet {
+    fn len(&self) -> usize {
+        self.samples.len()
+    }
+
+    fn weight(&self, i: usize) -> f64 {
+        self.samples[i].weight
+    }
+
+    /// The relocated curve's position, velocity, acceleration and jerk at sample `i`, by (3.29):
+    /// the base curve's plus each displacement times its basis function's (the j-th for the
+    /// j-th moved point; missing ones count as zero, extra ones are ignored).
+    #[inline(always)]
+    fn state(&self, i: usize, displacements: &[Point]) -> [Point; 4] {
+        let m = self.moved;
+        let mut d = self.samples[i].base;
+        for (v, basis) in displacements.iter().zip(&self.basis[i * m..(i + 1) * m]) {
+            for (dk, b) in d.iter_mut().zip(basis) {
+                *dk += v * *b;
+            }
+        }
+        d
+    }
 }
 
 /// One knot span of the modified interval, with its constraint-sample grid: `count` samples
@@ -246,7 +279,7 @@ pub struct Decision {
     spans: Vec<ModifiedSpan>,
     /// The constraint samples and quadrature nodes of [`Decision::evaluate`], computed on its
     /// first call.
-    samples: OnceLock<[Vec<Sample>; 2]>,
+    samples: OnceLock<[SampleSet; 2]>,
     /// Obstacles that any allowed relocation could bring within [`super::score::CLEARANCE_HORIZON_M`] of the
     /// modified interval (prefiltered from `sensed`).
     nearby: Vec<Obstacle>,
@@ -493,23 +526,13 @@ impl Decision {
     /// searches that score many candidates of one decision.
     pub fn evaluate(&self, displacements: &[Point]) -> Evaluation {
         let [samples, nodes] = self.samples.get_or_init(|| self.constraint_samples());
-        let moved = self.moved.len();
-        let state = |s: &Sample| {
-            let mut d = s.base;
-            for (v, basis) in displacements.iter().zip(&s.basis).take(moved) {
-                for (dk, b) in d.iter_mut().zip(basis) {
-                    *dk += v * *b;
-                }
-            }
-            d
-        };
         let mut scorer = Scorer::new(&self.limits, &self.weights, self.yaw);
-        for s in samples {
-            scorer.constrain(&state(s), &self.nearby);
+        for i in 0..samples.len() {
+            scorer.constrain(&samples.state(i, displacements), &self.nearby);
         }
-        for s in nodes {
-            let [_, _, acc, jerk] = state(s);
-            scorer.integrate(s.weight, acc, jerk);
+        for i in 0..nodes.len() {
+            let [_, _, acc, jerk] = nodes.state(i, displacements);
+            scorer.integrate(nodes.weight(i), acc, jerk);
         }
         scorer.finish()
     }
@@ -596,27 +619,27 @@ impl Decision {
     /// The samples [`Decision::evaluate`] scores: per knot span of the modified interval its
     /// constraint grid (plus the interval's end), and its quadrature nodes, each with the base
     /// curve's and the moved basis functions' real-time derivatives.
-    fn constraint_samples(&self) -> [Vec<Sample>; 2] {
+    fn constraint_samples(&self) -> [SampleSet; 2] {
         let t = self.inserted.duration();
         let scale = real_time_scale(t);
-        let at = |curve: &SpanCurve, moved: &[MovedBasis; MAX_DEGREE + 1], u: f64, weight: f64| {
+        let m = self.moved.len();
+        let at = |set: &mut SampleSet,
+                  curve: &SpanCurve,
+                  moved: &[MovedBasis; MAX_DEGREE + 1],
+                  u: f64,
+                  weight: f64| {
             let base = ModifiedSpan::state(curve, u, &scale);
             let d = taylor_derivatives(moved, u - curve.start);
-            let mut basis = [[0.0; 4]; MAX_RELOCATED];
-            for (j, slot) in basis.iter_mut().enumerate().take(self.moved.len()) {
-                for (order, value) in slot.iter_mut().enumerate() {
-                    *value = d[order][j] * scale[order];
-                }
-            }
-            Sample {
-                weight,
-                base,
-                basis,
-            }
+            set.samples.push(Sample { weight, base });
+            set.basis
+                .extend((0..m).map(|j| std::array::from_fn(|order| d[order][j] * scale[order])));
         };
         let last = self.spans.len() - 1;
-        let mut samples = Vec::new();
-        let mut nodes = Vec::new();
+        let empty = || SampleSet {
+            moved: m,
+            ..SampleSet::default()
+        };
+        let (mut samples, mut nodes) = (empty(), empty());
         let spline = &self.inserted.spline;
         let p = spline.degree();
         for (n, span) in self.spans.iter().enumerate() {
@@ -634,11 +657,12 @@ impl Decision {
             else {
                 continue;
             };
-            samples.extend(span.samples(n == last).map(|u| at(&curve, &moved, u, 0.0)));
-            nodes.extend(
-                span.quadrature(&GAUSS_LEGENDRE_5, t)
-                    .map(|(u, w)| at(&curve, &moved, u, w)),
-            );
+            for u in span.samples(n == last) {
+                at(&mut samples, &curve, &moved, u, 0.0);
+            }
+            for (u, w) in span.quadrature(&GAUSS_LEGENDRE_5, t) {
+                at(&mut nodes, &curve, &moved, u, w);
+            }
         }
         [samples, nodes]
     }
