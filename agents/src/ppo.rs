@@ -117,6 +117,8 @@ pub struct Ppo<E: Env> {
     updates: u64,
     /// The base controller the policy's action corrects, written into every checkpoint.
     residual: Option<ResidualBase>,
+    /// Whether the policy is a replanner repair policy, written into every checkpoint.
+    repair: bool,
 }
 
 /// The training device: NdArray with autodiff.
@@ -181,6 +183,7 @@ impl<E: Env> Ppo<E> {
             global_step: 0,
             updates: 0,
             residual: None,
+            repair: false,
         })
     }
 
@@ -188,6 +191,14 @@ impl<E: Env> Ppo<E> {
     /// action to the same base controller).
     pub fn with_residual(mut self, base: Option<ResidualBase>) -> Self {
         self.residual = base;
+        self
+    }
+
+    /// Marks the policy as a replanner repair policy
+    /// ([`knotfly_policies::checkpoint::CheckpointMeta::repair`]), so inference asks it only
+    /// where the action origin fails.
+    pub fn with_repair(mut self, repair: bool) -> Self {
+        self.repair = repair;
         self
     }
 
@@ -243,6 +254,7 @@ impl<E: Env> Ppo<E> {
                 seed: self.config.seed,
                 git_commit: option_env!("KNOTFLY_GIT_COMMIT").map(str::to_string),
                 residual: self.residual.clone(),
+                repair: self.repair,
                 ..CheckpointMeta::new(task, spec, network, self.observation_stats.clone())
             },
             model: self.model.valid(),
@@ -342,6 +354,7 @@ impl<E: Env> Ppo<E> {
         let residual = checkpoint.meta.residual.clone();
         let ppo = Self {
             residual,
+            repair: checkpoint.meta.repair,
             rng: update_rng(config.seed, state.updates),
             envs,
             model: checkpoint.model,

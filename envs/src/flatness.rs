@@ -128,6 +128,23 @@ impl PlanarAttitude {
         (roll / f2).max(pitch / pitch_f2)
     }
 
+    /// The gradient of the tilt max(|φ|, |θ|) with respect to the acceleration, radians per
+    /// m/s²: with x = a·e_φ, y = a·e_θ, |φ| = atan(|x| / √(y² + g²)) and |θ| = atan(|y| / g),
+    /// differentiated where each is the larger (0 where the tilt is 0).
+    pub fn tilt_gradient(&self, acc: nalgebra::Vector2<f64>) -> nalgebra::Vector2<f64> {
+        let g2 = GRAVITY * GRAVITY;
+        let (x, y) = (acc.dot(&self.roll_axis), acc.dot(&self.pitch_axis));
+        let [(roll, f2), (pitch, pitch_f2)] = self.sine_squared_parts(acc);
+        if roll * pitch_f2 >= pitch * f2 {
+            let w = (y * y + g2).sqrt();
+            let sign = if x == 0.0 { 0.0 } else { x.signum() };
+            (self.roll_axis * (sign * w) - self.pitch_axis * (x.abs() * y / w)) / f2
+        } else {
+            let sign = if y == 0.0 { 0.0 } else { y.signum() };
+            self.pitch_axis * (sign * GRAVITY / (y * y + g2))
+        }
+    }
+
     /// sin²φ and sin²θ as (numerator, denominator) pairs, ((a·e_φ)², ‖f‖²) and
     /// ((a·e_θ)², (a·e_θ)² + g²), so that a caller comparing them with a limit need not divide.
     pub fn sine_squared_parts(&self, acc: nalgebra::Vector2<f64>) -> [(f64, f64); 2] {

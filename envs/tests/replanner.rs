@@ -9,8 +9,8 @@ use knotfly_envs::replanner::constraints::{Tolerance, check_plan};
 use knotfly_envs::replanner::decision::choose_moved;
 use knotfly_envs::replanner::flight::{Event, Flight};
 use knotfly_envs::replanner::{
-    Decision, DecisionError, MAX_RELOCATED, Outcome, Relocator, ReplannerConfig, ReplannerEnv,
-    Verdict, fly, observation,
+    Decision, DecisionError, EpisodeKind, Evaluation, MAX_RELOCATED, Outcome, Relocator,
+    ReplannerConfig, ReplannerEnv, Verdict, fly, observation,
 };
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -464,4 +464,96 @@ fn conflict_detection_finds_what_testing_every_sample_finds() {
         groups_of_several > 0,
         "some conflicts must group several obstacles"
     );
+}
+
+/// `sensitivities` on every sample scores as `evaluate` does (up to rounding), and its gradients
+/// are the scores' own: central differences (1 µm) of `evaluate`, or on every 4th sample of
+/// `sensitivities`' own scores, agree with them at random relocations around the action origin,
+/// feasible and infeasible.
+#[test]
+fn sensitivities_are_the_gradients_of_the_scores() {
+    let cfg = roomy();
+    let mut rng = StdRng::seed_from_u64(17);
+    let (mut moving, mut infeasible) = ([0; 3], 0);
+    for seed in 0..40 {
+        let d = decision_for(&cfg, seed);
+        let action: Vec<f32> = (0..cfg.action_dim())
+            .map(|_| rng.random_range(-0.1..0.1))
+            .collect();
+        let at = d.displacements(&action);
+        let s = d.sensitivities(&at, 1).unwrap();
+        // The relocated spline's own polynomials: `evaluate`'s scores up to rounding.
+        let scores = |e: Evaluation| [e.clearance_margin, e.limits_margin, e.violation];
+        let fast = d.evaluate(&at);
+        assert_eq!(s.verdict, fast.verdict, "seed {seed}");
+        for (a, b) in s.scores.into_iter().zip(scores(fast)) {
+            assert!(
+                (a - b).abs() <= 1e-9 * (1.0 + b.abs()),
+                "seed {seed}: {a} against {b}"
+            );
+        }
+        infeasible += usize::from(!fast.is_feasible());
+        let every: &dyn Fn(&[Point]) -> [f64; 3] = &|v| scores(d.evaluate(v));
+        let fourth: &dyn Fn(&[Point]) -> [f64; 3] = &|v| d.sensitivities(v, 4).unwrap().scores;
+        for (stride, score) in [(1, every), (4, fourth)] {
+            let s = d.sensitivities(&at, stride).unwrap();
+            let h = 1e-6;
+            for j in 0..d.moved.len() {
+                for axis in [Point::x(), Point::y()] {
+                    let nudged = |sign: f64| {
+                        let mut v = at.clone();
+                        v[j] += axis * (sign * h);
+                        score(&v)
+                    };
+                    let (up, down) = (nudged(1.0), nudged(-1.0));
+                    for k in 0..3 {
+                        let difference = (up[k] - down[k]) / (2.0 * h);
+                        let gradient = s.gradients[j][k].dot(&axis);
+                        assert!(
+                            (difference - gradient).abs() <= 1e-4 * (1.0 + gradient.abs()),
+                            "seed {seed}, stride {stride}, point {j}, score {k}: {gradient} against {difference}"
+                        );
+                        moving[k] += usize::from(gradient.abs() > 1e-3);
+                    }
+                }
+            }
+        }
+    }
+    // Every score moves somewhere, so the comparison is not of zeros.
+    assert!(
+        moving.iter().all(|&n| n >= 20) && infeasible >= 5,
+        "non-zero gradients per score {moving:?}, {infeasible} infeasible"
+    );
+}
+
+/// Repair episodes are the one-decision episodes whose action origin the check rejects, and
+/// their observation is the usual one followed by the repair block of that origin.
+#[test]
+fn repair_episodes_are_the_decisions_whose_origin_is_rejected() {
+    let cfg = roomy();
+    let dim = EpisodeKind::Repair.observation_dim(&cfg);
+    assert_eq!(
+        dim,
+        cfg.observation_dim() + observation::repair_dimension(cfg.action_dim())
+    );
+    let mut env = ReplannerEnv::with_episodes(cfg.clone(), EpisodeKind::Repair, 5);
+    assert_eq!(env.spec().observation_dim, dim);
+    let mut obs = vec![0.0; dim];
+    for _ in 0..20 {
+        env.reset(None, &mut obs).unwrap();
+        let d = env.decision().unwrap().clone();
+        let origin = d.score_plan(&d.apply(d.action_origin()).unwrap()).unwrap();
+        assert!(!origin.is_feasible());
+        let mut expected = vec![0.0; dim];
+        let (base, block) = expected.split_at_mut(cfg.observation_dim());
+        observation::write(&d, &cfg, base);
+        observation::write_repair(&d, block).unwrap();
+        assert_eq!(obs, expected);
+        // Rejected, so the block says so, with a positive excess.
+        let at = cfg.observation_dim();
+        assert_eq!(obs[at + 3], 0.0);
+        assert!(obs[at + 2] > 0.0 || obs[at] < 0.0 || obs[at + 1] < 0.0);
+        let step = env.step(&vec![0.0; cfg.action_dim()], &mut obs).unwrap();
+        assert!(step.terminated && step.reward <= cfg.infeasible_reward);
+    }
 }

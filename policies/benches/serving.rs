@@ -6,7 +6,9 @@
 //!   spline and its check — on the first conflicts of real forest flights (`default` preset,
 //!   ρ = 0.1), cycling through them; then its stages one by one, to show where the time goes.
 //! * `search/evaluate-candidate`: one candidate scored by the fast path a search uses
-//!   ([`Decision::evaluate`], the decision's samples already built).
+//!   ([`Decision::evaluate`], the decision's samples already built); `search/sensitivities`, the
+//!   scores of the action origin with their gradients, what a repair policy sees
+//!   ([`Decision::sensitivities`], from the relocated spline itself).
 //! * `tracker/command`: one [`Tracker::command`] of the shipped tracker.
 //!
 //! Before criterion runs, the per-call replan latency distribution (p50, p99, max over every
@@ -17,7 +19,9 @@ use knotfly_envs::bspline::Trajectory;
 use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::conflict::conflict_group;
 use knotfly_envs::replanner::flight::{CONFLICT_GROUP_RADIUS, Event, Flight};
-use knotfly_envs::replanner::{Decision, Preset, Relocator, ReplannerConfig, observation};
+use knotfly_envs::replanner::{
+    Decision, Preset, Relocator, ReplanOutcome, ReplannerConfig, observation,
+};
 use knotfly_envs::tracker::TrackerEnv;
 use knotfly_envs::{Env, seeding::derive};
 use knotfly_policies::{FastPolicy, Policy, Replanner, Tracker, pretrained};
@@ -59,24 +63,58 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 
 /// Per-call latency of `replan` over every scenario, `rounds` times.
 fn print_latency_distribution(replanner: &mut Replanner, scenarios: &[Scenario], rounds: usize) {
-    let mut micros = Vec::with_capacity(scenarios.len() * rounds);
+    // Every call, and apart the calls that flew the action origin (a zero action: for a repair
+    // policy, the replans it was not asked on) and the others.
+    let (mut all, mut origin, mut moved) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..rounds {
         for s in scenarios {
             let started = Instant::now();
             let outcome = replanner.replan(&s.plan, s.u0, &s.sensed);
-            micros.push(started.elapsed().as_secs_f64() * 1e6);
+            let micros = started.elapsed().as_secs_f64() * 1e6;
+            let action = match &outcome {
+                Ok(ReplanOutcome::Replanned { relocation, .. })
+                | Ok(ReplanOutcome::NoFeasibleRelocation {
+                    relocation: Some(relocation),
+                    ..
+                }) => Some(&relocation.action),
+                _ => None,
+            };
+            if let Some(action) = action {
+                let group = if action.iter().all(|&a| a == 0.0) {
+                    &mut origin
+                } else {
+                    &mut moved
+                };
+                group.push(micros);
+            }
+            all.push(micros);
             black_box(outcome).ok();
         }
     }
-    micros.sort_by(f64::total_cmp);
+    let summary = |micros: &mut Vec<f64>| {
+        micros.sort_by(f64::total_cmp);
+        format!(
+            "p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+            percentile(micros, 0.5),
+            percentile(micros, 0.99),
+            micros[micros.len() - 1]
+        )
+    };
     println!(
-        "replan latency ({}, {} scenarios × {rounds}): p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+        "replan latency ({}, {} scenarios × {rounds}): {}",
         replanner.name(),
         scenarios.len(),
-        percentile(&micros, 0.5),
-        percentile(&micros, 0.99),
-        micros[micros.len() - 1]
+        summary(&mut all)
     );
+    if !origin.is_empty() && !moved.is_empty() {
+        let share = origin.len() as f64 / (origin.len() + moved.len()) as f64;
+        println!(
+            "  origin flown ({:.0} % of the calls): {}; relocator's action: {}",
+            100.0 * share,
+            summary(&mut origin),
+            summary(&mut moved)
+        );
+    }
 }
 
 fn inference(c: &mut Criterion) {
@@ -175,6 +213,12 @@ fn replan(c: &mut Criterion) {
         b.iter(|| {
             let d = next_decision();
             d.evaluate(&d.displacements(&[0.0; 6]))
+        })
+    });
+    c.bench_function("search/sensitivities", |b| {
+        b.iter(|| {
+            let d = next_decision();
+            d.sensitivities(d.action_origin(), observation::REPAIR_STRIDE)
         })
     });
 }

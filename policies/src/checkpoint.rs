@@ -56,6 +56,12 @@ pub struct CheckpointMeta {
     /// ([`crate::tracker::residual`]). Absent for a policy that commands directly.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub residual: Option<ResidualBase>,
+    /// Set for a replanner *repair* policy: it acts only where the check rejects the action
+    /// origin, and observes the task's observation followed by the origin's scores and their
+    /// slopes (`knotfly_envs::replanner::observation::write_repair`). Absent (false) for a policy
+    /// that relocates every decision.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub repair: bool,
 }
 
 /// The controller a residual policy corrects: the command is base + `bound` × action.
@@ -101,6 +107,7 @@ impl CheckpointMeta {
             crate_version: env!("CARGO_PKG_VERSION").into(),
             git_commit: None,
             residual: None,
+            repair: false,
         }
     }
 }
@@ -406,6 +413,10 @@ pub fn parse_meta(path: &Path, text: &str) -> Result<CheckpointMeta, CheckpointE
             let message = format!("{} must be a positive number", r.bound);
             return Err(invalid("residual.bound", message));
         }
+    }
+    if meta.repair && meta.task != "replanner" {
+        let message = format!("a `{}` policy cannot be a repair policy", meta.task);
+        return Err(invalid("repair", message));
     }
     Ok(meta)
 }

@@ -120,6 +120,7 @@ fn meta(task: &str) -> CheckpointMeta {
         crate_version: "0.1.0".into(),
         git_commit: Some("0123456789abcdef".into()),
         residual: None,
+        repair: false,
     }
 }
 

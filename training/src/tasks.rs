@@ -98,7 +98,11 @@ impl Task {
                 tracker_residual_bound: knotfly_policies::tracker::residual::RESIDUAL_BOUND,
                 ..EnvOptions::default()
             },
-            _ => EnvOptions::default(),
+            Task::Replanner => EnvOptions {
+                replanner_episodes: EpisodeKind::Repair,
+                ..EnvOptions::default()
+            },
+            Task::Pendulum => EnvOptions::default(),
         };
         TrainConfig {
             ppo,
@@ -141,8 +145,10 @@ pub const THESIS_TERMINATION_REWARD: f64 = -100.0;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EnvOptions {
-    /// Replanner episodes: `one_decision` (the thesis) or `flight` (a whole flight, one step per
-    /// replan).
+    /// Replanner episodes: `repair` (the default: one decision among those whose action origin
+    /// the check rejects, for a policy asked only there; README "Trained policies"),
+    /// `one_decision` (the thesis: any first decision, a policy asked at every replan) or
+    /// `flight` (a whole flight, one step per replan).
     pub replanner_episodes: EpisodeKind,
     /// Replanner: an infeasible relocation scores −10 − this × min(constraint excess, 5)
     /// (0 = the thesis's constant −10).

@@ -8,7 +8,7 @@ use crate::tracker_eval::{TrackerSummary, evaluate_tracker};
 use knotfly_agents::resume::TrainerState;
 use knotfly_agents::{Ppo, PpoError};
 use knotfly_envs::pendulum::{MAX_EPISODE_STEPS, Pendulum};
-use knotfly_envs::replanner::{Outcome, Preset, ReplannerConfig, ReplannerEnv};
+use knotfly_envs::replanner::{EpisodeKind, Outcome, Preset, ReplannerConfig, ReplannerEnv};
 use knotfly_envs::tracker::{TrackerConfig, TrackerEnv};
 use knotfly_envs::{Env, EnvError};
 use knotfly_policies::tracker::residual::base_controller;
@@ -109,7 +109,8 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                 .map_err(|e: EnvError| TrainError::Evaluation(e.to_string()))?;
                 Ok(returns.iter().sum::<f64>() / returns.len().max(1) as f64)
             };
-            train_on(run, || Ok(Pendulum::new(0)), None, "mean_return", &evaluate)
+            let role = Role::default();
+            train_on(run, || Ok(Pendulum::new(0)), role, "mean_return", &evaluate)
         }
         Task::Replanner => {
             let world = replanner_world(run.preset)?;
@@ -130,7 +131,11 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                 Ok(ReplannerEnv::with_episodes(world.clone(), episodes, 0)
                     .with_infeasible_shaping(shaping))
             };
-            train_on(run, make_env, None, "success_rate", &evaluate)
+            let role = Role {
+                residual: None,
+                repair: episodes == EpisodeKind::Repair,
+            };
+            train_on(run, make_env, role, "success_rate", &evaluate)
         }
         Task::Tracker => {
             let world = TrackerConfig::thesis();
@@ -174,15 +179,13 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                     let controller = base_controller(&base, &world)?;
                     Ok(ResidualTrackerEnv::new(make_env()?, controller, base.bound))
                 };
-                train_on(
-                    run,
-                    make_residual,
-                    Some(base.clone()),
-                    "tracker_score",
-                    &evaluate,
-                )
+                let role = Role {
+                    residual: Some(base.clone()),
+                    repair: false,
+                };
+                train_on(run, make_residual, role, "tracker_score", &evaluate)
             } else {
-                train_on(run, make_env, None, "tracker_score", &evaluate)
+                train_on(run, make_env, Role::default(), "tracker_score", &evaluate)
             }
         }
     }
@@ -209,11 +212,20 @@ pub fn tracker_score(summary: &TrackerSummary) -> f64 {
 
 type Evaluator<'a> = dyn Fn(&Policy, u64, u64) -> Result<f64, TrainError> + 'a;
 
-/// The training loop for any task: `residual` marks a policy that corrects a base controller.
+/// What the checkpoints say of how the policy's action is used.
+#[derive(Debug, Clone, Default)]
+struct Role {
+    /// The base controller a residual policy corrects.
+    residual: Option<ResidualBase>,
+    /// A replanner repair policy.
+    repair: bool,
+}
+
+/// The training loop for any task; `role` is stamped into its checkpoints.
 fn train_on<E: Env>(
     run: &TrainRun,
     make_env: impl Fn() -> Result<E, TrainError>,
-    residual: Option<ResidualBase>,
+    role: Role,
     score_name: &str,
     evaluate: &Evaluator<'_>,
 ) -> Result<TrainSummary, TrainError> {
@@ -222,7 +234,8 @@ fn train_on<E: Env>(
     let (mut ppo, mut state) = match &run.resume {
         None => {
             let ppo = Ppo::new(run.config.ppo.clone(), fresh_envs(run.config.ppo.num_envs)?)?
-                .with_residual(residual);
+                .with_residual(role.residual)
+                .with_repair(role.repair);
             let state = LoopState {
                 best: None,
                 next_eval: run.config.evaluation.every_steps,

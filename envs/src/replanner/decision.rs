@@ -15,7 +15,7 @@
 //!
 //! [`Decision::apply`] builds the actual new spline, and tests check that both agree.
 
-use super::score::{Scorer, obstacles_near};
+use super::score::{Scorer, StateGradient, obstacles_near};
 use super::{Limits, ReplannerConfig};
 use crate::bspline::{
     BSpline, MAX_DEGREE, Point, SpanCurve, SplineError, SplineEvaluator, Trajectory, bounding_box,
@@ -105,6 +105,20 @@ pub struct Evaluation {
     pub limits_margin: f64,
     /// Sum of normalised constraint excesses (0 when accepted): a search can climb it.
     pub violation: f64,
+}
+
+/// A relocation's constraint scores and their gradients ([`Decision::sensitivities`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sensitivities {
+    /// The first constraint broken on the samples scored, as in [`Evaluation::verdict`].
+    pub verdict: Verdict,
+    /// [`Evaluation::clearance_margin`], [`Evaluation::limits_margin`] and
+    /// [`Evaluation::violation`] on the samples scored.
+    pub scores: [f64; 3],
+    /// Per moved point j, the gradients of the three scores by its world displacement Vⱼ, per
+    /// metre (zero where a score does not move with it: a clearance margin at its horizon, an
+    /// accepted relocation's violation).
+    pub gradients: Vec<[Point; 3]>,
 }
 
 /// Clearance margin that counts as fully safe in [`Evaluation::safety_margin`], metres.
@@ -467,6 +481,11 @@ impl Decision {
             .collect()
     }
 
+    /// The action's bound, metres: a component of ±1 moves a point this far from the origin.
+    pub fn action_bound(&self) -> f64 {
+        self.action_bound
+    }
+
     /// The world-frame displacement a zero action means, per moved point.
     pub fn action_origin(&self) -> &[Point] {
         &self.action_origin
@@ -535,6 +554,113 @@ impl Decision {
             scorer.integrate(nodes.weight(i), acc, jerk);
         }
         scorer.finish()
+    }
+
+    /// The constraint scores of the plan with the moved points displaced by `displacements`
+    /// (verdict, margins and violation, as [`Decision::evaluate`] computes them) on every
+    /// `stride`-th of its constraint samples per knot span (all of them for 1), with their
+    /// gradients by each displacement, in one pass over the relocated spline's own span
+    /// polynomials (with `evaluate`'s obstacles). By (3.29) a sample's state moves with
+    /// Vⱼ by the j-th moved basis function's derivatives, so a score's gradient by Vⱼ is
+    /// Σₖ Bⱼ⁽ᵏ⁾ times its gradient by the state's k-th derivative, taken where the score is
+    /// decided: each margin at the sample that binds it (the nearest obstacle's normal; the
+    /// binding limit's), the violation summed over the samples that break a constraint. The
+    /// basis functions are evaluated only there, so a relocation that breaks little costs about
+    /// one scoring.
+    pub fn sensitivities(
+        &self,
+        displacements: &[Point],
+        stride: usize,
+    ) -> Result<Sensitivities, DecisionError> {
+        let plan = self.apply(displacements)?;
+        let (spline, t) = (&plan.spline, plan.duration());
+        let scale = real_time_scale(t);
+        let m = self.moved.len();
+        let mut scorer = Scorer::new(&self.limits, &self.weights, self.yaw);
+        let mut violation = vec![Point::zeros(); m];
+        // Where each margin is decided: (span, u).
+        let mut clearance_at = None;
+        let mut extreme_at = [(0, 0.0); 5];
+        let last = self.spans.len() - 1;
+        for (n, span) in self.spans.iter().enumerate() {
+            let curve = spline.span_curve(span.span)?;
+            let mut basis = None;
+            for u in span.samples(n == last).step_by(stride.max(1)) {
+                let state = ModifiedSpan::state(&curve, u, &scale);
+                let (clearance, extremes, excess) = (
+                    scorer.clearance_margin(),
+                    scorer.extremes(),
+                    scorer.violation(),
+                );
+                scorer.constrain(&state, &self.nearby);
+                if scorer.clearance_margin() < clearance {
+                    clearance_at = Some((n, u));
+                }
+                for (at, (now, before)) in extreme_at
+                    .iter_mut()
+                    .zip(scorer.extremes().into_iter().zip(extremes))
+                {
+                    if now != before {
+                        *at = (n, u);
+                    }
+                }
+                if scorer.violation() > excess {
+                    let gradient = scorer.excess_gradient(&state, &self.nearby);
+                    let basis = match basis {
+                        Some(b) => b,
+                        None => *basis.insert(self.moved_basis(spline, span.span)?),
+                    };
+                    pull_back(&basis, &curve, u, &scale, &gradient, &mut violation);
+                }
+            }
+        }
+        // A margin's gradient at the sample that decides it.
+        let at_sample = |(n, u): (usize, f64), gradient: &dyn Fn(&[Point; 4]) -> StateGradient| {
+            let curve = spline.span_curve(self.spans[n].span)?;
+            let basis = self.moved_basis(spline, self.spans[n].span)?;
+            let mut out = vec![Point::zeros(); m];
+            let state = ModifiedSpan::state(&curve, u, &scale);
+            pull_back(&basis, &curve, u, &scale, &gradient(&state), &mut out);
+            Ok::<_, SplineError>(out)
+        };
+        let clearance = match clearance_at {
+            Some(at) => at_sample(at, &|state| {
+                let normal = scorer.clearance_gradient(state[0], &self.nearby);
+                [normal, Point::zeros(), Point::zeros(), Point::zeros()]
+            })?,
+            None => vec![Point::zeros(); m],
+        };
+        let limits = match scorer.binding_limit() {
+            Some(limit) => at_sample(extreme_at[limit], &|state| {
+                scorer.limit_gradient(limit, state)
+            })?,
+            None => vec![Point::zeros(); m],
+        };
+        let e = scorer.finish();
+        Ok(Sensitivities {
+            verdict: e.verdict,
+            scores: [e.clearance_margin, e.limits_margin, e.violation],
+            gradients: (0..m)
+                .map(|j| [clearance[j], limits[j], violation[j]])
+                .collect(),
+        })
+    }
+
+    /// The moved basis functions on knot span `k` of `spline` (this decision's knots), one lane
+    /// each: B_{k−p+r} weighs lane j when it is the j-th moved point.
+    fn moved_basis(
+        &self,
+        spline: &BSpline,
+        k: usize,
+    ) -> Result<[MovedBasis; MAX_DEGREE + 1], SplineError> {
+        let p = spline.degree();
+        let mut unit = [MovedBasis::zeros(); MAX_DEGREE + 1];
+        for (r, lanes) in unit.iter_mut().enumerate().take(p + 1) {
+            if let Some(j) = self.moved.iter().position(|&i| i + p == k + r) {
+                lanes[j] = 1.0;
+            }
+        }
+        spline.span_polynomial(p, k, unit)
     }
 
     /// Checks `plan`, a relocation of this decision's inserted plan (same knots and duration,
@@ -641,20 +767,10 @@ impl Decision {
         };
         let (mut samples, mut nodes) = (empty(), empty());
         let spline = &self.inserted.spline;
-        let p = spline.degree();
         for (n, span) in self.spans.iter().enumerate() {
-            // The moved basis functions on this span, one lane each: B_{k−p+r} weighs lane j
-            // when it is the j-th moved one.
             let k = span.span;
-            let mut unit = [MovedBasis::zeros(); MAX_DEGREE + 1];
-            for (r, lanes) in unit.iter_mut().enumerate().take(p + 1) {
-                if let Some(j) = self.moved.iter().position(|&i| i + p == k + r) {
-                    lanes[j] = 1.0;
-                }
-            }
             // The spans were validated when the decision was built.
-            let (Ok(curve), Ok(moved)) = (spline.span_curve(k), spline.span_polynomial(p, k, unit))
-            else {
+            let (Ok(curve), Ok(moved)) = (spline.span_curve(k), self.moved_basis(spline, k)) else {
                 continue;
             };
             for u in span.samples(n == last) {
@@ -1075,6 +1191,26 @@ fn modified_spans(plan: &Trajectory, moved: &[usize], per_span: usize) -> Vec<Mo
 
 /// The moved basis functions' values at once, one lane each (see [`Decision::evaluate`]).
 type MovedBasis = nalgebra::SVector<f64, MAX_RELOCATED>;
+
+/// Adds to `out[j]` the gradient by the j-th displacement Vⱼ of a score whose gradient by the
+/// state at u of `curve`'s span is `gradient`: Σₖ Bⱼ⁽ᵏ⁾(u) times the k-th derivative's part
+/// (3.29), with `basis` the moved basis functions on the span ([`Decision::moved_basis`]) and
+/// `scale` from [`real_time_scale`].
+fn pull_back(
+    basis: &[MovedBasis; MAX_DEGREE + 1],
+    curve: &SpanCurve,
+    u: f64,
+    scale: &[f64; 4],
+    gradient: &StateGradient,
+    out: &mut [Point],
+) {
+    let d = taylor_derivatives(basis, u - curve.start);
+    for (j, o) in out.iter_mut().enumerate() {
+        for (order, g) in gradient.iter().enumerate() {
+            *o += g * (d[order][j] * scale[order]);
+        }
+    }
+}
 
 /// 1/Tᵏ, k = 0..3: normalised-time derivatives to real time.
 fn real_time_scale(t: f64) -> [f64; 4] {

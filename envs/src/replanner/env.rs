@@ -12,6 +12,11 @@
 //!   truncation. The policy then also sees the decisions its own earlier replans create, which
 //!   is the distribution closed-loop evaluation flies.
 //!
+//! * **Repair** (beyond the thesis): one-decision episodes among the decisions whose action
+//!   origin the check rejects, for a *repair* policy, which the flight only asks where the origin
+//!   fails ([`super::flight::Relocator`] impls in `knotfly-policies`). The observation is the
+//!   usual one followed by the repair block ([`observation::write_repair`]).
+//!
 //! Forests whose first conflict leaves no control point the safety rule lets move are redrawn: no
 //! action could matter there. With density 0 (or after 64 forests with no usable conflict) one
 //! obstacle is placed on the straight plan, 60–90 % of the sensor range ahead of the point where
@@ -30,6 +35,19 @@ use rand::{Rng, SeedableRng};
 pub enum EpisodeKind {
     OneDecision,
     Flight,
+    Repair,
+}
+
+impl EpisodeKind {
+    /// The observation length of this kind's episodes on `cfg`.
+    pub fn observation_dim(self, cfg: &ReplannerConfig) -> usize {
+        match self {
+            EpisodeKind::Repair => {
+                cfg.observation_dim() + observation::repair_dimension(cfg.action_dim())
+            }
+            EpisodeKind::OneDecision | EpisodeKind::Flight => cfg.observation_dim(),
+        }
+    }
 }
 
 /// Most constraint excess the shaped infeasible reward counts (normalised units).
@@ -49,6 +67,8 @@ pub struct ReplannerEnv {
     flight: Option<Flight>,
     replans: usize,
     last: Option<Evaluation>,
+    /// The observation of the current decision (repair episodes keep it for the final one).
+    observation: Vec<f32>,
 }
 
 impl ReplannerEnv {
@@ -60,6 +80,7 @@ impl ReplannerEnv {
     /// Episodes of the given kind.
     pub fn with_episodes(cfg: ReplannerConfig, kind: EpisodeKind, seed: u64) -> Self {
         Self {
+            observation: vec![0.0; kind.observation_dim(&cfg)],
             cfg,
             kind,
             infeasible_shaping: 0.0,
@@ -93,6 +114,28 @@ impl ReplannerEnv {
     /// The last step's evaluation.
     pub fn last_evaluation(&self) -> Option<&Evaluation> {
         self.last.as_ref()
+    }
+
+    /// A decision for the episode kind: any first decision, or for repair episodes the first
+    /// whose action origin the check rejects (drawn on the environment's own stream), with its
+    /// observation written into `self.observation`.
+    fn draw_episode(&mut self) -> (Flight, Decision) {
+        loop {
+            let (flight, d) = self.draw_decision();
+            let (base, block) = self.observation.split_at_mut(self.cfg.observation_dim());
+            observation::write(&d, &self.cfg, base);
+            if self.kind != EpisodeKind::Repair {
+                return (flight, d);
+            }
+            // The check a replan runs on the origin ([`super::replan`]).
+            let accepted = d
+                .apply(d.action_origin())
+                .and_then(|plan| d.score_plan(&plan))
+                .is_ok_and(|e| e.is_feasible());
+            if !accepted && observation::write_repair(&d, block).is_ok() {
+                return (flight, d);
+            }
+        }
     }
 
     fn draw_decision(&mut self) -> (Flight, Decision) {
@@ -146,7 +189,7 @@ impl Env for ReplannerEnv {
     fn spec(&self) -> EnvSpec {
         let n = self.cfg.action_dim();
         EnvSpec {
-            observation_dim: self.cfg.observation_dim(),
+            observation_dim: self.observation.len(),
             action_dim: n,
             action_low: vec![-1.0; n],
             action_high: vec![1.0; n],
@@ -154,12 +197,12 @@ impl Env for ReplannerEnv {
     }
 
     fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<(), EnvError> {
-        check_len("observation", self.cfg.observation_dim(), obs.len())?;
+        check_len("observation", self.observation.len(), obs.len())?;
         if let Some(seed) = seed {
             self.rng = StdRng::seed_from_u64(seed);
         }
-        let (flight, d) = self.draw_decision();
-        observation::write(&d, &self.cfg, obs);
+        let (flight, d) = self.draw_episode();
+        obs.copy_from_slice(&self.observation);
         self.decision = Some(d);
         self.flight = (self.kind == EpisodeKind::Flight).then_some(flight);
         self.replans = 0;
@@ -169,11 +212,11 @@ impl Env for ReplannerEnv {
 
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Result<Step, EnvError> {
         check_len("action", self.cfg.action_dim(), action.len())?;
-        check_len("observation", self.cfg.observation_dim(), obs.len())?;
+        check_len("observation", self.observation.len(), obs.len())?;
         let d = self.decision.as_ref().ok_or(EnvError::NotReset)?;
         let displacements = d.displacements(action);
         let evaluation = d.evaluate(&displacements);
-        observation::write(d, &self.cfg, obs);
+        obs.copy_from_slice(&self.observation);
         self.last = Some(evaluation);
         let reward = if evaluation.is_feasible() {
             evaluation.reward(self.cfg.infeasible_reward)
@@ -203,7 +246,8 @@ impl Env for ReplannerEnv {
                 ..end
             }),
             Ok(Some(next)) => {
-                observation::write(&next, &self.cfg, obs);
+                observation::write(&next, &self.cfg, &mut self.observation);
+                obs.copy_from_slice(&self.observation);
                 self.decision = Some(next);
                 Ok(Step {
                     reward,

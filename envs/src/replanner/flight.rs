@@ -36,6 +36,13 @@ pub trait Relocator {
     /// The action (vehicle frame, components in [−1, 1]; larger values are clipped) for a decision
     /// and its observation ([`super::observation::write`]).
     fn relocate(&mut self, decision: &Decision, observation: &[f32]) -> Vec<f32>;
+
+    /// Whether this is a *repair* relocator ([`super::EpisodeKind::Repair`]): a replan then
+    /// flies the action origin when the check accepts it and asks the relocator only when the
+    /// check rejects it.
+    fn repairs(&self) -> bool {
+        false
+    }
 }
 
 /// Why a flight failed.

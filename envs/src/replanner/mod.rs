@@ -14,7 +14,9 @@ pub mod presets;
 pub mod replan;
 pub mod score;
 
-pub use decision::{Decision, DecisionError, Evaluation, MAX_RELOCATED, VehicleFrame, Verdict};
+pub use decision::{
+    Decision, DecisionError, Evaluation, MAX_RELOCATED, Sensitivities, VehicleFrame, Verdict,
+};
 pub use env::{EpisodeKind, ReplannerEnv};
 pub use flight::{FailureReason, FlightReport, Outcome, Relocator, ReplanRecord, fly};
 pub use presets::{

@@ -13,8 +13,18 @@
 //! | then 4 per slot | the other sensed obstacles nearest the vehicle: x, y, radius + clearance, mask (1 = present) | / range, / range, / 1 m |
 //!
 //! p(u0) is the frame's origin, so it is not repeated. Missing obstacles are zero with mask 0.
+//!
+//! A *repair* policy (beyond the thesis; README "Trained policies") acts only where the check
+//! rejects the action origin, and sees after these slots how the origin scored and how each
+//! score moves with each action component ([`write_repair`]):
+//!
+//! | slots | content | scale |
+//! |---|---|---|
+//! | 0–2 | the origin's clearance margin, limits margin, constraint excess ([`super::Evaluation`]) | / 0.1 m, / 0.1, / 1; clipped to ±5, ±5, [0, 5] |
+//! | 3 | 1 if the check accepts the origin, else 0 | |
+//! | 4 + 3k … | per action component k: the slope of each of the three (as scaled and clipped) per unit of action ([`super::Decision::sensitivities`], on every [`REPAIR_STRIDE`]-th constraint sample) | clipped to ±50, / 10 |
 
-use super::{Decision, ReplannerConfig};
+use super::{Decision, DecisionError, ReplannerConfig, Verdict};
 
 /// Slots before the per-point entries.
 const HEAD: usize = 9;
@@ -82,4 +92,56 @@ pub fn write(decision: &Decision, cfg: &ReplannerConfig, out: &mut [f32]) {
         push(r + cfg.clearance(), out);
         push(1.0, out);
     }
+}
+
+/// Slots of the repair block ([`write_repair`]) for `action_dim` action components.
+pub fn repair_dimension(action_dim: usize) -> usize {
+    REPAIR_HEAD + 3 * action_dim
+}
+
+/// Slots before the repair block's slopes.
+const REPAIR_HEAD: usize = 4;
+
+/// Each score of the repair block: its unit, and the range it is clipped to, in that unit.
+const REPAIR_SCORES: [(f64, f64, f64); 3] = [(0.1, -5.0, 5.0), (0.1, -5.0, 5.0), (1.0, 0.0, 5.0)];
+
+/// The repair block's scores and slopes come from every this-many-th constraint sample
+/// ([`Decision::sensitivities`]): a summary for the policy, four times cheaper than all of them,
+/// while the check a plan is returned on still samples every one.
+pub const REPAIR_STRIDE: usize = 8;
+
+/// Writes the repair block of `decision` into `out` (length [`repair_dimension`]): the action
+/// origin's scores and their slopes ([`Decision::sensitivities`] at stride [`REPAIR_STRIDE`]).
+/// A score's slope is zero where its clip holds it; components beyond the moved points (near the
+/// goal) stay zero. Fails only when the origin's plan cannot be built.
+pub fn write_repair(decision: &Decision, out: &mut [f32]) -> Result<(), DecisionError> {
+    let origin = decision.sensitivities(decision.action_origin(), REPAIR_STRIDE)?;
+    out.fill(0.0);
+    let mut clipped = [false; 3];
+    for (k, (value, (unit, lo, hi))) in origin.scores.into_iter().zip(REPAIR_SCORES).enumerate() {
+        let scaled = value / unit;
+        clipped[k] = !(lo < scaled && scaled < hi);
+        out[k] = scaled.clamp(lo, hi) as f32;
+    }
+    out[3] = if origin.verdict == Verdict::Accepted {
+        1.0
+    } else {
+        0.0
+    };
+    let f = &decision.frame;
+    let bound = decision.action_bound();
+    let slopes = out[REPAIR_HEAD..].chunks_exact_mut(3);
+    let axes = origin
+        .gradients
+        .iter()
+        .flat_map(|g| [f.forward, f.left()].map(|axis| (g, axis)));
+    for (slot, (gradients, axis)) in slopes.zip(axes) {
+        for (k, (o, (unit, _, _))) in slot.iter_mut().zip(REPAIR_SCORES).enumerate() {
+            if !clipped[k] {
+                let slope = bound * gradients[k].dot(&axis) / unit;
+                *o = (slope.clamp(-50.0, 50.0) / 10.0) as f32;
+            }
+        }
+    }
+    Ok(())
 }

@@ -1,5 +1,6 @@
 //! One replan as a flight stack runs it (thesis Alg. 4): detect a conflict on the remaining
-//! plan → insert the knot ū → let a [`Relocator`] move the control point(s) → build the new
+//! plan → insert the knot ū → let a [`Relocator`] move the control point(s) (a repair relocator
+//! only where the check rejects the action origin, [`Relocator::repairs`]) → build the new
 //! spline → check it against every constraint (3.40)–(3.45) and every sensed obstacle on the
 //! modified interval ([`Decision::score_plan`]: each knot span of that spline is proved
 //! feasible from its Bézier hulls, or checked at every constraint sample). A plan is only ever
@@ -171,12 +172,26 @@ pub fn replan(
         }
         Err(e) => return Err(e.into()),
     };
-    observation.resize(cfg.observation_dim(), 0.0);
-    observation::write(&decision, cfg, observation);
-    let action = relocator.relocate(&decision, observation);
+    // A repair relocator is asked only where the check rejects the action origin.
+    let origin = if relocator.repairs() {
+        let plan = decision.apply(decision.action_origin())?;
+        let evaluation = decision.score_plan(&plan)?;
+        Some((plan, evaluation)).filter(|(_, e)| e.is_feasible())
+    } else {
+        None
+    };
+    let (action, new_plan, evaluation) = match origin {
+        Some((plan, evaluation)) => (vec![0.0; cfg.action_dim()], plan, evaluation),
+        None => {
+            observation.resize(cfg.observation_dim(), 0.0);
+            observation::write(&decision, cfg, observation);
+            let action = relocator.relocate(&decision, observation);
+            let new_plan = decision.apply(&decision.displacements(&action))?;
+            let evaluation = decision.score_plan(&new_plan)?;
+            (action, new_plan, evaluation)
+        }
+    };
     let displacements = decision.displacements(&action);
-    let new_plan = decision.apply(&displacements)?;
-    let evaluation = decision.score_plan(&new_plan)?;
     let relocation = Relocation {
         inserted_knot: decision.u_bar,
         moved: decision.moved.clone(),

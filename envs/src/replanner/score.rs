@@ -28,6 +28,10 @@ use crate::forest::Obstacle;
 /// this from the modified interval need not be visited at all.
 pub const CLEARANCE_HORIZON_M: f64 = 1.0;
 
+/// How a score changes with one sample's position, velocity, acceleration and jerk (real time):
+/// its gradient with respect to each.
+pub type StateGradient = [Point; 4];
+
 /// Accumulates the verdict, the margins, the violation and the agility cost over samples.
 #[derive(Debug, Clone)]
 pub struct Scorer<'a> {
@@ -204,19 +208,123 @@ impl<'a> Scorer<'a> {
         self.verdict == Verdict::Accepted
     }
 
+    /// The clearance margin of the samples added so far.
+    pub fn clearance_margin(&self) -> f64 {
+        self.clearance_margin
+    }
+
+    /// The violation of the samples added so far.
+    pub fn violation(&self) -> f64 {
+        self.violation
+    }
+
+    /// The extremes the limits margin comes from, so far: min ‖v‖², max ‖v‖², max ‖a‖²,
+    /// max ‖j‖², max sin² of the tilt (the order of [`Scorer::limits_terms`]).
+    pub fn extremes(&self) -> [f64; 5] {
+        [
+            self.min_speed2,
+            self.max_speed2,
+            self.max_acc2,
+            self.max_jerk2,
+            self.max_tilt_sine2,
+        ]
+    }
+
+    /// The normalised slack of each dynamic limit at its extreme so far (the limits margin is
+    /// the smallest): v_min, v_max, a_max, j_max, tilt_max.
+    fn limits_terms(&self) -> [f64; 5] {
+        let l = self.limits;
+        [
+            self.min_speed2.sqrt() / l.v_min - 1.0,
+            1.0 - self.max_speed2.sqrt() / l.v_max,
+            1.0 - self.max_acc2.sqrt() / l.a_max,
+            1.0 - self.max_jerk2.sqrt() / l.j_max,
+            1.0 - self.max_tilt_sine2.sqrt().asin() / l.tilt_max,
+        ]
+    }
+
+    /// Which limit the limits margin is (an index of [`Scorer::extremes`]); `None` before any
+    /// sample.
+    pub fn binding_limit(&self) -> Option<usize> {
+        if !self.min_speed2.is_finite() {
+            return None;
+        }
+        let terms = self.limits_terms();
+        (0..terms.len()).reduce(|best, t| if terms[t] < terms[best] { t } else { best })
+    }
+
+    /// The gradient of the slack of limit `limit` (an index of [`Scorer::extremes`]) at one
+    /// sample's state: ±v̂/v_min or v_max, −â/a_max, −ĵ/j_max, −∇tilt/tilt_max.
+    pub fn limit_gradient(&self, limit: usize, [_, vel, acc, jerk]: &[Point; 4]) -> StateGradient {
+        let l = self.limits;
+        let unit = |v: &Point| v.try_normalize(0.0).unwrap_or_else(Point::zeros);
+        let mut g = [Point::zeros(); 4];
+        match limit {
+            0 => g[1] = unit(vel) / l.v_min,
+            1 => g[1] = -unit(vel) / l.v_max,
+            2 => g[2] = -unit(acc) / l.a_max,
+            3 => g[3] = -unit(jerk) / l.j_max,
+            _ => g[2] = -self.attitude.tilt_gradient(*acc) / l.tilt_max,
+        }
+        g
+    }
+
+    /// The gradient of the clearance to the nearest inflated disc of `obstacles` at `pos` (the
+    /// unit vector away from its centre; zero when there is none).
+    pub fn clearance_gradient(&self, pos: Point, obstacles: &[Obstacle]) -> Point {
+        let reach = |o: &Obstacle| o.radius + self.limits.clearance;
+        obstacles
+            .iter()
+            .map(|o| ((pos - o.center).norm() - reach(o), pos - o.center))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .and_then(|(_, away)| away.try_normalize(0.0))
+            .unwrap_or_else(Point::zeros)
+    }
+
+    /// The gradient of the excess one sample adds to the violation ([`Scorer::constrain`]): the
+    /// sum over the constraints it breaks of each excess's gradient (zero when it breaks none).
+    pub fn excess_gradient(
+        &self,
+        [pos, vel, acc, jerk]: &[Point; 4],
+        obstacles: &[Obstacle],
+    ) -> StateGradient {
+        let l = self.limits;
+        let mut g = [Point::zeros(); 4];
+        for o in obstacles {
+            let away = pos - o.center;
+            let d = away.norm();
+            if d < o.radius + l.clearance && d > 0.0 {
+                // excess −(d − reach)/clearance
+                g[0] -= away / (d * l.clearance);
+            }
+        }
+        let speed = vel.norm();
+        if speed < l.v_min && speed > 0.0 {
+            g[1] -= vel / (speed * l.v_min);
+        }
+        if speed > l.v_max {
+            g[1] += vel / (speed * l.v_max);
+        }
+        let a = acc.norm();
+        if a > l.a_max {
+            g[2] += acc / (a * l.a_max);
+        }
+        let j = jerk.norm();
+        if j > l.j_max {
+            g[3] += jerk / (j * l.j_max);
+        }
+        if self.attitude.tilt_sine_squared(*acc) > self.tilt_sine2_limit {
+            g[2] += self.attitude.tilt_gradient(*acc) / l.tilt_max;
+        }
+        g
+    }
+
     /// The evaluation of everything added (a plan with nothing is accepted at zero cost).
     pub fn finish(self) -> Evaluation {
-        let l = self.limits;
         let limits_margin = if self.min_speed2.is_finite() {
-            [
-                self.min_speed2.sqrt() / l.v_min - 1.0,
-                1.0 - self.max_speed2.sqrt() / l.v_max,
-                1.0 - self.max_acc2.sqrt() / l.a_max,
-                1.0 - self.max_jerk2.sqrt() / l.j_max,
-                1.0 - self.max_tilt_sine2.sqrt().asin() / l.tilt_max,
-            ]
-            .into_iter()
-            .fold(f64::INFINITY, f64::min)
+            self.limits_terms()
+                .into_iter()
+                .fold(f64::INFINITY, f64::min)
         } else {
             f64::INFINITY
         };

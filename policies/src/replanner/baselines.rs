@@ -14,7 +14,7 @@
 //!   excess ([`Evaluation::violation`]) so the search climbs toward feasibility; among feasible
 //!   ones by agility cost. It defines which scenarios are solvable.
 
-use knotfly_envs::replanner::{Decision, Evaluation, Relocator};
+use knotfly_envs::replanner::{Decision, Evaluation, Relocator, observation};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
@@ -255,20 +255,57 @@ impl Relocator for Oracle {
 
 /// A trained policy relocates with its deterministic action. The observation is built by the
 /// flight exactly as in training; an observation the policy rejects (non-finite) gets the zero
-/// action — the action's origin — which the constraint check then judges.
+/// action — the action's origin — which the constraint check then judges. A repair policy
+/// ([`crate::checkpoint::CheckpointMeta::repair`]) is asked only where the check rejects the
+/// origin, and sees the repair block after the observation ([`repair_observation`]).
 impl Relocator for crate::Policy {
     fn relocate(&mut self, decision: &Decision, observation: &[f32]) -> Vec<f32> {
-        action_or_origin(self.act(observation), decision)
+        let action_dim = self.meta.env.action_dim;
+        let action = match self.meta.repair {
+            true => repair_observation(decision, observation, action_dim).map(|o| self.act(&o)),
+            false => Some(self.act(observation)),
+        };
+        action
+            .and_then(Result::ok)
+            .unwrap_or_else(|| vec![0.0; action_dim])
+    }
+
+    fn repairs(&self) -> bool {
+        self.meta.repair
     }
 }
 
 /// The fast path relocates exactly as [`crate::Policy`] does.
 impl Relocator for crate::FastPolicy {
     fn relocate(&mut self, decision: &Decision, observation: &[f32]) -> Vec<f32> {
-        action_or_origin(self.act(observation), decision)
+        let action_dim = self.action_dim();
+        let action = match self.meta().repair {
+            true => repair_observation(decision, observation, action_dim).map(|o| self.act(&o)),
+            false => Some(self.act(observation)),
+        };
+        action
+            .and_then(Result::ok)
+            .unwrap_or_else(|| vec![0.0; action_dim])
+    }
+
+    fn repairs(&self) -> bool {
+        self.meta().repair
     }
 }
 
-fn action_or_origin(action: Result<Vec<f32>, crate::PolicyError>, decision: &Decision) -> Vec<f32> {
-    action.unwrap_or_else(|_| vec![0.0; decision.moved.len() * 2])
+/// A repair policy's input (beyond the thesis): `observation` followed by the repair block, the
+/// action origin's scores and their slopes ([`observation::write_repair`]); `None` when the
+/// origin's plan cannot be built.
+fn repair_observation(
+    decision: &Decision,
+    observation: &[f32],
+    action_dim: usize,
+) -> Option<Vec<f32>> {
+    let mut extended = observation.to_vec();
+    extended.resize(
+        observation.len() + observation::repair_dimension(action_dim),
+        0.0,
+    );
+    observation::write_repair(decision, &mut extended[observation.len()..]).ok()?;
+    Some(extended)
 }

@@ -30,7 +30,7 @@ use knotfly_envs::bspline::Trajectory;
 use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::{
     ConfigError, Preset, Relocator, ReplanError, ReplanOutcome, ReplannerConfig, UnknownPreset,
-    replan,
+    observation, replan,
 };
 use std::path::{Path, PathBuf};
 
@@ -120,7 +120,13 @@ impl Replanner {
                 source,
             })?;
         let config = preset.config();
-        let expected = (config.observation_dim(), config.action_dim());
+        // A repair policy also sees the repair block after the task's observation.
+        let repair = if policy.meta().repair {
+            observation::repair_dimension(config.action_dim())
+        } else {
+            0
+        };
+        let expected = (config.observation_dim() + repair, config.action_dim());
         let found = (policy.observation_dim(), policy.action_dim());
         if found != expected {
             return Err(ReplannerError::Dimensions {
@@ -189,5 +195,9 @@ impl Relocator for Replanner {
         observation: &[f32],
     ) -> Vec<f32> {
         self.relocator.relocate(decision, observation)
+    }
+
+    fn repairs(&self) -> bool {
+        self.relocator.repairs()
     }
 }

@@ -3,7 +3,7 @@
 use clap::Parser;
 use knotfly_envs::Env;
 use knotfly_envs::pendulum::{MAX_EPISODE_STEPS, Pendulum};
-use knotfly_envs::replanner::{Preset, ReplannerEnv};
+use knotfly_envs::replanner::{EpisodeKind, Preset, ReplannerEnv};
 use knotfly_policies::{CheckpointError, FastPolicy, Policy, pretrained};
 use knotfly_training::cli::{
     ActArgs, EvalCli, EvalTask, PendulumArgs, ReplannerArgs, ReplannerPolicy,
@@ -140,7 +140,15 @@ fn eval_replanner(args: ReplannerArgs) -> Result<(), EvalError> {
     let (agent, name) = match &choice {
         Choice::Baseline(baseline) => (baseline.agent(), baseline.name().to_string()),
         Choice::Trained(policy, name) => {
-            check_dims(policy, &ReplannerEnv::new(cfg.clone(), 0))?;
+            let episodes = if policy.meta.repair {
+                EpisodeKind::Repair
+            } else {
+                EpisodeKind::OneDecision
+            };
+            check_dims(
+                policy,
+                &ReplannerEnv::with_episodes(cfg.clone(), episodes, 0),
+            )?;
             fast = FastPolicy::from(policy.as_ref());
             (ReplannerAgent::Trained(&fast), name.clone())
         }
@@ -199,6 +207,11 @@ fn eval_act(args: ActArgs) -> Result<(), EvalError> {
     let action = policy.act(&args.obs)?;
     let text: Vec<String> = action.iter().map(|a| a.to_string()).collect();
     println!("{}", text.join(","));
+    if policy.meta.repair {
+        eprintln!(
+            "eval: a repair policy: a replan flies the action origin where the check accepts it, and asks the policy (observation + repair block) only where it does not"
+        );
+    }
     if let Some(base) = &policy.meta.residual {
         eprintln!(
             "eval: a residual policy: the command is the {} command + {} × this action",
