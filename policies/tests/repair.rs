@@ -4,64 +4,24 @@
 //! exactly the smooth-push heuristic. Its checkpoint round-trips; the flag on another task, or
 //! on a policy without the repair block, is a typed error.
 
-use knotfly_envs::EnvSpec;
+mod common;
+
 use knotfly_envs::replanner::{Preset, ReplanOutcome, ReplannerConfig, fly, observation, replan};
-use knotfly_policies::network::{Mlp, linear};
 use knotfly_policies::policy::inference_device;
 use knotfly_policies::replanner::ReplannerError;
-use knotfly_policies::{
-    ActorCritic, Checkpoint, CheckpointError, CheckpointMeta, FastPolicy, NetworkConfig, Replanner,
-    RunningMeanStd, SmoothHeuristic,
-};
+use knotfly_policies::{Checkpoint, CheckpointError, FastPolicy, Replanner, SmoothHeuristic};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 
 /// A `default`-preset replanner policy observing `observation_dim` numbers whose actor has
 /// weights ±0.3 and output weights ±`out` (0 makes the action exactly 0), marked `repair`.
 fn policy_checkpoint(observation_dim: usize, out: f32, repair: bool) -> Checkpoint {
-    let cfg = Preset::Default.config();
-    let action_dim = cfg.action_dim();
-    let network = NetworkConfig {
-        hidden: vec![8, 8],
-        ..NetworkConfig::cleanrl(observation_dim, action_dim)
-    };
-    let device = inference_device();
-    let mlp = |sizes: Vec<usize>, last: f32| Mlp {
-        layers: sizes
-            .windows(2)
-            .enumerate()
-            .map(|(i, s)| {
-                let value = if i + 2 == sizes.len() { last } else { 0.3 };
-                let weight = (0..s[0] * s[1])
-                    .map(|k| if k % 3 == 0 { -value } else { value })
-                    .collect();
-                linear(weight, vec![0.0; s[1]], s[0], s[1], &device)
-            })
-            .collect(),
-    };
-    let log_std = burn::tensor::Tensor::from_data(
-        burn::tensor::TensorData::new(vec![0.0f32; action_dim], [action_dim]),
-        &device,
-    );
-    let model = ActorCritic::from_parts(
-        &network,
-        mlp(network.layer_sizes(false), out),
-        mlp(network.layer_sizes(true), 0.1),
-        log_std,
-    );
-    let env = EnvSpec {
-        observation_dim,
-        action_dim,
-        action_low: vec![-1.0; action_dim],
-        action_high: vec![1.0; action_dim],
-    };
-    let stats = RunningMeanStd::new(observation_dim, 10.0);
-    let meta = CheckpointMeta {
-        preset: Some("default".into()),
-        repair,
-        ..CheckpointMeta::new("replanner", env, network, stats)
-    };
-    Checkpoint { meta, model }
+    let action_dim = Preset::Default.config().action_dim();
+    let mut checkpoint =
+        common::patterned_checkpoint("replanner", observation_dim, action_dim, 0.3, out);
+    checkpoint.meta.preset = Some("default".into());
+    checkpoint.meta.repair = repair;
+    checkpoint
 }
 
 /// The observation length of a repair policy on the `default` preset.

@@ -4,68 +4,28 @@
 //! applies;
 //! a residual checkpoint round-trips and a bad `residual` field is a typed error naming it.
 
-use knotfly_envs::EnvSpec;
+mod common;
+
 use knotfly_envs::env::Env;
 use knotfly_envs::tracker::{TrackerConfig, TrackerEnv};
 use knotfly_policies::checkpoint::RESIDUAL_BASES;
-use knotfly_policies::network::{Mlp, linear};
 use knotfly_policies::policy::inference_device;
 use knotfly_policies::tracker::residual::{
     RESIDUAL_OBSERVATION_DIM, ResidualTrackerEnv, base_controller,
 };
 use knotfly_policies::tracker::{ControllerInput, TrackerController};
-use knotfly_policies::{
-    ActorCritic, Checkpoint, CheckpointError, CheckpointMeta, FastPolicy, NetworkConfig,
-    ResidualBase, RunningMeanStd, Tracker,
-};
+use knotfly_policies::{Checkpoint, CheckpointError, FastPolicy, ResidualBase, Tracker};
 
-/// A residual tracker policy on base controller `base` whose actor is `hidden`-wide with weights
-/// `w` everywhere and output weights `out` (0 makes the action exactly 0).
+/// A residual tracker policy on base controller `base` whose actor has weights ±`w` and output
+/// weights ±`out` (0 makes the action exactly 0).
 fn residual_checkpoint(w: f32, out: f32, bound: f64, base: &str) -> Checkpoint {
-    let network = NetworkConfig {
-        hidden: vec![8, 8],
-        ..NetworkConfig::cleanrl(RESIDUAL_OBSERVATION_DIM, 2)
-    };
-    let device = inference_device();
-    let mlp = |sizes: Vec<usize>, last: f32| Mlp {
-        layers: sizes
-            .windows(2)
-            .enumerate()
-            .map(|(i, s)| {
-                let value = if i + 2 == sizes.len() { last } else { w };
-                // Alternate signs so the features differ.
-                let weight = (0..s[0] * s[1])
-                    .map(|k| if k % 3 == 0 { -value } else { value })
-                    .collect();
-                linear(weight, vec![0.0; s[1]], s[0], s[1], &device)
-            })
-            .collect(),
-    };
-    let log_std = burn::tensor::Tensor::from_data(
-        burn::tensor::TensorData::new(vec![0.0f32; 2], [2]),
-        &device,
-    );
-    let model = ActorCritic::from_parts(
-        &network,
-        mlp(network.layer_sizes(false), out),
-        mlp(network.layer_sizes(true), 0.1),
-        log_std,
-    );
-    let env = EnvSpec {
-        observation_dim: RESIDUAL_OBSERVATION_DIM,
-        action_dim: 2,
-        action_low: vec![-1.0; 2],
-        action_high: vec![1.0; 2],
-    };
-    let stats = RunningMeanStd::new(RESIDUAL_OBSERVATION_DIM, 10.0);
-    let meta = CheckpointMeta {
-        residual: Some(ResidualBase {
-            controller: base.into(),
-            bound,
-        }),
-        ..CheckpointMeta::new("tracker", env, network, stats)
-    };
-    Checkpoint { meta, model }
+    let mut checkpoint =
+        common::patterned_checkpoint("tracker", RESIDUAL_OBSERVATION_DIM, 2, w, out);
+    checkpoint.meta.residual = Some(ResidualBase {
+        controller: base.into(),
+        bound,
+    });
+    checkpoint
 }
 
 fn save(checkpoint: &Checkpoint, name: &str) -> std::path::PathBuf {

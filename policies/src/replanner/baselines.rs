@@ -260,14 +260,8 @@ impl Relocator for Oracle {
 /// origin, and sees the repair block after the observation ([`repair_observation`]).
 impl Relocator for crate::Policy {
     fn relocate(&mut self, decision: &Decision, observation: &[f32]) -> Vec<f32> {
-        let action_dim = self.meta.env.action_dim;
-        let action = match self.meta.repair {
-            true => repair_observation(decision, observation, action_dim).map(|o| self.act(&o)),
-            false => Some(self.act(observation)),
-        };
-        action
-            .and_then(Result::ok)
-            .unwrap_or_else(|| vec![0.0; action_dim])
+        let (repair, action_dim) = (self.meta.repair, self.meta.env.action_dim);
+        trained_action(decision, observation, repair, action_dim, |o| self.act(o))
     }
 
     fn repairs(&self) -> bool {
@@ -278,19 +272,33 @@ impl Relocator for crate::Policy {
 /// The fast path relocates exactly as [`crate::Policy`] does.
 impl Relocator for crate::FastPolicy {
     fn relocate(&mut self, decision: &Decision, observation: &[f32]) -> Vec<f32> {
-        let action_dim = self.action_dim();
-        let action = match self.meta().repair {
-            true => repair_observation(decision, observation, action_dim).map(|o| self.act(&o)),
-            false => Some(self.act(observation)),
-        };
-        action
-            .and_then(Result::ok)
-            .unwrap_or_else(|| vec![0.0; action_dim])
+        let (repair, action_dim) = (self.meta().repair, self.action_dim());
+        trained_action(decision, observation, repair, action_dim, |o| self.act(o))
     }
 
     fn repairs(&self) -> bool {
         self.meta().repair
     }
+}
+
+/// A trained policy's action through `act`: on the observation, followed by the repair block for
+/// a repair policy; the zero action (the origin) when the input cannot be built or `act` rejects
+/// it.
+fn trained_action(
+    decision: &Decision,
+    observation: &[f32],
+    repair: bool,
+    action_dim: usize,
+    mut act: impl FnMut(&[f32]) -> Result<Vec<f32>, crate::PolicyError>,
+) -> Vec<f32> {
+    let action = if repair {
+        repair_observation(decision, observation, action_dim).map(|o| act(&o))
+    } else {
+        Some(act(observation))
+    };
+    action
+        .and_then(Result::ok)
+        .unwrap_or_else(|| vec![0.0; action_dim])
 }
 
 /// A repair policy's input (beyond the thesis): `observation` followed by the repair block, the

@@ -16,8 +16,10 @@
 //! [`Relocator`]): a trained policy on the fast path ([`crate::FastPolicy`]), or one of the
 //! baselines of [`baselines`] ([`Heuristic`], [`Oracle`]) — the same interface the closed-loop
 //! flight and `eval` use, so they swap freely. Every call goes detect → insert → relocate →
-//! check ([`fn@knotfly_envs::replanner::replan`]): a plan is returned as feasible only after both
-//! the fast scoring and a direct re-evaluation of the new spline accepted every constraint.
+//! check ([`fn@knotfly_envs::replanner::replan`]): a plan is returned as feasible only after a
+//! direct check of the new spline accepted every constraint. The shipped policies are *repair*
+//! policies ([`crate::checkpoint::CheckpointMeta::repair`]): the replan flies the action origin
+//! (the smooth push) when the check accepts it and asks the policy only when it does not.
 
 pub mod baselines;
 
