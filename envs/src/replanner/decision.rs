@@ -556,6 +556,14 @@ impl Decision {
         scorer.finish()
     }
 
+    /// The plan the action origin (a zero action) makes, and its check ([`Decision::score_plan`]):
+    /// what a replan flies without asking a repair relocator when the check accepts it.
+    pub fn origin_check(&self) -> Result<(Trajectory, Evaluation), DecisionError> {
+        let plan = self.apply(&self.action_origin)?;
+        let evaluation = self.score_plan(&plan)?;
+        Ok((plan, evaluation))
+    }
+
     /// The constraint scores of the plan with the moved points displaced by `displacements`
     /// (verdict, margins and violation, as [`Decision::evaluate`] computes them) on every
     /// `stride`-th of its constraint samples per knot span (all of them for 1), with their

@@ -128,10 +128,7 @@ impl ReplannerEnv {
                 return (flight, d);
             }
             // The check a replan runs on the origin ([`super::replan`]).
-            let accepted = d
-                .apply(d.action_origin())
-                .and_then(|plan| d.score_plan(&plan))
-                .is_ok_and(|e| e.is_feasible());
+            let accepted = d.origin_check().is_ok_and(|(_, e)| e.is_feasible());
             if !accepted && observation::write_repair(&d, block).is_ok() {
                 return (flight, d);
             }

@@ -174,9 +174,7 @@ pub fn replan(
     };
     // A repair relocator is asked only where the check rejects the action origin.
     let origin = if relocator.repairs() {
-        let plan = decision.apply(decision.action_origin())?;
-        let evaluation = decision.score_plan(&plan)?;
-        Some((plan, evaluation)).filter(|(_, e)| e.is_feasible())
+        Some(decision.origin_check()?).filter(|(_, e)| e.is_feasible())
     } else {
         None
     };
