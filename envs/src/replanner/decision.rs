@@ -590,11 +590,16 @@ impl Decision {
         let mut clearance_at = None;
         let mut extreme_at = [(0, 0.0); 5];
         let last = self.spans.len() - 1;
-        for (n, span) in self.spans.iter().enumerate() {
-            let curve = spline.span_curve(span.span)?;
-            let mut basis = None;
+        // Each span's polynomial, and its moved basis functions once a score needs them there.
+        let curves = self
+            .spans
+            .iter()
+            .map(|span| spline.span_curve(span.span))
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut bases = vec![None; self.spans.len()];
+        for (n, (span, curve)) in self.spans.iter().zip(&curves).enumerate() {
             for u in span.samples(n == last).step_by(stride.max(1)) {
-                let state = ModifiedSpan::state(&curve, u, &scale);
+                let state = ModifiedSpan::state(curve, u, &scale);
                 let (clearance, extremes, excess) = (
                     scorer.clearance_margin(),
                     scorer.extremes(),
@@ -614,21 +619,24 @@ impl Decision {
                 }
                 if scorer.violation() > excess {
                     let gradient = scorer.excess_gradient(&state, &self.nearby);
-                    let basis = match basis {
+                    let basis = match bases[n] {
                         Some(b) => b,
-                        None => *basis.insert(self.moved_basis(spline, span.span)?),
+                        None => *bases[n].insert(self.moved_basis(spline, span.span)?),
                     };
-                    pull_back(&basis, &curve, u, &scale, &gradient, &mut violation);
+                    pull_back(&basis, curve, u, &scale, &gradient, &mut violation);
                 }
             }
         }
         // A margin's gradient at the sample that decides it.
         let at_sample = |(n, u): (usize, f64), gradient: &dyn Fn(&[Point; 4]) -> StateGradient| {
-            let curve = spline.span_curve(self.spans[n].span)?;
-            let basis = self.moved_basis(spline, self.spans[n].span)?;
+            let curve = &curves[n];
+            let basis = match bases[n] {
+                Some(b) => b,
+                None => self.moved_basis(spline, self.spans[n].span)?,
+            };
             let mut out = vec![Point::zeros(); m];
-            let state = ModifiedSpan::state(&curve, u, &scale);
-            pull_back(&basis, &curve, u, &scale, &gradient(&state), &mut out);
+            let state = ModifiedSpan::state(curve, u, &scale);
+            pull_back(&basis, curve, u, &scale, &gradient(&state), &mut out);
             Ok::<_, SplineError>(out)
         };
         let clearance = match clearance_at {
