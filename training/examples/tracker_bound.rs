@@ -1,6 +1,6 @@
-//! An experiment (README "Tracker", "What limits tracking"): how well *any* controller could
-//! track `eval tracker`'s trajectories with its commands within ±B (30° in the thesis), given the
-//! whole future trajectory in advance. Two models of the vehicle:
+//! An experiment (README "Tracker", "What limits tracking"): how well a controller could track
+//! `eval tracker`'s trajectories with its commands within ±B (30° in the thesis) if it knew the
+//! whole future trajectory in advance, on simplified models of the vehicle:
 //!
 //! * **`point`: a lag-free point mass.** The tilt is whatever is asked, instantly; altitude held
 //!   exactly; drag met along the reference. Holding altitude, the acceleration along one axis is
@@ -11,63 +11,77 @@
 //! * **`attitude`: the attitude-loop model** of `AttitudeLqr` (position, velocity, tilt and the
 //!   firmware's attitude integral per axis; `axis_model`, ZOH at 100 Hz), driven by the tilt
 //!   command's deviation from the model-inverting feed-forward τ_cʳ (drag included), with
-//!   |τ_c| ≤ B (the firmware's integral clamp and the thrust limit dropped). Linear, so
-//!   the model's acceleration at tilt τ is gτ (at 30°: 5.14 m/s², where the vehicle reaches
-//!   g tan 30° = 5.66): B = 38.2° gives the model the vehicle's a_B of 30°.
+//!   |τ_c| ≤ B. It takes the rate loop as ideal and drops the integral clamp, the thrust limit and
+//!   the motor saturation (optimistic), and its acceleration is linear in the tilt, gτ (at 30°:
+//!   5.14 m/s² where the vehicle reaches g tan 30° = 5.66; B = 38.2° gives the model the vehicle's
+//!   a_B of 30°). Not a relaxation of the simulator, so its optimum is an estimate, not a bound.
+//! * **`linearized`**: the same with the acceleration's slope by the tilt linearised along the
+//!   reference (g / cos² τʳ for x, g / (cos² τʳ_y cos τʳ_x) for y) — pessimistic where the bound
+//!   binds, since tan is convex there.
 //!
 //! **The QP.** Per trajectory and axis, δ held over each 10 ms step, the error sampled after every
 //! step as `eval tracker` samples it, from rest on the reference: min ½ Σₖ eₖ² (position only)
-//! over the box, by FISTA with adaptive restart. The number reported is a *certified* lower bound on the QP's optimum by Lagrangian duality at the scaled residual
-//! y = s r̂: g(y) = −½‖y‖² + Σⱼ min(wⱼ loⱼ, wⱼ hiⱼ), w = Gᵀy, with G mapping δ to the errors;
-//! the value reached is printed beside it. The RMS over every step of every trajectory then
-//! bounds the x, y columns of `eval tracker` for the model's vehicle.
+//! over the box, by FISTA with adaptive restart. The number reported is a *certified* lower bound
+//! on the QP's optimum by Lagrangian duality at the scaled residual y = s r̂:
+//! g(y) = −½‖y‖² + Σⱼ min(wⱼ loⱼ, wⱼ hiⱼ), w = Gᵀy, with G mapping δ to the errors; the value
+//! reached is printed beside it. Its RMS over every step of every trajectory is what the model's
+//! vehicle could at best score in `eval tracker`'s x, y columns.
 //!
 //!     cargo run --release -p knotfly-training --example tracker_bound -- \
 //!         [episodes 500] [seed 1] [bound B, deg 30] [QP iterations 20000] \
-//!         [model point|attitude] [drag in the reference's need 1|0]
+//!         [model point|attitude|linearized] [drag in the reference's need 1|0]
 
 use knotfly_envs::Env;
 use knotfly_envs::flatness::GRAVITY;
 use knotfly_envs::seeding::derive;
-use knotfly_envs::tracker::{OBSERVATION_DIM, TrackerConfig, TrackerEnv};
+use knotfly_envs::tracker::{OBSERVATION_DIM, TrackerConfig, TrackerEnv, TrackerTrajectory};
 use knotfly_policies::riccati::zoh;
 use knotfly_policies::tracker::attitude_lqr::{axis_model, reference_tilt_and_rate};
 use nalgebra::{Matrix4, Vector4};
 use rayon::prelude::*;
 
-/// A per-axis error model e_{k+1} = A eₖ + B δₖ, position error e[0] (ZOH at the agent's step).
+/// A per-axis error model e_{k+1} = A_k eₖ + B_k δₖ over a trajectory's steps, position error
+/// e[0] (ZOH at the agent's step).
 struct Model {
-    a: Matrix4<f64>,
-    b: Vector4<f64>,
+    steps: Vec<(Matrix4<f64>, Vector4<f64>)>,
 }
 
 impl Model {
     /// The lag-free point mass: (position, velocity) errors driven by the acceleration error.
-    fn point_mass(dt: f64) -> Self {
+    fn point_mass(dt: f64, steps: usize) -> Self {
         let mut a = Matrix4::identity();
         a[(0, 1)] = dt;
+        let b = Vector4::new(0.5 * dt * dt, dt, 0.0, 0.0);
         Self {
-            a,
-            b: Vector4::new(0.5 * dt * dt, dt, 0.0, 0.0),
+            steps: vec![(a, b); steps],
         }
     }
 
     /// The attitude-loop model of `AttitudeLqr` (position, velocity, tilt, firmware integral)
-    /// driven by the tilt command's error.
-    fn attitude_loop(cfg: &TrackerConfig) -> Result<Self, Box<dyn std::error::Error>> {
+    /// driven by the tilt command's error, its acceleration per radian of tilt `gains[k]` at
+    /// step k (g in `AttitudeLqr`'s model).
+    fn attitude_loop(cfg: &TrackerConfig, gains: &[f64]) -> Result<Self, AnyError> {
         let (a, b) = axis_model(&cfg.firmware);
-        let (a, b) = zoh(&a, &b, cfg.step_dt())?;
-        Ok(Self {
-            a: Matrix4::from_iterator(a.iter().copied()),
-            b: Vector4::from_iterator(b.iter().copied()),
-        })
+        let steps = gains
+            .iter()
+            .map(|&gain| {
+                let mut a = a.clone();
+                a[(1, 2)] = gain;
+                let (a, b) = zoh(&a, &b, cfg.step_dt())?;
+                Ok((
+                    Matrix4::from_iterator(a.iter().copied()),
+                    Vector4::from_iterator(b.iter().copied()),
+                ))
+            })
+            .collect::<Result<_, AnyError>>()?;
+        Ok(Self { steps })
     }
 
     /// The position errors e = G δ over the horizon (eₖ after step k, from zero error).
     fn forward(&self, delta: &[f64], out: &mut [f64]) {
         let mut e = Vector4::zeros();
-        for (o, d) in out.iter_mut().zip(delta) {
-            e = self.a * e + self.b * *d;
+        for ((o, d), (a, b)) in out.iter_mut().zip(delta).zip(&self.steps) {
+            e = a * e + b * *d;
             *o = e[0];
         }
     }
@@ -76,9 +90,10 @@ impl Model {
     fn adjoint(&self, r: &[f64], out: &mut [f64]) {
         let mut costate = Vector4::zeros();
         for j in (0..r.len()).rev() {
+            let (a, b) = &self.steps[j];
             costate[0] += r[j];
-            out[j] = self.b.dot(&costate);
-            costate = self.a.transpose() * costate;
+            out[j] = b.dot(&costate);
+            costate = a.transpose() * costate;
         }
     }
 }
@@ -150,6 +165,72 @@ struct Optimum {
     steps: usize,
 }
 
+/// The vehicle the optimum is taken for (module docs).
+#[derive(Clone, Copy, PartialEq)]
+enum Vehicle {
+    /// The lag-free point mass.
+    Point,
+    /// The attitude-loop model, g per radian of tilt (`AttitudeLqr`'s).
+    Attitude,
+    /// The attitude-loop model, its acceleration per radian linearised along the reference.
+    Linearized,
+}
+
+/// What the reference needs over each of `steps` steps, per axis, its drag (`drag_per_mass`)
+/// included — the point mass's uʳ at the step's middle, or the attitude loop's model-inverting
+/// tilt command τ_cʳ (the attitude-model LQR's feed-forward) — and the two axes' error models.
+fn need_and_models(
+    cfg: &TrackerConfig,
+    trajectory: &TrackerTrajectory,
+    steps: usize,
+    vehicle: Vehicle,
+    drag_per_mass: f64,
+) -> Result<(Vec<[f64; 2]>, [Model; 2]), AnyError> {
+    let dt = cfg.step_dt();
+    if vehicle == Vehicle::Point {
+        let need = (0..steps)
+            .map(|k| {
+                let r = trajectory.reference((k as f64 + 0.5) * dt)?;
+                let drag = r.velocity * (drag_per_mass * r.velocity.norm());
+                Ok([r.acceleration.x + drag.x, r.acceleration.y + drag.y])
+            })
+            .collect::<Result<_, AnyError>>()?;
+        return Ok((need, [0, 1].map(|_| Model::point_mass(dt, steps))));
+    }
+    let (kp, ki) = (cfg.firmware.attitude_kp, cfg.firmware.attitude_ki);
+    let mut integral = [0.0; 2];
+    let mut gains = [Vec::new(), Vec::new()];
+    let need = (0..steps)
+        .map(|k| {
+            let (tilt, rate) = reference_tilt_and_rate(trajectory, k as f64 * dt, drag_per_mass)?;
+            // Holding altitude, a_x = g tan θ and a_y = g tan(−φ)/cos θ at yaw 0: their slopes
+            // by the axis's tilt.
+            let (x, y) = match vehicle {
+                Vehicle::Linearized => {
+                    let (cx, cy) = (tilt[0].cos(), tilt[1].cos());
+                    (GRAVITY / (cx * cx), GRAVITY / (cy * cy * cx))
+                }
+                _ => (GRAVITY, GRAVITY),
+            };
+            gains[0].push(x);
+            gains[1].push(y);
+            Ok([0, 1].map(|axis| {
+                let u = tilt[axis] + (rate[axis] - ki * integral[axis]) / kp;
+                integral[axis] += dt * (u - tilt[axis]);
+                u
+            }))
+        })
+        .collect::<Result<_, AnyError>>()?;
+    let [gx, gy] = gains;
+    Ok((
+        need,
+        [
+            Model::attitude_loop(cfg, &gx)?,
+            Model::attitude_loop(cfg, &gy)?,
+        ],
+    ))
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let number = |i: usize, default: f64| {
@@ -162,18 +243,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let tilt = number(3, 30.0).to_radians();
     let iterations = number(4, 20000.0) as usize;
     let cfg = TrackerConfig::thesis();
-    let dt = cfg.step_dt();
-    let attitude = match args.get(5).map_or("point", String::as_str) {
-        "point" => false,
-        "attitude" => true,
-        other => return Err(format!("model `{other}`: expected `point` or `attitude`").into()),
+    let vehicle = match args.get(5).map_or("point", String::as_str) {
+        "point" => Vehicle::Point,
+        "attitude" => Vehicle::Attitude,
+        "linearized" => Vehicle::Linearized,
+        other => {
+            let expected = "expected `point`, `attitude` or `linearized`";
+            return Err(format!("model `{other}`: {expected}").into());
+        }
     };
-    let (model, limit) = if attitude {
-        (Model::attitude_loop(&cfg)?, tilt)
-    } else {
-        (Model::point_mass(dt), GRAVITY * tilt.tan() / tilt.cos())
+    let limit = match vehicle {
+        Vehicle::Point => GRAVITY * tilt.tan() / tilt.cos(),
+        _ => tilt,
     };
-    let (kp, ki) = (cfg.firmware.attitude_kp, cfg.firmware.attitude_ki);
     // The reference's drag in its need: on (1) or off (0).
     let drag_per_mass = number(6, 1.0) * cfg.vehicle.drag_constant() / cfg.vehicle.mass;
     let started = std::time::Instant::now();
@@ -185,27 +267,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             env.reset(Some(derive(seed, episode)), &mut obs)?;
             let trajectory = env.trajectory().cloned().ok_or("no trajectory")?;
             let steps = env.episode_steps().ok_or("no episode")? as usize;
-            // What the reference needs over each step, per axis, its drag included: uʳ (point
-            // mass, at the step's middle) or the model-inverting tilt command τ_cʳ (attitude
-            // loop, as the attitude-model LQR's feed-forward).
-            let mut integral = [0.0; 2];
-            let need: Vec<[f64; 2]> = (0..steps)
-                .map(|k| {
-                    let t = k as f64 * dt;
-                    if attitude {
-                        let (tilt, rate) = reference_tilt_and_rate(&trajectory, t, drag_per_mass)?;
-                        Ok([0, 1].map(|axis| {
-                            let u = tilt[axis] + (rate[axis] - ki * integral[axis]) / kp;
-                            integral[axis] += dt * (u - tilt[axis]);
-                            u
-                        }))
-                    } else {
-                        let r = trajectory.reference(t + 0.5 * dt)?;
-                        let drag = r.velocity * (drag_per_mass * r.velocity.norm());
-                        Ok([r.acceleration.x + drag.x, r.acceleration.y + drag.y])
-                    }
-                })
-                .collect::<Result<_, AnyError>>()?;
+            let (need, models) = need_and_models(&cfg, &trajectory, steps, vehicle, drag_per_mass)?;
             let mut optimum = Optimum {
                 bound: [0.0; 2],
                 reached: [0.0; 2],
@@ -214,7 +276,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             for axis in 0..2 {
                 let lo: Vec<f64> = need.iter().map(|u| -limit - u[axis]).collect();
                 let hi: Vec<f64> = need.iter().map(|u| limit - u[axis]).collect();
-                (optimum.bound[axis], optimum.reached[axis]) = solve(&model, &lo, &hi, iterations);
+                (optimum.bound[axis], optimum.reached[axis]) =
+                    solve(&models[axis], &lo, &hi, iterations);
             }
             Ok(optimum)
         })
@@ -237,13 +300,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .count();
     println!(
         "{}, commands within ±{:.1}° (bound {limit:.3} per axis), {episodes} \
-         trajectories (seed {seed}), {iterations} FISTA iterations:\n  certified lower bound on \
+         trajectories (seed {seed}), {iterations} FISTA iterations:\n  certified lower bound on the model's \
          RMS x / y: {:.3} / {:.3} cm (primal reached {:.3} / {:.3} cm); the bound binds on {binding} \
          trajectories ({:.1} s)",
-        if attitude {
-            "attitude-loop model"
-        } else {
-            "lag-free point mass"
+        match vehicle {
+            Vehicle::Point => "lag-free point mass",
+            Vehicle::Attitude => "attitude-loop model",
+            Vehicle::Linearized => "attitude-loop model, linearised gain",
         },
         tilt.to_degrees(),
         rms(&|e| e.bound[0]),
