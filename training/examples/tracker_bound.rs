@@ -1,6 +1,6 @@
 //! An experiment (README "Tracker", "What limits tracking"): how well a controller could track
 //! `eval tracker`'s trajectories with its commands within ±B (30° in the thesis) if it knew the
-//! whole future trajectory in advance, on simplified models of the vehicle:
+//! whole future trajectory in advance, on simplified models of the vehicle and on the simulator:
 //!
 //! * **`point`: a lag-free point mass.** The tilt is whatever is asked, instantly; altitude held
 //!   exactly; drag met along the reference. Holding altitude, the acceleration along one axis is
@@ -18,18 +18,24 @@
 //! * **`linearized`**: the same with the acceleration's slope by the tilt linearised along the
 //!   reference (g / cos² τʳ for x, g / (cos² τʳ_y cos τʳ_x) for y) — pessimistic where the bound
 //!   binds, since tan is convex there.
+//! * **`simulator`: the simulator itself.** Gauss–Newton on the whole command sequence from the
+//!   attitude-model LQR's flight ([`shoot`]): what it reaches is flown, so it is achievable, but
+//!   a local optimum, not a bound. Here ITERATIONS are per round's QP and the last argument is the
+//!   number of rounds (the bound B is the environment's own 30°).
 //!
-//! **The QP.** Per trajectory and axis, δ held over each 10 ms step, the error sampled after every
-//! step as `eval tracker` samples it, from rest on the reference: min ½ Σₖ eₖ² (position only)
-//! over the box, by FISTA with adaptive restart. The number reported is a *certified* lower bound
-//! on the QP's optimum by Lagrangian duality at the scaled residual y = s r̂:
-//! g(y) = −½‖y‖² + Σⱼ min(wⱼ loⱼ, wⱼ hiⱼ), w = Gᵀy, with G mapping δ to the errors; the value
-//! reached is printed beside it. Its RMS over every step of every trajectory is what the model's
-//! vehicle could at best score in `eval tracker`'s x, y columns.
+//! **The QP.** Per trajectory and axis (for `simulator`, per round, on the measured response),
+//! δ held over each 10 ms step, the error sampled after every step as `eval tracker` samples it,
+//! from rest on the reference: min ½ Σₖ eₖ² (position only) over the box, by FISTA with adaptive
+//! restart. For the models the number reported is a *certified* lower bound on the QP's optimum,
+//! by Lagrangian duality at the scaled residual y = s r̂: g(y) = −½‖y‖² + yᵀd +
+//! Σⱼ min(wⱼ loⱼ, wⱼ hiⱼ), w = Gᵀy, with G mapping δ to the errors and d the errors at δ = 0; the
+//! value reached is printed beside it. Its RMS over every step of every trajectory is what the
+//! model's vehicle could at best score in `eval tracker`'s x, y columns.
 //!
 //!     cargo run --release -p knotfly-training --example tracker_bound -- \
 //!         [episodes 500] [seed 1] [bound B, deg 30] [QP iterations 20000] \
-//!         [model point|attitude|linearized] [drag in the reference's need 1|0]
+//!         [model point|attitude|linearized|simulator] [drag in the reference's need 1|0,
+//!         or simulator rounds 5]
 
 use knotfly_envs::Env;
 use knotfly_envs::flatness::GRAVITY;
@@ -37,6 +43,7 @@ use knotfly_envs::seeding::derive;
 use knotfly_envs::tracker::{OBSERVATION_DIM, TrackerConfig, TrackerEnv, TrackerTrajectory};
 use knotfly_policies::riccati::zoh;
 use knotfly_policies::tracker::attitude_lqr::{axis_model, reference_tilt_and_rate};
+use knotfly_policies::tracker::{AttitudeLqr, ControllerInput, TrackerController};
 use nalgebra::{Matrix4, Vector4};
 use rayon::prelude::*;
 
@@ -44,6 +51,15 @@ use rayon::prelude::*;
 /// e[0] (ZOH at the agent's step).
 struct Model {
     steps: Vec<(Matrix4<f64>, Vector4<f64>)>,
+}
+
+/// A linear map δ ↦ G δ of commands (one per step) to position errors (one per step), with
+/// its adjoint.
+trait Response {
+    /// out = G δ.
+    fn forward(&self, delta: &[f64], out: &mut [f64]);
+    /// out = Gᵀ r.
+    fn adjoint(&self, r: &[f64], out: &mut [f64]);
 }
 
 impl Model {
@@ -76,7 +92,9 @@ impl Model {
             .collect::<Result<_, AnyError>>()?;
         Ok(Self { steps })
     }
+}
 
+impl Response for Model {
     /// The position errors e = G δ over the horizon (eₖ after step k, from zero error).
     fn forward(&self, delta: &[f64], out: &mut [f64]) {
         let mut e = Vector4::zeros();
@@ -98,9 +116,37 @@ impl Model {
     }
 }
 
-/// min ½‖G δ‖² over the box lo ≤ δ ≤ hi: a certified lower bound on the optimum and the value
-/// reached.
-fn solve(model: &Model, lo: &[f64], hi: &[f64], iterations: usize) -> (f64, f64) {
+/// A causal response measured on the simulator: `columns[j][k − j]` = ∂eₖ/∂δⱼ for k ≥ j.
+struct Measured {
+    columns: Vec<Vec<f64>>,
+}
+
+impl Response for Measured {
+    fn forward(&self, delta: &[f64], out: &mut [f64]) {
+        out.fill(0.0);
+        for (j, (column, d)) in self.columns.iter().zip(delta).enumerate() {
+            for (o, g) in out[j..].iter_mut().zip(column) {
+                *o += g * d;
+            }
+        }
+    }
+
+    fn adjoint(&self, r: &[f64], out: &mut [f64]) {
+        for (j, (o, column)) in out.iter_mut().zip(&self.columns).enumerate() {
+            *o = column.iter().zip(&r[j..]).map(|(g, r)| g * r).sum();
+        }
+    }
+}
+
+/// min ½‖G δ + d‖² over the box lo ≤ δ ≤ hi, d = `offset` (the errors at δ = 0): a certified
+/// lower bound on the optimum, the value reached, and the δ reaching it.
+fn solve(
+    response: &dyn Response,
+    offset: &[f64],
+    lo: &[f64],
+    hi: &[f64],
+    iterations: usize,
+) -> (f64, f64, Vec<f64>) {
     let n = lo.len();
     let project = |j: usize, v: f64| v.clamp(lo[j], hi[j]);
     let (mut r, mut w) = (vec![0.0; n], vec![0.0; n]);
@@ -108,26 +154,29 @@ fn solve(model: &Model, lo: &[f64], hi: &[f64], iterations: usize) -> (f64, f64)
     let mut x = vec![1.0; n];
     let mut lipschitz = 0.0;
     for _ in 0..100 {
-        model.forward(&x, &mut r);
-        model.adjoint(&r, &mut w);
+        response.forward(&x, &mut r);
+        response.adjoint(&r, &mut w);
         let norm = w.iter().map(|v| v * v).sum::<f64>().sqrt();
         lipschitz = norm / x.iter().map(|v| v * v).sum::<f64>().sqrt();
         x = w.iter().map(|v| v / norm).collect();
     }
     let step = 1.0 / (1.01 * lipschitz);
-    let objective = |delta: &[f64], r: &mut [f64]| {
-        model.forward(delta, r);
+    let residual = |delta: &[f64], r: &mut [f64]| {
+        response.forward(delta, r);
+        for (r, d) in r.iter_mut().zip(offset) {
+            *r += d;
+        }
         0.5 * r.iter().map(|v| v * v).sum::<f64>()
     };
     let mut x: Vec<f64> = (0..n).map(|j| project(j, 0.0)).collect();
     let mut y = x.clone();
     let mut t = 1.0f64;
-    let mut value = objective(&x, &mut r);
+    let mut value = residual(&x, &mut r);
     for _ in 0..iterations {
-        model.forward(&y, &mut r);
-        model.adjoint(&r, &mut w);
+        residual(&y, &mut r);
+        response.adjoint(&r, &mut w);
         let next: Vec<f64> = (0..n).map(|j| project(j, y[j] - step * w[j])).collect();
-        let next_value = objective(&next, &mut r);
+        let next_value = residual(&next, &mut r);
         if next_value > value {
             // Adaptive restart (O'Donoghue & Candès): drop the momentum.
             t = 1.0;
@@ -142,18 +191,21 @@ fn solve(model: &Model, lo: &[f64], hi: &[f64], iterations: usize) -> (f64, f64)
         value = next_value;
         t = t_next;
     }
-    // Dual bound at y = s r̂, s maximising g.
-    let primal = objective(&x, &mut r);
-    model.adjoint(&r, &mut w);
-    // g(s r̂) = −½ s² ‖r̂‖² + s Σⱼ min(ŵⱼ loⱼ, ŵⱼ hiⱼ), maximised over s ≥ 0.
-    let linear: f64 = (0..n).map(|j| (w[j] * lo[j]).min(w[j] * hi[j])).sum();
+    // The dual bound at y = s r̂: g(s r̂) = −½ s² ‖r̂‖² + s (r̂ᵀd + Σⱼ min(ŵⱼ loⱼ, ŵⱼ hiⱼ)),
+    // maximised over s ≥ 0.
+    let primal = residual(&x, &mut r);
+    response.adjoint(&r, &mut w);
+    let linear: f64 = (0..n)
+        .map(|j| (w[j] * lo[j]).min(w[j] * hi[j]))
+        .sum::<f64>()
+        + r.iter().zip(offset).map(|(r, d)| r * d).sum::<f64>();
     let squared: f64 = r.iter().map(|v| v * v).sum();
     let dual = if linear > 0.0 && squared > 0.0 {
         linear * linear / (2.0 * squared)
     } else {
         0.0
     };
-    (dual, primal)
+    (dual, primal, x)
 }
 
 type AnyError = Box<dyn std::error::Error + Send + Sync>;
@@ -231,22 +283,204 @@ fn need_and_models(
     ))
 }
 
+/// Flies `commands` ([roll, pitch] per step, open loop) from `env`'s state to the episode's end:
+/// the position errors (x, y; position − reference) after every step, or `None` if it left the
+/// box.
+fn fly(mut env: TrackerEnv, commands: &[[f32; 2]]) -> Result<Option<Vec<[f64; 2]>>, AnyError> {
+    let mut obs = [0f32; OBSERVATION_DIM];
+    let mut errors = Vec::with_capacity(commands.len());
+    for command in commands {
+        let step = env.step(command, &mut obs)?;
+        let e = env.snapshot().ok_or("no state")?.errors();
+        errors.push([-e[0], -e[1]]);
+        if step.terminated {
+            return Ok(None);
+        }
+        if step.truncated {
+            break;
+        }
+    }
+    Ok(Some(errors))
+}
+
+/// One trajectory of the `simulator` mode: Σ e² per axis of the LQR's flight and of the best
+/// found, over `steps` steps.
+struct Shot {
+    sums: [[f64; 2]; 2],
+    steps: usize,
+}
+
+/// The `simulator` mode on trajectory `episode`: Gauss–Newton on the whole command sequence of
+/// the simulator itself, from the attitude-model LQR's flight. Each round measures each axis's
+/// response to its own command by finite differences (from a clone of the environment at the
+/// step perturbed), solves the box QP on it within a trust region, and flies the correction open
+/// loop, keeping it if the flight stays in the box and does better. `None` if the LQR's flight
+/// left the box.
+fn shoot(
+    cfg: &TrackerConfig,
+    seed: u64,
+    episode: u64,
+    rounds: usize,
+    iterations: usize,
+) -> Result<Option<Shot>, AnyError> {
+    let mut env = TrackerEnv::new(cfg.clone(), 0)?;
+    let mut obs = [0f32; OBSERVATION_DIM];
+    env.reset(Some(derive(seed, episode)), &mut obs)?;
+    let start = env.clone();
+    let trajectory = env.trajectory().cloned().ok_or("no trajectory")?;
+    let mut lqr = AttitudeLqr::tuned(cfg)?;
+    let mut commands: Vec<[f32; 2]> = Vec::new();
+    loop {
+        let state = env.snapshot().ok_or("no state")?;
+        let [roll, pitch] = lqr.command(&ControllerInput {
+            observation: &obs,
+            state: &state,
+            trajectory: &trajectory,
+        })?;
+        let command = [roll as f32, pitch as f32];
+        let step = env.step(&command, &mut obs)?;
+        commands.push(command);
+        if step.terminated {
+            return Ok(None);
+        }
+        if step.truncated {
+            break;
+        }
+    }
+    let Some(mut errors) = fly(start.clone(), &commands)? else {
+        return Ok(None);
+    };
+    let sums = |e: &[[f64; 2]]| [0, 1].map(|a| e.iter().map(|e| e[a] * e[a]).sum::<f64>());
+    let cost = |e: &[[f64; 2]]| sums(e)[0] + sums(e)[1];
+    let lqr_sums = sums(&errors);
+    let n = commands.len();
+    let limit = cfg.action_limit as f32;
+    // The axes' commands: x by pitch (index 1), y by −roll (index 0).
+    let (index, sign) = ([1, 0], [1.0f32, -1.0]);
+    let mut radius = 0.1;
+    for _ in 0..rounds {
+        // The environment before each step of the current flight.
+        let mut before = Vec::with_capacity(n);
+        let mut walk = start.clone();
+        for command in &commands {
+            before.push(walk.clone());
+            walk.step(command, &mut obs)?;
+        }
+        let mut responses = Vec::with_capacity(2);
+        for axis in 0..2 {
+            let mut columns = Vec::with_capacity(n);
+            for j in 0..n {
+                let mut perturbed = commands[j..].to_vec();
+                let c = perturbed[0][index[axis]];
+                let h = if c + 1e-4 <= limit { 1e-4 } else { -1e-4 };
+                perturbed[0][index[axis]] = c + h;
+                let h = f64::from(perturbed[0][index[axis]] - c) * f64::from(sign[axis]);
+                let column = match fly(before[j].clone(), &perturbed)? {
+                    Some(e) => e
+                        .iter()
+                        .zip(&errors[j..])
+                        .map(|(p, e)| (p[axis] - e[axis]) / h)
+                        .collect(),
+                    None => vec![0.0; n - j],
+                };
+                columns.push(column);
+            }
+            responses.push(Measured { columns });
+        }
+        // A trust region on the correction, |Δₖ| ≤ radius (rad): halved while the corrected
+        // flight leaves the box or does worse, widened after a success.
+        let mut improved = false;
+        for _ in 0..5 {
+            let corrections: Vec<Vec<f64>> = (0..2)
+                .map(|axis| {
+                    let u: Vec<f64> = commands
+                        .iter()
+                        .map(|c| f64::from(c[index[axis]] * sign[axis]))
+                        .collect();
+                    let d: Vec<f64> = errors.iter().map(|e| e[axis]).collect();
+                    let lo: Vec<f64> = u
+                        .iter()
+                        .map(|u| (-f64::from(limit) - u).max(-radius))
+                        .collect();
+                    let hi: Vec<f64> = u
+                        .iter()
+                        .map(|u| (f64::from(limit) - u).min(radius))
+                        .collect();
+                    solve(&responses[axis], &d, &lo, &hi, iterations).2
+                })
+                .collect();
+            let mut candidate = commands.clone();
+            for (k, c) in candidate.iter_mut().enumerate() {
+                for axis in 0..2 {
+                    let v = c[index[axis]] + sign[axis] * corrections[axis][k] as f32;
+                    c[index[axis]] = v.clamp(-limit, limit);
+                }
+            }
+            if let Some(e) = fly(start.clone(), &candidate)?
+                && cost(&e) < cost(&errors)
+            {
+                (commands, errors, improved) = (candidate, e, true);
+                radius = (radius * 1.5).min(1.0);
+                break;
+            }
+            radius *= 0.5;
+        }
+        if !improved {
+            break;
+        }
+    }
+    Ok(Some(Shot {
+        sums: [lqr_sums, sums(&errors)],
+        steps: n,
+    }))
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
-    let number = |i: usize, default: f64| {
-        args.get(i)
-            .and_then(|s| s.parse::<f64>().ok())
-            .unwrap_or(default)
+    // Positional numbers, defaults when absent; one that does not parse is an error.
+    let number = |i: usize, default: f64| -> Result<f64, String> {
+        args.get(i).map_or(Ok(default), |s| {
+            s.parse()
+                .map_err(|_| format!("argument {i}: `{s}` is not a number"))
+        })
     };
-    let episodes = number(1, 500.0) as u64;
-    let seed = number(2, 1.0) as u64;
-    let tilt = number(3, 30.0).to_radians();
-    let iterations = number(4, 20000.0) as usize;
+    let episodes = number(1, 500.0)? as u64;
+    let seed = number(2, 1.0)? as u64;
+    let tilt = number(3, 30.0)?.to_radians();
+    let iterations = number(4, 20000.0)? as usize;
     let cfg = TrackerConfig::thesis();
     let vehicle = match args.get(5).map_or("point", String::as_str) {
         "point" => Vehicle::Point,
         "attitude" => Vehicle::Attitude,
         "linearized" => Vehicle::Linearized,
+        "simulator" => {
+            let rounds = number(6, 5.0)? as usize;
+            let started = std::time::Instant::now();
+            let flights: Vec<Option<Shot>> = (0..episodes)
+                .into_par_iter()
+                .map(|episode| shoot(&cfg, seed, episode, rounds, iterations))
+                .collect::<Result<_, AnyError>>()
+                .map_err(|e| e.to_string())?;
+            let flown: Vec<&Shot> = flights.iter().flatten().collect();
+            let steps: usize = flown.iter().map(|f| f.steps).sum();
+            let rms = |which: usize, axis: usize| {
+                (flown.iter().map(|f| f.sums[which][axis]).sum::<f64>() / steps as f64).sqrt()
+                    * 100.0
+            };
+            println!(
+                "Gauss-Newton on the simulator's command sequence, {rounds} rounds of \
+                 {iterations} FISTA iterations, {} of {episodes} trajectories (seed {seed}; the \
+                 rest the LQR lost): RMS x / y, attitude-model LQR {:.2} / {:.2} cm, best found \
+                 {:.2} / {:.2} cm ({:.1} s)",
+                flown.len(),
+                rms(0, 0),
+                rms(0, 1),
+                rms(1, 0),
+                rms(1, 1),
+                started.elapsed().as_secs_f64()
+            );
+            return Ok(());
+        }
         other => {
             let expected = "expected `point`, `attitude` or `linearized`";
             return Err(format!("model `{other}`: {expected}").into());
@@ -257,7 +491,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         _ => tilt,
     };
     // The reference's drag in its need: on (1) or off (0).
-    let drag_per_mass = number(6, 1.0) * cfg.vehicle.drag_constant() / cfg.vehicle.mass;
+    let drag_per_mass = number(6, 1.0)? * cfg.vehicle.drag_constant() / cfg.vehicle.mass;
     let started = std::time::Instant::now();
     let per_episode: Vec<Optimum> = (0..episodes)
         .into_par_iter()
@@ -276,8 +510,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             for axis in 0..2 {
                 let lo: Vec<f64> = need.iter().map(|u| -limit - u[axis]).collect();
                 let hi: Vec<f64> = need.iter().map(|u| limit - u[axis]).collect();
-                (optimum.bound[axis], optimum.reached[axis]) =
-                    solve(&models[axis], &lo, &hi, iterations);
+                (optimum.bound[axis], optimum.reached[axis], _) =
+                    solve(&models[axis], &vec![0.0; steps], &lo, &hi, iterations);
             }
             Ok(optimum)
         })

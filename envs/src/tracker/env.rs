@@ -104,6 +104,7 @@ pub fn applied_action(action: [f64; 2], limit: f64) -> [f64; 2] {
     })
 }
 
+#[derive(Clone)]
 struct Episode {
     trajectory: TrackerTrajectory,
     body: RigidBodyState,
@@ -116,7 +117,9 @@ struct Episode {
     over: bool,
 }
 
-/// The tracker as an RL environment.
+/// The tracker as an RL environment. A clone continues the same episode from the same state
+/// (for planning ahead from it).
+#[derive(Clone)]
 pub struct TrackerEnv {
     cfg: TrackerConfig,
     envelope: FlightEnvelope,
