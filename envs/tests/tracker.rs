@@ -188,6 +188,30 @@ fn same_seed_same_episode() {
     assert_ne!(episode(&mut a, 43).0, ea.0);
 }
 
+/// A clone taken mid-episode continues it exactly as the original does (what
+/// `tracker_bound`'s finite differences rely on).
+#[test]
+fn a_clone_continues_the_episode() {
+    let mut original = env();
+    let mut obs = [0f32; OBSERVATION_DIM];
+    original.reset(Some(5), &mut obs).unwrap();
+    let action = |k: usize| [0.03 * (k as f32 * 0.07).sin(), -0.02];
+    for k in 0..50 {
+        original.step(&action(k), &mut obs).unwrap();
+    }
+    let mut clone = original.clone();
+    let mut clone_obs = [0f32; OBSERVATION_DIM];
+    for k in 50..100 {
+        let a = original.step(&action(k), &mut obs).unwrap();
+        let b = clone.step(&action(k), &mut clone_obs).unwrap();
+        assert_eq!((a, obs), (b, clone_obs), "step {k}");
+        if a.terminated || a.truncated {
+            break;
+        }
+    }
+    assert_eq!(original.snapshot(), clone.snapshot());
+}
+
 #[test]
 fn observation_layout_and_bad_input() {
     let mut e = env();
