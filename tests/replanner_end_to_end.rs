@@ -6,7 +6,7 @@
 use knotfly::envs::bspline::{BSpline, Point, Trajectory};
 use knotfly::envs::forest::Obstacle;
 use knotfly::envs::replanner::constraints::{Tolerance, check_plan, plan_yaw};
-use knotfly::envs::replanner::{Limits, Preset, Verdict};
+use knotfly::envs::replanner::{Limits, Outcome, Preset, Verdict};
 use knotfly_training::evaluate::ReplannerAgent;
 use knotfly_training::evaluate::evaluate_replanner;
 use knotfly_training::report::{ReplannerSummary, trace_lines};
@@ -146,6 +146,7 @@ fn summary_json_has_the_spec_fields_and_adds_up() {
         "replans",
         "latency_us",
         "mean_agility_cost",
+        "forest_m_per_failure",
     ] {
         assert!(v.get(key).is_some(), "missing {key}");
     }
@@ -167,6 +168,20 @@ fn summary_json_has_the_spec_fields_and_adds_up() {
     let failed = f.collision + f.no_feasible_action + f.constraint_violation + f.timeout;
     let successes = (summary.success_rate * 40.0).round() as u64;
     assert_eq!(successes + failed, 40);
+    // Forest metres per failure: the metres flown inside the square over the failures.
+    let inside: f64 = flights.iter().map(|f| f.report.forest_length_m).sum();
+    assert!(failed > 0, "the thesis heuristic fails some of 40 forests");
+    assert!((v["forest_m_per_failure"].as_f64().unwrap() - inside / failed as f64).abs() < 1e-9);
+    for f in &flights {
+        // A flight that reaches the goal crosses the whole chord, dodging a little; a failed
+        // one stops short of the exit.
+        let (flown, chord) = (f.report.forest_length_m, (f.forest.exit - f.forest.entry).norm());
+        if f.report.outcome == Outcome::Success {
+            assert!(flown > chord - 0.01 && flown < 1.1 * chord, "{flown} vs {chord}");
+        } else {
+            assert!(flown < 1.1 * chord && f.report.u_end < 1.0, "{flown} vs {chord}");
+        }
+    }
     assert_eq!(
         summary.replans as usize,
         flights

@@ -1,13 +1,18 @@
-//! The replanner's world (thesis §3.2.2, §3.4.1, §3.5): a square arena with a Poisson forest of
-//! vertical cylinders, random start and goal, and the vehicle's narrow sector sensor.
+//! The replanner's world (thesis §3.2.2, §3.4.1, §3.5; docs/replanner.md, "World"): a forest
+//! crossing. A square of Poisson-distributed vertical cylinders, and a straight mission that
+//! crosses it.
 //!
-//! * Obstacle count ~ Poisson(ρ · area) (3.37), centres uniform in the arena, radii uniform.
-//! * Start and goal uniform in the arena with ‖goal − start‖ ≥ a minimum distance, so the
-//!   straight initial plan has a random heading (the thesis's generalisation argument, §3.5).
-//! * No obstacle is placed within `keep_clear` of the start or the goal (a flight that starts
-//!   inside an obstacle is not a test of the replanner), nor inside the `start_view` sector ahead
-//!   of the start (the flight begins at cruise speed, so an obstacle already close ahead at t = 0
-//!   would test the start, not the replanner); such draws are redrawn, keeping the Poisson count.
+//! * Obstacle count ~ Poisson(ρ · side²) (3.37), centres uniform in the square, radii uniform.
+//!   Nothing is cleared around the path.
+//! * A random heading and lateral offset give a straight *chord* through the square at least
+//!   `min_chord` long (the thesis's ‖goal − start‖ ≥ 16 m and random headings, §3.5).
+//! * The start lies on the chord's line before its entry, `run_up` metres from the square
+//!   (measured to the square, so oblique entries keep the distance), so the vehicle enters at
+//!   cruise speed and first senses every obstacle at its sensor's full range. The goal lies
+//!   `run_out` metres beyond the chord's exit: a goal the vehicle passes through, not one it stops
+//!   at inside the forest.
+//! * The heading, the offset and the obstacles are drawn first, and the run-up and run-out use no
+//!   random numbers, so one seed gives every preset the same forest and the same chord.
 //! * The sensor sees an obstacle when any part of its disc lies inside the sector of half-angle
 //!   fov/2 about the velocity direction and radius `range`.
 
@@ -37,43 +42,131 @@ impl Obstacle {
     }
 }
 
-/// How forests are drawn.
+/// How forests and crossings are drawn (SPEC §5, "World"; docs/replanner.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ForestConfig {
-    /// Side of the square arena [0, side]², metres.
-    pub arena_side: f64,
+    /// Side of the square forest [0, side]², metres.
+    pub side: f64,
     /// Obstacle density ρ, obstacles per m².
     pub density: f64,
     /// Obstacle radius range [min, max], metres.
     pub radius_range: (f64, f64),
-    /// Minimum start–goal distance, metres.
-    pub min_start_goal_distance: f64,
-    /// No obstacle edge comes closer than this to the start or the goal, metres.
-    pub keep_clear: f64,
-    /// No obstacle lies in this sector at the start, looking toward the goal. A property of the
-    /// world, not of the vehicle's sensor, so every preset flies the same forests.
-    pub start_view: Sensor,
+    /// Shortest chord through the square, metres (below the square's diagonal).
+    pub min_chord: f64,
+    /// Distance from the start to the square, metres.
+    pub run_up: f64,
+    /// Distance along the chord's line from its exit to the goal, metres.
+    pub run_out: f64,
 }
 
-/// One scenario: the obstacles and the mission.
+/// One scenario: the obstacles and the crossing.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Forest {
+    /// Side of the square [0, side]² the obstacles stand in, metres.
+    pub side: f64,
     pub obstacles: Vec<Obstacle>,
     pub start: Point,
+    /// Where the straight mission enters the square.
+    pub entry: Point,
+    /// Where it leaves the square.
+    pub exit: Point,
     pub goal: Point,
 }
 
+/// A forest configuration value that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("forest field `{field}` has an invalid value {value}: {requirement}")]
+pub struct ForestConfigError {
+    pub field: &'static str,
+    pub value: f64,
+    pub requirement: &'static str,
+}
+
 impl ForestConfig {
-    /// Draws a forest and a mission from `rng`.
+    /// The square's diagonal, the longest chord there is.
+    pub fn diagonal(&self) -> f64 {
+        self.side * std::f64::consts::SQRT_2
+    }
+
+    /// Checks every field; names the first bad one.
+    pub fn validate(&self) -> Result<(), ForestConfigError> {
+        let (r_min, r_max) = self.radius_range;
+        let checks = [
+            (
+                "side",
+                self.side,
+                self.side.is_finite() && self.side > 0.0,
+                "must be finite and positive",
+            ),
+            (
+                "density",
+                self.density,
+                self.density.is_finite() && self.density >= 0.0,
+                "must be finite and non-negative",
+            ),
+            (
+                "radius_range.0",
+                r_min,
+                r_min.is_finite() && r_min >= 0.0,
+                "must be finite and non-negative",
+            ),
+            (
+                "radius_range.1",
+                r_max,
+                r_max.is_finite() && r_max >= r_min,
+                "must be finite and at least radius_range.0",
+            ),
+            (
+                "min_chord",
+                self.min_chord,
+                self.min_chord.is_finite()
+                    && self.min_chord > 0.0
+                    && self.min_chord < self.diagonal(),
+                "must be positive and shorter than the square's diagonal",
+            ),
+            (
+                "run_up",
+                self.run_up,
+                self.run_up.is_finite() && self.run_up >= 0.0,
+                "must be finite and non-negative",
+            ),
+            (
+                "run_out",
+                self.run_out,
+                self.run_out.is_finite() && self.run_out >= 0.0,
+                "must be finite and non-negative",
+            ),
+        ];
+        for (field, value, ok, requirement) in checks {
+            if !ok {
+                return Err(ForestConfigError {
+                    field,
+                    value,
+                    requirement,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Draws a forest and a crossing from `rng` (the configuration must be valid). The chord is
+    /// drawn first (a uniform heading and a uniform lateral offset, redrawn together until the
+    /// chord is at least `min_chord`), then the obstacles; the start and the goal follow from the
+    /// chord without random numbers.
     pub fn sample(&self, rng: &mut impl Rng) -> Forest {
-        let side = self.arena_side;
-        let uniform_point = |rng: &mut dyn rand::RngCore| {
-            Point::new(rng.random::<f64>() * side, rng.random::<f64>() * side)
-        };
-        let (start, goal) = loop {
-            let (s, g) = (uniform_point(rng), uniform_point(rng));
-            if (g - s).norm() >= self.min_start_goal_distance {
-                break (s, g);
+        let side = self.side;
+        let centre = Point::new(0.5 * side, 0.5 * side);
+        let (direction, entry, exit) = loop {
+            let heading = rng.random::<f64>() * std::f64::consts::TAU;
+            let direction = Point::new(heading.cos(), heading.sin());
+            let normal = Point::new(-direction.y, direction.x);
+            // Offsets whose line meets the square: the square's half-extent along the normal.
+            let reach = 0.5 * side * (direction.x.abs() + direction.y.abs());
+            let offset = (2.0 * rng.random::<f64>() - 1.0) * reach;
+            if let Some((entry, exit)) = clip_to_square(centre + normal * offset, direction, side)
+                && (exit - entry).norm() >= self.min_chord
+            {
+                break (direction, entry, exit);
             }
         };
         let mean = self.density * side * side;
@@ -87,24 +180,81 @@ impl ForestConfig {
         let (r_min, r_max) = self.radius_range;
         let obstacles = (0..count)
             .map(|_| {
-                loop {
-                    let radius = r_min + (r_max - r_min) * rng.random::<f64>();
-                    let center = uniform_point(rng);
-                    let clear = |p: Point| (center - p).norm() - radius >= self.keep_clear;
-                    let o = Obstacle { center, radius };
-                    let hidden = !self.start_view.senses(start, goal - start, &o);
-                    if clear(start) && clear(goal) && hidden {
-                        break o;
-                    }
-                }
+                let radius = r_min + (r_max - r_min) * rng.random::<f64>();
+                let center = Point::new(rng.random::<f64>() * side, rng.random::<f64>() * side);
+                Obstacle { center, radius }
             })
             .collect();
+        let back = run_up_length(entry, -direction, side, self.run_up);
         Forest {
+            side,
             obstacles,
-            start,
-            goal,
+            start: entry - direction * back,
+            entry,
+            exit,
+            goal: exit + direction * self.run_out,
         }
     }
+}
+
+impl Forest {
+    /// Whether `p` lies in the closed square [0, side]².
+    pub fn contains(&self, p: Point) -> bool {
+        (0.0..=self.side).contains(&p.x) && (0.0..=self.side).contains(&p.y)
+    }
+
+    /// Euclidean distance from `p` to the square (0 inside).
+    pub fn distance_to_square(&self, p: Point) -> f64 {
+        distance_to_square(p, self.side)
+    }
+}
+
+/// Euclidean distance from `p` to the square [0, side]².
+fn distance_to_square(p: Point, side: f64) -> f64 {
+    let outside = |c: f64| (-c).max(c - side).max(0.0);
+    Point::new(outside(p.x), outside(p.y)).norm()
+}
+
+/// The segment of the line q + t·d (d a unit vector) inside the square [0, side]², entry first
+/// (Liang–Barsky clipping); `None` when the line misses it.
+fn clip_to_square(q: Point, d: Point, side: f64) -> Option<(Point, Point)> {
+    let (mut enter, mut leave) = (f64::NEG_INFINITY, f64::INFINITY);
+    for (origin, step) in [(q.x, d.x), (q.y, d.y)] {
+        if step.abs() < 1e-15 {
+            if !(0.0..=side).contains(&origin) {
+                return None;
+            }
+            continue;
+        }
+        let (a, b) = ((0.0 - origin) / step, (side - origin) / step);
+        enter = enter.max(a.min(b));
+        leave = leave.min(a.max(b));
+    }
+    (enter < leave).then(|| (q + d * enter, q + d * leave))
+}
+
+/// How far to go from `entry` (on the square's boundary) along the unit vector `back`, which
+/// points out of the square, to be `distance` from the square. The distance to a convex set is
+/// convex along a line and zero at the entry, so it grows monotonically: bracket, then bisect.
+fn run_up_length(entry: Point, back: Point, side: f64, distance: f64) -> f64 {
+    if distance <= 0.0 {
+        return 0.0;
+    }
+    let reach = |t: f64| distance_to_square(entry + back * t, side);
+    let mut high = distance;
+    while reach(high) < distance {
+        high *= 2.0;
+    }
+    let mut low = 0.0;
+    for _ in 0..100 {
+        let mid = 0.5 * (low + high);
+        if reach(mid) < distance {
+            low = mid;
+        } else {
+            high = mid;
+        }
+    }
+    high
 }
 
 /// A forward-looking sector sensor (§3.2.2).
@@ -216,26 +366,36 @@ mod tests {
         assert!(!SENSOR.senses(Point::zeros(), Point::zeros(), &o));
     }
 
-    #[test]
-    fn forest_respects_its_config() {
-        let cfg = ForestConfig {
-            arena_side: 20.0,
+    fn config() -> ForestConfig {
+        ForestConfig {
+            side: 20.0,
             density: 0.1,
             radius_range: (0.15, 0.35),
-            min_start_goal_distance: 16.0,
-            keep_clear: 1.0,
-            start_view: SENSOR,
-        };
+            min_chord: 16.0,
+            run_up: 5.0,
+            run_out: 8.0,
+        }
+    }
+
+    #[test]
+    fn crossings_respect_their_config() {
+        let cfg = config();
         let mut rng = StdRng::seed_from_u64(3);
         let mut total = 0;
         for _ in 0..200 {
             let f = cfg.sample(&mut rng);
-            assert!((f.goal - f.start).norm() >= 16.0);
+            assert!((f.exit - f.entry).norm() >= 16.0);
+            assert!(f.distance_to_square(f.entry) < 1e-9 && f.distance_to_square(f.exit) < 1e-9);
+            assert!((f.distance_to_square(f.start) - 5.0).abs() < 1e-9);
+            assert!(((f.goal - f.exit).norm() - 8.0).abs() < 1e-9);
+            // start, entry, exit and goal in this order on one line.
+            let d = (f.goal - f.start).normalize();
+            let along = |p: Point| (p - f.start).dot(&d);
+            assert!(along(f.entry) > 0.0 && along(f.exit) > along(f.entry));
+            assert!(((f.exit - f.start).normalize() - d).norm() < 1e-9);
             for o in &f.obstacles {
                 assert!((0.15..=0.35).contains(&o.radius));
-                assert!((0.0..=20.0).contains(&o.center.x) && (0.0..=20.0).contains(&o.center.y));
-                assert!((o.center - f.start).norm() - o.radius >= 1.0);
-                assert!(!SENSOR.senses(f.start, f.goal - f.start, o));
+                assert!(f.contains(o.center));
             }
             total += f.obstacles.len();
         }
@@ -245,5 +405,34 @@ mod tests {
             (mean - 40.0).abs() < 4.0 * (40.0f64 / 200.0).sqrt(),
             "mean {mean}"
         );
+    }
+
+    #[test]
+    fn run_up_and_run_out_do_not_change_the_forest() {
+        let long = ForestConfig {
+            run_up: 12.0,
+            run_out: 3.0,
+            ..config()
+        };
+        for seed in 0..50 {
+            let a = config().sample(&mut StdRng::seed_from_u64(seed));
+            let b = long.sample(&mut StdRng::seed_from_u64(seed));
+            assert_eq!((&a.obstacles, a.entry, a.exit), (&b.obstacles, b.entry, b.exit));
+            assert!((b.distance_to_square(b.start) - 12.0).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn validation_names_the_field() {
+        let bad = |f: fn(&mut ForestConfig)| {
+            let mut cfg = config();
+            f(&mut cfg);
+            cfg.validate().unwrap_err().field
+        };
+        assert_eq!(bad(|c| c.run_up = -1.0), "run_up");
+        assert_eq!(bad(|c| c.run_out = f64::NAN), "run_out");
+        assert_eq!(bad(|c| c.min_chord = 28.3), "min_chord");
+        assert_eq!(bad(|c| c.side = 0.0), "side");
+        assert!(config().validate().is_ok());
     }
 }

@@ -7,9 +7,9 @@ use knotfly_envs::env::{Env, EnvError};
 use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::constraints::{Tolerance, check_plan};
 use knotfly_envs::replanner::decision::choose_moved;
-use knotfly_envs::replanner::flight::{Event, Flight};
+use knotfly_envs::replanner::flight::{Event, Flight, initial_plan};
 use knotfly_envs::replanner::{
-    Decision, DecisionError, EpisodeKind, Evaluation, MAX_RELOCATED, Outcome, Relocator,
+    Decision, DecisionError, EpisodeKind, Evaluation, MAX_RELOCATED, Outcome, Preset, Relocator,
     ReplannerConfig, ReplannerEnv, Verdict, fly, observation,
 };
 use rand::rngs::StdRng;
@@ -20,6 +20,7 @@ use rand::{Rng, SeedableRng};
 fn roomy() -> ReplannerConfig {
     let mut cfg = ReplannerConfig::thesis();
     cfg.sensor.range = 10.0;
+    cfg.forest.run_up = 11.0;
     cfg.j_max = 200.0;
     cfg.relocated_points = 2;
     cfg
@@ -138,9 +139,9 @@ fn fast_scoring_and_the_scoring_of_the_new_spline_agree_with_a_direct_check() {
         "verdicts seen: {seen:?}"
     );
     // Proofs stood for samples (margins below the sampled ones), and their bounds stay close to
-    // the samples (0.068 of the normalised slack at most here).
+    // the samples (0.103 of the normalised slack at most here).
     assert!(
-        certified > 0 && tightest > 1e-6 && tightest < 0.1,
+        certified > 0 && tightest > 1e-6 && tightest < 0.15,
         "{certified} feasible, limits margins up to {tightest} below the sampled"
     );
 }
@@ -556,4 +557,107 @@ fn repair_episodes_are_the_decisions_whose_origin_is_rejected() {
         let step = env.step(&vec![0.0; cfg.action_dim()], &mut obs).unwrap();
         assert!(step.terminated && step.reward <= cfg.infeasible_reward);
     }
+}
+
+// The forest crossing (SPEC §5, "World"; docs/replanner.md).
+
+fn crossings(cfg: &ReplannerConfig, count: u64) -> Vec<knotfly_envs::forest::Forest> {
+    (0..count)
+        .map(|seed| cfg.sample_forest(&mut StdRng::seed_from_u64(seed)))
+        .collect()
+}
+
+#[test]
+fn nothing_is_within_the_sensor_range_of_the_start() {
+    for preset in Preset::ALL {
+        let cfg = preset.config();
+        for forest in crossings(&cfg, 300) {
+            for o in &forest.obstacles {
+                let gap = (o.center - forest.start).norm() - o.radius;
+                assert!(gap > cfg.sensor.range, "{preset}: an obstacle {gap} m from the start");
+            }
+            // And the flight senses nothing on its first tick.
+            let mut flight = Flight::new(&cfg, &forest).unwrap();
+            assert!(flight.sensed().is_empty());
+            let _ = flight.next_event().unwrap();
+            let first = flight.u * flight.plan.duration();
+            assert!(first > 0.0 || forest.obstacles.is_empty());
+        }
+    }
+}
+
+#[test]
+fn the_last_control_points_act_outside_the_square() {
+    for preset in Preset::ALL {
+        let cfg = preset.config();
+        for forest in crossings(&cfg, 300) {
+            let plan = initial_plan(&cfg, &forest).unwrap();
+            let spline = &plan.spline;
+            let (p, n) = (spline.degree(), spline.len() - 1);
+            // N_{n−p}, …, N_n are non-zero only on [u_{n−p}, 1].
+            let from = spline.knots()[n - p];
+            for k in 0..=200 {
+                let u = from + (1.0 - from) * k as f64 / 200.0;
+                let point = spline.point(u).unwrap();
+                assert!(forest.distance_to_square(point) > 0.0, "{preset}: u {u} inside");
+            }
+            for q in &spline.control_points()[n - p..] {
+                assert!(forest.distance_to_square(*q) > 0.0);
+            }
+            // The plan is the crossing: start and goal at cruise speed, the chord on it.
+            assert_eq!(spline.point(0.0).unwrap(), forest.start);
+            assert!((spline.point(1.0).unwrap() - forest.goal).norm() < 1e-9);
+        }
+    }
+}
+
+#[test]
+fn chords_are_at_least_the_minimum_and_shared_by_the_presets() {
+    let (thesis, default) = (Preset::Thesis.config(), Preset::Default.config());
+    assert_ne!(thesis.forest.run_up, default.forest.run_up);
+    for (a, b) in crossings(&thesis, 300).into_iter().zip(crossings(&default, 300)) {
+        assert!((a.exit - a.entry).norm() >= thesis.forest.min_chord);
+        assert_eq!(a.obstacles, b.obstacles);
+        assert_eq!((a.entry, a.exit), (b.entry, b.exit));
+    }
+}
+
+#[test]
+fn crossings_are_deterministic_whatever_the_thread_count() {
+    use rayon::prelude::*;
+    let cfg = Preset::Default.config();
+    let draw = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            (0..64u64)
+                .into_par_iter()
+                .map(|seed| cfg.sample_forest(&mut StdRng::seed_from_u64(seed)))
+                .collect::<Vec<_>>()
+        })
+    };
+    let one = draw(1);
+    assert_eq!(one, draw(2));
+    assert_eq!(one, draw(3));
+    assert_ne!(one[0], one[1]);
+}
+
+#[test]
+fn bad_world_parameters_are_refused_by_name() {
+    let refused = |edit: fn(&mut ReplannerConfig)| {
+        let mut cfg = Preset::Default.config();
+        edit(&mut cfg);
+        cfg.validate().unwrap_err().field
+    };
+    assert_eq!(refused(|c| c.forest.run_up = -1.0), "forest.run_up");
+    assert_eq!(refused(|c| c.forest.run_up = c.sensor.range), "forest.run_up");
+    assert_eq!(refused(|c| c.forest.min_chord = 30.0), "forest.min_chord");
+    assert_eq!(refused(|c| c.forest.run_out = 1.0), "forest.run_out");
+    assert_eq!(refused(|c| c.forest.side = f64::NAN), "forest.side");
+    assert_eq!(
+        refused(|c| c.control_points_per_metre = 0.0),
+        "control_points_per_metre"
+    );
 }

@@ -31,7 +31,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     let cfg = replanner.config();
     let line = BSpline::straight_line(
         cfg.degree,
-        cfg.control_points,
+        cfg.control_point_count(20.0),
         Point::new(0.0, 0.0),
         Point::new(20.0, 0.0),
     )?;

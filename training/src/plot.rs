@@ -1,5 +1,7 @@
-//! An SVG picture of one replanner flight: the obstacles (sensed ones darker), the initial and
-//! the flown trajectory, and a mark at each replan's position and each inserted knot.
+//! An SVG picture of one replanner flight: the forest's square and its obstacles (sensed ones
+//! darker), the run-up and the run-out, the initial and the flown trajectory, at each replan the
+//! vehicle's position, its sensor's sector and the inserted knot, and where a failed flight
+//! stopped and why.
 
 use crate::evaluate::EvaluatedFlight;
 use knotfly_envs::bspline::Trajectory;
@@ -13,13 +15,21 @@ pub fn plot_flight(
     flight: &EvaluatedFlight,
     path: &Path,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let side = cfg.forest.arena_side;
-    let root = SVGBackend::new(path, (800, 840)).into_drawing_area();
+    let forest = &flight.forest;
+    let side = forest.side;
+    let root = SVGBackend::new(path, (840, 840)).into_drawing_area();
     root.fill(&WHITE)?;
     let outcome = match flight.report.outcome {
         Outcome::Success => "success".to_string(),
         Outcome::Failure(r) => format!("failure: {}", r.name()),
     };
+    // A square view holding the square, the start and the goal.
+    let xs = [0.0, side, forest.start.x, forest.goal.x];
+    let ys = [0.0, side, forest.start.y, forest.goal.y];
+    let (lo_x, hi_x) = (fold(&xs, f64::min), fold(&xs, f64::max));
+    let (lo_y, hi_y) = (fold(&ys, f64::min), fold(&ys, f64::max));
+    let half = 0.5 * (hi_x - lo_x).max(hi_y - lo_y) + 1.0;
+    let (mid_x, mid_y) = (0.5 * (lo_x + hi_x), 0.5 * (lo_y + hi_y));
     let title = format!(
         "episode {} · {} replans · {}",
         flight.episode,
@@ -31,12 +41,34 @@ pub fn plot_flight(
         .margin(16)
         .x_label_area_size(36)
         .y_label_area_size(44)
-        .build_cartesian_2d(-1.0..side + 1.0, -1.0..side + 1.0)?;
+        .build_cartesian_2d(mid_x - half..mid_x + half, mid_y - half..mid_y + half)?;
     chart
         .configure_mesh()
         .x_desc("x [m]")
         .y_desc("y [m]")
         .draw()?;
+    let square = vec![(0.0, 0.0), (side, 0.0), (side, side), (0.0, side), (0.0, 0.0)];
+    chart
+        .draw_series(std::iter::once(PathElement::new(square, BLACK)))?
+        .label("forest square")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK));
+    let ends = [(forest.start, forest.entry), (forest.exit, forest.goal)];
+    let run = RGBColor(230, 150, 0).stroke_width(4);
+    chart
+        .draw_series(
+            ends.iter()
+                .map(|(a, b)| PathElement::new(vec![(a.x, a.y), (b.x, b.y)], run)),
+        )?
+        .label("run-up and run-out")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], run));
+    let sector = RGBColor(0, 150, 200);
+    chart
+        .draw_series(flight.report.replans.iter().filter_map(|r| {
+            let wedge = sensor_sector(cfg, &r.before, r.u0)?;
+            Some(Polygon::new(wedge, sector.mix(0.15).filled()))
+        }))?
+        .label("sensor sector at each replan")
+        .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 16, y + 5)], sector.mix(0.3).filled()));
     let sensed: Vec<_> = flight
         .report
         .replans
@@ -105,6 +137,20 @@ pub fn plot_flight(
         .draw_series(knots.iter().map(|&p| Circle::new(p, 4, GREEN.filled())))?
         .label("inserted knot p(ū)")
         .legend(|(x, y)| Circle::new((x + 8, y), 4, GREEN.filled()));
+    if let Outcome::Failure(reason) = flight.report.outcome
+        && let Ok(p) = flight.report.flown.spline.point(flight.report.u_end)
+    {
+        let at = (p.x, p.y);
+        chart.draw_series([
+            Cross::new(at, 9, RED.stroke_width(3)).into_dyn(),
+            Text::new(
+                format!("stopped: {}", reason.name()),
+                at,
+                ("sans-serif", 16).into_font().color(&RED),
+            )
+            .into_dyn(),
+        ])?;
+    }
     for (p, label) in [(flight.forest.start, "start"), (flight.forest.goal, "goal")] {
         chart.draw_series(std::iter::once(Text::new(
             label,
@@ -129,4 +175,24 @@ fn curve(t: &Trajectory, from: f64, to: f64) -> Vec<(f64, f64)> {
             t.spline.point(u.clamp(0.0, 1.0)).ok().map(|p| (p.x, p.y))
         })
         .collect()
+}
+
+fn fold(values: &[f64], pick: fn(f64, f64) -> f64) -> f64 {
+    values.iter().copied().reduce(pick).unwrap_or(0.0)
+}
+
+/// The sensor's sector (SPEC §5) from the vehicle's position on `plan` at `u`, looking along
+/// its velocity, as a polygon.
+fn sensor_sector(cfg: &ReplannerConfig, plan: &Trajectory, u: f64) -> Option<Vec<(f64, f64)>> {
+    let mut state = [knotfly_envs::bspline::Point::zeros(); 2];
+    plan.state_at(u, &mut state).ok()?;
+    let [p, v] = state;
+    let heading = v.y.atan2(v.x);
+    let half = 0.5 * cfg.sensor.fov_deg.to_radians();
+    let range = cfg.sensor.range;
+    let arc = (0..=16).map(|k| {
+        let a = heading - half + 2.0 * half * k as f64 / 16.0;
+        (p.x + range * a.cos(), p.y + range * a.sin())
+    });
+    Some(std::iter::once((p.x, p.y)).chain(arc).collect())
 }

@@ -42,6 +42,12 @@ pub struct ReplannerSummary {
     pub latency_us: Latency,
     /// Mean agility cost (3.39) of the accepted modifications; 0 when there were none.
     pub mean_agility_cost: f64,
+    /// Path length flown inside the forest's square over all flights (each failed one up to where
+    /// it failed), metres.
+    pub forest_m: f64,
+    /// `forest_m` over the number of failed flights: a failure rate that does not depend on the
+    /// chord's length. `null` in the JSON when no flight failed.
+    pub forest_m_per_failure: Option<f64>,
 }
 
 impl ReplannerSummary {
@@ -71,6 +77,8 @@ impl ReplannerSummary {
         latencies.sort_by(f64::total_cmp);
         let costs: Vec<f64> = records.filter_map(|r| r.agility_cost).collect();
         let episodes = flights.len() as u64;
+        let forest_m: f64 = flights.iter().map(|f| f.report.forest_length_m).sum();
+        let failed = episodes - successes;
         Self {
             task: "replanner",
             policy: policy.to_string(),
@@ -95,6 +103,8 @@ impl ReplannerSummary {
             } else {
                 costs.iter().sum::<f64>() / costs.len() as f64
             },
+            forest_m,
+            forest_m_per_failure: (failed > 0).then(|| forest_m / failed as f64),
         }
     }
 
@@ -127,6 +137,14 @@ impl ReplannerSummary {
             (
                 "mean agility cost",
                 format!("{:.4}", self.mean_agility_cost),
+            ),
+            ("forest flown", format!("{:.0} m", self.forest_m)),
+            (
+                "forest metres per failure",
+                match self.forest_m_per_failure {
+                    Some(m) => format!("{m:.0} m"),
+                    None => "no failure".into(),
+                },
             ),
         ];
         for (k, v) in rows {

@@ -15,6 +15,7 @@
 
 use clap::ValueEnum;
 use knotfly_agents::PpoConfig;
+use knotfly_envs::forest::ForestConfig;
 use knotfly_envs::replanner::{EpisodeKind, Preset};
 use knotfly_policies::checkpoint::RESIDUAL_BASES;
 use serde::{Deserialize, Serialize};
@@ -165,6 +166,44 @@ pub struct EnvOptions {
     /// Tracker: the baseline a residual policy corrects, one of
     /// [`knotfly_policies::checkpoint::RESIDUAL_BASES`] (`train tracker` uses `lqr-attitude`).
     pub tracker_residual_base: String,
+    /// Replanner: the forest crossing's lengths for training, each replacing the preset's
+    /// (`[env.replanner_forest]`; docs/replanner.md, "World"). `eval` flies the preset's world.
+    pub replanner_forest: ForestOverrides,
+}
+
+/// Forest-crossing lengths that replace the preset's (metres); a field left out keeps it.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ForestOverrides {
+    /// The square's side.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub side: Option<f64>,
+    /// The shortest chord through the square.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_chord: Option<f64>,
+    /// The start's distance from the square.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub run_up: Option<f64>,
+    /// The goal's distance beyond the chord's exit.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub run_out: Option<f64>,
+}
+
+impl ForestOverrides {
+    /// `forest` with these fields replaced.
+    pub fn apply(&self, forest: &mut ForestConfig) {
+        let fields = [
+            (self.side, &mut forest.side),
+            (self.min_chord, &mut forest.min_chord),
+            (self.run_up, &mut forest.run_up),
+            (self.run_out, &mut forest.run_out),
+        ];
+        for (value, slot) in fields {
+            if let Some(v) = value {
+                *slot = v;
+            }
+        }
+    }
 }
 
 impl Default for EnvOptions {
@@ -175,6 +214,7 @@ impl Default for EnvOptions {
             tracker_termination_reward: THESIS_TERMINATION_REWARD,
             tracker_residual_bound: 0.0,
             tracker_residual_base: knotfly_policies::checkpoint::ATTITUDE_LQR_BASE.into(),
+            replanner_forest: ForestOverrides::default(),
         }
     }
 }

@@ -3,7 +3,7 @@
 
 use crate::evaluate::{ReplannerAgent, evaluate_episodes, evaluate_replanner};
 use crate::logging::RunLog;
-use crate::tasks::{Task, TrainConfig};
+use crate::tasks::{EnvOptions, Task, TrainConfig};
 use crate::tracker_eval::{TrackerSummary, evaluate_tracker};
 use knotfly_agents::resume::TrainerState;
 use knotfly_agents::{Ppo, PpoError};
@@ -86,9 +86,10 @@ pub enum TrainError {
     BaseController(#[from] ControllerError),
 }
 
-/// The preset's replanner world (density from the preset).
-fn replanner_world(preset: Preset) -> Result<ReplannerConfig, TrainError> {
-    let cfg = preset.config();
+/// The preset's replanner world with the run's `[env.replanner_forest]` lengths.
+fn replanner_world(preset: Preset, env: &EnvOptions) -> Result<ReplannerConfig, TrainError> {
+    let mut cfg = preset.config();
+    env.replanner_forest.apply(&mut cfg.forest);
     cfg.validate()?;
     Ok(cfg)
 }
@@ -113,7 +114,7 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
             train_on(run, || Ok(Pendulum::new(0)), role, "mean_return", &evaluate)
         }
         Task::Replanner => {
-            let world = replanner_world(run.preset)?;
+            let world = replanner_world(run.preset, &run.config.env)?;
             let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
                 let policy = FastPolicy::from(policy);
                 let flights =

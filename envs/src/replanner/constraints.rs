@@ -27,13 +27,28 @@ impl Tolerance {
 /// obstacles and limits, at constant yaw `yaw`. Returns the first broken constraint found.
 pub fn check_plan(
     plan: &Trajectory,
-    (from, to): (f64, f64),
+    interval: (f64, f64),
     obstacles: &[Obstacle],
     limits: &Limits,
     yaw: f64,
     per_span: usize,
     tol: Tolerance,
 ) -> Result<Verdict, SplineError> {
+    let first = first_violation(plan, interval, obstacles, limits, yaw, per_span, tol)?;
+    Ok(first.map_or(Verdict::Accepted, |(verdict, _)| verdict))
+}
+
+/// [`check_plan`]'s first broken constraint with the parameter u of the sample where it breaks
+/// (samples are checked in increasing u); `None` when every sample passes.
+pub fn first_violation(
+    plan: &Trajectory,
+    (from, to): (f64, f64),
+    obstacles: &[Obstacle],
+    limits: &Limits,
+    yaw: f64,
+    per_span: usize,
+    tol: Tolerance,
+) -> Result<Option<(Verdict, f64)>, SplineError> {
     let grow = 1.0 + tol.limits;
     let spans = plan.spline.spans().filter(|&(_, a, b)| b > from && a < to);
     let mut us: Vec<f64> = spans
@@ -63,7 +78,7 @@ pub fn check_plan(
             .iter()
             .any(|o| (pos - o.center).norm() < o.radius + limits.clearance - tol.clearance)
         {
-            return Ok(Verdict::Collision);
+            return Ok(Some((Verdict::Collision, u)));
         }
         let speed = vel.norm();
         let tilt_sine = attitude.at(acc, jerk).tilt_sine;
@@ -80,9 +95,9 @@ pub fn check_plan(
         } else {
             continue;
         };
-        return Ok(verdict);
+        return Ok(Some((verdict, u)));
     }
-    Ok(Verdict::Accepted)
+    Ok(None)
 }
 
 /// The constant yaw of a plan: the heading of its initial velocity, which on a clamped spline

@@ -146,13 +146,13 @@ impl ReplannerEnv {
             let mut forest = self.cfg.sample_forest(&mut self.rng);
             forest.obstacles.clear();
             let dir = (forest.goal - forest.start).normalize();
-            let ahead = self.cfg.sensor.range * (0.6 + 0.3 * self.rng.random::<f64>());
+            // Inside the square, 1–5 m past the entry: first sensed at the sensor's range.
+            let ahead = 1.0 + 4.0 * self.rng.random::<f64>();
             let radius = self.cfg.forest.radius_range.0
                 + (self.cfg.forest.radius_range.1 - self.cfg.forest.radius_range.0)
                     * self.rng.random::<f64>();
             let offset = (self.rng.random::<f64>() - 0.5) * 2.0 * (radius + self.cfg.clearance());
-            let along = 2.0 + ahead;
-            let c = forest.start + dir * along + crate::Point::new(-dir.y, dir.x) * offset;
+            let c = forest.entry + dir * ahead + crate::Point::new(-dir.y, dir.x) * offset;
             forest.obstacles.push(Obstacle { center: c, radius });
             if let Some(d) = first_decision(&self.cfg, &forest) {
                 return d;

@@ -15,7 +15,7 @@
 //! * otherwise `success`.
 
 use super::conflict::{conflict_group, conflicts};
-use super::constraints::{Tolerance, check_plan, plan_yaw};
+use super::constraints::{Tolerance, first_violation, plan_yaw};
 use super::replan::{Relocation, ReplanError, ReplanOutcome, replan};
 use super::{Decision, ReplannerConfig, Verdict};
 use crate::bspline::{BSpline, Point, SplineError, Trajectory};
@@ -110,14 +110,41 @@ pub struct FlightReport {
     pub flown: Trajectory,
     pub outcome: Outcome,
     pub replans: Vec<ReplanRecord>,
-    /// Normalised time reached.
+    /// Normalised time at which the flight ended: 1 at the goal; for a failure where it
+    /// stopped (the failing decision's u0, or the first collision or limit violation on the
+    /// flown path).
     pub u_end: f64,
+    /// Length of the flown path inside the forest's square up to `u_end`, metres: the distance
+    /// `eval` divides by the failures (forest metres per failure).
+    pub forest_length_m: f64,
 }
 
-/// The straight, constant-speed initial plan start → goal at the cruise speed (SPEC §5).
+/// The straight, constant-speed initial plan start → goal at the cruise speed (SPEC §5), with
+/// [`ReplannerConfig::control_point_count`] control points for its length.
 pub fn initial_plan(cfg: &ReplannerConfig, forest: &Forest) -> Result<Trajectory, SplineError> {
-    let spline = BSpline::straight_line(cfg.degree, cfg.control_points, forest.start, forest.goal)?;
-    Trajectory::new(spline, (forest.goal - forest.start).norm() / cfg.v_cruise)
+    let length = (forest.goal - forest.start).norm();
+    let count = cfg.control_point_count(length);
+    let spline = BSpline::straight_line(cfg.degree, count, forest.start, forest.goal)?;
+    Trajectory::new(spline, length / cfg.v_cruise)
+}
+
+/// Steps of [`length_inside`]'s polyline: 1 cm on a 50 m path.
+const LENGTH_STEPS: usize = 5000;
+
+/// Length of `path` on [0, u_end] inside the forest's square, metres: the polyline through
+/// [`LENGTH_STEPS`] equal steps in u, each step counted when its midpoint is in the square.
+pub fn length_inside(path: &Trajectory, u_end: f64, forest: &Forest) -> Result<f64, SplineError> {
+    let steps = LENGTH_STEPS;
+    let mut previous = path.spline.point(0.0)?;
+    let mut inside = 0.0;
+    for k in 1..=steps {
+        let point = path.spline.point(u_end * k as f64 / steps as f64)?;
+        if forest.contains(0.5 * (previous + point)) {
+            inside += (point - previous).norm();
+        }
+        previous = point;
+    }
+    Ok(inside)
 }
 
 /// The vehicle flying its plan through a forest, sensing every δ seconds.
@@ -250,16 +277,20 @@ pub fn fly(
             }
         }
     };
-    let outcome = match failure {
-        Some(reason) => Outcome::Failure(reason),
-        None => verify_flown(cfg, &flight.plan, &forest.obstacles)?,
+    let (outcome, u_end) = match failure {
+        Some(reason) => (Outcome::Failure(reason), flight.u),
+        None => match first_failure_on(cfg, &flight.plan, &forest.obstacles)? {
+            Some((reason, u)) => (Outcome::Failure(reason), u),
+            None => (Outcome::Success, 1.0),
+        },
     };
     Ok(FlightReport {
         initial,
-        flown: flight.plan.clone(),
+        forest_length_m: length_inside(&flight.plan, u_end, forest)?,
+        flown: flight.plan,
         outcome,
         replans,
-        u_end: flight.u,
+        u_end,
     })
 }
 
@@ -324,6 +355,17 @@ pub fn verify_flown(
     flown: &Trajectory,
     obstacles: &[Obstacle],
 ) -> Result<Outcome, SplineError> {
+    let failure = first_failure_on(cfg, flown, obstacles)?;
+    Ok(failure.map_or(Outcome::Success, |(reason, _)| Outcome::Failure(reason)))
+}
+
+/// [`verify_flown`]'s failure with the parameter u where the flown path first collides or, when
+/// it never does, first breaks a limit.
+fn first_failure_on(
+    cfg: &ReplannerConfig,
+    flown: &Trajectory,
+    obstacles: &[Obstacle],
+) -> Result<Option<(FailureReason, f64)>, SplineError> {
     let dense = 4 * cfg.samples_per_span;
     let tolerance = Tolerance {
         clearance: CLEARANCE_TOLERANCE,
@@ -338,10 +380,10 @@ pub fn verify_flown(
         cfg.clearance() - CLEARANCE_TOLERANCE,
         dense,
     )?;
-    if !hits.is_empty() {
-        return Ok(Outcome::Failure(FailureReason::Collision));
+    if let Some(&(_, u)) = hits.first() {
+        return Ok(Some((FailureReason::Collision, u)));
     }
-    let verdict = check_plan(
+    let violation = first_violation(
         flown,
         (0.0, 1.0),
         &[],
@@ -350,8 +392,5 @@ pub fn verify_flown(
         dense,
         tolerance,
     )?;
-    Ok(match verdict {
-        Verdict::Accepted => Outcome::Success,
-        _ => Outcome::Failure(FailureReason::ConstraintViolation),
-    })
+    Ok(violation.map(|(_, u)| (FailureReason::ConstraintViolation, u)))
 }

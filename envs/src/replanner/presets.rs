@@ -98,8 +98,10 @@ pub struct ReplannerConfig {
     pub preset: Preset,
     /// Spline degree p (6: C⁴ and jerk continuity, §3.3.1).
     pub degree: usize,
-    /// Control points of the initial straight plan.
-    pub control_points: usize,
+    /// Knot spans per metre of the initial straight plan: a flight of L metres starts as a
+    /// spline of p + ⌈L · k⌉ control points ([`ReplannerConfig::control_point_count`]), so each
+    /// knot span is at most 1/k metres long whatever the crossing's length.
+    pub control_points_per_metre: f64,
     /// Adjacent control points the action relocates (1 in the thesis; SPEC §8).
     pub relocated_points: usize,
     /// Speed band [v_min, v_max], m/s (3.41).
@@ -146,7 +148,7 @@ impl ReplannerConfig {
         Self {
             preset: Preset::Thesis,
             degree: 6,
-            control_points: 16,
+            control_points_per_metre: 0.5,
             relocated_points: 1,
             v_min: 8.5,
             v_max: 11.0,
@@ -162,15 +164,14 @@ impl ReplannerConfig {
             safety_margin: 0.10,
             latency_budget_s: 0.005,
             forest: ForestConfig {
-                arena_side: 20.0,
+                side: 20.0,
                 density: 0.1,
                 radius_range: (0.15, 0.35),
-                min_start_goal_distance: 16.0,
-                keep_clear: 1.5,
-                start_view: Sensor {
-                    fov_deg: 20.0,
-                    range: 4.0,
-                },
+                min_chord: 16.0,
+                // The sensor's range and 1 m more: the first obstacle is sensed at full range.
+                run_up: 5.0,
+                // (p + 1) / k = 14 m, and 1 m more (docs/replanner.md, "Run-out").
+                run_out: 15.0,
             },
             infeasible_reward: -10.0,
             action_bound: 0.5,
@@ -196,7 +197,15 @@ impl ReplannerConfig {
         cfg.sensor.range = 10.0;
         cfg.j_max = 200.0;
         cfg.relocated_points = 3;
+        cfg.forest.run_up = 11.0;
         cfg
+    }
+
+    /// Control points of the initial straight plan over `length` metres: p + ⌈length · k⌉
+    /// (k = [`ReplannerConfig::control_points_per_metre`]), and at least 2p + 2.
+    pub fn control_point_count(&self, length: f64) -> usize {
+        let spans = (length.max(0.0) * self.control_points_per_metre).ceil() as usize;
+        (self.degree + spans).max(2 * self.degree + 2)
     }
 
     /// The required distance between a trajectory point and an obstacle's edge:
@@ -245,13 +254,40 @@ impl ReplannerConfig {
             ("sensor.fov_deg", self.sensor.fov_deg),
             ("sensor.range", self.sensor.range),
             ("latency_budget_s", self.latency_budget_s),
-            ("forest.arena_side", self.forest.arena_side),
             ("action_bound", self.action_bound),
+            ("control_points_per_metre", self.control_points_per_metre),
         ];
         for (field, value) in positive {
             if !(value.is_finite() && value > 0.0) {
-                return Err(ConfigError { field, value });
+                return Err(ConfigError::new(field, value, "must be finite and positive"));
             }
+        }
+        self.forest.validate().map_err(|e| ConfigError {
+            field: forest_field(e.field),
+            value: e.value,
+            requirement: e.requirement.to_string(),
+        })?;
+        let sensed_from = self.sensor.range + self.forest.radius_range.1;
+        if self.forest.run_up < sensed_from {
+            return Err(ConfigError {
+                field: "forest.run_up",
+                value: self.forest.run_up,
+                requirement: format!(
+                    "must be at least the sensor range plus the largest obstacle radius \
+                     ({sensed_from} m), so that nothing is sensed at the start"
+                ),
+            });
+        }
+        let support = (self.degree + 1) as f64 / self.control_points_per_metre;
+        if self.forest.run_out < support {
+            return Err(ConfigError {
+                field: "forest.run_out",
+                value: self.forest.run_out,
+                requirement: format!(
+                    "must be at least (degree + 1) / control_points_per_metre ({support} m), so \
+                     that the last degree + 1 control points act outside the square"
+                ),
+            });
         }
         let checks = [
             (
@@ -260,19 +296,9 @@ impl ReplannerConfig {
                 self.v_cruise >= self.v_min && self.v_cruise <= self.v_max,
             ),
             (
-                "forest.density",
-                self.forest.density,
-                self.forest.density >= 0.0 && self.forest.density.is_finite(),
-            ),
-            (
                 "degree",
                 self.degree as f64,
                 (1..=crate::bspline::MAX_DEGREE).contains(&self.degree),
-            ),
-            (
-                "control_points",
-                self.control_points as f64,
-                self.control_points >= 2 * self.degree + 2,
             ),
             (
                 "relocated_points",
@@ -303,7 +329,7 @@ impl ReplannerConfig {
         ];
         for (field, value, ok) in checks {
             if !ok {
-                return Err(ConfigError { field, value });
+                return Err(ConfigError::new(field, value, "is out of range"));
             }
         }
         Ok(())
@@ -312,10 +338,36 @@ impl ReplannerConfig {
 
 /// A configuration field with an unusable value.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("replanner config field `{field}` has an invalid value {value}")]
+#[error("replanner config field `{field}` has an invalid value {value}: {requirement}")]
 pub struct ConfigError {
     pub field: &'static str,
     pub value: f64,
+    /// What the value must be.
+    pub requirement: String,
+}
+
+impl ConfigError {
+    fn new(field: &'static str, value: f64, requirement: &str) -> Self {
+        Self {
+            field,
+            value,
+            requirement: requirement.to_string(),
+        }
+    }
+}
+
+/// The replanner configuration's name of a [`ForestConfig`] field.
+fn forest_field(field: &'static str) -> &'static str {
+    match field {
+        "side" => "forest.side",
+        "density" => "forest.density",
+        "radius_range.0" => "forest.radius_range.0",
+        "radius_range.1" => "forest.radius_range.1",
+        "min_chord" => "forest.min_chord",
+        "run_up" => "forest.run_up",
+        "run_out" => "forest.run_out",
+        other => other,
+    }
 }
 
 #[cfg(test)]
@@ -333,9 +385,13 @@ mod tests {
         d_as_t.sensor.range = t.sensor.range;
         d_as_t.j_max = t.j_max;
         d_as_t.relocated_points = t.relocated_points;
+        d_as_t.control_points_per_metre = t.control_points_per_metre;
+        // The run-up follows the sensor range (at least range + largest radius).
+        d_as_t.forest.run_up = t.forest.run_up;
+        d_as_t.forest.run_out = t.forest.run_out;
         assert_eq!(
             d_as_t, t,
-            "default may change only jerk, sensor range, relocated points"
+            "default may change only jerk, sensor range, relocated points, control-point density"
         );
     }
 
