@@ -14,6 +14,7 @@ use knotfly_policies::{Heuristic, Oracle, OracleConfig, OracleObjective, SmoothH
 fn config(relocated: usize) -> ReplannerConfig {
     let mut cfg = ReplannerConfig::thesis();
     cfg.sensor.range = 10.0;
+    cfg.forest.run_up = 11.0;
     cfg.j_max = 200.0;
     cfg.relocated_points = relocated;
     cfg

@@ -2,13 +2,14 @@
 //! "Calibration"): flight success and forest metres per failure of several relocators as the
 //! values a preset may change vary.
 //!
-//!     cargo run --release --example calibrate -- grid PRESET AGENTS FLIGHTS SEED RANGES JERKS RELOCATED DENSITIES [RHO]
+//!     cargo run --release --example calibrate -- grid PRESET AGENTS FLIGHTS SEED RANGES JERKS RELOCATED DENSITIES [RHO [BOUND]]
 //!     cargo run --release --example calibrate -- run-out PRESET AGENTS FLIGHTS SEED EXTRAS
 //!     cargo run --release --example calibrate -- failures PRESET FLIGHTS SEED
 //!
 //! Lists are comma-separated. AGENTS are `smooth` (the smooth push), `heuristic`, `oracle` and
 //! `margin` (the margin oracle); RANGES are sensor ranges (m), JERKS jerk limits (m/s³),
-//! RELOCATED relocated control points, DENSITIES control points per metre. The run-up follows
+//! RELOCATED relocated control points, DENSITIES control points per metre, BOUND the action
+//! bound (m; not a value a preset may change: it shows what the search space caps). The run-up follows
 //! the range (range + 1 m) and the run-out the density ((p + 1) / k + 1 m), as in the presets.
 //! `run-out` lengthens the preset's run-out by each of EXTRAS metres; `failures` lists where the
 //! oracle's failing decisions happen.
@@ -139,6 +140,9 @@ fn grid(args: &[String]) {
     let rho: f64 = args
         .get(10)
         .map_or(base.forest.density, |_| one(args, 10, "RHO"));
+    let bound: f64 = args
+        .get(11)
+        .map_or(base.action_bound, |_| one(args, 11, "BOUND"));
     header("range, j_max, m, points/m", &agents);
     for &k in &densities {
         for &range in &ranges {
@@ -150,6 +154,7 @@ fn grid(args: &[String]) {
                     cfg.relocated_points = m;
                     cfg.control_points_per_metre = k;
                     cfg.forest.density = rho;
+                    cfg.action_bound = bound;
                     let cfg = with_run_lengths(cfg);
                     let label = format!("{range} m, {j_max}, {m}, {k}");
                     row(&label, &cfg, &agents, flights, seed);

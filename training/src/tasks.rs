@@ -65,7 +65,9 @@ impl Task {
             ),
             Task::Replanner => (
                 PpoConfig {
-                    total_steps: 307_200,
+                    // 102,400 steps: the forest crossing's episodes (a 20 m sensor, 8 relocated points)
+                    // cost about 3× the first world's to draw (docs/replanner.md, "Trained policies").
+                    total_steps: 102_400,
                     num_envs: 32,
                     num_steps: 64,
                     num_minibatches: 4,

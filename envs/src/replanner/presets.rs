@@ -1,6 +1,6 @@
 //! The replanner's numbers: every limit, size and weight of SPEC §5 in one struct, and the two
 //! presets `thesis` (the thesis's numbers, unchanged) and `default` (the thesis's numbers with
-//! the changes that make the task solvable, each justified by a measurement in the README).
+//! the changes that make the task solvable, each justified by a measurement in docs/replanner.md, "Calibration").
 
 use crate::forest::{ForestConfig, Sensor};
 use serde::{Deserialize, Serialize};
@@ -143,7 +143,7 @@ impl ReplannerConfig {
     /// Every number the thesis states (§3.5.1: v ∈ [8.5, 11] m/s, a ≤ 15 m/s², j ≤ 50 m/s³;
     /// §3.5: 20° / 4 m sensor; §3.3.1: p = 6; one relocated control point). What it leaves open
     /// is set once here: tilt 60° (15 m/s² alone needs 57°) and the control-point count
-    /// (calibrated in the README, Fig. 3.9).
+    /// (calibrated in docs/replanner.md, Fig. 3.9).
     pub fn thesis() -> Self {
         Self {
             preset: Preset::Thesis,
@@ -190,14 +190,16 @@ impl ReplannerConfig {
         }
     }
 
-    /// The thesis preset with the changes that make the forest solvable (README, calibration).
+    /// The thesis preset with the changes that make the forest crossing most solvable (docs/replanner.md,
+    /// "Calibration": range 20 m, j_max 200 m/s³, 8 relocated points).
     pub fn default_preset() -> Self {
         let mut cfg = Self::thesis();
         cfg.preset = Preset::Default;
-        cfg.sensor.range = 10.0;
+        cfg.sensor.range = 20.0;
         cfg.j_max = 200.0;
-        cfg.relocated_points = 3;
-        cfg.forest.run_up = 11.0;
+        cfg.relocated_points = 8;
+        // The sensor's range and 1 m more, as in the thesis preset.
+        cfg.forest.run_up = 21.0;
         cfg
     }
 
