@@ -175,11 +175,20 @@ fn summary_json_has_the_spec_fields_and_adds_up() {
     for f in &flights {
         // A flight that reaches the goal crosses the whole chord, dodging a little; a failed
         // one stops short of the exit.
-        let (flown, chord) = (f.report.forest_length_m, (f.forest.exit - f.forest.entry).norm());
+        let (flown, chord) = (
+            f.report.forest_length_m,
+            (f.forest.exit - f.forest.entry).norm(),
+        );
         if f.report.outcome == Outcome::Success {
-            assert!(flown > chord - 0.01 && flown < 1.1 * chord, "{flown} vs {chord}");
+            assert!(
+                flown > chord - 0.01 && flown < 1.1 * chord,
+                "{flown} vs {chord}"
+            );
         } else {
-            assert!(flown < 1.1 * chord && f.report.u_end < 1.0, "{flown} vs {chord}");
+            assert!(
+                flown < 1.1 * chord && f.report.u_end < 1.0,
+                "{flown} vs {chord}"
+            );
         }
     }
     assert_eq!(

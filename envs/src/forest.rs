@@ -417,7 +417,10 @@ mod tests {
         for seed in 0..50 {
             let a = config().sample(&mut StdRng::seed_from_u64(seed));
             let b = long.sample(&mut StdRng::seed_from_u64(seed));
-            assert_eq!((&a.obstacles, a.entry, a.exit), (&b.obstacles, b.entry, b.exit));
+            assert_eq!(
+                (&a.obstacles, a.entry, a.exit),
+                (&b.obstacles, b.entry, b.exit)
+            );
             assert!((b.distance_to_square(b.start) - 12.0).abs() < 1e-9);
         }
     }

@@ -574,7 +574,10 @@ fn nothing_is_within_the_sensor_range_of_the_start() {
         for forest in crossings(&cfg, 300) {
             for o in &forest.obstacles {
                 let gap = (o.center - forest.start).norm() - o.radius;
-                assert!(gap > cfg.sensor.range, "{preset}: an obstacle {gap} m from the start");
+                assert!(
+                    gap > cfg.sensor.range,
+                    "{preset}: an obstacle {gap} m from the start"
+                );
             }
             // And the flight senses nothing on its first tick.
             let mut flight = Flight::new(&cfg, &forest).unwrap();
@@ -599,7 +602,10 @@ fn the_last_control_points_act_outside_the_square() {
             for k in 0..=200 {
                 let u = from + (1.0 - from) * k as f64 / 200.0;
                 let point = spline.point(u).unwrap();
-                assert!(forest.distance_to_square(point) > 0.0, "{preset}: u {u} inside");
+                assert!(
+                    forest.distance_to_square(point) > 0.0,
+                    "{preset}: u {u} inside"
+                );
             }
             for q in &spline.control_points()[n - p..] {
                 assert!(forest.distance_to_square(*q) > 0.0);
@@ -615,7 +621,10 @@ fn the_last_control_points_act_outside_the_square() {
 fn chords_are_at_least_the_minimum_and_shared_by_the_presets() {
     let (thesis, default) = (Preset::Thesis.config(), Preset::Default.config());
     assert_ne!(thesis.forest.run_up, default.forest.run_up);
-    for (a, b) in crossings(&thesis, 300).into_iter().zip(crossings(&default, 300)) {
+    for (a, b) in crossings(&thesis, 300)
+        .into_iter()
+        .zip(crossings(&default, 300))
+    {
         assert!((a.exit - a.entry).norm() >= thesis.forest.min_chord);
         assert_eq!(a.obstacles, b.obstacles);
         assert_eq!((a.entry, a.exit), (b.entry, b.exit));
@@ -652,7 +661,10 @@ fn bad_world_parameters_are_refused_by_name() {
         cfg.validate().unwrap_err().field
     };
     assert_eq!(refused(|c| c.forest.run_up = -1.0), "forest.run_up");
-    assert_eq!(refused(|c| c.forest.run_up = c.sensor.range), "forest.run_up");
+    assert_eq!(
+        refused(|c| c.forest.run_up = c.sensor.range),
+        "forest.run_up"
+    );
     assert_eq!(refused(|c| c.forest.min_chord = 30.0), "forest.min_chord");
     assert_eq!(refused(|c| c.forest.run_out = 1.0), "forest.run_out");
     assert_eq!(refused(|c| c.forest.side = f64::NAN), "forest.side");

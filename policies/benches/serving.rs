@@ -1,4 +1,4 @@
-//! Serving latency (issue 5): `cargo bench -p knotfly-policies --bench serving`.
+//! Serving latency: `cargo bench -p knotfly-policies --bench serving`.
 //!
 //! * `inference/*`: one observation through a shipped policy on the fast path
 //!   ([`FastPolicy::act_into`]) and, for scale, Burn's forward ([`Policy::act`]).
@@ -190,6 +190,7 @@ fn replan(c: &mut Criterion) {
         return;
     };
     let mut obs = vec![0.0f32; cfg.observation_dim()];
+    let zero = vec![0.0f32; cfg.action_dim()];
     let mut j = 0;
     let mut next_decision = || {
         j = (j + 1) % decisions.len();
@@ -205,14 +206,14 @@ fn replan(c: &mut Criterion) {
     c.bench_function("replan/stage/apply+check", |b| {
         b.iter(|| {
             let d = next_decision();
-            d.apply(&d.displacements(&[0.0; 6]))
+            d.apply(&d.displacements(&zero))
                 .and_then(|plan| d.score_plan(&plan))
         })
     });
     c.bench_function("search/evaluate-candidate", |b| {
         b.iter(|| {
             let d = next_decision();
-            d.evaluate(&d.displacements(&[0.0; 6]))
+            d.evaluate(&d.displacements(&zero))
         })
     });
     c.bench_function("search/sensitivities", |b| {
@@ -253,6 +254,7 @@ fn replan_rounds(rounds: usize) {
     let Ok(mut replanner) = Replanner::default_policy() else {
         return;
     };
+    eprintln!("{} scenarios × {rounds} rounds", scenarios.len());
     for _ in 0..rounds {
         for s in &scenarios {
             black_box(replanner.replan(&s.plan, s.u0, &s.sensed)).ok();

@@ -1,4 +1,4 @@
-//! The embedding API (issue 5): the shipped default policies load; `Replanner::replan` never
+//! The embedding API: the shipped default policies load; `Replanner::replan` never
 //! panics and never returns a plan that an independent, denser check rejects, for random splines,
 //! times and obstacles (on the vehicle, behind it, on the plan, none); non-finite input is a
 //! typed error; `Tracker::command` builds its observation exactly as the training environment
@@ -60,11 +60,12 @@ fn a_checkpoint_of_the_wrong_task_is_refused() {
     assert!(err.contains("replanner"), "{err}");
 }
 
-/// A straight plan along x at ≈ 9.75 m/s, the preset's shape.
+/// A straight 40 m plan along x at 9.75 m/s, with the `default` preset's knot spacing.
 fn straight_plan() -> Trajectory {
+    let count = Preset::Default.config().control_point_count(40.0);
     let spline =
-        BSpline::straight_line(6, 16, Point::new(0.0, 0.0), Point::new(20.0, 0.0)).unwrap();
-    Trajectory::new(spline, 20.0 / 9.75).unwrap()
+        BSpline::straight_line(6, count, Point::new(0.0, 0.0), Point::new(40.0, 0.0)).unwrap();
+    Trajectory::new(spline, 40.0 / 9.75).unwrap()
 }
 
 #[test]
@@ -72,7 +73,7 @@ fn an_obstacle_ahead_is_dodged_with_a_checked_plan() {
     let plan = straight_plan();
     // Its inflated disc reaches 5 cm over the plan: a small dodge is enough.
     let sensed = [Obstacle {
-        center: Point::new(8.0, 0.5),
+        center: Point::new(16.0, 0.5),
         radius: 0.3,
     }];
     let mut replanner = Replanner::heuristic(Preset::Default);
@@ -81,7 +82,8 @@ fn an_obstacle_ahead_is_dodged_with_a_checked_plan() {
             plan: new,
             relocation,
         } => {
-            assert_eq!(relocation.moved.len(), 3);
+            let m = Preset::Default.config().relocated_points;
+            assert_eq!(relocation.moved.len(), m);
             assert!(relocation.evaluation.clearance_margin >= 0.0);
             assert!(relocation.evaluation.limits_margin >= 0.0);
             assert!(relocation.inserted_knot > 0.1);

@@ -47,7 +47,13 @@ pub fn plot_flight(
         .x_desc("x [m]")
         .y_desc("y [m]")
         .draw()?;
-    let square = vec![(0.0, 0.0), (side, 0.0), (side, side), (0.0, side), (0.0, 0.0)];
+    let square = vec![
+        (0.0, 0.0),
+        (side, 0.0),
+        (side, side),
+        (0.0, side),
+        (0.0, 0.0),
+    ];
     chart
         .draw_series(std::iter::once(PathElement::new(square, BLACK)))?
         .label("forest square")
@@ -68,7 +74,9 @@ pub fn plot_flight(
             Some(Polygon::new(wedge, sector.mix(0.15).filled()))
         }))?
         .label("sensor sector at each replan")
-        .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 16, y + 5)], sector.mix(0.3).filled()));
+        .legend(move |(x, y)| {
+            Rectangle::new([(x, y - 5), (x + 16, y + 5)], sector.mix(0.3).filled())
+        });
     let sensed: Vec<_> = flight
         .report
         .replans

@@ -65,15 +65,17 @@ impl Task {
             ),
             Task::Replanner => (
                 PpoConfig {
-                    // 102,400 steps: the forest crossing's episodes (a 20 m sensor, 8 relocated points)
-                    // cost about 3× the first world's to draw (docs/replanner.md, "Trained policies").
-                    total_steps: 102_400,
+                    // A crossing's repair episode costs about 3 ms to draw (a 20 m sensor, 8
+                    // relocated points), so this is ≈ 15 min on 2 cores; 102,400 steps fly 5 points
+                    // fewer of the forests (docs/experiments.md).
+                    total_steps: 307_200,
                     num_envs: 32,
                     num_steps: 64,
                     num_minibatches: 4,
-                    // σ = e⁻⁴ ≈ 0.018 of the 0.5 m action bound (≈ 1 cm): feasible relocations
-                    // are centimetre-precise, and wider exploration makes most samples infeasible.
-                    log_std_init: -4.0,
+                    // σ = e⁻² ≈ 0.14 of the 0.5 m action bound (≈ 7 cm): in the forest crossing a
+                    // repair needs decimetres, and e⁻⁴ (≈ 1 cm, the first world's choice) explores
+                    // too little (docs/experiments.md).
+                    log_std_init: -2.0,
                     ..PpoConfig::default()
                 },
                 evaluation,

@@ -89,19 +89,27 @@ fn config_values_train_cannot_use() {
         ),
         (
             "[env.replanner_forest]\nrun_up = -1\n",
-            &["replanner config field `forest.run_up` has an invalid value -1: must be finite and non-negative"],
+            &[
+                "replanner config field `forest.run_up` has an invalid value -1: must be finite and non-negative",
+            ],
         ),
         (
             "[env.replanner_forest]\nmin_chord = 30\n",
-            &["`forest.min_chord` has an invalid value 30: must be positive and shorter than the square's diagonal"],
+            &[
+                "`forest.min_chord` has an invalid value 30: must be positive and shorter than the square's diagonal",
+            ],
         ),
         (
             "[env.replanner_forest]\nrun_up = 5\n",
-            &["`forest.run_up` has an invalid value 5: must be at least the sensor range plus the largest obstacle radius"],
+            &[
+                "`forest.run_up` has an invalid value 5: must be at least the sensor range plus the largest obstacle radius",
+            ],
         ),
         (
             "[env.replanner_forest]\nrun_out = 2\n",
-            &["`forest.run_out` has an invalid value 2: must be at least (degree + 1) / control_points_per_metre"],
+            &[
+                "`forest.run_out` has an invalid value 2: must be at least (degree + 1) / control_points_per_metre",
+            ],
         ),
         (
             "[env.replanner_forest]\nrunup = 12\n",

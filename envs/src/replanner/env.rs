@@ -14,8 +14,11 @@
 //!
 //! * **Repair** (beyond the thesis): one-decision episodes among the decisions whose action
 //!   origin the check rejects, for a *repair* policy, which the flight only asks where the origin
-//!   fails ([`super::flight::Relocator`] impls in `knotfly-policies`). The observation is the
-//!   usual one followed by the repair block ([`observation::write_repair`]).
+//!   fails ([`super::flight::Relocator`] impls in `knotfly-policies`). `reset` flies a forest as
+//!   a repair policy's flight does until then: every decision whose origin the check accepts
+//!   flies the origin, and the first one it rejects is the episode. So the policy trains on the
+//!   decisions it is asked in flight, after earlier dodges too, not only on first conflicts. The
+//!   observation is the usual one followed by the repair block ([`observation::write_repair`]).
 //!
 //! Forests whose first conflict leaves no control point the safety rule lets move are redrawn: no
 //! action could matter there. With density 0 (or after 64 forests with no usable conflict) one
@@ -120,6 +123,14 @@ impl ReplannerEnv {
     /// whose action origin the check rejects (drawn on the environment's own stream), with its
     /// observation written into `self.observation`.
     fn draw_episode(&mut self) -> (Flight, Decision) {
+        if self.kind == EpisodeKind::Repair {
+            for _ in 0..64 {
+                let forest = self.cfg.sample_forest(&mut self.rng);
+                if let Some(episode) = self.first_rejected_origin(&forest) {
+                    return episode;
+                }
+            }
+        }
         loop {
             let (flight, d) = self.draw_decision();
             let (base, block) = self.observation.split_at_mut(self.cfg.observation_dim());
@@ -133,6 +144,26 @@ impl ReplannerEnv {
                 return (flight, d);
             }
         }
+    }
+
+    /// Flies `forest` flying the action origin wherever the check accepts it, up to the first
+    /// decision it rejects, with that decision's observation and repair block written; `None`
+    /// when the flight reaches the goal (or gives up) first.
+    fn first_rejected_origin(&mut self, forest: &Forest) -> Option<(Flight, Decision)> {
+        let mut flight = Flight::new(&self.cfg, forest).ok()?;
+        for _ in 0..self.cfg.max_replans_per_flight {
+            let d = next_decision(&self.cfg, &mut flight).ok()??;
+            match d.origin_check() {
+                Ok((plan, e)) if e.is_feasible() => flight.set_plan(plan),
+                _ => {
+                    let (base, block) = self.observation.split_at_mut(self.cfg.observation_dim());
+                    observation::write(&d, &self.cfg, base);
+                    observation::write_repair(&d, block).ok()?;
+                    return Some((flight, d));
+                }
+            }
+        }
+        None
     }
 
     fn draw_decision(&mut self) -> (Flight, Decision) {

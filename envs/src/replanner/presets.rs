@@ -261,7 +261,11 @@ impl ReplannerConfig {
         ];
         for (field, value) in positive {
             if !(value.is_finite() && value > 0.0) {
-                return Err(ConfigError::new(field, value, "must be finite and positive"));
+                return Err(ConfigError::new(
+                    field,
+                    value,
+                    "must be finite and positive",
+                ));
             }
         }
         self.forest.validate().map_err(|e| ConfigError {
