@@ -270,13 +270,20 @@ impl Sensor {
     /// True when any part of the obstacle's disc lies inside the sector with its apex at
     /// `position`, centred on the direction of `velocity`. A zero velocity senses nothing.
     pub fn senses(&self, position: Point, velocity: Point, obstacle: &Obstacle) -> bool {
+        let rel = obstacle.center - position;
+        // The sector lies inside the disc of radius `range` about its apex, so a disc whose
+        // centre is farther than range + radius (with a margin far above rounding) cannot touch
+        // it: most of a forest, at a fraction of the sector test's cost.
+        let reach = self.range + obstacle.radius + 1e-9;
+        if rel.norm_squared() > reach * reach {
+            return false;
+        }
         let speed = velocity.norm();
         if speed <= 0.0 || !speed.is_finite() {
             return false;
         }
         let forward = velocity / speed;
         let left = Point::new(-forward.y, forward.x);
-        let rel = obstacle.center - position;
         // Obstacle centre in the sensor frame: x forward, y left.
         let local = Point::new(rel.dot(&forward), rel.dot(&left));
         distance_to_sector(local, 0.5 * self.fov_deg.to_radians(), self.range) < obstacle.radius
