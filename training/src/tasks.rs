@@ -65,8 +65,8 @@ impl Task {
             ),
             Task::Replanner => (
                 PpoConfig {
-                    // A crossing's repair episode costs about 3 ms to draw (a 20 m sensor, 8
-                    // relocated points), so this is ≈ 15 min on 2 cores; 102,400 steps fly 5 points
+                    // A crossing's repair episode costs about 1.3 ms to draw (a 20 m sensor, 8
+                    // relocated points), so this is ≈ 8 min on 2 cores; 102,400 steps fly 5 points
                     // fewer of the forests (docs/experiments.md).
                     total_steps: 307_200,
                     num_envs: 32,
