@@ -42,7 +42,7 @@ impl Obstacle {
     }
 }
 
-/// How forests and crossings are drawn (SPEC §5, "World"; docs/replanner.md).
+/// How forests and crossings are drawn (docs/replanner.md, "World").
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ForestConfig {
     /// Side of the square forest [0, side]², metres.

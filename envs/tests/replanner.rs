@@ -559,7 +559,7 @@ fn repair_episodes_are_the_decisions_whose_origin_is_rejected() {
     }
 }
 
-// The forest crossing (SPEC §5, "World"; docs/replanner.md).
+// The forest crossing (docs/replanner.md, "World").
 
 fn crossings(cfg: &ReplannerConfig, count: u64) -> Vec<knotfly_envs::forest::Forest> {
     (0..count)
