@@ -189,8 +189,8 @@ fn fold(values: &[f64], pick: fn(f64, f64) -> f64) -> f64 {
     values.iter().copied().reduce(pick).unwrap_or(0.0)
 }
 
-/// The sensor's sector (docs/replanner.md, "World") from the vehicle's position on `plan` at `u`, looking along
-/// its velocity, as a polygon.
+/// The sensor's sector (docs/replanner.md, "World") from the vehicle's position on `plan` at
+/// `u`, looking along its velocity, as a polygon.
 fn sensor_sector(cfg: &ReplannerConfig, plan: &Trajectory, u: f64) -> Option<Vec<(f64, f64)>> {
     let mut state = [knotfly_envs::bspline::Point::zeros(); 2];
     plan.state_at(u, &mut state).ok()?;

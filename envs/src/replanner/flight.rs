@@ -18,7 +18,7 @@ use super::conflict::{conflict_group, conflicts};
 use super::constraints::{Tolerance, first_violation, plan_yaw};
 use super::replan::{Relocation, ReplanError, ReplanOutcome, replan};
 use super::{Decision, ReplannerConfig, Verdict};
-use crate::bspline::{BSpline, Point, SplineError, Trajectory};
+use crate::bspline::{BSpline, Point, SplineError, SplineEvaluator, Trajectory};
 use crate::forest::{Forest, Obstacle};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -119,7 +119,7 @@ pub struct FlightReport {
     pub forest_length_m: f64,
 }
 
-/// The straight, constant-speed initial plan start → goal at the cruise speed (SPEC §5), with
+/// The straight, constant-speed initial plan start → goal at the cruise speed, with
 /// [`ReplannerConfig::control_point_count`] control points for its length.
 pub fn initial_plan(cfg: &ReplannerConfig, forest: &Forest) -> Result<Trajectory, SplineError> {
     let length = (forest.goal - forest.start).norm();
@@ -135,10 +135,12 @@ const LENGTH_STEPS: usize = 5000;
 /// [`LENGTH_STEPS`] equal steps in u, each step counted when its midpoint is in the square.
 pub fn length_inside(path: &Trajectory, u_end: f64, forest: &Forest) -> Result<f64, SplineError> {
     let steps = LENGTH_STEPS;
-    let mut previous = path.spline.point(0.0)?;
+    // Consecutive steps share a knot span: the evaluator keeps its polynomial.
+    let mut curve = SplineEvaluator::new(&path.spline);
+    let mut previous = curve.point(0.0)?;
     let mut inside = 0.0;
     for k in 1..=steps {
-        let point = path.spline.point(u_end * k as f64 / steps as f64)?;
+        let point = curve.point(u_end * k as f64 / steps as f64)?;
         if forest.contains(0.5 * (previous + point)) {
             inside += (point - previous).norm();
         }

@@ -1,6 +1,7 @@
 //! The replanner's numbers: every limit, size and weight of SPEC §5 in one struct, and the two
 //! presets `thesis` (the thesis's numbers, unchanged) and `default` (the thesis's numbers with
-//! the changes that make the task solvable, each justified by a measurement in docs/replanner.md, "Calibration").
+//! the changes that make the task solvable, each justified by a measurement in
+//! docs/replanner.md, "Calibration").
 
 use crate::forest::{ForestConfig, Sensor};
 use serde::{Deserialize, Serialize};
@@ -190,8 +191,8 @@ impl ReplannerConfig {
         }
     }
 
-    /// The thesis preset with the changes that make the forest crossing most solvable (docs/replanner.md,
-    /// "Calibration": range 20 m, j_max 200 m/s³, 8 relocated points).
+    /// The thesis preset with the changes that make the forest crossing most solvable
+    /// (docs/replanner.md, "Calibration": range 20 m, j_max 200 m/s³, 8 relocated points).
     pub fn default_preset() -> Self {
         let mut cfg = Self::thesis();
         cfg.preset = Preset::Default;
