@@ -7,9 +7,9 @@ use knotfly::envs::bspline::{BSpline, Point, Trajectory};
 use knotfly::envs::forest::Obstacle;
 use knotfly::envs::replanner::constraints::{Tolerance, check_plan, plan_yaw};
 use knotfly::envs::replanner::{Limits, Outcome, Preset, Verdict};
-use knotfly_training::evaluate::ReplannerAgent;
-use knotfly_training::evaluate::evaluate_replanner;
-use knotfly_training::report::{ReplannerSummary, trace_lines};
+use knotfly_training::replanner::eval::ReplannerAgent;
+use knotfly_training::replanner::eval::evaluate_replanner;
+use knotfly_training::replanner::report::{ReplannerSummary, trace_lines};
 use serde_json::Value;
 
 fn numbers(v: &Value) -> Vec<f64> {

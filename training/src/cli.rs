@@ -19,12 +19,14 @@ pub enum EvalTask {
     Replanner(ReplannerArgs),
     /// Monte-Carlo trajectory tracking by LQR/LQI baselines (thesis §4.5, Table 4.3).
     #[command(allow_negative_numbers = true)]
-    Tracker(crate::tracker_eval::TrackerArgs),
+    Tracker(TrackerArgs),
     /// Pendulum-v1 episodes under a trained policy's deterministic actions.
     #[command(allow_negative_numbers = true)]
     Pendulum(PendulumArgs),
     /// Print a checkpoint's deterministic action for one observation.
     Act(ActArgs),
+    /// Re-evaluate the shipped policies and every baseline and write docs/results.md.
+    Report(ReportArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -78,12 +80,14 @@ impl ReplannerPolicy {
         self.agent().name()
     }
 
-    pub fn agent(self) -> crate::evaluate::ReplannerAgent<'static> {
+    pub fn agent(self) -> crate::replanner::eval::ReplannerAgent<'static> {
         match self {
-            ReplannerPolicy::Heuristic => crate::evaluate::ReplannerAgent::Heuristic,
-            ReplannerPolicy::SmoothHeuristic => crate::evaluate::ReplannerAgent::SmoothHeuristic,
-            ReplannerPolicy::Oracle => crate::evaluate::ReplannerAgent::Oracle,
-            ReplannerPolicy::MarginOracle => crate::evaluate::ReplannerAgent::MarginOracle,
+            ReplannerPolicy::Heuristic => crate::replanner::eval::ReplannerAgent::Heuristic,
+            ReplannerPolicy::SmoothHeuristic => {
+                crate::replanner::eval::ReplannerAgent::SmoothHeuristic
+            }
+            ReplannerPolicy::Oracle => crate::replanner::eval::ReplannerAgent::Oracle,
+            ReplannerPolicy::MarginOracle => crate::replanner::eval::ReplannerAgent::MarginOracle,
         }
     }
 }
@@ -121,6 +125,73 @@ pub struct ReplannerArgs {
     /// Which episode --plot draws.
     #[arg(long, default_value_t = 0)]
     pub plot_episode: u64,
+}
+
+/// `eval tracker` options.
+#[derive(Debug, clap::Args)]
+pub struct TrackerArgs {
+    /// Controllers to compare on the same trajectories (repeat, or a comma list; `--policy` is
+    /// SPEC §10's name for it). Default: lqr, lqi and lqr-attitude, plus the shipped default policy
+    /// (policies/pretrained/tracker) when no --checkpoint is given.
+    #[arg(long, visible_alias = "policy", value_enum, value_delimiter = ',')]
+    pub controller: Vec<crate::tracker::eval::TrackerControllerKind>,
+    /// A checkpoint written by `train tracker`, flown on the same trajectories as the
+    /// controllers (row `ppo` of the table).
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Number of random trajectories.
+    #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u64).range(1..))]
+    pub episodes: u64,
+    /// Run seed: trajectory i is drawn from (seed, i).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Write the SPEC §10 summary: one object for one controller, an array of them for several.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Draw one trajectory (reference vs flown, and the error over time) as SVG.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Which episode --plot draws.
+    #[arg(long, default_value_t = 0)]
+    pub plot_episode: u64,
+    /// Fraction in (0, 1] of the drag-limited acceleration a_max(v) (4.15) the trajectories use
+    /// (1 = the thesis's limit).
+    #[arg(long, default_value_t = 1.0)]
+    pub limit_fraction: f64,
+    /// The roll and pitch command bound in degrees (30 = the thesis's). A what-if for the
+    /// classical controllers: a trained policy keeps the bound it was trained with only when
+    /// this is 30.
+    #[arg(long, default_value_t = 30.0)]
+    pub action_limit_deg: f64,
+}
+
+/// `eval report` options.
+#[derive(Debug, clap::Args)]
+pub struct ReportArgs {
+    /// A few episodes per evaluation (proves the command works; the numbers mean little).
+    #[arg(long)]
+    pub quick: bool,
+    /// Episodes per evaluation (default: 500, or 4 with --quick).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub episodes: Option<u64>,
+    /// Where the results document goes (default: docs/results.md, or
+    /// target/results-quick/results.md with --quick).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The README whose results block (between `<!-- results:begin -->` and
+    /// `<!-- results:end -->`) is regenerated; not touched with --quick unless given.
+    #[arg(long)]
+    pub readme: Option<PathBuf>,
+    /// The folder of recorded tables (one Markdown file each) included as they are.
+    #[arg(long, default_value = "docs/recorded")]
+    pub recorded: PathBuf,
+    /// Also write every evaluation's JSON summary (as `eval --json` writes it) into this folder.
+    #[arg(long)]
+    pub json_dir: Option<PathBuf>,
+    /// Re-run recorded tables that need training, and rewrite their files: a comma list of
+    /// `pendulum-training` (about 20 s on 2 cores).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub rerun: Vec<crate::results::Rerun>,
 }
 
 fn parse_preset(s: &str) -> Result<Preset, String> {

@@ -1,17 +1,19 @@
 //! # knotfly-training — the binaries and their reports
 //!
-//! `train` and `eval`: the command-line contract of SPEC §10 ([`cli`]), the tasks and their
-//! tuned defaults ([`tasks`]), the training run ([`train`]) with its TensorBoard logging and
-//! progress ([`logging`]), parallel Monte-Carlo evaluation ([`evaluate`]), the tables and JSON it
-//! prints and writes ([`report`]), per-replan traces, and SVG plots of a flight ([`plot`]); the
-//! tracker's evaluation and Table 4.3 ([`tracker_eval`]) and its plot ([`tracker_plot`]).
+//! `train` and `eval` (docs/cli.md): every argument ([`cli`]), the tasks and their tuned
+//! defaults ([`tasks`]), the training run ([`train`]) with its TensorBoard logging and progress
+//! ([`logging`]). Evaluation is by task, each with its Monte-Carlo runs, report and plot:
+//! [`replanner`], [`tracker`] and [`pendulum`]; [`act`] prints one action of a checkpoint, and
+//! [`results`] regenerates docs/results.md from all of them.
 
+pub mod act;
+pub mod checks;
 pub mod cli;
-pub mod evaluate;
 pub mod logging;
-pub mod plot;
-pub mod report;
+pub mod output;
+pub mod pendulum;
+pub mod replanner;
+pub mod results;
 pub mod tasks;
-pub mod tracker_eval;
-pub mod tracker_plot;
+pub mod tracker;
 pub mod train;

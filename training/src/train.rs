@@ -1,10 +1,12 @@
 //! The training run behind `train` (SPEC §10): PPO updates, logging, periodic held-out
 //! evaluation, and the `checkpoints/last` and `checkpoints/best` directories.
 
-use crate::evaluate::{ReplannerAgent, evaluate_episodes, evaluate_replanner};
 use crate::logging::RunLog;
+use crate::pendulum::evaluate_episodes;
+use crate::replanner::eval::{ReplannerAgent, evaluate_replanner};
 use crate::tasks::{EnvOptions, Task, TrainConfig};
-use crate::tracker_eval::{TrackerSummary, evaluate_tracker};
+use crate::tracker::eval::evaluate_tracker;
+use crate::tracker::report::TrackerSummary;
 use knotfly_agents::resume::TrainerState;
 use knotfly_agents::{Ppo, PpoError};
 use knotfly_envs::pendulum::{MAX_EPISODE_STEPS, Pendulum};
@@ -349,7 +351,7 @@ pub fn default_out_dir(task: Task) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::tracker_eval::Rms;
+    use crate::tracker::report::Rms;
 
     fn summary(rms_cm: f64, terminated: u64) -> TrackerSummary {
         TrackerSummary {

@@ -3,7 +3,7 @@
 //! vehicle's position, its sensor's sector and the inserted knot, and where a failed flight
 //! stopped and why.
 
-use crate::evaluate::EvaluatedFlight;
+use super::eval::EvaluatedFlight;
 use knotfly_envs::bspline::Trajectory;
 use knotfly_envs::replanner::{Outcome, ReplannerConfig};
 use plotters::prelude::*;

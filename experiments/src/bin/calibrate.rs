@@ -2,9 +2,9 @@
 //! "Calibration"): flight success and forest metres per failure of several relocators as the
 //! values a preset may change vary.
 //!
-//!     cargo run --release --example calibrate -- grid PRESET AGENTS FLIGHTS SEED RANGES JERKS RELOCATED DENSITIES [RHO [BOUND]]
-//!     cargo run --release --example calibrate -- run-out PRESET AGENTS FLIGHTS SEED EXTRAS
-//!     cargo run --release --example calibrate -- failures PRESET FLIGHTS SEED
+//!     cargo run --release -p knotfly-experiments --bin calibrate -- grid PRESET AGENTS FLIGHTS SEED RANGES JERKS RELOCATED DENSITIES [RHO [BOUND]]
+//!     cargo run --release -p knotfly-experiments --bin calibrate -- run-out PRESET AGENTS FLIGHTS SEED EXTRAS
+//!     cargo run --release -p knotfly-experiments --bin calibrate -- failures PRESET FLIGHTS SEED
 //!
 //! Lists are comma-separated. AGENTS are `smooth` (the smooth push), `heuristic`, `oracle` and
 //! `margin` (the margin oracle); RANGES are sensor ranges (m), JERKS jerk limits (m/s³),
@@ -15,8 +15,8 @@
 //! oracle's failing decisions happen.
 
 use knotfly_envs::replanner::{Outcome, Preset, ReplannerConfig};
-use knotfly_training::evaluate::{EvaluatedFlight, ReplannerAgent, evaluate_replanner};
-use knotfly_training::report::ReplannerSummary;
+use knotfly_training::replanner::eval::{EvaluatedFlight, ReplannerAgent, evaluate_replanner};
+use knotfly_training::replanner::report::ReplannerSummary;
 
 /// An agent's flights (a simulation error ends the program).
 fn flights_of(

@@ -1,7 +1,7 @@
 //! An SVG picture of one tracked trajectory (thesis Fig. 4.5 style): the reference and each
 //! controller's flown path in the plane, and each controller's position error over time.
 
-use crate::tracker_eval::EpisodeResult;
+use super::eval::EpisodeResult;
 use plotters::prelude::*;
 use std::path::Path;
 

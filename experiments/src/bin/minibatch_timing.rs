@@ -1,6 +1,6 @@
 //! Times one PPO minibatch step (forward, backward, global clip, Adam) on the tracker's sizes
 //! (8 → 64 → 64 → 2 actor, same critic), split into its parts. `cargo run --release -p
-//! knotfly-agents --example minibatch_timing [samples]`.
+//! knotfly-experiments --bin minibatch_timing [samples]`.
 
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Tensor, TensorData};

@@ -32,7 +32,7 @@
 //! value reached is printed beside it. Its RMS over every step of every trajectory is what the
 //! model's vehicle could at best score in `eval tracker`'s x, y columns.
 //!
-//!     cargo run --release -p knotfly-training --example tracker_bound -- \
+//!     cargo run --release -p knotfly-experiments --bin tracker_bound -- \
 //!         [episodes 500] [seed 1] [bound B, deg 30] [QP iterations 20000] \
 //!         [model point|attitude|linearized|simulator] [drag in the reference's need 1|0,
 //!         or simulator rounds 5]

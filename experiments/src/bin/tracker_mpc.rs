@@ -9,7 +9,7 @@
 //! solution, shifted. With N = 1 (or no active bound) it is the attitude-model LQR itself; the
 //! gain is that it sees the bound coming and leans into it earlier.
 //!
-//!     cargo run --release -p knotfly-training --example tracker_mpc -- \
+//!     cargo run --release -p knotfly-experiments --bin tracker_mpc -- \
 //!         [episodes 100] [seed 1000] [horizon 30] [iterations 300] [p 0.3346] [v 1.793]
 //!
 //! (p, v: the acceptable position and velocity errors behind Q, as in `AttitudeLqrConfig`).
@@ -19,7 +19,8 @@ use knotfly_policies::tracker::attitude_lqr::{AxisDesign, reference_tilt_and_rat
 use knotfly_policies::tracker::{
     AttitudeLqrConfig, ControllerError, ControllerInput, TrackerController,
 };
-use knotfly_training::tracker_eval::{TrackerSummary, evaluate_tracker};
+use knotfly_training::tracker::eval::evaluate_tracker;
+use knotfly_training::tracker::report::TrackerSummary;
 use nalgebra::{DMatrix, DVector};
 use std::sync::Arc;
 

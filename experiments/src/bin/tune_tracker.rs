@@ -6,7 +6,7 @@
 //! Objective (lexicographic): fewest terminated episodes, then the smallest RMS position error
 //! √(x² + y²) in cm.
 //!
-//!     cargo run --release -p knotfly-training --example tune_tracker -- [episodes] [seed] [attitude]
+//!     cargo run --release -p knotfly-experiments --bin tune_tracker -- [episodes] [seed] [attitude]
 //!
 //! (defaults 100 trajectories, tuning seed 1000; `attitude` runs only the attitude-model LQR's
 //! stage).
@@ -16,7 +16,8 @@ use knotfly_policies::tracker::{
     AttitudeLqr, AttitudeLqrConfig, ControllerError, FlatnessConfig, FlatnessController,
     TrackerController,
 };
-use knotfly_training::tracker_eval::{TrackerSummary, evaluate_tracker};
+use knotfly_training::tracker::eval::evaluate_tracker;
+use knotfly_training::tracker::report::TrackerSummary;
 
 fn score(cfg: &TrackerConfig, fc: &FlatnessConfig, episodes: u64, seed: u64) -> (u64, f64) {
     score_with(cfg, episodes, seed, || {

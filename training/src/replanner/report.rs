@@ -1,7 +1,7 @@
 //! What `eval replanner` reports: the SPEC §10 summary (printed as a table, written as JSON)
 //! and the per-replan trace lines.
 
-use crate::evaluate::EvaluatedFlight;
+use super::eval::EvaluatedFlight;
 use knotfly_envs::bspline::Trajectory;
 use knotfly_envs::replanner::{FailureReason, Outcome, ReplannerConfig};
 use serde::Serialize;
@@ -212,68 +212,4 @@ fn points_json(t: &Trajectory) -> Value {
             .map(|p| [p.x, p.y])
             .collect::<Vec<_>>()
     )
-}
-
-/// The SPEC §10 summary of `eval pendulum`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct PendulumSummary {
-    pub task: &'static str,
-    pub policy: String,
-    pub episodes: u64,
-    pub seed: u64,
-    pub mean_return: f64,
-    /// Population standard deviation of the episode returns.
-    pub std_return: f64,
-}
-
-impl PendulumSummary {
-    pub fn new(policy: &str, seed: u64, returns: &[f64]) -> Self {
-        let n = returns.len().max(1) as f64;
-        let mean = returns.iter().sum::<f64>() / n;
-        let var = returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n;
-        Self {
-            task: "pendulum",
-            policy: policy.into(),
-            episodes: returns.len() as u64,
-            seed,
-            mean_return: mean,
-            std_return: var.sqrt(),
-        }
-    }
-
-    /// The table people read.
-    pub fn table(&self) -> String {
-        format!(
-            "pendulum, policy {}, {} episodes, seed {}\n  {:<32} {:.2} ± {:.2}\n",
-            self.policy, self.episodes, self.seed, "mean return", self.mean_return, self.std_return
-        )
-    }
-}
-
-/// A report file that could not be written or drawn.
-#[derive(Debug, thiserror::Error)]
-pub enum OutputError {
-    #[error("cannot write {path}: {source}")]
-    Write {
-        path: String,
-        source: std::io::Error,
-    },
-    #[error("cannot draw {path}: {message}")]
-    Plot { path: String, message: String },
-}
-
-/// Writes `contents` to `path`.
-pub fn write_file(path: &std::path::Path, contents: &str) -> Result<(), OutputError> {
-    std::fs::write(path, contents).map_err(|source| OutputError::Write {
-        path: path.display().to_string(),
-        source,
-    })
-}
-
-/// The error of a failed plot of `path`.
-pub fn plot_error(path: &std::path::Path, error: impl std::fmt::Display) -> OutputError {
-    OutputError::Plot {
-        path: path.display().to_string(),
-        message: error.to_string(),
-    }
 }

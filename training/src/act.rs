@@ -1,0 +1,52 @@
+//! `eval act`: a checkpoint's deterministic action for one raw observation.
+
+use crate::cli::ActArgs;
+use knotfly_policies::{Checkpoint, CheckpointError, Policy, PolicyError};
+
+/// What can go wrong in `eval act` (all of it bad input: exit code 2).
+#[derive(Debug, thiserror::Error)]
+pub enum ActError {
+    #[error("checkpoint: {0}")]
+    Checkpoint(#[from] CheckpointError),
+    #[error("--obs has {given} numbers, the checkpoint's task `{task}` observes {expected}")]
+    ObservationLength {
+        given: usize,
+        task: String,
+        expected: usize,
+    },
+    #[error("observation: {0}")]
+    Observation(#[from] PolicyError),
+}
+
+/// Prints the action as a comma list; says on stderr how a repair or residual policy's action
+/// is used.
+pub fn run(args: ActArgs) -> Result<(), ActError> {
+    let policy = Checkpoint::load(
+        &args.checkpoint,
+        &knotfly_policies::policy::inference_device(),
+    )
+    .map(Policy::new)?;
+    let expected = policy.meta.env.observation_dim;
+    if args.obs.len() != expected {
+        return Err(ActError::ObservationLength {
+            given: args.obs.len(),
+            task: policy.meta.task.clone(),
+            expected,
+        });
+    }
+    let action = policy.act(&args.obs)?;
+    let text: Vec<String> = action.iter().map(|a| a.to_string()).collect();
+    println!("{}", text.join(","));
+    if policy.meta.repair {
+        eprintln!(
+            "eval: a repair policy: a replan flies the action origin where the check accepts it, and asks the policy (observation + repair block) only where it does not"
+        );
+    }
+    if let Some(base) = &policy.meta.residual {
+        eprintln!(
+            "eval: a residual policy: the command is the {} command + {} × this action",
+            base.controller, base.bound
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,153 @@
+//! `eval replanner` (SPEC §10, thesis §3.5): closed-loop forest crossings flown by a trained
+//! policy or a baseline ([`eval`]), the summary and the per-replan trace ([`report`]), and the
+//! picture of one flight ([`plot`]).
+
+pub mod eval;
+pub mod plot;
+pub mod report;
+
+use crate::checks::{DimensionMismatch, check_dims};
+use crate::cli::{ReplannerArgs, ReplannerPolicy};
+use crate::output::{OutputError, plot_error, print_report, write_file};
+use eval::{EvaluatedFlight, ReplannerAgent, evaluate_replanner};
+use knotfly_envs::SplineError;
+use knotfly_envs::replanner::{ConfigError, EpisodeKind, Preset, ReplannerConfig, ReplannerEnv};
+use knotfly_policies::{CheckpointError, FastPolicy, Policy, pretrained};
+use report::{ReplannerSummary, trace_lines};
+
+/// What can go wrong in `eval replanner`.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplannerEvalError {
+    #[error("invalid configuration: {0}")]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    #[error("simulation failed: {0}")]
+    Simulation(#[from] SplineError),
+    #[error("checkpoint: {0}")]
+    Checkpoint(#[from] CheckpointError),
+    #[error("{0}")]
+    Dimensions(#[from] DimensionMismatch),
+    #[error("the checkpoint was trained on preset `{trained}`, not `{asked}`")]
+    PresetMismatch {
+        trained: &'static str,
+        asked: &'static str,
+    },
+}
+
+impl ReplannerEvalError {
+    /// 2 for bad input (SPEC §10), 1 for a failure during the simulation.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::Simulation(_) => 1,
+            _ => 2,
+        }
+    }
+}
+
+/// What flies the forests.
+pub enum Relocation {
+    Baseline(ReplannerPolicy),
+    /// A trained policy and the name reports give it.
+    Trained(Box<Policy>, String),
+}
+
+impl Relocation {
+    /// The shipped default policy of `preset` (policies/pretrained/).
+    pub fn shipped(preset: Preset) -> Result<Self, CheckpointError> {
+        let shipped = pretrained::replanner(preset);
+        let name = format!("default ({})", shipped.name);
+        Ok(Self::Trained(
+            Box::new(Policy::new(shipped.checkpoint()?)),
+            name,
+        ))
+    }
+}
+
+/// The preset's world at density `density` (the preset's when `None`), validated.
+pub fn world(preset: Preset, density: Option<f64>) -> Result<ReplannerConfig, ConfigError> {
+    let mut cfg = preset.config();
+    if let Some(rho) = density {
+        cfg.forest.density = rho;
+    }
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+/// Flies `episodes` forests of run `seed` in world `cfg` with `relocation`.
+pub fn fly_forests(
+    cfg: &ReplannerConfig,
+    relocation: &Relocation,
+    episodes: u64,
+    seed: u64,
+) -> Result<(Vec<EvaluatedFlight>, ReplannerSummary), ReplannerEvalError> {
+    let fast;
+    let (agent, name) = match relocation {
+        Relocation::Baseline(baseline) => (baseline.agent(), baseline.name().to_string()),
+        Relocation::Trained(policy, name) => {
+            let episodes = if policy.meta.repair {
+                EpisodeKind::Repair
+            } else {
+                EpisodeKind::OneDecision
+            };
+            check_dims(
+                policy,
+                &ReplannerEnv::with_episodes(cfg.clone(), episodes, 0),
+            )?;
+            fast = FastPolicy::from(policy.as_ref());
+            (ReplannerAgent::Trained(&fast), name.clone())
+        }
+    };
+    let flights = evaluate_replanner(cfg, agent, episodes, seed)?;
+    let summary = ReplannerSummary::new(cfg, &name, seed, &flights);
+    Ok((flights, summary))
+}
+
+/// `eval replanner`: flies the forests, prints the summary, writes `--json`, `--trace` and
+/// `--plot`.
+pub fn run(args: ReplannerArgs) -> Result<(), ReplannerEvalError> {
+    let checkpoint = match &args.checkpoint {
+        Some(dir) => Some(Policy::load(dir, "replanner")?),
+        None => None,
+    };
+    let trained_preset: Option<Preset> = checkpoint
+        .as_ref()
+        .and_then(|p| p.meta.preset.as_deref())
+        .and_then(|name| name.parse().ok());
+    let preset = match (args.preset, trained_preset) {
+        (Some(asked), Some(trained)) if asked != trained => {
+            return Err(ReplannerEvalError::PresetMismatch {
+                trained: trained.name(),
+                asked: asked.name(),
+            });
+        }
+        (Some(asked), _) => asked,
+        (None, Some(trained)) => trained,
+        (None, None) => Preset::Default,
+    };
+    let cfg = world(preset, args.density)?;
+    let relocation = match (checkpoint, args.policy) {
+        (Some(policy), _) => Relocation::Trained(Box::new(policy), "checkpoint".to_string()),
+        (None, Some(baseline)) => Relocation::Baseline(baseline),
+        // Neither --checkpoint nor --policy: the shipped default policy of the preset.
+        (None, None) => Relocation::shipped(preset)?,
+    };
+    let started = std::time::Instant::now();
+    let (flights, summary) = fly_forests(&cfg, &relocation, args.episodes, args.seed)?;
+    print_report(&summary.table(), started, args.json.as_deref(), &summary)?;
+    if let Some(path) = &args.trace {
+        let mut text = trace_lines(&cfg, &flights).join("\n");
+        text.push('\n');
+        write_file(path, &text)?;
+    }
+    if let Some(path) = &args.plot {
+        let flight = flights
+            .iter()
+            .find(|f| f.episode == args.plot_episode)
+            .or(flights.first());
+        if let Some(flight) = flight {
+            plot::plot_flight(&cfg, flight, path).map_err(|e| plot_error(path, e))?;
+        }
+    }
+    Ok(())
+}

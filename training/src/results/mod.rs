@@ -1,0 +1,357 @@
+//! `eval report`: re-evaluates the shipped policies and every baseline, and writes
+//! docs/results.md (and the README's results block) from what comes out, with the commit, the
+//! date, the machine and each table's command. A number there changes by re-running this
+//! command, never by editing a table.
+//!
+//! Tables that need training, long searches or timing runs are not re-run by default: they are
+//! the Markdown files of docs/recorded/ (each with its commit and command), included as they
+//! are. `--rerun` re-runs those this command can produce itself and rewrites their files.
+
+mod provenance;
+mod rerun;
+pub mod tables;
+
+pub use provenance::{Provenance, civil_date};
+pub use rerun::Rerun;
+
+use crate::cli::{ReplannerPolicy, ReportArgs};
+use crate::output::{OutputError, write_file, write_json};
+use crate::replanner::{Relocation, ReplannerEvalError, fly_forests};
+use crate::tracker::eval::{TrackerControllerKind, TrackerEvalError};
+use crate::tracker::{DEFAULT_CONTROLLERS, compare, controllers, shipped_policy};
+use knotfly_envs::replanner::Preset;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use tables::{ReplannerRow, TrackerRows};
+
+/// The README's results block lies between these lines.
+pub const README_BEGIN: &str = "<!-- results:begin -->";
+pub const README_END: &str = "<!-- results:end -->";
+
+/// The replanner worlds every report evaluates.
+const PRESETS: [Preset; 2] = [Preset::Default, Preset::Thesis];
+const DENSITIES: [f64; 2] = [0.1, 0.05];
+const SEEDS: [u64; 2] = [1, 2000];
+
+/// Who relocates, by table name, and the `--policy` that flies it (none: the shipped policy).
+const RELOCATORS: [(&str, Option<ReplannerPolicy>); 5] = [
+    ("shipped policy", None),
+    ("smooth push", Some(ReplannerPolicy::SmoothHeuristic)),
+    ("push-away", Some(ReplannerPolicy::Heuristic)),
+    ("oracle", Some(ReplannerPolicy::Oracle)),
+    ("margin oracle", Some(ReplannerPolicy::MarginOracle)),
+];
+
+/// The tracker baselines evaluated beside the shipped policy.
+const TRACKER_BASELINES: [TrackerControllerKind; 5] = [
+    TrackerControllerKind::Lqr,
+    TrackerControllerKind::Lqi,
+    TrackerControllerKind::LqrBryson,
+    TrackerControllerKind::LqiBryson,
+    TrackerControllerKind::LqrAttitude,
+];
+
+/// What can go wrong in `eval report`.
+#[derive(Debug, thiserror::Error)]
+pub enum ResultsError {
+    #[error("replanner: {0}")]
+    Replanner(#[from] ReplannerEvalError),
+    #[error("tracker: {0}")]
+    Tracker(#[from] TrackerEvalError),
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    #[error("cannot read {path}: {source}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Readme { path: String, message: String },
+    #[error("re-running {table}: {message}")]
+    Rerun {
+        table: &'static str,
+        message: String,
+    },
+}
+
+impl ResultsError {
+    /// 1 for a failure during a simulation or a training run, 2 for bad input.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::Replanner(e) => e.exit_code(),
+            Self::Tracker(e) => e.exit_code(),
+            Self::Rerun { .. } => 1,
+            _ => 2,
+        }
+    }
+}
+
+fn read(path: &Path) -> Result<String, ResultsError> {
+    std::fs::read_to_string(path).map_err(|source| ResultsError::Read {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// `eval report`.
+pub fn run(args: ReportArgs) -> Result<(), ResultsError> {
+    let episodes = args.episodes.unwrap_or(if args.quick { 4 } else { 500 });
+    let out = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from(if args.quick {
+            "target/results-quick/results.md"
+        } else {
+            "docs/results.md"
+        })
+    });
+    let readme = match (&args.readme, args.quick) {
+        (Some(path), _) => Some(path.clone()),
+        (None, false) => Some(PathBuf::from("README.md")),
+        (None, true) => None,
+    };
+    // Read what is only included before spending minutes on evaluations.
+    let readme_text = readme.as_deref().map(read).transpose()?;
+    if let (Some(path), Some(text)) = (&readme, &readme_text) {
+        replace_block(text, "").map_err(|message| ResultsError::Readme {
+            path: path.display().to_string(),
+            message,
+        })?;
+    }
+    let provenance = Provenance::here();
+    for table in &args.rerun {
+        table.run(&provenance, &args.recorded)?;
+    }
+    let recorded = recorded_tables(&args.recorded)?;
+    if let Some(dir) = &args.json_dir {
+        std::fs::create_dir_all(dir).map_err(|source| OutputError::Write {
+            path: dir.display().to_string(),
+            source,
+        })?;
+    }
+    let replanner = evaluate_replanner(episodes, args.json_dir.as_deref())?;
+    let tracker = evaluate_tracker(episodes, args.json_dir.as_deref())?;
+
+    let document = results_document(&provenance, episodes, &replanner, &tracker, &recorded);
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|source| OutputError::Write {
+            path: parent.display().to_string(),
+            source,
+        })?;
+    }
+    write_file(&out, &document)?;
+    println!("eval report: wrote {}", out.display());
+    if let (Some(path), Some(text)) = (&readme, &readme_text) {
+        let block = format!(
+            "{}\n{episodes} held-out episodes each, seed 1; generated at commit `{}` ({}) by `cargo run --release --bin eval -- report`. Every table, both seeds and both densities: [docs/results.md](docs/results.md).\n",
+            tables::headline(&replanner, &tracker, episodes),
+            provenance.commit,
+            provenance.date
+        );
+        let new = replace_block(text, &block).map_err(|message| ResultsError::Readme {
+            path: path.display().to_string(),
+            message,
+        })?;
+        write_file(path, &new)?;
+        println!(
+            "eval report: rewrote the results block of {}",
+            path.display()
+        );
+    }
+    Ok(())
+}
+
+/// `text` with the lines between [`README_BEGIN`] and [`README_END`] replaced by `block`.
+pub fn replace_block(text: &str, block: &str) -> Result<String, String> {
+    let begin = text
+        .find(README_BEGIN)
+        .ok_or(format!("no `{README_BEGIN}` line"))?;
+    let end = text
+        .find(README_END)
+        .ok_or(format!("no `{README_END}` line"))?;
+    if end < begin {
+        return Err(format!("`{README_END}` comes before `{README_BEGIN}`"));
+    }
+    let head = &text[..begin + README_BEGIN.len()];
+    Ok(format!("{head}\n{block}{}", &text[end..]))
+}
+
+/// The recorded tables' files, sorted by name, with their text.
+fn recorded_tables(dir: &Path) -> Result<Vec<(String, String)>, ResultsError> {
+    let entries = std::fs::read_dir(dir).map_err(|source| ResultsError::Read {
+        path: dir.display().to_string(),
+        source,
+    })?;
+    let mut paths: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "md"))
+        .collect();
+    paths.sort();
+    paths
+        .into_iter()
+        .map(|p| {
+            let name = p.file_name().map(|n| n.to_string_lossy().into_owned());
+            Ok((name.unwrap_or_default(), read(&p)?))
+        })
+        .collect()
+}
+
+/// Every replanner evaluation: both presets, both densities, both seeds, every relocator.
+fn evaluate_replanner(
+    episodes: u64,
+    json_dir: Option<&Path>,
+) -> Result<Vec<ReplannerRow>, ResultsError> {
+    let mut rows = Vec::new();
+    for preset in PRESETS {
+        for density in DENSITIES {
+            let cfg =
+                crate::replanner::world(preset, Some(density)).map_err(ReplannerEvalError::from)?;
+            for seed in SEEDS {
+                for (relocator, baseline) in RELOCATORS {
+                    let relocation = match baseline {
+                        Some(b) => Relocation::Baseline(b),
+                        None => Relocation::shipped(preset).map_err(ReplannerEvalError::from)?,
+                    };
+                    let (_, summary) = fly_forests(&cfg, &relocation, episodes, seed)?;
+                    if let Some(dir) = json_dir {
+                        let name = baseline.map_or("shipped", |b| b.name());
+                        let file =
+                            format!("replanner-{}-{density}-s{seed}-{name}.json", preset.name());
+                        write_json(&dir.join(file), &summary)?;
+                    }
+                    println!(
+                        "  replanner {:<7} ρ {density:<4} seed {seed:<4} {relocator:<14} {:.1} %",
+                        preset.name(),
+                        100.0 * summary.success_rate
+                    );
+                    rows.push(ReplannerRow {
+                        preset: preset.name(),
+                        density,
+                        seed,
+                        relocator,
+                        summary,
+                    });
+                }
+            }
+        }
+    }
+    Ok(rows)
+}
+
+/// The tracker's baselines and its shipped policy on both seeds (the thesis's world).
+fn evaluate_tracker(
+    episodes: u64,
+    json_dir: Option<&Path>,
+) -> Result<Vec<TrackerRows>, ResultsError> {
+    let cfg = crate::tracker::world(1.0, 30.0)?;
+    let mut rows = Vec::new();
+    for seed in SEEDS {
+        // As `eval tracker --controller …` and plain `eval tracker` run them.
+        let baselines = controllers(&cfg, &TRACKER_BASELINES, None)?;
+        let mut summaries = compare(&cfg, &baselines, episodes, seed, None)?.summaries;
+        let shipped = controllers(&cfg, &DEFAULT_CONTROLLERS, Some(shipped_policy()?))?;
+        let default_run = compare(&cfg, &shipped, episodes, seed, None)?.summaries;
+        if let Some(dir) = json_dir {
+            write_json(
+                &dir.join(format!("tracker-baselines-s{seed}.json")),
+                &summaries,
+            )?;
+            write_json(
+                &dir.join(format!("tracker-default-s{seed}.json")),
+                &default_run,
+            )?;
+        }
+        summaries.extend(
+            default_run
+                .into_iter()
+                .filter(|s| s.controller.starts_with("ppo")),
+        );
+        println!("  tracker seed {seed}: {} controllers", summaries.len());
+        rows.push(TrackerRows { seed, summaries });
+    }
+    Ok(rows)
+}
+
+/// docs/results.md.
+fn results_document(
+    provenance: &Provenance,
+    episodes: u64,
+    replanner: &[ReplannerRow],
+    tracker: &[TrackerRows],
+    recorded: &[(String, String)],
+) -> String {
+    let mut doc = String::new();
+    let _ = write!(
+        doc,
+        "# Results\n\n\
+         Generated by `cargo run --release --bin eval -- report` at commit `{}` on {}, on a machine \
+         with {} CPU cores. Do not edit this file: re-run the command. Latencies and wall times are \
+         left out of the generated tables (they move with the machine's load); the recorded \
+         tables at the end hold the timed, trained and searched results, each with its own \
+         commit and command.\n\n",
+        provenance.commit, provenance.date, provenance.cores
+    );
+    let names: Vec<&str> = RELOCATORS.iter().map(|(name, _)| *name).collect();
+    let _ = write!(
+        doc,
+        "## Replanner: the shipped policies and every baseline\n\n\
+         {episodes} forest crossings per cell (docs/replanner.md describes the world); success is \
+         the share of flights that reach the goal with no collision and no accepted constraint \
+         violation. A cell is `cargo run --release --bin eval -- replanner --preset <preset> \
+         --density <ρ> --seed <seed> --episodes {episodes}`, with `--policy smooth-heuristic`, \
+         `heuristic` (the push-away), `oracle` or `margin-oracle` for the baselines and no \
+         `--policy` for the shipped policy.\n\n"
+    );
+    for preset in PRESETS {
+        let _ = write!(
+            doc,
+            "### `{}` preset\n\n{}\n",
+            preset.name(),
+            tables::replanner_success(replanner, preset.name(), &names)
+        );
+    }
+    let _ = write!(
+        doc,
+        "### Every replanner evaluation\n\n{}\n",
+        tables::replanner_details(replanner)
+    );
+    let _ = write!(
+        doc,
+        "## Tracker: the shipped policy and the classical controllers\n\n\
+         Thesis Table 4.3 on {episodes} random feasible trajectories (docs/tracker.md). Baselines: \
+         `cargo run --release --bin eval -- tracker --controller \
+         lqr,lqi,lqr-bryson,lqi-bryson,lqr-attitude --episodes {episodes} --seed <seed>`; the \
+         shipped policy (`ppo (tracker)`): `cargo run --release --bin eval -- tracker --episodes \
+         {episodes} --seed <seed>`.\n\n"
+    );
+    for rows in tracker {
+        let _ = write!(
+            doc,
+            "### Seed {}\n\n{}\n",
+            rows.seed,
+            tables::tracker_table(rows)
+        );
+    }
+    let _ = writeln!(
+        doc,
+        "## Recorded tables\n\n\
+         Not re-run by this command: each needs training, a long search or a quiet machine for \
+         timing. Each gives the commit and the command that produced it; `--rerun` re-runs those \
+         that this command can produce itself.\n"
+    );
+    for (name, text) in recorded {
+        // One heading level down: the recorded files are sections of their own.
+        let shifted: Vec<String> = text
+            .trim_end()
+            .lines()
+            .map(|line| match line.starts_with('#') {
+                true => format!("#{line}"),
+                false => line.to_string(),
+            })
+            .collect();
+        let _ = write!(
+            doc,
+            "<!-- docs/recorded/{name} -->\n\n{}\n\n",
+            shifted.join("\n")
+        );
+    }
+    doc
+}

@@ -1,0 +1,222 @@
+//! The Markdown tables of docs/results.md and of the README's results block, built from the
+//! evaluations' summary objects (never typed by hand).
+
+use crate::replanner::report::ReplannerSummary;
+use crate::tracker::report::TrackerSummary;
+use std::fmt::Write as _;
+
+/// One replanner evaluation: which world, who flew, and what came out.
+#[derive(Debug, Clone)]
+pub struct ReplannerRow {
+    pub preset: &'static str,
+    pub density: f64,
+    pub seed: u64,
+    /// The relocator's name in the tables (`shipped policy`, `smooth push`, ...).
+    pub relocator: &'static str,
+    pub summary: ReplannerSummary,
+}
+
+/// One tracker evaluation: a seed and each controller's summary on its trajectories.
+#[derive(Debug, Clone)]
+pub struct TrackerRows {
+    pub seed: u64,
+    pub summaries: Vec<TrackerSummary>,
+}
+
+/// A Markdown table with `headers` and `rows`.
+pub fn markdown(headers: &[&str], rows: &[Vec<String>]) -> String {
+    let mut out = format!("| {} |\n|", headers.join(" | "));
+    out.push_str(&"---|".repeat(headers.len()));
+    out.push('\n');
+    for row in rows {
+        let _ = writeln!(out, "| {} |", row.join(" | "));
+    }
+    out
+}
+
+fn percent(rate: f64) -> String {
+    format!("{:.1} %", 100.0 * rate)
+}
+
+fn metres_per_failure(summary: &ReplannerSummary) -> String {
+    match summary.forest_m_per_failure {
+        Some(m) => format!("{m:.0}"),
+        None => "no failure".to_string(),
+    }
+}
+
+/// The success rate of `relocator` in `rows` at (preset, density, seed), if evaluated.
+fn success(
+    rows: &[ReplannerRow],
+    preset: &str,
+    density: f64,
+    seed: u64,
+    relocator: &str,
+) -> Option<f64> {
+    rows.iter()
+        .find(|r| {
+            r.preset == preset && r.density == density && r.seed == seed && r.relocator == relocator
+        })
+        .map(|r| r.summary.success_rate)
+}
+
+/// The worlds (density, seed) evaluated for `preset`, in order of first appearance.
+fn worlds(rows: &[ReplannerRow], preset: &str) -> Vec<(f64, u64)> {
+    let mut worlds: Vec<(f64, u64)> = Vec::new();
+    for r in rows.iter().filter(|r| r.preset == preset) {
+        if !worlds.contains(&(r.density, r.seed)) {
+            worlds.push((r.density, r.seed));
+        }
+    }
+    worlds
+}
+
+/// Success per world for one preset, one column per relocator, and the share of the gap
+/// between the smooth push and the oracle that the shipped policy closes.
+pub fn replanner_success(rows: &[ReplannerRow], preset: &str, relocators: &[&str]) -> String {
+    let mut headers = vec!["ρ", "seed"];
+    headers.extend_from_slice(relocators);
+    headers.push("gap closed (shipped − smooth push) / (oracle − smooth push)");
+    let mut table = Vec::new();
+    let (mut closed, mut gap) = (0.0, 0.0);
+    for (density, seed) in worlds(rows, preset) {
+        let mut row = vec![density.to_string(), seed.to_string()];
+        for relocator in relocators {
+            row.push(success(rows, preset, density, seed, relocator).map_or("–".into(), percent));
+        }
+        let get = |name| success(rows, preset, density, seed, name);
+        let share = match (get("shipped policy"), get("smooth push"), get("oracle")) {
+            (Some(shipped), Some(smooth), Some(oracle)) if oracle > smooth => {
+                closed += shipped - smooth;
+                gap += oracle - smooth;
+                format!("{:.0} %", 100.0 * (shipped - smooth) / (oracle - smooth))
+            }
+            _ => "no gap".to_string(),
+        };
+        row.push(share);
+        table.push(row);
+    }
+    let mut out = markdown(&headers, &table);
+    if gap > 0.0 {
+        let _ = writeln!(
+            out,
+            "\nSummed over these worlds, the shipped policy closes {:.0} % of the gap between the smooth push and the oracle.",
+            100.0 * closed / gap
+        );
+    }
+    out
+}
+
+/// Every replanner evaluation with its failure reasons, forest metres per failure and agility.
+pub fn replanner_details(rows: &[ReplannerRow]) -> String {
+    let headers = [
+        "preset",
+        "ρ",
+        "seed",
+        "relocator",
+        "success",
+        "collision",
+        "no feasible action",
+        "constraint violation",
+        "timeout",
+        "forest m flown",
+        "forest m per failure",
+        "mean agility cost",
+    ];
+    let table: Vec<Vec<String>> = rows
+        .iter()
+        .map(|r| {
+            let (s, f) = (&r.summary, &r.summary.failures);
+            vec![
+                r.preset.to_string(),
+                r.density.to_string(),
+                r.seed.to_string(),
+                r.relocator.to_string(),
+                percent(s.success_rate),
+                f.collision.to_string(),
+                f.no_feasible_action.to_string(),
+                f.constraint_violation.to_string(),
+                f.timeout.to_string(),
+                format!("{:.0}", s.forest_m),
+                metres_per_failure(s),
+                format!("{:.4}", s.mean_agility_cost),
+            ]
+        })
+        .collect();
+    markdown(&headers, &table)
+}
+
+/// Thesis Table 4.3 for one seed: one row per controller.
+pub fn tracker_table(rows: &TrackerRows) -> String {
+    let headers = [
+        "controller",
+        "RMS x [cm]",
+        "RMS y [cm]",
+        "RMS vx [m/s]",
+        "RMS vy [m/s]",
+        "terminated",
+    ];
+    let table: Vec<Vec<String>> = rows
+        .summaries
+        .iter()
+        .map(|s| {
+            vec![
+                s.controller.clone(),
+                format!("{:.2}", s.rms.x_cm),
+                format!("{:.2}", s.rms.y_cm),
+                format!("{:.3}", s.rms.vx_mps),
+                format!("{:.3}", s.rms.vy_mps),
+                format!("{} of {}", s.terminated, s.episodes),
+            ]
+        })
+        .collect();
+    markdown(&headers, &table)
+}
+
+/// The README's headline: each task's shipped policy beside its baselines, seed `seed`.
+pub fn headline(replanner: &[ReplannerRow], tracker: &[TrackerRows], episodes: u64) -> String {
+    let mut table = Vec::new();
+    for preset in ["default", "thesis"] {
+        let Some((density, seed)) = worlds(replanner, preset).first().copied() else {
+            continue;
+        };
+        let get =
+            |name| success(replanner, preset, density, seed, name).map_or("–".into(), percent);
+        table.push(vec![
+            format!("replanner, `{preset}` preset, ρ = {density}: flights that reach the goal"),
+            get("shipped policy"),
+            format!("smooth push {}, oracle {}", get("smooth push"), get("oracle")),
+            format!(
+                "`cargo run --release --bin eval -- replanner --preset {preset} --density {density} --episodes {episodes} --seed {seed} [--policy smooth-heuristic|oracle]`"
+            ),
+        ]);
+    }
+    if let Some(rows) = tracker.first() {
+        let cm = |s: &TrackerSummary| format!("{:.2} / {:.2} cm", s.rms.x_cm, s.rms.y_cm);
+        let find = |name: &str| {
+            rows.summaries
+                .iter()
+                .find(|s| s.controller.starts_with(name))
+        };
+        if let Some(shipped) = find("ppo") {
+            let baselines: Vec<String> = ["lqr-attitude", "lqr"]
+                .iter()
+                .filter_map(|name| rows.summaries.iter().find(|s| s.controller == *name))
+                .map(|s| format!("{} {}", s.controller, cm(s)))
+                .collect();
+            table.push(vec![
+                "tracker: RMS position error x / y".to_string(),
+                cm(shipped),
+                baselines.join(", "),
+                format!(
+                    "`cargo run --release --bin eval -- tracker --episodes {episodes} --seed {}`",
+                    rows.seed
+                ),
+            ]);
+        }
+    }
+    markdown(
+        &["task and measure", "shipped policy", "baselines", "command"],
+        &table,
+    )
+}

@@ -1,0 +1,194 @@
+//! The tracker's Monte-Carlo evaluation (thesis §4.5.3): random feasible trajectories flown by
+//! one or more controllers.
+//!
+//! Episode i of run seed S flies the trajectory drawn by `TrackerEnv::reset(Some(derive(S, i)))`,
+//! so every controller meets the same trajectories, and the episodes run in parallel (rayon)
+//! with results collected in episode order: the numbers do not depend on the thread count.
+
+use clap::ValueEnum;
+use knotfly_envs::env::{Env, EnvError};
+use knotfly_envs::seeding::derive;
+use knotfly_envs::tracker::{OBSERVATION_DIM, TrackerConfig, TrackerConfigError, TrackerEnv};
+use knotfly_policies::checkpoint::ATTITUDE_LQR_BASE;
+use knotfly_policies::tracker::{
+    AttitudeLqr, ControllerError, ControllerInput, FlatnessConfig, FlatnessController,
+    TrackerController,
+};
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// A tracker controller `eval tracker` can build by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TrackerControllerKind {
+    /// Flatness-based LQR, tuned (the shipped baseline).
+    Lqr,
+    /// Flatness-based LQI, tuned (the shipped baseline).
+    Lqi,
+    /// The thesis's LQR: Bryson's rule, acceleration feed-forward only.
+    LqrBryson,
+    /// The thesis's LQI: Bryson's rule, acceleration feed-forward only.
+    LqiBryson,
+    /// The LQR on the attitude-loop model with its inverting feed-forward, tuned (beyond the
+    /// thesis; the residual policy's base).
+    LqrAttitude,
+}
+
+impl TrackerControllerKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Lqr => "lqr",
+            Self::Lqi => "lqi",
+            Self::LqrBryson => "lqr-bryson",
+            Self::LqiBryson => "lqi-bryson",
+            Self::LqrAttitude => ATTITUDE_LQR_BASE,
+        }
+    }
+
+    /// A fresh controller for task `cfg`.
+    pub fn build(self, cfg: &TrackerConfig) -> Result<Box<dyn TrackerController>, ControllerError> {
+        let flatness = match self {
+            Self::Lqr => FlatnessConfig::lqr_tuned(),
+            Self::Lqi => FlatnessConfig::lqi_tuned(),
+            Self::LqrBryson => FlatnessConfig::lqr_bryson(),
+            Self::LqiBryson => FlatnessConfig::lqi_bryson(),
+            Self::LqrAttitude => return Ok(Box::new(AttitudeLqr::tuned(cfg)?)),
+        };
+        Ok(Box::new(FlatnessController::new(
+            self.name(),
+            flatness,
+            cfg,
+        )?))
+    }
+}
+
+/// What can go wrong in `eval tracker`.
+#[derive(Debug, thiserror::Error)]
+pub enum TrackerEvalError {
+    #[error("checkpoint: {0}")]
+    Checkpoint(String),
+    #[error("invalid tracker configuration: {0}")]
+    Config(#[from] TrackerConfigError),
+    #[error("controller: {0}")]
+    Controller(#[from] ControllerError),
+    #[error("environment: {0}")]
+    Env(#[from] EnvError),
+    #[error(transparent)]
+    Output(#[from] crate::output::OutputError),
+}
+
+impl TrackerEvalError {
+    /// 2 for bad input (SPEC §10), 1 for a failure during the simulation.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::Controller(_) | Self::Env(_) => 1,
+            _ => 2,
+        }
+    }
+}
+
+/// One sample of a recorded episode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TracePoint {
+    pub time: f64,
+    pub reference: [f64; 2],
+    pub position: [f64; 2],
+    /// (Pₓ−x, P_y−y, Ṗₓ−ẋ, Ṗ_y−ẏ).
+    pub errors: [f64; 4],
+}
+
+/// One flown trajectory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeResult {
+    pub episode: u64,
+    /// Σ over steps of each squared error (Pₓ−x, P_y−y, Ṗₓ−ẋ, Ṗ_y−ẏ).
+    pub sum_squares: [f64; 4],
+    pub steps: u64,
+    pub terminated: bool,
+    pub total_reward: f64,
+    /// Every step, when recorded.
+    pub trace: Option<Vec<TracePoint>>,
+}
+
+/// Flies episode `episode` of run `seed` with `controller`.
+pub fn run_episode(
+    cfg: &TrackerConfig,
+    controller: &mut dyn TrackerController,
+    seed: u64,
+    episode: u64,
+    record: bool,
+) -> Result<EpisodeResult, TrackerEvalError> {
+    let mut env = TrackerEnv::new(cfg.clone(), 0)?;
+    let mut obs = [0f32; OBSERVATION_DIM];
+    env.reset(Some(derive(seed, episode)), &mut obs)?;
+    controller.reset();
+    let trajectory = env.trajectory().cloned().ok_or(EnvError::NotReset)?;
+    let mut result = EpisodeResult {
+        episode,
+        sum_squares: [0.0; 4],
+        steps: 0,
+        terminated: false,
+        total_reward: 0.0,
+        trace: record.then(Vec::new),
+    };
+    loop {
+        let state = env.snapshot().ok_or(EnvError::NotReset)?;
+        let input = ControllerInput {
+            observation: &obs,
+            state: &state,
+            trajectory: &trajectory,
+        };
+        let [roll, pitch] = controller.command(&input)?;
+        let step = env.step(&[roll as f32, pitch as f32], &mut obs)?;
+        let after = env.snapshot().ok_or(EnvError::NotReset)?;
+        let errors = after.errors();
+        for (s, e) in result.sum_squares.iter_mut().zip(errors) {
+            *s += e * e;
+        }
+        result.steps += 1;
+        result.total_reward += step.reward;
+        if let Some(trace) = result.trace.as_mut() {
+            trace.push(TracePoint {
+                time: after.time,
+                reference: [after.reference.position.x, after.reference.position.y],
+                position: [after.body.position.x, after.body.position.y],
+                errors,
+            });
+        }
+        if step.terminated || step.truncated {
+            result.terminated = step.terminated;
+            return Ok(result);
+        }
+    }
+}
+
+/// Flies `episodes` trajectories in parallel, each with a fresh controller from `make`;
+/// records the trace of `record_episode`.
+pub fn evaluate_tracker<F>(
+    cfg: &TrackerConfig,
+    make: F,
+    episodes: u64,
+    seed: u64,
+    record_episode: Option<u64>,
+) -> Result<Vec<EpisodeResult>, TrackerEvalError>
+where
+    F: Fn() -> Result<Box<dyn TrackerController>, ControllerError> + Sync,
+{
+    cfg.validate()?;
+    (0..episodes)
+        .into_par_iter()
+        .map(|episode| {
+            let mut controller = make()?;
+            run_episode(
+                cfg,
+                controller.as_mut(),
+                seed,
+                episode,
+                record_episode == Some(episode),
+            )
+        })
+        .collect()
+}
+
+/// Builds a fresh controller for one episode.
+pub type Factory<'a> =
+    Box<dyn Fn() -> Result<Box<dyn TrackerController>, ControllerError> + Sync + 'a>;
