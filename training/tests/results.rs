@@ -86,7 +86,8 @@ fn a_quick_report_writes_its_tables_the_recorded_ones_and_the_readme_block() {
     assert!(new_readme.starts_with(&format!("top\n{README_BEGIN}\n")));
     assert!(new_readme.ends_with(&format!("{README_END}\nbottom\n")));
     assert!(!new_readme.contains("stale"));
-    assert!(new_readme.contains("| replanner, `default` preset, ρ = 0.1"));
+    assert!(new_readme.contains("| shipped policy | (none) |"));
+    assert!(new_readme.contains("| `lqr-attitude` |"));
 }
 
 #[test]

@@ -140,9 +140,13 @@ pub fn run(args: ReportArgs) -> Result<(), ResultsError> {
     write_file(&out, &document)?;
     println!("eval report: wrote {}", out.display());
     if let (Some(path), Some(text)) = (&readme, &readme_text) {
+        let policies: Vec<(&str, Option<&str>)> = RELOCATORS
+            .iter()
+            .map(|(name, policy)| (*name, policy.map(ReplannerPolicy::name)))
+            .collect();
         let block = format!(
-            "{}\n{episodes} held-out episodes each, seed 1; generated at commit `{}` ({}) by `cargo run --release --bin eval -- report`. Every table, both seeds and both densities: [docs/results.md](docs/results.md).\n",
-            tables::headline(&replanner, &tracker, episodes),
+            "{}\nGenerated at commit `{}` ({}) by `cargo run --release --bin eval -- report`. Both presets, both densities, seed 2000 and every baseline: [docs/results.md](docs/results.md).\n",
+            tables::headline(&replanner, &policies, &tracker, episodes),
             provenance.commit,
             provenance.date
         );

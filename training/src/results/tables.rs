@@ -173,50 +173,81 @@ pub fn tracker_table(rows: &TrackerRows) -> String {
     markdown(&headers, &table)
 }
 
-/// The README's headline: each task's shipped policy beside its baselines, seed `seed`.
-pub fn headline(replanner: &[ReplannerRow], tracker: &[TrackerRows], episodes: u64) -> String {
-    let mut table = Vec::new();
-    for preset in ["default", "thesis"] {
-        let Some((density, seed)) = worlds(replanner, preset).first().copied() else {
-            continue;
-        };
-        let get =
-            |name| success(replanner, preset, density, seed, name).map_or("–".into(), percent);
-        table.push(vec![
-            format!("replanner, `{preset}` preset, ρ = {density}: flights that reach the goal"),
-            get("shipped policy"),
-            format!("smooth push {}, oracle {}", get("smooth push"), get("oracle")),
-            format!(
-                "`cargo run --release --bin eval -- replanner --preset {preset} --density {density} --episodes {episodes} --seed {seed} [--policy smooth-heuristic|oracle]`"
-            ),
-        ]);
+/// The thesis's PPO tracker (Table 4.3), the reference row of the tracker headline.
+const THESIS_TRACKER: [&str; 4] = [
+    "the thesis's PPO (Table 4.3)",
+    "2.5 / 5.8",
+    "0.25 / 0.16",
+    "",
+];
+
+/// The README's headline: the `default` replanner's first world (ρ, seed) with every relocator
+/// (table name, `--policy`), and the tracker's first seed with its shipped policy and baselines.
+pub fn headline(
+    replanner: &[ReplannerRow],
+    relocators: &[(&str, Option<&str>)],
+    tracker: &[TrackerRows],
+    episodes: u64,
+) -> String {
+    let mut out = String::new();
+    if let Some((density, seed)) = worlds(replanner, "default").first().copied() {
+        let _ = write!(
+            out,
+            "Replanner, `default` preset, {density} obstacles/m², {episodes} forest crossings, seed {seed}. \
+             Command: `cargo run --release --bin eval -- replanner --episodes {episodes} --seed {seed} [--policy P]`.\n\n"
+        );
+        let rows: Vec<Vec<String>> = relocators
+            .iter()
+            .filter_map(|(name, policy)| {
+                let row = replanner.iter().find(|r| {
+                    r.preset == "default"
+                        && r.density == density
+                        && r.seed == seed
+                        && r.relocator == *name
+                })?;
+                Some(vec![
+                    name.to_string(),
+                    policy.map_or("(none)".to_string(), |p| format!("`{p}`")),
+                    percent(row.summary.success_rate),
+                    metres_per_failure(&row.summary),
+                ])
+            })
+            .collect();
+        out.push_str(&markdown(
+            &["relocator", "`--policy`", "success", "forest m per failure"],
+            &rows,
+        ));
     }
-    if let Some(rows) = tracker.first() {
-        let cm = |s: &TrackerSummary| format!("{:.2} / {:.2} cm", s.rms.x_cm, s.rms.y_cm);
-        let find = |name: &str| {
-            rows.summaries
-                .iter()
-                .find(|s| s.controller.starts_with(name))
-        };
-        if let Some(shipped) = find("ppo") {
-            let baselines: Vec<String> = ["lqr-attitude", "lqr"]
-                .iter()
-                .filter_map(|name| rows.summaries.iter().find(|s| s.controller == *name))
-                .map(|s| format!("{} {}", s.controller, cm(s)))
-                .collect();
-            table.push(vec![
-                "tracker: RMS position error x / y".to_string(),
-                cm(shipped),
-                baselines.join(", "),
-                format!(
-                    "`cargo run --release --bin eval -- tracker --episodes {episodes} --seed {}`",
-                    rows.seed
-                ),
-            ]);
-        }
+    if let Some(seed_rows) = tracker.first() {
+        let _ = write!(
+            out,
+            "\nTracker, {episodes} random trajectories, seed {}. Command: `cargo run --release --bin eval -- tracker --episodes {episodes} --seed {}` (the shipped policy beside `lqr`, `lqi` and `lqr-attitude`).\n\n",
+            seed_rows.seed, seed_rows.seed
+        );
+        let mut rows: Vec<Vec<String>> = ["ppo", "lqr-attitude", "lqr", "lqi"]
+            .iter()
+            .filter_map(|name| {
+                let s = seed_rows.summaries.iter().find(|s| {
+                    s.controller == *name || (*name == "ppo" && s.controller.starts_with("ppo"))
+                })?;
+                Some(vec![
+                    format!("`{}`", s.controller),
+                    format!("{:.2} / {:.2}", s.rms.x_cm, s.rms.y_cm),
+                    format!("{:.3} / {:.3}", s.rms.vx_mps, s.rms.vy_mps),
+                    s.terminated.to_string(),
+                ])
+            })
+            .collect();
+        rows.push(THESIS_TRACKER.iter().map(|c| c.to_string()).collect());
+        out.push_str(&markdown(
+            &[
+                "controller",
+                "RMS x / y [cm]",
+                "RMS vx / vy [m/s]",
+                "left the box",
+            ],
+            &rows,
+        ));
     }
-    markdown(
-        &["task and measure", "shipped policy", "baselines", "command"],
-        &table,
-    )
+    out
 }
