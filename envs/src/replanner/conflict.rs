@@ -44,6 +44,10 @@ pub fn conflicts(
     )
 }
 
+/// Obstacles whose centres lie within this distance of the first conflicting one are handled
+/// by the same decision (their mean centre is p_so).
+pub const CONFLICT_GROUP_RADIUS: f64 = 1.0;
+
 /// The conflict a replan handles, [`first_conflict_group`] of [`conflicts`], found with less
 /// work: once the knot span holding the first contact is scanned, the rest of the plan is only
 /// scanned for the obstacles that could join the group (centres within `group_radius` of the

@@ -14,36 +14,22 @@
 //!   between the samples at which every accepted modification was checked;
 //! * otherwise `success`.
 
+pub use super::conflict::CONFLICT_GROUP_RADIUS;
+pub use super::relocator::Relocator;
+
 use super::conflict::{conflict_group, conflicts};
 use super::constraints::{Tolerance, first_violation, plan_yaw};
 use super::replan::{Relocation, ReplanError, ReplanOutcome, replan};
-use super::{Decision, ReplannerConfig, Verdict};
+use super::{ReplannerConfig, Verdict};
 use crate::bspline::{BSpline, Point, SplineError, SplineEvaluator, Trajectory};
 use crate::forest::{Forest, Obstacle};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
-/// Obstacles whose centres lie within this distance of the first conflicting one are handled
-/// by the same decision (their mean centre is p_so).
-pub const CONFLICT_GROUP_RADIUS: f64 = 1.0;
 /// Tolerance of the final collision check on the flown path, metres.
 pub const CLEARANCE_TOLERANCE: f64 = 1e-3;
 /// Relative tolerance of the final dynamic-limit check on the flown path.
 pub const LIMITS_TOLERANCE: f64 = 0.01;
-
-/// Anything that chooses a relocation for a decision: the learned policy or a baseline.
-pub trait Relocator {
-    /// The action (vehicle frame, components in [−1, 1]; larger values are clipped) for a decision
-    /// and its observation ([`super::observation::write`]).
-    fn relocate(&mut self, decision: &Decision, observation: &[f32]) -> Vec<f32>;
-
-    /// Whether this is a *repair* relocator ([`super::EpisodeKind::Repair`]): a replan then
-    /// flies the action origin when the check accepts it and asks the relocator only when the
-    /// check rejects it.
-    fn repairs(&self) -> bool {
-        false
-    }
-}
 
 /// Why a flight failed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -1,8 +1,8 @@
 //! The replanner task (thesis ch. 3, SPEC §5): the world's numbers ([`presets`]), conflict
 //! detection ([`conflict`]), one replanning decision ([`decision`]), the policy's view of it
-//! ([`observation`]), the scoring of a relocation ([`score`]), one replan as a flight stack
-//! runs it ([`mod@replan`]), the one-decision training environment ([`mod@env`]) and the
-//! closed-loop forest flight ([`flight`]).
+//! ([`observation`]), the scoring of a relocation ([`score`]), what chooses a relocation
+//! ([`relocator`]), one replan as a flight stack runs it ([`mod@replan`]), the one-decision
+//! training environment ([`mod@env`]) and the closed-loop forest flight ([`flight`]).
 
 pub mod conflict;
 pub mod constraints;
@@ -11,6 +11,7 @@ pub mod env;
 pub mod flight;
 pub mod observation;
 pub mod presets;
+pub mod relocator;
 pub mod replan;
 pub mod score;
 
@@ -18,10 +19,11 @@ pub use decision::{
     Decision, DecisionError, Evaluation, MAX_RELOCATED, Sensitivities, VehicleFrame, Verdict,
 };
 pub use env::{EpisodeKind, ReplannerEnv};
-pub use flight::{FailureReason, FlightReport, Outcome, Relocator, ReplanRecord, fly};
+pub use flight::{FailureReason, FlightReport, Outcome, ReplanRecord, fly};
 pub use presets::{
     ActionOrigin, AgilityWeights, ConfigError, Preset, ReplannerConfig, UnknownPreset,
 };
+pub use relocator::Relocator;
 pub use replan::{MAX_PLAN_DURATION_S, Rejection, Relocation, ReplanError, ReplanOutcome, replan};
 
 use serde::{Deserialize, Serialize};

@@ -13,8 +13,8 @@
 //! One call handles the first conflict along the plan; call again (as the closed-loop
 //! [`super::fly`] does on its next sensing tick) until the outcome is [`ReplanOutcome::Clear`].
 
-use super::conflict::conflict_group_on;
-use super::flight::{CONFLICT_GROUP_RADIUS, Relocator};
+use super::conflict::{CONFLICT_GROUP_RADIUS, conflict_group_on};
+use super::relocator::Relocator;
 use super::{Decision, DecisionError, Evaluation, ReplannerConfig, Verdict, observation};
 use crate::bspline::{Point, SplineError, SplineEvaluator, Trajectory};
 use crate::forest::Obstacle;
