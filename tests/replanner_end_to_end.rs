@@ -1,4 +1,4 @@
-//! End to end across the crates: flights evaluated as `eval replanner` does, the SPEC §10 JSON
+//! End to end across the crates: flights evaluated as `eval replanner` does, the JSON
 //! summary, and every trace line re-checked from its own numbers alone (as another B-spline
 //! library would): the knot vectors, the moved control points, local support, and the
 //! constraints of accepted replans.

@@ -1,4 +1,4 @@
-//! PPO hyper-parameters (SPEC §7), a serde struct read from TOML with command-line overrides.
+//! PPO hyper-parameters (docs/training.md, "PPO"), a serde struct read from TOML with command-line overrides.
 //! [`PpoConfig::default`] is CleanRL `ppo_continuous_action`'s; each task's tuned defaults live
 //! with the task in the training crate.
 

@@ -1,4 +1,4 @@
-//! Global gradient-norm clipping, as PyTorch's `clip_grad_norm_` does it (SPEC §7): all
+//! Global gradient-norm clipping, as PyTorch's `clip_grad_norm_` does it (docs/training.md, "PPO"): all
 //! gradients are scaled by min(1, max_norm / (‖g‖₂ + 1e-6)), where ‖g‖₂ is the norm of every
 //! parameter's gradient taken together. Burn's `GradientClippingConfig::Norm` clips each tensor
 //! by its own norm, which is a different rule; this module is the global one, written as two

@@ -1,4 +1,4 @@
-//! Reward scaling (Gymnasium's `NormalizeReward`, optional, SPEC §7): rewards are divided by
+//! Reward scaling (Gymnasium's `NormalizeReward`, optional, docs/training.md, "PPO"): rewards are divided by
 //! the running standard deviation of the discounted return and clipped, which keeps the value
 //! targets of a task with large rewards (Pendulum's −16 per step) near unit scale. The
 //! statistics are training state only; inference never sees rewards.

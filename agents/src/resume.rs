@@ -1,5 +1,5 @@
-//! What a checkpoint holds beyond the policy, so a run resumes exactly (SPEC §9 + issue
-//! "Reliability"): `trainer.json` ([`TrainerState`]: config, step counters, every environment's
+//! What a checkpoint holds beyond the policy, so a run resumes exactly (docs/training.md, "Resume";
+//! docs/checkpoint-format.md): `trainer.json` ([`TrainerState`]: config, step counters, every environment's
 //! position, reward-scaling statistics, the caller's run state) and `optimizer.bpk` (Adam's
 //! moments and step counts, Burn's burnpack format). Random streams need no saving: action noise
 //! and minibatch order are drawn from a generator reseeded from (seed, update index) at every

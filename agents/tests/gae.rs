@@ -1,6 +1,6 @@
 //! `rollout::gae` against a hand-computed example, and `explained_variance`.
 //!
-//! Conventions (`rollout.rs`, `ppo.rs`, SPEC §7): samples are time-major, sample (t, i) at index
+//! Conventions (`rollout.rs`, `ppo.rs`, docs/training.md, "PPO"): samples are time-major, sample (t, i) at index
 //! `t·num_envs + i`; `episode_ended[k]` is true for a terminated *and* for a truncated step (after
 //! the auto-reset, V(s_{t+1}) would belong to the next episode, so GAE never bootstraps across
 //! it); and a truncated step's reward already includes γ·V(final observation) — PPO adds it when

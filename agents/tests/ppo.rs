@@ -1,4 +1,4 @@
-//! The PPO engine (SPEC §7): the probability ratio is exactly 1 on each update's first minibatch,
+//! The PPO engine (docs/training.md, "PPO"): the probability ratio is exactly 1 on each update's first minibatch,
 //! the Gaussian log-probability and entropy match their closed forms, the global gradient-norm
 //! clip matches its definition, training is bit-for-bit deterministic for 1 and 2 threads, a
 //! short run on Pendulum learns, and the config rejects bad values by name.

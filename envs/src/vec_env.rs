@@ -1,4 +1,4 @@
-//! N environments in one contiguous structure, stepped in parallel with rayon (SPEC §7).
+//! N environments in one contiguous structure, stepped in parallel with rayon (docs/training.md, "Environments").
 //!
 //! * **Seeding.** Episode k of environment i starts from `reset(Some(derive(derive(seed, i), k)))`,
 //!   so every episode is a pure function of (run seed, env index, episode index): results do not

@@ -1,4 +1,4 @@
-//! The library rows of the README's "Bad input" table: each bad call returns the typed error
+//! The library rows of the "Bad input" table of docs/cli.md: each bad call returns the typed error
 //! whose message the table quotes (degenerate splines, out-of-range times, non-finite
 //! obstacles). Checked here word for word, so the table cannot drift from the code.
 

@@ -1034,7 +1034,7 @@ fn straight_line_errors() {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Regression tests for bugs found by this suite and fixed in bspline.rs.
+// Regression tests for bugs found by this suite and fixed in bspline/mod.rs.
 // ---------------------------------------------------------------------------------------------
 
 /// `straight_line` with 0 < count < degree + 1 should report TooFewControlPoints, but

@@ -1,4 +1,4 @@
-//! Fuzzing B-spline construction and knot insertion (issue "Reliability" §6). Random degrees
+//! Fuzzing B-spline construction and knot insertion (docs/cli.md, "Fuzzing"). Random degrees
 //! (valid and not), control points (in 15% of cases one coordinate NaN, ±∞, huge or
 //! subnormal), knot vectors (mostly clamped with random interior knots of random multiplicity and tiny gaps, then often
 //! corrupted), parsed through [`BSpline::new`], [`BSpline::clamped_uniform`] and serde; then up
@@ -10,7 +10,7 @@
 //!
 //! `cargo test --release -p knotfly-envs --test fuzz_bspline` runs 256 cases;
 //! `PROPTEST_CASES=10000 cargo test --release -p knotfly-envs --test fuzz_bspline` is the
-//! long run (README, "Bad input").
+//! long run (docs/cli.md, "Bad input").
 
 use knotfly_envs::bspline::{BSpline, MAX_DEGREE, MIN_KNOT_GAP, Point, SplineError, Trajectory};
 use proptest::prelude::*;

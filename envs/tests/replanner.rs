@@ -1,4 +1,4 @@
-//! The replanner world (SPEC §5): the one-decision environment, the decision's fast scoring path
+//! The replanner world (docs/replanner.md): the one-decision environment, the decision's fast scoring path
 //! against a direct check of the new spline, the safety rule (3.33), local support of the
 //! relocation (3.29), and the closed-loop flight.
 
@@ -9,8 +9,8 @@ use knotfly_envs::replanner::constraints::{Tolerance, check_plan};
 use knotfly_envs::replanner::decision::choose_moved;
 use knotfly_envs::replanner::flight::{Event, Flight, initial_plan};
 use knotfly_envs::replanner::{
-    Decision, DecisionError, EpisodeKind, Evaluation, MAX_RELOCATED, Outcome, Preset, Relocator,
-    ReplannerConfig, ReplannerEnv, Verdict, fly, observation,
+    ActionOrigin, Decision, DecisionError, EpisodeKind, Evaluation, MAX_RELOCATED, Outcome, Preset,
+    Relocator, ReplannerConfig, ReplannerEnv, Verdict, fly, observation,
 };
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -144,6 +144,29 @@ fn fast_scoring_and_the_scoring_of_the_new_spline_agree_with_a_direct_check() {
         certified > 0 && tightest > 1e-6 && tightest < 0.15,
         "{certified} feasible, limits margins up to {tightest} below the sampled"
     );
+}
+
+#[test]
+fn the_thesis_action_is_the_relocation_itself_from_a_zero_origin() {
+    // The thesis's own action (ActionOrigin::Zero): a zero action leaves the new control points
+    // where knot insertion put them, and a component of ±1 moves a point by the action bound.
+    let mut cfg = roomy();
+    cfg.action_origin = ActionOrigin::Zero;
+    let d = decision_for(&cfg, 7);
+    let still = vec![0.0f32; cfg.action_dim()];
+    assert!(d.displacements(&still).iter().all(|v| v.norm() == 0.0));
+    assert_eq!(
+        d.apply(&d.displacements(&still)).unwrap().spline,
+        d.inserted.spline
+    );
+    let mut push = still.clone();
+    push[1] = 1.0;
+    let moved = d.displacements(&push);
+    assert!((moved[0].norm() - d.action_bound()).abs() < 1e-12);
+    assert!(moved[1..].iter().all(|v| v.norm() == 0.0));
+    // The shipped origin (the smooth push) is not zero on the same decision.
+    let smooth = decision_for(&roomy(), 7);
+    assert!(smooth.action_origin().iter().any(|v| v.norm() > 0.0));
 }
 
 #[test]

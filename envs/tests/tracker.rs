@@ -1,4 +1,4 @@
-//! The tracker environment's contract (SPEC §6): feasible trajectories, the reward (4.22)'s
+//! The tracker environment's contract (docs/tracker.md): feasible trajectories, the reward (4.22)'s
 //! thresholds, termination at the box, truncation at the trajectory's end, determinism.
 
 use knotfly_envs::bspline::{BSpline, Point, Trajectory};

@@ -1,6 +1,6 @@
 //! The rayon vector environment: auto-reset with the final observation kept, episode statistics,
 //! terminated vs truncated, action clipping, non-finite actions, thread-count independence and
-//! per-episode seeding (SPEC §7, `vec_env.rs` module docs).
+//! per-episode seeding (docs/training.md, "Environments", `vec_env.rs` module docs).
 
 use knotfly_envs::pendulum::{MAX_EPISODE_STEPS, Pendulum};
 use knotfly_envs::seeding::derive;

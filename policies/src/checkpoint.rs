@@ -1,4 +1,4 @@
-//! The checkpoint format of SPEC §9: a directory with
+//! The checkpoint format of docs/checkpoint-format.md: a directory with
 //!
 //! * `policy.safetensors` — every parameter as an f32 tensor under a stable name:
 //!   `actor.{i}.weight` `[d_in, d_out]` and `actor.{i}.bias` `[d_out]` for layer i (y = x·W + b,

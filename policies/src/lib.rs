@@ -8,13 +8,13 @@
 //!   residual checkpoint the classical controller it corrects, [`tracker::residual`]); the fast
 //!   allocation-free inference path [`FastPolicy`] ([`fast_mlp`]); the shipped default policies,
 //!   compiled in ([`pretrained`]).
-//! * **Learned policies** — the actor-critic network of SPEC §7 ([`network`], a Burn module used
-//!   for training and as the reference forward), the checkpoint format of SPEC §9
+//! * **Learned policies** — the actor-critic network of docs/training.md, "PPO" ([`network`], a Burn module used
+//!   for training and as the reference forward), the checkpoint format of docs/checkpoint-format.md
 //!   ([`checkpoint`]), observation normalisation ([`normalization`]) and a loaded Burn-path
 //!   [`Policy`] ([`policy`]).
 //! * **Baselines** behind the same interfaces — the replanner's heuristic and oracle
-//!   ([`replanner::baselines`], SPEC §5, implementing [`knotfly_envs::replanner::Relocator`]) and
-//!   the tracker's flatness-based LQR and LQI ([`tracker::lqr`], SPEC §6) and the LQR on the
+//!   ([`replanner::baselines`], docs/replanner.md, implementing [`knotfly_envs::replanner::Relocator`]) and
+//!   the tracker's flatness-based LQR and LQI ([`tracker::lqr`], docs/tracker.md) and the LQR on the
 //!   attitude-loop model ([`tracker::attitude_lqr`]), implementing
 //!   [`tracker::TrackerController`], with their own Riccati solver ([`riccati`]: ZOH
 //!   discretisation, DARE and CARE by structure-preserving doubling).

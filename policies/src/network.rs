@@ -1,4 +1,4 @@
-//! The actor-critic network of SPEC §7 (CleanRL `ppo_continuous_action`), one Burn module used
+//! The actor-critic network of docs/training.md, "PPO" (CleanRL `ppo_continuous_action`), one Burn module used
 //! for training (on an autodiff device) and for inference (on the plain NdArray device).
 //!
 //! * Actor: MLP obs → 64 → 64 → action mean, tanh hidden activations.
@@ -138,7 +138,7 @@ pub fn tanh(x: Tensor<2>) -> Tensor<2> {
     .add_scalar(1.0)
 }
 
-/// The actor-critic of SPEC §7.
+/// The actor-critic of docs/training.md, "PPO".
 #[derive(Module, Debug)]
 pub struct ActorCritic {
     pub actor: Mlp,

@@ -1,4 +1,4 @@
-//! Linear-quadratic regulator design of our own (SPEC §6): zero-order-hold discretisation and the
+//! Linear-quadratic regulator design of our own (docs/tracker.md): zero-order-hold discretisation and the
 //! algebraic Riccati equations by the structure-preserving doubling algorithm (SDA), on nalgebra.
 //!
 //! * [`zoh`]: exp([[A, B], [0, 0]] Δt) = [[A_d, B_d], [0, I]] — the exact discretisation of

@@ -1,4 +1,4 @@
-//! The replanner baselines (SPEC §5): the oracle is a real search (it matches or beats a fine
+//! The replanner baselines (docs/replanner.md): the oracle is a real search (it matches or beats a fine
 //! grid over the action), every relocation it calls feasible passes an independent check of the
 //! new spline, the heuristic pushes away from the obstacle, and the smooth push moves the curve
 //! at ū by as much with less jerk.

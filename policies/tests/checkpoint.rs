@@ -1,4 +1,4 @@
-//! The checkpoint format of SPEC §9: a bit-exact round trip (weights, normalisation statistics,
+//! The checkpoint format of docs/checkpoint-format.md: a bit-exact round trip (weights, normalisation statistics,
 //! metadata), atomic replacement, the documented safetensors names, and a typed error naming the
 //! file for every kind of damage.
 

@@ -1,4 +1,4 @@
-//! Crash safety of [`write_dir_atomically`] (issue "Reliability" §1): while a checkpoint
+//! Crash safety of [`write_dir_atomically`] (docs/checkpoint-format.md, "Writing and loading"): while a checkpoint
 //! directory is being replaced, it exists and holds both files at every instant (a process
 //! killed at any moment leaves a loadable checkpoint), and temporaries a killed writer left
 //! behind neither break the next save nor survive it. The SIGKILL test of the `train` binary is

@@ -1,4 +1,4 @@
-//! Fuzzing the checkpoint loader (issue "Reliability" §6): start from a valid saved checkpoint
+//! Fuzzing the checkpoint loader (docs/cli.md, "Fuzzing"): start from a valid saved checkpoint
 //! and damage it — truncate `policy.safetensors`, flip bytes anywhere or in its header, set its
 //! header length, rewrite its header JSON, retype, transpose or rename a tensor, write NaN into a weight, replace it by random bytes;
 //! flip, truncate or replace `policy.json`, or change, remove or add fields anywhere in its JSON
@@ -9,7 +9,7 @@
 //!
 //! `cargo test --release -p knotfly-policies --test fuzz_checkpoint` runs 256 cases;
 //! `PROPTEST_CASES=10000 cargo test --release -p knotfly-policies --test fuzz_checkpoint` is the
-//! long run (README, "Bad input").
+//! long run (docs/cli.md, "Bad input").
 
 use burn::tensor::Device;
 use knotfly_envs::EnvSpec;

@@ -1,4 +1,4 @@
-//! knotfly's Riccati solver against scipy (SPEC §6): ZOH discretisation, DARE and CARE must match
+//! knotfly's Riccati solver against scipy (docs/tracker.md): ZOH discretisation, DARE and CARE must match
 //! `tests/fixtures/riccati_fixtures.json` (written by `riccati_fixtures.py`) to 1e-8 relative.
 
 use knotfly_policies::riccati::{dlqr, lqr, solve_care, solve_dare, zoh};

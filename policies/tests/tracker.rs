@@ -1,4 +1,4 @@
-//! The tracker baselines in closed loop with the environment (SPEC §6): they track gentle
+//! The tracker baselines in closed loop with the environment (docs/tracker.md): they track gentle
 //! trajectories closely, the tuned ones beat the thesis's Bryson's-rule ones, and they plug in
 //! behind the `TrackerController` interface.
 

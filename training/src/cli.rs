@@ -1,4 +1,4 @@
-//! The `eval` command line (SPEC §10). Every error exits with code 2 and a message on stderr.
+//! The `eval` command line (docs/cli.md). Every error exits with code 2 and a message on stderr.
 
 use clap::{Parser, Subcommand, ValueEnum};
 use knotfly_envs::replanner::Preset;
@@ -40,7 +40,7 @@ pub struct PendulumArgs {
     /// Run seed: episode i starts from the state drawn with seed (seed, i).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Write the SPEC §10 summary object to this file.
+    /// Write the summary object (docs/cli.md, "JSON summaries") to this file.
     #[arg(long)]
     pub json: Option<PathBuf>,
 }
@@ -67,7 +67,7 @@ pub enum ReplannerPolicy {
     /// Push the new control point away from the obstacle by the missing clearance.
     Heuristic,
     /// The same displacement at the inserted knot, shaped over the moved points for the least
-    /// squared jerk (beyond SPEC §5).
+    /// squared jerk (beyond the thesis; docs/replanner.md, "Baselines").
     SmoothHeuristic,
     /// Search (CEM + pattern search) for the best feasible relocation.
     Oracle,
@@ -113,7 +113,7 @@ pub struct ReplannerArgs {
     /// Run seed: flight i uses a forest drawn from (seed, i).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Write the SPEC §10 summary object to this file.
+    /// Write the summary object (docs/cli.md, "JSON summaries") to this file.
     #[arg(long)]
     pub json: Option<PathBuf>,
     /// Write every replan as one JSON line to this file.
@@ -131,7 +131,7 @@ pub struct ReplannerArgs {
 #[derive(Debug, clap::Args)]
 pub struct TrackerArgs {
     /// Controllers to compare on the same trajectories (repeat, or a comma list; `--policy` is
-    /// SPEC §10's name for it). Default: lqr, lqi and lqr-attitude, plus the shipped default policy
+    /// the name docs/cli.md gives it). Default: lqr, lqi and lqr-attitude, plus the shipped default policy
     /// (policies/pretrained/tracker) when no --checkpoint is given.
     #[arg(long, visible_alias = "policy", value_enum, value_delimiter = ',')]
     pub controller: Vec<crate::tracker::eval::TrackerControllerKind>,
@@ -145,7 +145,7 @@ pub struct TrackerArgs {
     /// Run seed: trajectory i is drawn from (seed, i).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Write the SPEC §10 summary: one object for one controller, an array of them for several.
+    /// Write the summary (docs/cli.md, "JSON summaries"): one object for one controller, an array of them for several.
     #[arg(long)]
     pub json: Option<PathBuf>,
     /// Draw one trajectory (reference vs flown, and the error over time) as SVG.
@@ -207,7 +207,7 @@ fn parse_density(s: &str) -> Result<f64, String> {
     }
 }
 
-/// Train a PPO agent (SPEC §10).
+/// Train a PPO agent (docs/cli.md).
 #[derive(Debug, Parser)]
 // Negative numbers reach the value parsers (and get "invalid value '-5' for '--steps'"), not
 // clap's "unexpected argument '-5'" with a tip that does not help.

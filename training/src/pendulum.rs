@@ -68,7 +68,7 @@ pub fn evaluate_episodes<E: Env>(
     Ok(returns)
 }
 
-/// The SPEC §10 summary of `eval pendulum`.
+/// The summary object of `eval pendulum` (docs/cli.md, "JSON summaries").
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PendulumSummary {
     pub task: &'static str,

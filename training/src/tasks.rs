@@ -47,7 +47,7 @@ impl Task {
     }
 
     /// The shipped defaults for this task (the same for both replanner presets). How they were
-    /// chosen is in the README ("Training").
+    /// chosen is in docs/training.md ("Task defaults").
     pub fn default_config(self, _preset: Preset) -> TrainConfig {
         let evaluation = EvaluationConfig::default();
         let (ppo, evaluation) = match self {
@@ -150,22 +150,19 @@ pub const THESIS_TERMINATION_REWARD: f64 = -100.0;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EnvOptions {
-    /// Replanner episodes: `repair` (the default: one decision among those whose action origin
-    /// the check rejects, for a policy asked only there; README "Trained policies"),
-    /// `one_decision` (the thesis: any first decision, a policy asked at every replan) or
-    /// `flight` (a whole flight, one step per replan).
+    /// Replanner episodes: `repair` (the replanner task's default: one decision among those
+    /// whose action origin the check rejects, for a policy asked only there; docs/replanner.md,
+    /// "Trained policies") or `one_decision` (the thesis: any first decision, a policy asked at every
+    /// replan).
     pub replanner_episodes: EpisodeKind,
-    /// Replanner: an infeasible relocation scores −10 − this × min(constraint excess, 5)
-    /// (0 = the thesis's constant −10).
-    pub replanner_infeasible_shaping: f64,
     /// Tracker: the reward of the step that leaves the box (the thesis's −100, the default). A
-    /// *direct* policy learns to crash under it (README, "Tracker": a poor tracker earns ≈ −4 per
+    /// *direct* policy learns to crash under it (docs/tracker.md, "The trained tracker": a poor tracker earns ≈ −4 per
     /// step, so crashing is the cheapest way out); −1000 helps there. The residual policy trains
     /// under the thesis's value.
     pub tracker_termination_reward: f64,
     /// Tracker: 0 trains the thesis's policy, which commands roll and pitch itself; a positive
     /// value trains a residual policy whose action corrects a classical baseline by up to this
-    /// many radians (README, "Tracker"; `train tracker` uses 0.1).
+    /// many radians (docs/tracker.md, "The trained tracker"; `train tracker` uses 0.1).
     pub tracker_residual_bound: f64,
     /// Tracker: the baseline a residual policy corrects, one of
     /// [`knotfly_policies::checkpoint::RESIDUAL_BASES`] (`train tracker` uses `lqr-attitude`).
@@ -214,7 +211,6 @@ impl Default for EnvOptions {
     fn default() -> Self {
         Self {
             replanner_episodes: EpisodeKind::OneDecision,
-            replanner_infeasible_shaping: 0.0,
             tracker_termination_reward: THESIS_TERMINATION_REWARD,
             tracker_residual_bound: 0.0,
             tracker_residual_base: knotfly_policies::checkpoint::ATTITUDE_LQR_BASE.into(),
@@ -263,13 +259,6 @@ impl TrainConfig {
         }
         if self.evaluation.episodes == 0 {
             return bad("evaluation.episodes", "must be at least 1".into());
-        }
-        let shaping = self.env.replanner_infeasible_shaping;
-        if !(shaping.is_finite() && shaping >= 0.0) {
-            return bad(
-                "env.replanner_infeasible_shaping",
-                format!("{shaping} must be finite and non-negative"),
-            );
         }
         let bound = self.env.tracker_residual_bound;
         if !(bound.is_finite() && (0.0..=1.0).contains(&bound)) {
@@ -350,9 +339,12 @@ mod tests {
     #[test]
     fn toml_sets_the_replanner_episode_kind() {
         let defaults = Task::Replanner.default_config(Preset::Default);
-        let cfg =
-            TrainConfig::from_toml(&defaults, "[env]\nreplanner_episodes = \"flight\"\n").unwrap();
-        assert_eq!(cfg.env.replanner_episodes, EpisodeKind::Flight);
+        assert_eq!(defaults.env.replanner_episodes, EpisodeKind::Repair);
+        let text = "[env]\nreplanner_episodes = \"one_decision\"\n";
+        let cfg = TrainConfig::from_toml(&defaults, text).unwrap();
+        assert_eq!(cfg.env.replanner_episodes, EpisodeKind::OneDecision);
+        let unknown = TrainConfig::from_toml(&defaults, "[env]\nreplanner_episodes = \"flight\"\n");
+        assert!(unknown.is_err_and(|e| e.contains("flight")));
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! The training run behind `train` (SPEC §10): PPO updates, logging, periodic held-out
+//! The training run behind `train` (docs/cli.md): PPO updates, logging, periodic held-out
 //! evaluation, and the `checkpoints/last` and `checkpoints/best` directories.
 
 use crate::logging::RunLog;
@@ -129,11 +129,7 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                 Ok(successes as f64 / flights.len().max(1) as f64)
             };
             let episodes = run.config.env.replanner_episodes;
-            let shaping = run.config.env.replanner_infeasible_shaping;
-            let make_env = || {
-                Ok(ReplannerEnv::with_episodes(world.clone(), episodes, 0)
-                    .with_infeasible_shaping(shaping))
-            };
+            let make_env = || Ok(ReplannerEnv::with_episodes(world.clone(), episodes, 0));
             let role = Role {
                 residual: None,
                 repair: episodes == EpisodeKind::Repair,

@@ -1,4 +1,4 @@
-//! The binary rows of the README's "Bad input" table: every bad value or file gets exit code 2
+//! The binary rows of the "Bad input" table of docs/cli.md: every bad value or file gets exit code 2
 //! and a message naming the value, field or file. (Unknown task/preset, `--steps 0`,
 //! `--envs 0`, missing and malformed `--config` files: `train_cli.rs`; `eval` flags: `cli.rs`.)
 
@@ -76,8 +76,8 @@ fn config_values_train_cannot_use() {
             &["config field `evaluation.every_steps`: must be at least 1"],
         ),
         (
-            "[env]\nreplanner_infeasible_shaping = nan\n",
-            &["`env.replanner_infeasible_shaping`: NaN must be finite and non-negative"],
+            "[env]\nreplanner_episodes = \"flight\"\n",
+            &["unknown variant `flight`"],
         ),
         (
             "[env]\ntracker_residual_bound = -0.1\n",

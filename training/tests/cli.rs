@@ -1,4 +1,4 @@
-//! The `eval` command-line contract (SPEC §10): help, exit code 2 on bad input, and the files
+//! The `eval` command-line contract (docs/cli.md): help, exit code 2 on bad input, and the files
 //! `--json`, `--trace` and `--plot` write.
 
 use std::process::Command;

@@ -1,4 +1,4 @@
-//! Crash safety of `train` (issue "Reliability" §1): a run killed with SIGKILL at any moment
+//! Crash safety of `train` (docs/training.md, "A training run"): a run killed with SIGKILL at any moment
 //! leaves its last completed checkpoint loadable, and `train --resume` continues from it.
 //!
 //! The runs are tiny (2 pendulum environments × 32 steps per update, one epoch) and evaluate —

@@ -1,4 +1,4 @@
-//! Determinism across thread counts (issue "Reliability" §3): the same seed and configuration
+//! Determinism across thread counts (docs/training.md, "Environments"): the same seed and configuration
 //! give bit-identical checkpoints whether `train` runs with `RAYON_NUM_THREADS=1` or `=2`, for
 //! every task. Each run is a separate `train` process, as a user would start it.
 //!

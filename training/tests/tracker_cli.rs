@@ -1,4 +1,4 @@
-//! `eval tracker` (SPEC §10): the JSON object, the table, bad input, and results that do not
+//! `eval tracker` (docs/cli.md): the JSON object, the table, bad input, and results that do not
 //! depend on the thread count.
 
 use std::process::Command;

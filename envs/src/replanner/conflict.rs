@@ -232,7 +232,7 @@ pub fn hull_speed(spline: &crate::bspline::BSpline, k: usize) -> f64 {
 
 /// The conflict a decision handles: the first obstacle met along the plan together with the
 /// other conflicting obstacles whose centres lie within `group_radius` of it (their mean centre
-/// is p_so, SPEC §5). Returns indices into `obstacles`; empty when there is no conflict.
+/// is p_so, docs/replanner.md). Returns indices into `obstacles`; empty when there is no conflict.
 pub fn first_conflict_group(
     found: &[(usize, f64)],
     obstacles: &[Obstacle],

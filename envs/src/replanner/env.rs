@@ -4,14 +4,6 @@
 //!   scenario"): `reset` draws a forest and a mission, flies the straight plan until the sensor
 //!   reveals the first conflict, and sets up that [`Decision`]; `step` applies the relocation,
 //!   scores it (3.39) and ends the episode (terminated).
-//! * **Flight** (beyond the thesis): the episode is a whole forest flight, one step per replan.
-//!   A feasible relocation is applied and the flight goes on to its next conflict (reward
-//!   −agility cost); an infeasible one ends the episode (the infeasible reward), as does a next
-//!   conflict that leaves no movable control point (the infeasible reward again: the previous
-//!   relocation led there) or reaching the goal. More than `max_replans_per_flight` replans is a
-//!   truncation. The policy then also sees the decisions its own earlier replans create, which
-//!   is the distribution closed-loop evaluation flies.
-//!
 //! * **Repair** (beyond the thesis): one-decision episodes among the decisions whose action
 //!   origin the check rejects, for a *repair* policy, which the flight only asks where the origin
 //!   fails ([`super::flight::Relocator`] impls in `knotfly-policies`). `reset` flies a forest as
@@ -37,7 +29,6 @@ use rand::{Rng, SeedableRng};
 #[serde(rename_all = "snake_case")]
 pub enum EpisodeKind {
     OneDecision,
-    Flight,
     Repair,
 }
 
@@ -48,27 +39,17 @@ impl EpisodeKind {
             EpisodeKind::Repair => {
                 cfg.observation_dim() + observation::repair_dimension(cfg.action_dim())
             }
-            EpisodeKind::OneDecision | EpisodeKind::Flight => cfg.observation_dim(),
+            EpisodeKind::OneDecision => cfg.observation_dim(),
         }
     }
 }
-
-/// Most constraint excess the shaped infeasible reward counts (normalised units).
-pub const MAX_SHAPED_VIOLATION: f64 = 5.0;
 
 /// The replanner as an RL environment.
 pub struct ReplannerEnv {
     cfg: ReplannerConfig,
     kind: EpisodeKind,
-    /// Beyond the thesis: an infeasible relocation scores infeasible_reward − shaping ×
-    /// min(violation, [`MAX_SHAPED_VIOLATION`]) instead of the constant, so the policy is pulled
-    /// toward feasibility by how far it missed (0 = the thesis's constant reward).
-    infeasible_shaping: f64,
     rng: StdRng,
     decision: Option<Decision>,
-    /// The flight in progress (flight episodes).
-    flight: Option<Flight>,
-    replans: usize,
     last: Option<Evaluation>,
     /// The observation of the current decision (repair episodes keep it for the final one).
     observation: Vec<f32>,
@@ -86,23 +67,10 @@ impl ReplannerEnv {
             observation: vec![0.0; kind.observation_dim(&cfg)],
             cfg,
             kind,
-            infeasible_shaping: 0.0,
             rng: StdRng::seed_from_u64(seed),
             decision: None,
-            flight: None,
-            replans: 0,
             last: None,
         }
-    }
-
-    /// Shapes the infeasible reward by the constraint excess (see the field's docs).
-    pub fn with_infeasible_shaping(mut self, shaping: f64) -> Self {
-        self.infeasible_shaping = if shaping.is_finite() {
-            shaping.max(0.0)
-        } else {
-            0.0
-        };
-        self
     }
 
     pub fn config(&self) -> &ReplannerConfig {
@@ -122,26 +90,26 @@ impl ReplannerEnv {
     /// A decision for the episode kind: any first decision, or for repair episodes the first
     /// whose action origin the check rejects (drawn on the environment's own stream), with its
     /// observation written into `self.observation`.
-    fn draw_episode(&mut self) -> (Flight, Decision) {
+    fn draw_episode(&mut self) -> Decision {
         if self.kind == EpisodeKind::Repair {
             for _ in 0..64 {
                 let forest = self.cfg.sample_forest(&mut self.rng);
-                if let Some(episode) = self.first_rejected_origin(&forest) {
-                    return episode;
+                if let Some(decision) = self.first_rejected_origin(&forest) {
+                    return decision;
                 }
             }
         }
         loop {
-            let (flight, d) = self.draw_decision();
+            let (_, d) = self.draw_decision();
             let (base, block) = self.observation.split_at_mut(self.cfg.observation_dim());
             observation::write(&d, &self.cfg, base);
             if self.kind != EpisodeKind::Repair {
-                return (flight, d);
+                return d;
             }
             // The check a replan runs on the origin ([`super::replan`]).
             let accepted = d.origin_check().is_ok_and(|(_, e)| e.is_feasible());
             if !accepted && observation::write_repair(&d, block).is_ok() {
-                return (flight, d);
+                return d;
             }
         }
     }
@@ -149,7 +117,7 @@ impl ReplannerEnv {
     /// Flies `forest` flying the action origin wherever the check accepts it, up to the first
     /// decision it rejects, with that decision's observation and repair block written; `None`
     /// when the flight reaches the goal (or gives up) first.
-    fn first_rejected_origin(&mut self, forest: &Forest) -> Option<(Flight, Decision)> {
+    fn first_rejected_origin(&mut self, forest: &Forest) -> Option<Decision> {
         let mut flight = Flight::new(&self.cfg, forest).ok()?;
         for _ in 0..self.cfg.max_replans_per_flight {
             let d = next_decision(&self.cfg, &mut flight).ok()??;
@@ -159,7 +127,7 @@ impl ReplannerEnv {
                     let (base, block) = self.observation.split_at_mut(self.cfg.observation_dim());
                     observation::write(&d, &self.cfg, base);
                     observation::write_repair(&d, block).ok()?;
-                    return Some((flight, d));
+                    return Some(d);
                 }
             }
         }
@@ -229,11 +197,9 @@ impl Env for ReplannerEnv {
         if let Some(seed) = seed {
             self.rng = StdRng::seed_from_u64(seed);
         }
-        let (flight, d) = self.draw_episode();
+        let d = self.draw_episode();
         obs.copy_from_slice(&self.observation);
         self.decision = Some(d);
-        self.flight = (self.kind == EpisodeKind::Flight).then_some(flight);
-        self.replans = 0;
         self.last = None;
         Ok(())
     }
@@ -246,43 +212,10 @@ impl Env for ReplannerEnv {
         let evaluation = d.evaluate(&displacements);
         obs.copy_from_slice(&self.observation);
         self.last = Some(evaluation);
-        let reward = if evaluation.is_feasible() {
-            evaluation.reward(self.cfg.infeasible_reward)
-        } else {
-            self.cfg.infeasible_reward
-                - self.infeasible_shaping * evaluation.violation.clamp(0.0, MAX_SHAPED_VIOLATION)
-        };
-        let end = Step {
-            reward,
+        Ok(Step {
+            reward: evaluation.reward(self.cfg.infeasible_reward),
             terminated: true,
             truncated: false,
-        };
-        let Some(flight) = self.flight.as_mut() else {
-            return Ok(end);
-        };
-        // Flight episodes: apply the accepted relocation and fly on to the next decision.
-        let plan = match (evaluation.is_feasible(), d.apply(&displacements)) {
-            (true, Ok(plan)) => plan,
-            _ => return Ok(end),
-        };
-        flight.set_plan(plan);
-        self.replans += 1;
-        match next_decision(&self.cfg, flight) {
-            Ok(None) => Ok(end),
-            Err(()) => Ok(Step {
-                reward: reward + self.cfg.infeasible_reward,
-                ..end
-            }),
-            Ok(Some(next)) => {
-                observation::write(&next, &self.cfg, &mut self.observation);
-                obs.copy_from_slice(&self.observation);
-                self.decision = Some(next);
-                Ok(Step {
-                    reward,
-                    terminated: false,
-                    truncated: self.replans >= self.cfg.max_replans_per_flight,
-                })
-            }
-        }
+        })
     }
 }

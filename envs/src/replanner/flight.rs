@@ -66,7 +66,7 @@ pub enum Outcome {
     Failure(FailureReason),
 }
 
-/// One replan, with everything needed to re-check it independently (SPEC §10 `--trace`).
+/// One replan, with everything needed to re-check it independently (`--trace`, docs/cli.md "Traces").
 #[derive(Debug, Clone)]
 pub struct ReplanRecord {
     pub u0: f64,

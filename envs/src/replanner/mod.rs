@@ -1,4 +1,4 @@
-//! The replanner task (thesis ch. 3, SPEC §5): the world's numbers ([`presets`]), conflict
+//! The replanner task (thesis ch. 3, docs/replanner.md): the world's numbers ([`presets`]), conflict
 //! detection ([`conflict`]), one replanning decision ([`decision`]), the policy's view of it
 //! ([`observation`]), the scoring of a relocation ([`score`]), what chooses a relocation
 //! ([`relocator`]), one replan as a flight stack runs it ([`mod@replan`]), the one-decision

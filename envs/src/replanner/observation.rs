@@ -14,7 +14,7 @@
 //!
 //! p(u0) is the frame's origin, so it is not repeated. Missing obstacles are zero with mask 0.
 //!
-//! A *repair* policy (beyond the thesis; README "Trained policies") acts only where the check
+//! A *repair* policy (beyond the thesis; docs/replanner.md, "Trained policies") acts only where the check
 //! rejects the action origin, and sees after these slots how the origin scored and how each
 //! score moves with each action component ([`write_repair`]):
 //!

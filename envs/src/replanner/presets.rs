@@ -1,4 +1,4 @@
-//! The replanner's numbers: every limit, size and weight of SPEC §5 in one struct, and the two
+//! The replanner's numbers: every limit, size and weight of docs/replanner.md in one struct, and the two
 //! presets `thesis` (the thesis's numbers, unchanged) and `default` (the thesis's numbers with
 //! the changes that make the task solvable, each justified by a measurement in
 //! docs/replanner.md, "Calibration").
@@ -71,29 +71,28 @@ pub struct AgilityWeights {
     pub body_rate_ref: f64,
 }
 
-/// Where the action's displacement is measured from (beyond the thesis, README "Replanner
-/// action").
+/// Where the action's displacement is measured from (beyond the thesis; docs/replanner.md,
+/// "Action").
 ///
 /// * `Zero`: the thesis's action, V itself: a zero action leaves P_new where knot insertion put
 ///   it — on the obstacle.
-/// * `PushAway`: V = push-away + bound·a, where push-away ([`super::Decision::push_away`]) is the
-///   displacement that restores the clearance at ū by (3.29) — what the `heuristic` baseline does.
-///   The policy learns the correction (residual learning): a freshly initialised policy (mean ≈ 0)
-///   starts at the heuristic instead of on the obstacle, where almost every sampled action is
-///   infeasible and the reward (3.39) is the same constant, so PPO gets no signal.
-/// * `SmoothPush`: V_j = smooth push_j + bound·a_j ([`super::Decision::smooth_push`]): the same
-///   displacement of the curve at ū as the push-away, shared among the moved points so that the
-///   new curve's squared jerk is smallest — the uniform push's bump breaks the jerk limit where a
-///   shaped one does not.
+/// * `SmoothPush` (both presets): V_j = smooth push_j + bound·a_j
+///   ([`super::Decision::smooth_push`]). The push-away ([`super::Decision::push_away`]) is the
+///   displacement that restores the clearance at ū by (3.29), what the `heuristic` baseline
+///   does; the smooth push keeps that displacement of the curve at ū and shares it among the
+///   moved points so that the new curve's squared jerk is smallest (the uniform push's bump
+///   breaks the jerk limit where a shaped one does not). The policy learns the correction
+///   (residual learning): a freshly initialised policy (mean ≈ 0) starts at the smooth push
+///   instead of on the obstacle, where almost every sampled action is infeasible and the reward
+///   (3.39) is the same constant, so PPO gets no signal.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ActionOrigin {
     Zero,
-    PushAway,
     SmoothPush,
 }
 
-/// Everything that defines a replanning problem (SPEC §5).
+/// Everything that defines a replanning problem (docs/replanner.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReplannerConfig {
     pub preset: Preset,
@@ -103,7 +102,7 @@ pub struct ReplannerConfig {
     /// spline of p + ⌈L · k⌉ control points ([`ReplannerConfig::control_point_count`]), so each
     /// knot span is at most 1/k metres long whatever the crossing's length.
     pub control_points_per_metre: f64,
-    /// Adjacent control points the action relocates (1 in the thesis; SPEC §8).
+    /// Adjacent control points the action relocates (1 in the thesis; docs/replanner.md, "Presets").
     pub relocated_points: usize,
     /// Speed band [v_min, v_max], m/s (3.41).
     pub v_min: f64,

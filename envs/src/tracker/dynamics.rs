@@ -39,7 +39,7 @@ pub const THRUST_POLY: [f64; 3] = [2.130295e-11, 1.032633e-6, 5.484560e-4];
 /// Yaw reaction torque per newton of rotor thrust, metres (Luis & Le Ny 2016: 0.005964552).
 pub const TORQUE_TO_THRUST: f64 = 0.005964552;
 
-/// Physical parameters of the vehicle (SPEC §6, Table 4.1).
+/// Physical parameters of the vehicle (docs/tracker.md, Table 4.1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VehicleParams {
     /// Mass, kg.
@@ -59,7 +59,7 @@ pub struct VehicleParams {
 }
 
 impl VehicleParams {
-    /// The Crazyflie 2.1 of SPEC §6 and Table 4.1.
+    /// The Crazyflie 2.1 of docs/tracker.md and Table 4.1.
     pub fn crazyflie() -> Self {
         Self {
             mass: 0.034,

@@ -1,4 +1,4 @@
-//! The tracking environment (thesis §4.4, SPEC §6): every 10 ms the agent commands roll and
+//! The tracking environment (thesis §4.4, docs/tracker.md): every 10 ms the agent commands roll and
 //! pitch; the firmware loops ([`super::firmware`]) and the rigid body ([`super::dynamics`]) run
 //! at 1 kHz in between; the vehicle must follow a random feasible trajectory
 //! ([`super::trajectories`]) at 1 m.
@@ -12,7 +12,7 @@
 //! **Action** `[φ_cmd, θ_cmd]` in radians, clipped to ±[`TrackerConfig::action_limit`]
 //! (non-finite components count as 0); yaw command 0 (§4.1), altitude command the trajectory's.
 //!
-//! **Reward (4.22)** as SPEC §6 fixes it: r = Σᵢ (2 exp(−αᵢ |Ωᵢ|) − 1), αᵢ = ln 2 / thresholdᵢ,
+//! **Reward (4.22)** as docs/tracker.md fixes it: r = Σᵢ (2 exp(−αᵢ |Ωᵢ|) − 1), αᵢ = ln 2 / thresholdᵢ,
 //! over the four errors and the action rate ‖A(t) − A(t−1)‖/Δt in deg/s: each term is in (−1, 1]
 //! and positive exactly when its error is below Table 4.2's threshold.
 //!

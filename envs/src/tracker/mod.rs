@@ -1,4 +1,4 @@
-//! The tracker task (thesis ch. 4, SPEC §6): the Crazyflie 2.1 rigid body ([`dynamics`]), its
+//! The tracker task (thesis ch. 4, docs/tracker.md): the Crazyflie 2.1 rigid body ([`dynamics`]), its
 //! on-board inner loops ([`firmware`]), random feasible trajectories ([`trajectories`]) and the
 //! 100 Hz roll/pitch tracking environment ([`env`](mod@env)). This module holds the task's numbers,
 //! [`TrackerConfig`], validated into a typed [`TrackerConfigError`].
@@ -26,7 +26,7 @@ pub struct RewardThresholds {
     pub action_rate_deg_s: f64,
 }
 
-/// Everything that defines the tracking problem (SPEC §6).
+/// Everything that defines the tracking problem (docs/tracker.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrackerConfig {
     pub vehicle: VehicleParams,

@@ -1,4 +1,4 @@
-//! An experiment (README "Tracker", "What limits tracking"): how well a controller could track
+//! An experiment (docs/tracker.md, "What limits tracking"): how well a controller could track
 //! `eval tracker`'s trajectories with its commands within ±B (30° in the thesis) if it knew the
 //! whole future trajectory in advance, on simplified models of the vehicle and on the simulator:
 //!

@@ -1,4 +1,4 @@
-//! An experiment beyond the shipped controllers (README "Tracker"): a box-constrained linear MPC
+//! An experiment beyond the shipped controllers (docs/tracker.md): a box-constrained linear MPC
 //! on the attitude-loop model of `knotfly_policies::tracker::attitude_lqr`.
 //!
 //! Each axis's error state e = (p − pʳ, v − vʳ, τ − τʳ, ξ̂ − ξʳ) evolves by the ZOH model

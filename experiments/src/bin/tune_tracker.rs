@@ -1,4 +1,4 @@
-//! The tracker baselines' tuning search (README "Tracker"): Bryson's rule gives the starting
+//! The tracker baselines' tuning search (docs/tracker.md): Bryson's rule gives the starting
 //! weights; this searches the acceptable values behind them (Q = 1/p², 1/v², 1/i²; R = 1/a² with
 //! a = 7 m/s² fixed, since K only depends on the ratios), the feed-forward lead and the drag
 //! feed-forward, on *tuning* seeds disjoint from the evaluation's (seed 1).

@@ -1,11 +1,11 @@
-//! The replanner's non-learned baselines (SPEC §5), and the [`Relocator`] impls of the trained
+//! The replanner's non-learned baselines (docs/replanner.md), and the [`Relocator`] impls of the trained
 //! policy (Burn path and fast path).
 //!
 //! * [`Heuristic`]: push the relocated control point(s) straight away from the obstacle by the
 //!   missing clearance ([`Decision::push_away`]). The curve at ū follows a displacement V by
 //!   V·Σⱼ B_{iⱼ}(ū) (3.29), so the push is the missing clearance divided by that basis sum (plus
 //!   2 cm), clipped to the bound.
-//! * [`SmoothHeuristic`] (beyond SPEC §5): the same displacement of the curve at ū, shared among
+//! * [`SmoothHeuristic`] (beyond the thesis; docs/replanner.md, "Baselines"): the same displacement of the curve at ū, shared among
 //!   the moved points so that the new curve's squared jerk is smallest ([`Decision::smooth_push`]);
 //!   the zero action of the `SmoothPush` action origin both presets use.
 //! * [`Oracle`]: a real search over the action that maximises the same reward the agent gets

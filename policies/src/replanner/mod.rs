@@ -1,4 +1,4 @@
-//! The replanner, ready to embed in a flight stack (SPEC §5, thesis Alg. 4).
+//! The replanner, ready to embed in a flight stack (docs/replanner.md, thesis Alg. 4).
 //!
 //! ```no_run
 //! use knotfly_policies::Replanner;

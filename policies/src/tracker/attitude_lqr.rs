@@ -1,5 +1,5 @@
 //! A classical baseline beyond the thesis: the LQR designed on a model that includes the
-//! firmware's attitude loop, with a feed-forward that inverts it (README "Tracker").
+//! firmware's attitude loop, with a feed-forward that inverts it (docs/tracker.md).
 //!
 //! The thesis's LQR ([`super::lqr`]) treats the commanded tilt as the vehicle's acceleration, so
 //! the legacy attitude PI (K_P = 3.5, K_I = 2, time constant ≈ 0.3 s) is a lag it can only lead
@@ -58,7 +58,7 @@ pub struct AttitudeLqrConfig {
 
 impl AttitudeLqrConfig {
     /// The shipped weights, from Bryson's rule and a search on tuning trajectories disjoint from
-    /// the evaluation's (README "Tracker"): acceptable errors 0.3346 m and 1.793 m/s, no weight
+    /// the evaluation's (docs/tracker.md): acceptable errors 0.3346 m and 1.793 m/s, no weight
     /// on the inner states, and the action bound (30°) as the acceptable command.
     pub fn tuned() -> Self {
         Self {

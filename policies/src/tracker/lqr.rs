@@ -19,7 +19,7 @@
 //!
 //! Both are off in the Bryson's-rule configurations ([`FlatnessConfig::lqr_bryson`],
 //! [`FlatnessConfig::lqi_bryson`]) — the thesis's controllers — and tuned in the shipped ones
-//! ([`FlatnessConfig::lqr_tuned`], [`FlatnessConfig::lqi_tuned`]; the README says how).
+//! ([`FlatnessConfig::lqr_tuned`], [`FlatnessConfig::lqi_tuned`]; docs/tracker.md, "Classical controllers", says how).
 //!
 //! **Inverse map (3.49)–(3.53).** T_d = m‖u‖ (3.50); z = R(ψ) u m/T_d (3.51) with R(ψ) the yaw
 //! rotation; φ_d = asin(−z₂) (3.52), θ_d = atan(z₁/z₃) (3.53). Only φ_d, θ_d are commanded (the
@@ -83,7 +83,7 @@ impl FlatnessConfig {
     }
 
     /// The shipped LQR: weights and feed-forward tuned on seeds disjoint from the evaluation's
-    /// (README "Tracker").
+    /// (docs/tracker.md).
     pub fn lqr_tuned() -> Self {
         Self {
             q_position: 3.2f64.powi(-2),
@@ -94,7 +94,7 @@ impl FlatnessConfig {
         }
     }
 
-    /// The shipped LQI (README "Tracker").
+    /// The shipped LQI (docs/tracker.md).
     pub fn lqi_tuned() -> Self {
         Self {
             q_position: 3.0118f64.powi(-2),

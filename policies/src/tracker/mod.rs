@@ -1,4 +1,4 @@
-//! What flies the tracker (SPEC §6): the [`TrackerController`] interface that every roll/pitch
+//! What flies the tracker (docs/tracker.md): the [`TrackerController`] interface that every roll/pitch
 //! commander implements — the classical LQR and LQI of [`lqr`], the LQR on the attitude-loop
 //! model of [`attitude_lqr`] (beyond the thesis), a trained PPO checkpoint on the
 //! fast path ([`TrainedTracker`]: a direct policy, or a residual one that corrects the LQR,

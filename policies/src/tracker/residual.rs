@@ -1,4 +1,4 @@
-//! Residual tracking (beyond the thesis; README "Tracker"): the policy does not command roll and
+//! Residual tracking (beyond the thesis; docs/tracker.md): the policy does not command roll and
 //! pitch itself but corrects a classical baseline (the checkpoint names it: the flatness LQR or
 //! the LQR on the attitude-loop model), command = base(state, reference) + bound × action.
 //! A fresh policy (mean ≈ 0) flies exactly the base, so PPO starts from a controller that tracks

@@ -1,4 +1,4 @@
-//! `train`: train a PPO agent on a knotfly task (SPEC §10). Bad input exits with code 2.
+//! `train`: train a PPO agent on a knotfly task (docs/cli.md). Bad input exits with code 2.
 
 use clap::Parser;
 use knotfly_envs::replanner::Preset;

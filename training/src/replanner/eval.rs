@@ -17,7 +17,7 @@ use rayon::prelude::*;
 #[derive(Debug, Clone, Copy)]
 pub enum ReplannerAgent<'a> {
     Heuristic,
-    /// The smooth-push heuristic (beyond SPEC §5).
+    /// The smooth-push heuristic (beyond the thesis; docs/replanner.md, "Baselines").
     SmoothHeuristic,
     /// The search that maximises the reward (3.39): the bar a policy is judged against.
     Oracle,

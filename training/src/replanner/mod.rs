@@ -1,4 +1,4 @@
-//! `eval replanner` (SPEC §10, thesis §3.5): closed-loop forest crossings flown by a trained
+//! `eval replanner` (docs/cli.md, thesis §3.5): closed-loop forest crossings flown by a trained
 //! policy or a baseline ([`eval`]), the summary and the per-replan trace ([`report`]), and the
 //! picture of one flight ([`plot`]).
 
@@ -36,7 +36,7 @@ pub enum ReplannerEvalError {
 }
 
 impl ReplannerEvalError {
-    /// 2 for bad input (SPEC §10), 1 for a failure during the simulation.
+    /// 2 for bad input (docs/cli.md), 1 for a failure during the simulation.
     pub fn exit_code(&self) -> u8 {
         match self {
             Self::Simulation(_) => 1,

@@ -1,4 +1,4 @@
-//! What `eval replanner` reports: the SPEC §10 summary (printed as a table, written as JSON)
+//! What `eval replanner` reports: the summary object of docs/cli.md, "JSON summaries" (printed as a table, written as JSON)
 //! and the per-replan trace lines.
 
 use super::eval::EvaluatedFlight;
@@ -25,7 +25,7 @@ pub struct Latency {
     pub max: f64,
 }
 
-/// The SPEC §10 replanner summary object.
+/// The replanner summary object (docs/cli.md, "JSON summaries").
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ReplannerSummary {
     pub task: &'static str,
@@ -163,7 +163,7 @@ pub fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[rank.clamp(1, sorted.len()) - 1]
 }
 
-/// The trace lines (SPEC §10 `--trace`): one JSON object per replan.
+/// The trace lines (`--trace`, docs/cli.md "Traces"): one JSON object per replan.
 pub fn trace_lines(cfg: &ReplannerConfig, flights: &[EvaluatedFlight]) -> Vec<String> {
     let limits = cfg.limits();
     let limits = json!({

@@ -77,7 +77,7 @@ pub enum TrackerEvalError {
 }
 
 impl TrackerEvalError {
-    /// 2 for bad input (SPEC §10), 1 for a failure during the simulation.
+    /// 2 for bad input (docs/cli.md), 1 for a failure during the simulation.
     pub fn exit_code(&self) -> u8 {
         match self {
             Self::Controller(_) | Self::Env(_) => 1,

@@ -1,4 +1,4 @@
-//! `eval tracker` (SPEC §10, thesis §4.5.3): Monte-Carlo tracking of random feasible
+//! `eval tracker` (docs/cli.md, thesis §4.5.3): Monte-Carlo tracking of random feasible
 //! trajectories by one or more controllers ([`eval`]), the Table 4.3 summary ([`report`]) and
 //! the picture of one trajectory ([`plot`]).
 

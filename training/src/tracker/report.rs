@@ -15,7 +15,7 @@ pub struct Rms {
     pub vy_mps: f64,
 }
 
-/// The SPEC §10 tracker summary object.
+/// The tracker summary object (docs/cli.md, "JSON summaries").
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TrackerSummary {
     pub task: &'static str,

@@ -223,8 +223,8 @@ pub struct Decision {
     nearby_box: (Point, Point),
     weights: super::AgilityWeights,
     action_bound: f64,
-    /// World-frame displacement a zero action means, per moved point (zero,
-    /// [`Decision::push_away`] or [`Decision::smooth_push`]).
+    /// World-frame displacement a zero action means, per moved point (zero, or
+    /// [`Decision::smooth_push`]).
     action_origin: Vec<Point>,
 }
 

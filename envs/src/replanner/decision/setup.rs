@@ -127,7 +127,6 @@ impl Decision {
         );
         let action_origin = match cfg.action_origin {
             ActionOrigin::Zero => vec![Point::zeros(); moved.len()],
-            ActionOrigin::PushAway => vec![push; moved.len()],
             ActionOrigin::SmoothPush => smooth_push(push, &inserted, &spans, &moved, &basis_u_bar)?,
         };
         // Prefilter: an obstacle is relevant if a relocation within the action bound could
@@ -259,7 +258,7 @@ fn closest_parameter_on(
 /// obeys the safety rule (support start u_i ≥ u0 + δ, (3.33)) and leaves the goal fixed
 /// (i ≤ n − 1; the arrival velocity may change), the one whose basis functions sum highest at ū.
 /// For one point this is P_new, the control point whose basis is largest at ū after insertion
-/// among those the safety rule lets move (SPEC §5). When fewer than `count` points obey the
+/// among those the safety rule lets move (docs/replanner.md). When fewer than `count` points obey the
 /// rule (near the goal), every one that does moves; an action's components beyond them are
 /// ignored ([`Decision::displacements`]).
 pub fn choose_moved(
