@@ -11,7 +11,7 @@ use knotfly_envs::tracker::{TrackerConfig, TrackerEnv};
 use knotfly_policies::checkpoint::RESIDUAL_BASES;
 use knotfly_policies::policy::inference_device;
 use knotfly_policies::tracker::residual::{
-    RESIDUAL_OBSERVATION_DIM, ResidualTrackerEnv, base_controller,
+    RESIDUAL_OBSERVATION_DIM, ResidualTrackerEnv, base_controller, residual_observation_dim,
 };
 use knotfly_policies::tracker::{ControllerInput, TrackerController};
 use knotfly_policies::{Checkpoint, CheckpointError, FastPolicy, ResidualBase, Tracker};
@@ -72,16 +72,35 @@ fn a_zero_residual_flies_exactly_its_base() {
 
 #[test]
 fn the_api_commands_what_the_training_environment_applies() {
-    let cfg = TrackerConfig::thesis();
+    the_api_flies_as_trained(TrackerConfig::thesis(), None);
+}
+
+/// On the `default` preset (a checkpoint that says so) too: `Tracker::load` takes the preset
+/// from `policy.json`, builds its 25-number residual observation (21 + 4) as the environment does.
+#[test]
+fn the_api_flies_a_default_checkpoint_on_its_preset() {
+    the_api_flies_as_trained(TrackerConfig::default_preset(), Some("default"));
+}
+
+fn the_api_flies_as_trained(cfg: TrackerConfig, preset: Option<&str>) {
+    let dim = residual_observation_dim(&cfg);
+    assert_eq!(dim, cfg.observation_dim() + 4);
     for base in RESIDUAL_BASES {
-        let checkpoint = residual_checkpoint(0.3, 0.4, 0.1, base);
-        let dir = save(&checkpoint, &format!("api-{base}"));
+        let mut checkpoint = common::patterned_checkpoint("tracker", dim, 2, 0.3, 0.4);
+        checkpoint.meta.residual = Some(ResidualBase {
+            controller: base.into(),
+            bound: 0.1,
+        });
+        checkpoint.meta.preset = preset.map(String::from);
+        let dir = save(&checkpoint, &format!("api-{base}-{}", cfg.preset));
         let mut tracker = Tracker::load(&dir).unwrap();
+        assert_eq!(tracker.config(), &cfg);
         let mut fast = FastPolicy::new(&checkpoint);
         let controller = base_controller(checkpoint.meta.residual.as_ref().unwrap(), &cfg).unwrap();
         let inner = TrackerEnv::new(cfg.clone(), 0).unwrap();
         let mut env = ResidualTrackerEnv::new(inner, controller, 0.1);
-        let mut obs = vec![0.0f32; RESIDUAL_OBSERVATION_DIM];
+        assert_eq!(env.spec().observation_dim, dim);
+        let mut obs = vec![0.0f32; dim];
         let mut differs_from_base = false;
         for seed in [1, 2] {
             env.reset(Some(seed), &mut obs).unwrap();

@@ -2,6 +2,7 @@
 
 use clap::{Parser, Subcommand, ValueEnum};
 use knotfly_envs::replanner::Preset;
+use knotfly_envs::tracker::TrackerPreset;
 use std::path::PathBuf;
 
 /// Evaluate knotfly policies and baselines.
@@ -131,14 +132,19 @@ pub struct ReplannerArgs {
 #[derive(Debug, clap::Args)]
 pub struct TrackerArgs {
     /// Controllers to compare on the same trajectories (repeat, or a comma list; `--policy` is
-    /// the name docs/cli.md gives it). Default: lqr, lqi and lqr-attitude, plus the shipped default policy
-    /// (policies/pretrained/tracker) when no --checkpoint is given.
+    /// the name docs/cli.md gives it). Default: lqr, lqi and lqr-attitude, plus, when no
+    /// --checkpoint is given, the shipped policy of the preset (policies/pretrained/tracker on
+    /// `thesis`; `default` has none yet, so only the classical controllers fly).
     #[arg(long, visible_alias = "policy", value_enum, value_delimiter = ',')]
     pub controller: Vec<crate::tracker::eval::TrackerControllerKind>,
     /// A checkpoint written by `train tracker`, flown on the same trajectories as the
     /// controllers (row `ppo` of the table).
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
+    /// Tracker preset, `thesis` or `default` (default: the checkpoint's, else `default`). A
+    /// checkpoint of another preset is refused.
+    #[arg(long, value_parser = parse_tracker_preset)]
+    pub preset: Option<TrackerPreset>,
     /// Number of random trajectories.
     #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u64).range(1..))]
     pub episodes: u64,
@@ -154,15 +160,15 @@ pub struct TrackerArgs {
     /// Which episode --plot draws.
     #[arg(long, default_value_t = 0)]
     pub plot_episode: u64,
-    /// Fraction in (0, 1] of the drag-limited acceleration a_max(v) (4.15) the trajectories use
-    /// (1 = the thesis's limit).
-    #[arg(long, default_value_t = 1.0)]
-    pub limit_fraction: f64,
-    /// The roll and pitch command bound in degrees (30 = the thesis's). A what-if for the
-    /// classical controllers: a trained policy keeps the bound it was trained with only when
-    /// this is 30.
-    #[arg(long, default_value_t = 30.0)]
-    pub action_limit_deg: f64,
+    /// Fraction in (0, 1] of the trajectories' acceleration envelope they use (default: the
+    /// preset's, 1 on `thesis` — the drag-limited a_max(v) of (4.15) — and 0.9 on `default`).
+    #[arg(long)]
+    pub limit_fraction: Option<f64>,
+    /// The roll and pitch command bound in degrees (default 30, both presets; on `default` the
+    /// trajectories' tilt cap follows it). A what-if for the classical controllers: a trained
+    /// policy keeps the bound it was trained with only when this is 30.
+    #[arg(long)]
+    pub action_limit_deg: Option<f64>,
 }
 
 /// `eval report` options.
@@ -198,6 +204,10 @@ fn parse_preset(s: &str) -> Result<Preset, String> {
     s.parse::<Preset>().map_err(|e| e.to_string())
 }
 
+fn parse_tracker_preset(s: &str) -> Result<TrackerPreset, String> {
+    s.parse::<TrackerPreset>().map_err(|e| e.to_string())
+}
+
 fn parse_density(s: &str) -> Result<f64, String> {
     let v: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
     if v.is_finite() && (0.0..=2.0).contains(&v) {
@@ -216,7 +226,8 @@ pub struct TrainCli {
     /// What to train.
     #[arg(value_enum)]
     pub task: crate::tasks::Task,
-    /// World preset (replanner; default `default`, or the resumed checkpoint's).
+    /// World preset, `thesis` or `default` (replanner and tracker; default `default`, or the
+    /// resumed checkpoint's).
     #[arg(long, value_parser = parse_preset)]
     pub preset: Option<Preset>,
     /// Environment steps to train for (overrides the config).

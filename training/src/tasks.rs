@@ -43,7 +43,7 @@ impl Task {
 
     /// Whether the task has world presets.
     pub fn has_presets(self) -> bool {
-        matches!(self, Task::Replanner)
+        matches!(self, Task::Replanner | Task::Tracker)
     }
 
     /// The shipped defaults for this task (the same for both replanner presets). How they were

@@ -11,7 +11,7 @@ use knotfly_agents::resume::TrainerState;
 use knotfly_agents::{Ppo, PpoError};
 use knotfly_envs::pendulum::{MAX_EPISODE_STEPS, Pendulum};
 use knotfly_envs::replanner::{EpisodeKind, Outcome, Preset, ReplannerConfig, ReplannerEnv};
-use knotfly_envs::tracker::{TrackerConfig, TrackerEnv};
+use knotfly_envs::tracker::{TrackerConfig, TrackerEnv, TrackerPreset};
 use knotfly_envs::{Env, EnvError};
 use knotfly_policies::tracker::residual::base_controller;
 use knotfly_policies::tracker::{ResidualTrackerEnv, TrainedTracker};
@@ -96,6 +96,14 @@ fn replanner_world(preset: Preset, env: &EnvOptions) -> Result<ReplannerConfig, 
     Ok(cfg)
 }
 
+/// The tracker preset a run's `--preset` names (the two tasks' presets share their names).
+pub fn tracker_preset(preset: Preset) -> TrackerPreset {
+    match preset {
+        Preset::Thesis => TrackerPreset::Thesis,
+        Preset::Default => TrackerPreset::Default,
+    }
+}
+
 /// Trains `run.task` to completion.
 pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
     run.config.validate()?;
@@ -137,7 +145,7 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
             train_on(run, make_env, role, "success_rate", &evaluate)
         }
         Task::Tracker => {
-            let world = TrackerConfig::thesis();
+            let world = tracker_preset(run.preset).config();
             let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
                 let tracker = TrainedTracker::new(FastPolicy::from(policy), &world)
                     .map_err(|e| TrainError::Evaluation(e.to_string()))?;
@@ -146,7 +154,8 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                 };
                 let results = evaluate_tracker(&world, make, episodes, seed, None)
                     .map_err(|e| TrainError::Evaluation(e.to_string()))?;
-                Ok(tracker_score(&TrackerSummary::new("ppo", seed, &results)))
+                let summary = TrackerSummary::new("ppo", world.preset, seed, &results);
+                Ok(tracker_score(&summary))
             };
             // The termination penalty is configurable (`[env] tracker_termination_reward`, the
             // thesis's −100 by default); the held-out evaluation measures RMS errors and
@@ -353,6 +362,7 @@ mod tests {
         TrackerSummary {
             task: "tracker",
             controller: "ppo".into(),
+            preset: "default",
             episodes: 50,
             seed: 1,
             rms: Rms {

@@ -3,8 +3,9 @@
 //! at 1 kHz in between; the vehicle must follow a random feasible trajectory
 //! ([`super::trajectories`]) at 1 m.
 //!
-//! **Observation (4.20)–(4.21)**, 9 numbers in SI units (the PPO engine's running normalisation
-//! scales them for the network):
+//! **Observation** of the `thesis` preset (4.20)–(4.21), 9 numbers in SI units (the PPO engine's
+//! running normalisation scales them for the network); the `default` preset's is in
+//! [`super::observation`] ([`TrackerConfig::observation_dim`] gives the length):
 //! `[Pₓ−x, P_y−y, Ṗₓ−ẋ, Ṗ_y−ẏ, Δφ_cmd, Δθ_cmd, x, y, z]` — position errors (m), world-frame
 //! velocity errors (m/s; the thesis writes the body velocities u, v, which at yaw 0 and small tilt
 //! are the same), the difference of the last two actions A(t−1) − A(t−2) (rad), and the position.
@@ -29,6 +30,7 @@ use rand::rngs::StdRng;
 
 use super::dynamics::{RigidBodyState, rk4_step};
 use super::firmware::{Firmware, Setpoint, TICK_HZ};
+use super::observation::write_observation;
 use super::trajectories::{
     FlightEnvelope, Reference, TrackerTrajectory, feasible_duration, random_trajectory,
 };
@@ -36,7 +38,7 @@ use super::{TrackerConfig, TrackerConfigError};
 use crate::bspline::{BSpline, Point, Trajectory};
 use crate::env::{Env, EnvError, EnvSpec, Step, check_len};
 
-/// Length of the observation vector.
+/// Length of the `thesis` preset's observation vector (4.21).
 pub const OBSERVATION_DIM: usize = 9;
 /// Length of the action vector.
 pub const ACTION_DIM: usize = 2;
@@ -175,7 +177,7 @@ impl TrackerEnv {
         body: RigidBodyState,
         observation: &mut [f32],
     ) -> Result<(), EnvError> {
-        check_len("observation", OBSERVATION_DIM, observation.len())?;
+        check_len("observation", self.cfg.observation_dim(), observation.len())?;
         let dt = self.cfg.step_dt();
         let last_steps = ((trajectory.duration() / dt - 1e-9).ceil() as u64).max(1);
         self.episode = Some(Episode {
@@ -196,7 +198,9 @@ impl TrackerEnv {
         let (Some(s), Some(e)) = (self.snapshot(), self.episode.as_ref()) else {
             return;
         };
-        out.copy_from_slice(&observation(&s, e.actions[1]));
+        // A reference that cannot be evaluated (never for a validated configuration) leaves the
+        // preview as it was; the snapshot above already needed the reference now.
+        let _ = write_observation(self.cfg.preset, &s, e.actions[1], &e.trajectory, out);
     }
 
     /// The area's diagonal at the feasible speed: the trajectory of last resort.
@@ -207,7 +211,8 @@ impl TrackerEnv {
             Point::new(t.area_max, t.area_max),
         );
         let spline = BSpline::straight_line(t.degree, t.degree + 1, lo, hi).ok()?;
-        let duration = feasible_duration(&spline, &self.envelope, t.limit_fraction).ok()?;
+        let envelope = self.envelope.with_tilt_limit(t.tilt_limit);
+        let duration = feasible_duration(&spline, &envelope, t.limit_fraction).ok()?;
         Some(TrackerTrajectory {
             path: Trajectory::new(spline, duration).ok()?,
             altitude: t.altitude,
@@ -243,7 +248,7 @@ impl Env for TrackerEnv {
     fn spec(&self) -> EnvSpec {
         let a = self.cfg.action_limit as f32;
         EnvSpec {
-            observation_dim: OBSERVATION_DIM,
+            observation_dim: self.cfg.observation_dim(),
             action_dim: ACTION_DIM,
             action_low: vec![-a; ACTION_DIM],
             action_high: vec![a; ACTION_DIM],
@@ -251,7 +256,7 @@ impl Env for TrackerEnv {
     }
 
     fn reset(&mut self, seed: Option<u64>, observation: &mut [f32]) -> Result<(), EnvError> {
-        check_len("observation", OBSERVATION_DIM, observation.len())?;
+        check_len("observation", self.cfg.observation_dim(), observation.len())?;
         if let Some(seed) = seed {
             self.rng = StdRng::seed_from_u64(seed);
         }
@@ -277,7 +282,7 @@ impl Env for TrackerEnv {
 
     fn step(&mut self, action: &[f32], observation: &mut [f32]) -> Result<Step, EnvError> {
         check_len("action", ACTION_DIM, action.len())?;
-        check_len("observation", OBSERVATION_DIM, observation.len())?;
+        check_len("observation", self.cfg.observation_dim(), observation.len())?;
         let limit = self.cfg.action_limit;
         let dt = self.cfg.step_dt();
         let applied = applied_action([f64::from(action[0]), f64::from(action[1])], limit);

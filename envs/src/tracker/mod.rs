@@ -1,16 +1,22 @@
 //! The tracker task (thesis ch. 4, docs/tracker.md): the Crazyflie 2.1 rigid body ([`dynamics`]), its
-//! on-board inner loops ([`firmware`]), random feasible trajectories ([`trajectories`]) and the
-//! 100 Hz roll/pitch tracking environment ([`env`](mod@env)). This module holds the task's numbers,
-//! [`TrackerConfig`], validated into a typed [`TrackerConfigError`].
+//! on-board inner loops ([`firmware`]), random feasible trajectories ([`trajectories`]), the
+//! 100 Hz roll/pitch tracking environment ([`env`](mod@env)), its observations
+//! ([`observation`](mod@observation)) and the two presets `thesis` and `default`
+//! ([`presets`]). This module holds the task's numbers, [`TrackerConfig`], validated into a typed
+//! [`TrackerConfigError`].
 
 pub mod dynamics;
 pub mod env;
 pub mod firmware;
+pub mod observation;
+pub mod presets;
 pub mod trajectories;
 
 pub use dynamics::{RigidBodyState, VehicleParams};
 pub use env::{OBSERVATION_DIM, TrackerEnv, TrackerSnapshot, applied_action, observation};
 pub use firmware::{Firmware, FirmwareGains, Setpoint};
+pub use observation::{DEFAULT_OBSERVATION_DIM, PREVIEW_HORIZONS, write_observation};
+pub use presets::{DEFAULT_MARGIN, TrackerPreset, UnknownTrackerPreset};
 pub use trajectories::{FlightEnvelope, Reference, TrackerTrajectory, TrajectoryConfig};
 
 use serde::{Deserialize, Serialize};
@@ -29,6 +35,9 @@ pub struct RewardThresholds {
 /// Everything that defines the tracking problem (docs/tracker.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrackerConfig {
+    /// The preset this task was made from (a configuration saved without one is `thesis`).
+    #[serde(default = "thesis_preset")]
+    pub preset: TrackerPreset,
     pub vehicle: VehicleParams,
     pub firmware: FirmwareGains,
     pub trajectory: TrajectoryConfig,
@@ -46,11 +55,16 @@ pub struct TrackerConfig {
     pub max_tilt: f64,
 }
 
+fn thesis_preset() -> TrackerPreset {
+    TrackerPreset::Thesis
+}
+
 impl TrackerConfig {
     /// The thesis's task: Table 4.1's vehicle, the legacy firmware gains, §4.3's trajectories,
     /// 100 Hz, ±30°, Table 4.2's thresholds, −100 outside 4 × 4 × 2 m.
     pub fn thesis() -> Self {
         Self {
+            preset: TrackerPreset::Thesis,
             vehicle: VehicleParams::crazyflie(),
             firmware: FirmwareGains::thesis(),
             trajectory: TrajectoryConfig::thesis(),
@@ -147,6 +161,12 @@ impl TrackerConfig {
                 t.limit_fraction <= 1.0,
             ),
             (
+                "trajectory.tilt_limit",
+                t.tilt_limit.unwrap_or(0.5),
+                t.tilt_limit
+                    .is_none_or(|b| b.is_finite() && b > 0.0 && b < std::f64::consts::FRAC_PI_2),
+            ),
+            (
                 "termination_reward",
                 self.termination_reward,
                 self.termination_reward.is_finite(),
@@ -207,5 +227,13 @@ mod tests {
         let mut c = TrackerConfig::thesis();
         c.vehicle.max_thrust = 0.2;
         assert_eq!(c.validate().map_err(|e| e.field), Err("vehicle.max_thrust"));
+        for bad in [0.0, -0.1, 1.6, f64::NAN] {
+            let mut c = TrackerConfig::default_preset();
+            c.trajectory.tilt_limit = Some(bad);
+            assert_eq!(
+                c.validate().map_err(|e| e.field),
+                Err("trajectory.tilt_limit")
+            );
+        }
     }
 }

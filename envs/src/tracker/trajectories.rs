@@ -16,6 +16,16 @@
 //! samples) and T is lengthened by 0.1 % so the limit holds between samples too (the proptest
 //! checks it at random times).
 //!
+//! **Tilt cap (the `default` preset, docs/tracker.md "Presets").** The commands are bounded at
+//! ±`bound` (30°), so the vehicle can produce at most g·tan(bound) of horizontal acceleration
+//! (thrust tilted by `bound` carrying the weight), of which drag takes c₂v² (drag(v)/m with the
+//! same c₂ as (4.15)). With [`TrajectoryConfig::tilt_limit`] = Some(bound) the reference obeys
+//! ‖a‖ ≤ f · min(a_max(v), g·tan(bound) − c₂v²) = f · (min(c₁, g·tan(bound)) − c₂v²): the same time
+//! scaling with c₁ replaced by min(c₁, g·tan(bound)) ([`FlightEnvelope::with_tilt_limit`]). With
+//! Table 4.1's numbers c₁ ≈ 7.1 m/s² and g·tan 30° ≈ 5.66 m/s², so the cap binds; the tilt the
+//! reference needs, atan(‖a + c₂‖v‖v‖/g), then never exceeds `bound`. `None` (the `thesis`
+//! preset) leaves the envelope exactly as (4.15) gives it.
+//!
 //! **Shape.** `random_points` control points uniform in the square (the thesis is silent on the
 //! count); the first and last are repeated twice more, so the trajectory starts and ends at rest
 //! (zero velocity and acceleration): the vehicle starts hovering at its first point.
@@ -67,6 +77,19 @@ impl FlightEnvelope {
         (self.c1 / self.c2).sqrt()
     }
 
+    /// The envelope with c₁ replaced by min(c₁, g·tan(`tilt`)) (module docs, "Tilt cap"): the
+    /// horizontal acceleration a tilt of at most `tilt` can give against drag. `None` returns
+    /// the envelope unchanged.
+    pub fn with_tilt_limit(&self, tilt: Option<f64>) -> Self {
+        match tilt {
+            Some(tilt) => Self {
+                c1: self.c1.min(GRAVITY * tilt.tan()),
+                ..*self
+            },
+            None => *self,
+        }
+    }
+
     /// v_climb,max of (4.16), m/s. With Table 4.1's numbers this is 4.19 m/s; the thesis's
     /// printed 2.96 m/s is what (4.16) gives with the drag term doubled (ρ C_D A_eff v²/m, no ½),
     /// while its 7.36 m/s for (4.17) uses the ½. The tracker flies at constant altitude, so only
@@ -90,6 +113,10 @@ pub struct TrajectoryConfig {
     pub altitude: f64,
     /// Fraction f ∈ (0, 1] of a_max(v) the trajectory may use.
     pub limit_fraction: f64,
+    /// The tilt cap of the module docs, rad: the reference's acceleration also stays within
+    /// f · (g·tan(tilt) − c₂v²). `None` (the thesis) applies no cap.
+    #[serde(default)]
+    pub tilt_limit: Option<f64>,
 }
 
 impl TrajectoryConfig {
@@ -102,6 +129,7 @@ impl TrajectoryConfig {
             area_max: 3.5,
             altitude: 1.0,
             limit_fraction: 1.0,
+            tilt_limit: None,
         }
     }
 }
@@ -162,7 +190,7 @@ pub fn feasible_duration(
     Ok(t.max(MIN_DURATION))
 }
 
-/// Draws one random trajectory (module docs).
+/// Draws one random trajectory (module docs), within `cfg`'s tilt cap when it has one.
 pub fn random_trajectory(
     cfg: &TrajectoryConfig,
     envelope: &FlightEnvelope,
@@ -181,7 +209,8 @@ pub fn random_trajectory(
         points.extend([last, last]);
     }
     let spline = BSpline::clamped_uniform(cfg.degree, points)?;
-    let duration = feasible_duration(&spline, envelope, cfg.limit_fraction)?;
+    let envelope = envelope.with_tilt_limit(cfg.tilt_limit);
+    let duration = feasible_duration(&spline, &envelope, cfg.limit_fraction)?;
     Ok(TrackerTrajectory {
         path: Trajectory::new(spline, duration)?,
         altitude: cfg.altitude,

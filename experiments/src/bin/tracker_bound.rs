@@ -40,7 +40,7 @@
 use knotfly_envs::Env;
 use knotfly_envs::flatness::GRAVITY;
 use knotfly_envs::seeding::derive;
-use knotfly_envs::tracker::{OBSERVATION_DIM, TrackerConfig, TrackerEnv, TrackerTrajectory};
+use knotfly_envs::tracker::{TrackerConfig, TrackerEnv, TrackerTrajectory};
 use knotfly_policies::riccati::zoh;
 use knotfly_policies::tracker::attitude_lqr::{axis_model, reference_tilt_and_rate};
 use knotfly_policies::tracker::{AttitudeLqr, ControllerInput, TrackerController};
@@ -287,7 +287,7 @@ fn need_and_models(
 /// the position errors (x, y; position − reference) after every step, or `None` if it left the
 /// box.
 fn fly(mut env: TrackerEnv, commands: &[[f32; 2]]) -> Result<Option<Vec<[f64; 2]>>, AnyError> {
-    let mut obs = [0f32; OBSERVATION_DIM];
+    let mut obs = vec![0f32; env.config().observation_dim()];
     let mut errors = Vec::with_capacity(commands.len());
     for command in commands {
         let step = env.step(command, &mut obs)?;
@@ -324,7 +324,7 @@ fn shoot(
     iterations: usize,
 ) -> Result<Option<Shot>, AnyError> {
     let mut env = TrackerEnv::new(cfg.clone(), 0)?;
-    let mut obs = [0f32; OBSERVATION_DIM];
+    let mut obs = vec![0f32; cfg.observation_dim()];
     env.reset(Some(derive(seed, episode)), &mut obs)?;
     let start = env.clone();
     let trajectory = env.trajectory().cloned().ok_or("no trajectory")?;
@@ -497,7 +497,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .into_par_iter()
         .map(|episode| {
             let mut env = TrackerEnv::new(cfg.clone(), 0)?;
-            let mut obs = [0f32; OBSERVATION_DIM];
+            let mut obs = vec![0f32; cfg.observation_dim()];
             env.reset(Some(derive(seed, episode)), &mut obs)?;
             let trajectory = env.trajectory().cloned().ok_or("no trajectory")?;
             let steps = env.episode_steps().ok_or("no episode")? as usize;

@@ -205,7 +205,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let make = || Ok(Box::new(mpc.clone()) as Box<dyn TrackerController>);
     let started = std::time::Instant::now();
     let results = evaluate_tracker(&task, make, episodes, seed, None)?;
-    let s = TrackerSummary::new("mpc-attitude", seed, &results);
+    let s = TrackerSummary::new("mpc-attitude", task.preset, seed, &results);
     println!(
         "mpc-attitude, horizon {horizon}, {iterations} iterations, {episodes} trajectories (seed {seed}): \
          x {:.2} / y {:.2} cm, vx {:.3} / vy {:.3} m/s, {} terminated ({:.1} s)",

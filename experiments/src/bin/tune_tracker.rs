@@ -43,7 +43,7 @@ where
 {
     match evaluate_tracker(cfg, make, episodes, seed, None) {
         Ok(r) => {
-            let s = TrackerSummary::new("tune", seed, &r);
+            let s = TrackerSummary::new("tune", cfg.preset, seed, &r);
             (s.terminated, s.position_cm())
         }
         Err(_) => (u64::MAX, f64::INFINITY),

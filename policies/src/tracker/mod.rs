@@ -19,8 +19,8 @@ use crate::riccati::RiccatiError;
 use knotfly_envs::bspline::SplineError;
 use knotfly_envs::tracker::env::ACTION_DIM;
 use knotfly_envs::tracker::{
-    RigidBodyState, TrackerConfig, TrackerConfigError, TrackerSnapshot, TrackerTrajectory,
-    applied_action, observation,
+    RigidBodyState, TrackerConfig, TrackerConfigError, TrackerPreset, TrackerSnapshot,
+    TrackerTrajectory, UnknownTrackerPreset, applied_action, write_observation,
 };
 use std::path::{Path, PathBuf};
 
@@ -101,19 +101,27 @@ pub enum TrackerError {
     Controller(#[from] ControllerError),
     #[error("invalid tracker config: {0}")]
     Config(#[from] TrackerConfigError),
+    #[error("{path}: field `preset`: {source}")]
+    Preset {
+        path: PathBuf,
+        source: UnknownTrackerPreset,
+    },
 }
 
 /// A roll/pitch commander ready for a flight loop: call [`Tracker::command`] every agent step
 /// (10 ms for the thesis's task) with the vehicle's state and the reference trajectory; call
 /// [`Tracker::reset`] before a new trajectory (controllers with memory — the LQI's integrator, the
-/// attitude-model LQR's integrals — advance once per call). The observation (4.21) is built and normalised
-/// inside exactly as in training ([`knotfly_envs::tracker::observation`]), including the action
-/// history A(t−1) − A(t−2), which the tracker keeps from its own commands.
+/// attitude-model LQR's integrals — advance once per call). The observation of the task's preset
+/// ((4.21) on `thesis`) is built and normalised inside exactly as in training
+/// ([`knotfly_envs::tracker::write_observation`]), including the action history
+/// A(t−1) − A(t−2), which the tracker keeps from its own commands.
 pub struct Tracker {
     config: TrackerConfig,
     controller: Box<dyn TrackerController>,
     /// A(t−1) and A(t−2), as applied (clipped).
     actions: [[f64; 2]; 2],
+    /// The observation buffer, [`TrackerConfig::observation_dim`] long.
+    observation: Vec<f32>,
 }
 
 impl std::fmt::Debug for Tracker {
@@ -133,6 +141,7 @@ impl Tracker {
     ) -> Result<Self, TrackerError> {
         config.validate()?;
         Ok(Self {
+            observation: vec![0.0; config.observation_dim()],
             config,
             controller: Box::new(controller),
             actions: [[0.0; 2]; 2],
@@ -161,9 +170,17 @@ impl Tracker {
     }
 
     /// A trained policy on the fast inference path (direct, or residual on the LQR when its
-    /// checkpoint says so).
+    /// checkpoint says so), on the task of the preset its checkpoint (in `dir`) records
+    /// (`"preset": null`, as in checkpoints from before the tracker had presets, is `thesis`).
     pub fn from_policy(policy: FastPolicy, dir: &Path) -> Result<Self, TrackerError> {
-        let config = TrackerConfig::thesis();
+        let preset =
+            TrackerPreset::of_checkpoint(policy.meta().preset.as_deref()).map_err(|source| {
+                TrackerError::Preset {
+                    path: dir.join("policy.json"),
+                    source,
+                }
+            })?;
+        let config = preset.config();
         let controller = TrainedTracker::new(policy, &config)?;
         let expected = (controller.expected_observation_dim(), ACTION_DIM);
         let policy = controller.policy();
@@ -183,7 +200,7 @@ impl Tracker {
         Self::from_policy(FastPolicy::load(dir, "tracker")?, dir)
     }
 
-    /// The shipped tracker policy (`policies/pretrained/tracker`).
+    /// The shipped tracker policy (`policies/pretrained/tracker`, a `thesis` policy).
     pub fn default_policy() -> Result<Self, TrackerError> {
         let shipped = pretrained::TRACKER;
         Self::from_policy(FastPolicy::new(&shipped.checkpoint()?), &shipped.dir())
@@ -227,9 +244,15 @@ impl Tracker {
             reference: reference.reference(time)?,
             last_action: self.actions[0],
         };
-        let observation = observation(&snapshot, self.actions[1]);
+        write_observation(
+            self.config.preset,
+            &snapshot,
+            self.actions[1],
+            reference,
+            &mut self.observation,
+        )?;
         let command = self.controller.command(&ControllerInput {
-            observation: &observation,
+            observation: &self.observation,
             state: &snapshot,
             trajectory: reference,
         })?;

@@ -4,9 +4,10 @@
 //! A fresh policy (mean ≈ 0) flies exactly the base, so PPO starts from a controller that tracks
 //! to ≈ 8–15 cm and never has to learn not to crash from scratch.
 //!
-//! The policy sees the thesis's observation (4.21) extended by the base command and the
-//! reference's acceleration (what both bases feed forward):
-//! `[(4.21) × 9, φ_base, θ_base, P̈ₓ, P̈_y]` ([`RESIDUAL_OBSERVATION_DIM`]).
+//! The policy sees its preset's observation (the thesis's (4.21), or the `default` preset's)
+//! extended by the base command and the reference's acceleration (what both bases feed forward):
+//! `[(4.21) × 9, φ_base, θ_base, P̈ₓ, P̈_y]` on `thesis` ([`RESIDUAL_OBSERVATION_DIM`]),
+//! [`residual_observation_dim`] numbers on any preset.
 //!
 //! [`ResidualTrackerEnv`] is the training environment; [`TrainedTracker`] flies a checkpoint,
 //! residual or not, exactly as it was trained. Both build the observation and the command here.
@@ -18,8 +19,16 @@ use knotfly_envs::env::{Env, EnvError, EnvSpec, Step, check_len};
 use knotfly_envs::tracker::env::ACTION_DIM;
 use knotfly_envs::tracker::{OBSERVATION_DIM, TrackerConfig, TrackerEnv, TrackerSnapshot};
 
-/// Length of the residual policy's observation.
-pub const RESIDUAL_OBSERVATION_DIM: usize = OBSERVATION_DIM + 4;
+/// What the residual observation adds to the task's: φ_base, θ_base, P̈ₓ, P̈_y.
+pub const RESIDUAL_EXTRA: usize = 4;
+
+/// Length of the residual policy's observation on the `thesis` preset.
+pub const RESIDUAL_OBSERVATION_DIM: usize = OBSERVATION_DIM + RESIDUAL_EXTRA;
+
+/// Length of the residual policy's observation on `task`.
+pub fn residual_observation_dim(task: &TrackerConfig) -> usize {
+    task.observation_dim() + RESIDUAL_EXTRA
+}
 
 /// `train tracker`'s residual bound: radians of roll or pitch per unit of action (≈ 5.7°).
 pub const RESIDUAL_BOUND: f64 = 0.1;
@@ -71,21 +80,18 @@ pub fn base_controller(
     }
 }
 
-/// The residual policy's observation: (4.21), the base command, the reference acceleration.
+/// The residual policy's observation: the task's (`task_observation`), the base command, the
+/// reference acceleration.
 pub fn observation(
-    thesis_observation: &[f32],
+    task_observation: &[f32],
     base_command: [f64; 2],
     state: &TrackerSnapshot,
-) -> [f32; RESIDUAL_OBSERVATION_DIM] {
-    let mut out = [0.0; RESIDUAL_OBSERVATION_DIM];
-    for (o, x) in out.iter_mut().zip(thesis_observation) {
-        *o = *x;
-    }
+) -> Vec<f32> {
     let a = state.reference.acceleration;
     let extra = [base_command[0], base_command[1], a.x, a.y];
-    for (o, x) in out[OBSERVATION_DIM..].iter_mut().zip(extra) {
-        *o = if x.is_finite() { x as f32 } else { 0.0 };
-    }
+    let mut out = Vec::with_capacity(task_observation.len() + RESIDUAL_EXTRA);
+    out.extend_from_slice(task_observation);
+    out.extend(extra.map(|x| if x.is_finite() { x as f32 } else { 0.0 }));
     out
 }
 
@@ -111,8 +117,8 @@ pub struct ResidualTrackerEnv {
     env: TrackerEnv,
     base: BaseController,
     bound: f64,
-    /// The inner environment's observation (4.21).
-    thesis_observation: [f32; OBSERVATION_DIM],
+    /// The inner environment's observation (its preset's).
+    task_observation: Vec<f32>,
     /// The base command at the current state.
     base_command: [f64; 2],
 }
@@ -120,10 +126,10 @@ pub struct ResidualTrackerEnv {
 impl ResidualTrackerEnv {
     pub fn new(env: TrackerEnv, base: BaseController, bound: f64) -> Self {
         Self {
+            task_observation: vec![0.0; env.config().observation_dim()],
             env,
             base,
             bound,
-            thesis_observation: [0.0; OBSERVATION_DIM],
             base_command: [0.0; 2],
         }
     }
@@ -139,14 +145,14 @@ impl ResidualTrackerEnv {
             return Err(EnvError::NotReset);
         };
         let input = ControllerInput {
-            observation: &self.thesis_observation,
+            observation: &self.task_observation,
             state: &state,
             trajectory,
         };
         // A base controller that fails (a reference it cannot evaluate) contributes nothing.
         self.base_command = self.base.command(&input).unwrap_or([0.0; 2]);
         out.copy_from_slice(&observation(
-            &self.thesis_observation,
+            &self.task_observation,
             self.base_command,
             &state,
         ));
@@ -157,7 +163,7 @@ impl ResidualTrackerEnv {
 impl Env for ResidualTrackerEnv {
     fn spec(&self) -> EnvSpec {
         EnvSpec {
-            observation_dim: RESIDUAL_OBSERVATION_DIM,
+            observation_dim: residual_observation_dim(self.env.config()),
             action_dim: ACTION_DIM,
             action_low: vec![-1.0; ACTION_DIM],
             action_high: vec![1.0; ACTION_DIM],
@@ -165,19 +171,27 @@ impl Env for ResidualTrackerEnv {
     }
 
     fn reset(&mut self, seed: Option<u64>, observation: &mut [f32]) -> Result<(), EnvError> {
-        check_len("observation", RESIDUAL_OBSERVATION_DIM, observation.len())?;
-        self.env.reset(seed, &mut self.thesis_observation)?;
+        check_len(
+            "observation",
+            residual_observation_dim(self.env.config()),
+            observation.len(),
+        )?;
+        self.env.reset(seed, &mut self.task_observation)?;
         self.base.reset();
         self.observe(observation)
     }
 
     fn step(&mut self, action: &[f32], observation: &mut [f32]) -> Result<Step, EnvError> {
         check_len("action", ACTION_DIM, action.len())?;
-        check_len("observation", RESIDUAL_OBSERVATION_DIM, observation.len())?;
+        check_len(
+            "observation",
+            residual_observation_dim(self.env.config()),
+            observation.len(),
+        )?;
         let [roll, pitch] = command(self.base_command, action, self.bound);
         let step = self
             .env
-            .step(&[roll as f32, pitch as f32], &mut self.thesis_observation)?;
+            .step(&[roll as f32, pitch as f32], &mut self.task_observation)?;
         // After the last step too: a truncated episode bootstraps from this observation.
         self.observe(observation)?;
         Ok(step)
@@ -190,6 +204,8 @@ impl Env for ResidualTrackerEnv {
 pub struct TrainedTracker {
     policy: FastPolicy,
     base: Option<(BaseController, f64)>,
+    /// The observation length the policy must have on its task.
+    observation_dim: usize,
 }
 
 impl TrainedTracker {
@@ -199,15 +215,20 @@ impl TrainedTracker {
             Some(r) => Some((base_controller(r, task)?, r.bound)),
             None => None,
         };
-        Ok(Self { policy, base })
+        let observation_dim = match base {
+            Some(_) => residual_observation_dim(task),
+            None => task.observation_dim(),
+        };
+        Ok(Self {
+            policy,
+            base,
+            observation_dim,
+        })
     }
 
     /// The observation length the policy must have.
     pub fn expected_observation_dim(&self) -> usize {
-        match self.base {
-            Some(_) => RESIDUAL_OBSERVATION_DIM,
-            None => OBSERVATION_DIM,
-        }
+        self.observation_dim
     }
 
     pub fn policy(&self) -> &FastPolicy {

@@ -3,7 +3,7 @@
 use clap::Parser;
 use knotfly_envs::replanner::Preset;
 use knotfly_training::cli::TrainCli;
-use knotfly_training::tasks::{ConfigFileError, TrainConfig};
+use knotfly_training::tasks::{ConfigFileError, Task, TrainConfig};
 use knotfly_training::train::{TrainError, TrainRun, default_out_dir, train};
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -51,12 +51,16 @@ fn main() -> ExitCode {
     }
 }
 
-/// The world preset a checkpoint was trained on.
-fn saved_preset(dir: &std::path::Path) -> Result<Option<Preset>, Error> {
+/// The world preset a checkpoint was trained on (a tracker checkpoint without one is `thesis`).
+fn saved_preset(dir: &std::path::Path, task: Task) -> Result<Option<Preset>, Error> {
     let device = knotfly_policies::policy::inference_device();
     let checkpoint = knotfly_policies::Checkpoint::load(dir, &device)
         .map_err(|e| TrainError::Ppo(knotfly_agents::PpoError::Checkpoint(e)))?;
-    Ok(checkpoint.meta.preset.and_then(|name| name.parse().ok()))
+    Ok(match checkpoint.meta.preset {
+        Some(name) => name.parse().ok(),
+        None if task == Task::Tracker => Some(Preset::Thesis),
+        None => None,
+    })
 }
 
 fn run(cli: TrainCli) -> Result<bool, Error> {
@@ -65,7 +69,9 @@ fn run(cli: TrainCli) -> Result<bool, Error> {
     let flag = interrupt.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))?;
     let preset = match &cli.resume {
-        Some(dir) => saved_preset(dir)?.or(cli.preset).unwrap_or(Preset::Default),
+        Some(dir) => saved_preset(dir, cli.task)?
+            .or(cli.preset)
+            .unwrap_or(Preset::Default),
         None => cli.preset.unwrap_or(Preset::Default),
     };
     let defaults = cli.task.default_config(preset);

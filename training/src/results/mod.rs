@@ -20,6 +20,7 @@ use crate::replanner::{Relocation, ReplannerEvalError, fly_forests};
 use crate::tracker::eval::{TrackerControllerKind, TrackerEvalError};
 use crate::tracker::{DEFAULT_CONTROLLERS, compare, controllers, shipped_policy};
 use knotfly_envs::replanner::Preset;
+use knotfly_envs::tracker::TrackerPreset;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use tables::{ReplannerRow, TrackerRows};
@@ -245,10 +246,10 @@ fn evaluate_tracker(
     episodes: u64,
     json_dir: Option<&Path>,
 ) -> Result<Vec<TrackerRows>, ResultsError> {
-    let cfg = crate::tracker::world(1.0, 30.0)?;
+    let cfg = crate::tracker::world(TrackerPreset::Thesis, None, None)?;
     let mut rows = Vec::new();
     for seed in SEEDS {
-        // As `eval tracker --controller …` and plain `eval tracker` run them.
+        // As `eval tracker --preset thesis --controller …` and `eval tracker --preset thesis` run them.
         let baselines = controllers(&cfg, &TRACKER_BASELINES, None)?;
         let mut summaries = compare(&cfg, &baselines, episodes, seed, None)?.summaries;
         let shipped = controllers(&cfg, &DEFAULT_CONTROLLERS, Some(shipped_policy()?))?;
@@ -321,9 +322,9 @@ fn results_document(
         doc,
         "## Tracker: the shipped policy and the classical controllers\n\n\
          Thesis Table 4.3 on {episodes} random feasible trajectories (docs/tracker.md). Baselines: \
-         `cargo run --release --bin eval -- tracker --controller \
+         `cargo run --release --bin eval -- tracker --preset thesis --controller \
          lqr,lqi,lqr-bryson,lqi-bryson,lqr-attitude --episodes {episodes} --seed <seed>`; the \
-         shipped policy (`ppo (tracker)`): `cargo run --release --bin eval -- tracker --episodes \
+         shipped policy (`ppo (tracker)`): `cargo run --release --bin eval -- tracker --preset thesis --episodes \
          {episodes} --seed <seed>`.\n\n"
     );
     for rows in tracker {

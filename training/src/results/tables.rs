@@ -221,7 +221,7 @@ pub fn headline(
     if let Some(seed_rows) = tracker.first() {
         let _ = write!(
             out,
-            "\nTracker, {episodes} random trajectories, seed {}. Command: `cargo run --release --bin eval -- tracker --episodes {episodes} --seed {}` (the shipped policy beside `lqr`, `lqi` and `lqr-attitude`).\n\n",
+            "\nTracker, {episodes} random trajectories, seed {}. Command: `cargo run --release --bin eval -- tracker --preset thesis --episodes {episodes} --seed {}` (the shipped policy beside `lqr`, `lqi` and `lqr-attitude`).\n\n",
             seed_rows.seed, seed_rows.seed
         );
         let mut rows: Vec<Vec<String>> = ["ppo", "lqr-attitude", "lqr", "lqi"]

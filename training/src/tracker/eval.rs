@@ -8,7 +8,7 @@
 use clap::ValueEnum;
 use knotfly_envs::env::{Env, EnvError};
 use knotfly_envs::seeding::derive;
-use knotfly_envs::tracker::{OBSERVATION_DIM, TrackerConfig, TrackerConfigError, TrackerEnv};
+use knotfly_envs::tracker::{TrackerConfig, TrackerConfigError, TrackerEnv};
 use knotfly_policies::checkpoint::ATTITUDE_LQR_BASE;
 use knotfly_policies::tracker::{
     AttitudeLqr, ControllerError, ControllerInput, FlatnessConfig, FlatnessController,
@@ -72,6 +72,11 @@ pub enum TrackerEvalError {
     Controller(#[from] ControllerError),
     #[error("environment: {0}")]
     Env(#[from] EnvError),
+    #[error("the checkpoint was trained on tracker preset `{trained}`, not `{asked}`")]
+    PresetMismatch {
+        trained: &'static str,
+        asked: &'static str,
+    },
     #[error(transparent)]
     Output(#[from] crate::output::OutputError),
 }
@@ -118,7 +123,7 @@ pub fn run_episode(
     record: bool,
 ) -> Result<EpisodeResult, TrackerEvalError> {
     let mut env = TrackerEnv::new(cfg.clone(), 0)?;
-    let mut obs = [0f32; OBSERVATION_DIM];
+    let mut obs = vec![0f32; cfg.observation_dim()];
     env.reset(Some(derive(seed, episode)), &mut obs)?;
     controller.reset();
     let trajectory = env.trajectory().cloned().ok_or(EnvError::NotReset)?;

@@ -9,7 +9,7 @@ pub mod report;
 use crate::cli::TrackerArgs;
 use crate::output::{plot_error, write_file};
 use eval::{EpisodeResult, Factory, TrackerControllerKind, TrackerEvalError, evaluate_tracker};
-use knotfly_envs::tracker::TrackerConfig;
+use knotfly_envs::tracker::{TrackerConfig, TrackerPreset};
 use knotfly_policies::FastPolicy;
 use knotfly_policies::tracker::{TrackerController, TrainedTracker};
 use report::{TrackerSummary, table};
@@ -21,16 +21,43 @@ pub const DEFAULT_CONTROLLERS: [TrackerControllerKind; 3] = [
     TrackerControllerKind::LqrAttitude,
 ];
 
-/// The thesis's tracker world with the trajectory limit fraction and the command bound given.
+/// The preset's tracker world with the trajectory limit fraction and the command bound given
+/// (`None`: the preset's). A preset whose trajectories are capped at the command bound (`default`)
+/// keeps the cap at the new bound.
 pub fn world(
-    limit_fraction: f64,
-    action_limit_deg: f64,
+    preset: TrackerPreset,
+    limit_fraction: Option<f64>,
+    action_limit_deg: Option<f64>,
 ) -> Result<TrackerConfig, TrackerEvalError> {
-    let mut cfg = TrackerConfig::thesis();
-    cfg.trajectory.limit_fraction = limit_fraction;
-    cfg.action_limit = action_limit_deg.to_radians();
+    let mut cfg = preset.config();
+    if let Some(fraction) = limit_fraction {
+        cfg.trajectory.limit_fraction = fraction;
+    }
+    if let Some(degrees) = action_limit_deg {
+        cfg.action_limit = degrees.to_radians();
+        if cfg.trajectory.tilt_limit.is_some() {
+            cfg.trajectory.tilt_limit = Some(cfg.action_limit);
+        }
+    }
     cfg.validate()?;
     Ok(cfg)
+}
+
+/// The preset `eval tracker` flies: `--preset`, else the checkpoint's, else `default`; a
+/// checkpoint of another preset than the one asked for is refused.
+pub fn choose_preset(
+    asked: Option<TrackerPreset>,
+    trained: Option<TrackerPreset>,
+) -> Result<TrackerPreset, TrackerEvalError> {
+    match (asked, trained) {
+        (Some(asked), Some(trained)) if asked != trained => Err(TrackerEvalError::PresetMismatch {
+            trained: trained.name(),
+            asked: asked.name(),
+        }),
+        (Some(asked), _) => Ok(asked),
+        (None, Some(trained)) => Ok(trained),
+        (None, None) => Ok(TrackerPreset::Default),
+    }
 }
 
 /// The shipped tracker policy (policies/pretrained/tracker) and the name tables give it.
@@ -59,6 +86,16 @@ pub fn controllers<'a>(
     }
     if let Some((policy, name)) = policy {
         let tracker = TrainedTracker::new(policy, cfg)?;
+        let (found, expected) = (
+            tracker.policy().observation_dim(),
+            tracker.expected_observation_dim(),
+        );
+        if found != expected {
+            return Err(TrackerEvalError::Checkpoint(format!(
+                "`{name}` observes {found} numbers, the `{}` tracker {expected}",
+                cfg.preset
+            )));
+        }
         let make: Factory<'a> =
             Box::new(move || Ok(Box::new(tracker.clone()) as Box<dyn TrackerController>));
         controllers.push((name, make));
@@ -85,7 +122,7 @@ pub fn compare(
     let mut traces = Vec::new();
     for (name, make) in controllers {
         let results = evaluate_tracker(cfg, make, episodes, seed, record)?;
-        summaries.push(TrackerSummary::new(name, seed, &results));
+        summaries.push(TrackerSummary::new(name, cfg.preset, seed, &results));
         if let Some(r) = results.into_iter().find(|r| r.trace.is_some()) {
             traces.push((name.clone(), r));
         }
@@ -96,7 +133,23 @@ pub fn compare(
 /// `eval tracker`: evaluates every requested controller on the same trajectories, prints the
 /// table, writes `--json` and `--plot`.
 pub fn run(args: TrackerArgs) -> Result<(), TrackerEvalError> {
-    let cfg = world(args.limit_fraction, args.action_limit_deg)?;
+    let checkpoint = match &args.checkpoint {
+        Some(dir) => {
+            let policy = FastPolicy::load(dir, "tracker")
+                .map_err(|e| TrackerEvalError::Checkpoint(e.to_string()))?;
+            let preset =
+                TrackerPreset::of_checkpoint(policy.meta().preset.as_deref()).map_err(|e| {
+                    TrackerEvalError::Checkpoint(format!(
+                        "{}: field `preset`: {e}",
+                        dir.join("policy.json").display()
+                    ))
+                })?;
+            Some((policy, preset))
+        }
+        None => None,
+    };
+    let preset = choose_preset(args.preset, checkpoint.as_ref().map(|(_, p)| *p))?;
+    let cfg = world(preset, args.limit_fraction, args.action_limit_deg)?;
     let started = std::time::Instant::now();
     let record = args.plot.as_ref().map(|_| args.plot_episode);
     let kinds = if args.controller.is_empty() {
@@ -104,15 +157,20 @@ pub fn run(args: TrackerArgs) -> Result<(), TrackerEvalError> {
     } else {
         args.controller.clone()
     };
-    let policy = match &args.checkpoint {
-        Some(dir) => Some((
-            FastPolicy::load(dir, "tracker")
-                .map_err(|e| TrackerEvalError::Checkpoint(e.to_string()))?,
-            "ppo".to_string(),
-        )),
-        None if args.controller.is_empty() => Some(shipped_policy()?),
+    let policy = match checkpoint {
+        Some((policy, _)) => Some((policy, "ppo".to_string())),
+        None if args.controller.is_empty() && preset == TrackerPreset::Thesis => {
+            Some(shipped_policy()?)
+        }
+        None if args.controller.is_empty() => {
+            println!(
+                "preset `{preset}` has no shipped tracker policy yet: flying the classical controllers only (`--preset thesis` adds the shipped one)"
+            );
+            None
+        }
         None => None,
     };
+    println!("preset: {preset}");
     let controllers = controllers(&cfg, &kinds, policy)?;
     let Comparison { summaries, traces } =
         compare(&cfg, &controllers, args.episodes, args.seed, record)?;

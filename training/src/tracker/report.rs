@@ -3,6 +3,7 @@
 //! terminated ones included up to their last step.
 
 use super::eval::EpisodeResult;
+use knotfly_envs::tracker::TrackerPreset;
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -20,6 +21,8 @@ pub struct Rms {
 pub struct TrackerSummary {
     pub task: &'static str,
     pub controller: String,
+    /// The tracker preset flown (`thesis`, `default`).
+    pub preset: &'static str,
     pub episodes: u64,
     pub seed: u64,
     pub rms: Rms,
@@ -28,7 +31,12 @@ pub struct TrackerSummary {
 }
 
 impl TrackerSummary {
-    pub fn new(controller: &str, seed: u64, results: &[EpisodeResult]) -> Self {
+    pub fn new(
+        controller: &str,
+        preset: TrackerPreset,
+        seed: u64,
+        results: &[EpisodeResult],
+    ) -> Self {
         let mut sums = [0.0; 4];
         let mut steps = 0u64;
         for r in results {
@@ -41,6 +49,7 @@ impl TrackerSummary {
         Self {
             task: "tracker",
             controller: controller.to_string(),
+            preset: preset.name(),
             episodes: results.len() as u64,
             seed,
             rms: Rms {
