@@ -2,14 +2,16 @@
 //! κ · min(a_max(v), g·tan(bound) − c₂v²) and the tilt bound; the `default` observation's preview
 //! is the reference sampled ahead minus the state now; the `thesis` preset is untouched.
 
+use knotfly_envs::bspline::{BSpline, Point, Trajectory};
 use knotfly_envs::env::Env;
 use knotfly_envs::flatness::GRAVITY;
 use knotfly_envs::tracker::observation::scale;
 use knotfly_envs::tracker::trajectories::random_trajectory;
 use knotfly_envs::tracker::{
     DEFAULT_MARGIN, DEFAULT_OBSERVATION_DIM, FlightEnvelope, OBSERVATION_DIM, PREVIEW_HORIZONS,
-    TrackerConfig, TrackerEnv, TrackerPreset,
+    RigidBodyState, TrackerConfig, TrackerEnv, TrackerPreset, TrackerTrajectory,
 };
+use nalgebra::Vector3;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
@@ -112,8 +114,21 @@ fn the_default_preview_is_the_reference_ahead_minus_the_state() {
             "{what}: {got} vs {want}"
         );
     };
+    // A random trajectory, and a short line hovered to its end (so the preview runs past it).
     for seed in [1u64, 2] {
-        env.reset(Some(seed), &mut obs).unwrap();
+        if seed == 1 {
+            env.reset(Some(seed), &mut obs).unwrap();
+        } else {
+            let start = Point::new(1.0, 2.0);
+            let spline = BSpline::straight_line(5, 6, start, start + Point::new(0.5, 0.3)).unwrap();
+            let line = TrackerTrajectory {
+                path: Trajectory::new(spline, 1.234).unwrap(),
+                altitude: 1.0,
+            };
+            let body = RigidBodyState::at_rest(Vector3::new(1.0, 2.0, 1.0));
+            env.reset_with(line, body, &mut obs).unwrap();
+        }
+        let amplitude = if seed == 1 { 0.05 } else { 0.0 };
         let trajectory = env.trajectory().unwrap().clone();
         let mut before_last = [0.0; 2];
         let mut past_the_end = 0;
@@ -150,8 +165,8 @@ fn the_default_preview_is_the_reference_ahead_minus_the_state() {
                 close(o[3], (r.velocity.y - v.y) / scale::PREVIEW_VELOCITY, "vy");
             }
             let action = [
-                0.05 * (k as f32 * 0.05).sin(),
-                0.05 * (k as f32 * 0.03).cos(),
+                amplitude * (k as f32 * 0.05).sin(),
+                amplitude * (k as f32 * 0.03).cos(),
             ];
             before_last = s.last_action;
             let step = env.step(&action, &mut obs).unwrap();
@@ -159,7 +174,9 @@ fn the_default_preview_is_the_reference_ahead_minus_the_state() {
                 break;
             }
         }
-        assert!(past_the_end > 0, "seed {seed}: the end was never previewed");
+        if seed == 2 {
+            assert!(past_the_end > 0, "the end was never previewed");
+        }
     }
 }
 
