@@ -9,7 +9,8 @@
 //!   ([`Decision::evaluate`], the decision's samples already built); `search/sensitivities`, the
 //!   scores of the action origin with their gradients, what a repair policy sees
 //!   ([`Decision::sensitivities`], from the relocated spline itself).
-//! * `tracker/command`: one [`Tracker::command`] of the shipped tracker.
+//! * `tracker/command`: one [`Tracker::command`] of the shipped tracker (`default-policy`) and of
+//!   the constrained MPC (`mpc`, [`Tracker::mpc`]).
 //!
 //! Before criterion runs, the per-call replan latency distribution (p50, p99, max over every
 //! scenario, repeated) is printed, since criterion reports means and medians of batches.
@@ -242,6 +243,11 @@ fn tracker(c: &mut Criterion) {
     c.bench_function("tracker/command/default-policy", |b| {
         b.iter(|| tracker.command(black_box(&s.body), &trajectory, s.time))
     });
+    if let Ok(mut mpc) = Tracker::mpc() {
+        c.bench_function("tracker/command/mpc", |b| {
+            b.iter(|| mpc.command(black_box(&s.body), &trajectory, s.time))
+        });
+    }
 }
 
 criterion_group!(benches, inference, replan, tracker);

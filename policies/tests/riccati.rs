@@ -2,6 +2,7 @@
 //! `tests/fixtures/riccati_fixtures.json` (written by `riccati_fixtures.py`) to 1e-8 relative.
 
 use knotfly_policies::riccati::{dlqr, lqr, solve_care, solve_dare, zoh};
+use knotfly_policies::tracker::{FlatnessConfig, FlatnessController, design_gain};
 use nalgebra::DMatrix;
 use serde_json::Value;
 
@@ -96,5 +97,39 @@ fn gains_satisfy_their_riccati_equations() {
             .map(|e| e.re)
             .fold(f64::NEG_INFINITY, f64::max);
         assert!(max_real < 0.0, "{name}: continuous closed loop {max_real}");
+    }
+}
+
+/// The thesis-style controllers' gains (`FlatnessConfig::lqr_thesis`, `lqi_thesis`) against
+/// scipy's for the same weights (`tests/fixtures/thesis_gains.json`, written by
+/// `thesis_gains.py`), and the weights against the fixture's.
+#[test]
+fn thesis_controllers_gains_match_scipy() {
+    let text = include_str!("fixtures/thesis_gains.json");
+    let v: Value = serde_json::from_str(text).unwrap();
+    let dt = v["meta"]["dt"].as_f64().unwrap();
+    let controllers = v["controllers"].as_array().unwrap();
+    assert_eq!(controllers.len(), 2);
+    for c in controllers {
+        let name = c["name"].as_str().unwrap();
+        let cfg = match name {
+            "lqr-thesis" => FlatnessConfig::lqr_thesis(),
+            "lqi-thesis" => FlatnessConfig::lqi_thesis(),
+            other => panic!("unknown controller {other}"),
+        };
+        let acceptable = |key: &str| c[key].as_f64().map(|x| x.powi(-2));
+        assert_eq!(Some(cfg.q_position), acceptable("position"), "{name}");
+        assert_eq!(Some(cfg.q_velocity), acceptable("velocity"), "{name}");
+        assert_eq!(cfg.q_integral, acceptable("integral"), "{name}");
+        assert_eq!(Some(cfg.r_acceleration), acceptable("acceleration"), "{name}");
+        assert!(cfg.lead == 0.0 && !cfg.drag_feedforward, "{name}");
+        let want = matrix(&c["gain"]);
+        let got = design_gain(&cfg, dt).unwrap();
+        let e = relative(&got, &want);
+        assert!(e < 1e-8, "{name}: gain relative error {e:e}");
+        let controller =
+            FlatnessController::new(name, cfg, &knotfly_envs::tracker::TrackerConfig::thesis())
+                .unwrap();
+        assert!(relative(controller.gain(), &want) < 1e-8, "{name}");
     }
 }

@@ -6,8 +6,8 @@ use knotfly_envs::env::Env;
 use knotfly_envs::seeding::derive;
 use knotfly_envs::tracker::{OBSERVATION_DIM, TrackerConfig, TrackerEnv};
 use knotfly_policies::tracker::{
-    AttitudeLqr, AttitudeLqrConfig, ControllerInput, FlatnessConfig, FlatnessController,
-    TrackerController,
+    AttitudeLqr, AttitudeLqrConfig, ControllerInput, FlatnessConfig, FlatnessController, Mpc,
+    MpcConfig, TrackerController,
 };
 
 /// (RMS position error in m, terminated) of one episode.
@@ -119,5 +119,96 @@ fn controllers_are_deterministic_after_reset() {
         let a = fly(&cfg, c.as_mut(), 5);
         let b = fly(&cfg, c.as_mut(), 5);
         assert_eq!(a, b, "{}", c.name());
+    }
+}
+
+/// A small deterministic generator of uniform numbers in [−1, 1) (xorshift64*).
+struct Uniform(u64);
+
+impl Uniform {
+    fn next(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        let bits = self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11;
+        bits as f64 / (1u64 << 52) as f64 - 1.0
+    }
+}
+
+#[test]
+fn mpc_commands_stay_in_the_box_on_random_states_and_references() {
+    // Far-off states, tilts and references at random times, for the thesis's ±30° and a
+    // tighter ±10° bound where nearly every command binds.
+    for bound_deg in [30.0f64, 10.0] {
+        let mut cfg = TrackerConfig::thesis();
+        cfg.action_limit = bound_deg.to_radians();
+        let mut mpc = Mpc::tuned(&cfg).unwrap();
+        let mut rng = Uniform(0x9e37_79b9_7f4a_7c15);
+        for episode in 0..5 {
+            let mut env = TrackerEnv::new(cfg.clone(), 0).unwrap();
+            let mut obs = [0f32; OBSERVATION_DIM];
+            env.reset(Some(derive(17, episode)), &mut obs).unwrap();
+            let trajectory = env.trajectory().unwrap().clone();
+            let mut state = env.snapshot().unwrap();
+            mpc.reset();
+            for _ in 0..40 {
+                state.time = 0.5 * (rng.next() + 1.0) * trajectory.duration();
+                state.reference = trajectory.reference(state.time).unwrap();
+                for axis in 0..2 {
+                    state.body.position[axis] = state.reference.position[axis] + rng.next();
+                    state.velocity[axis] = 4.0 * rng.next();
+                    state.body.euler[axis] = 0.7 * rng.next();
+                }
+                let input = ControllerInput {
+                    observation: &obs,
+                    state: &state,
+                    trajectory: &trajectory,
+                };
+                let [roll, pitch] = mpc.command(&input).unwrap();
+                for c in [roll, pitch] {
+                    assert!(c.is_finite() && c.abs() <= cfg.action_limit, "{bound_deg}°: {c}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn mpc_flies_the_thesis_trajectories_in_the_box() {
+    // `fly` checks every command against the ±30° bound.
+    let cfg = TrackerConfig::thesis();
+    let mut mpc = Mpc::tuned(&cfg).unwrap();
+    let mut lqr = AttitudeLqr::tuned(&cfg).unwrap();
+    let (mut mpc_sum, mut lqr_sum) = (0.0, 0.0);
+    for episode in 0..6 {
+        let seed = derive(12, episode);
+        let (rms, terminated) = fly(&cfg, &mut mpc, seed);
+        assert!(!terminated, "episode {episode}");
+        mpc_sum += rms;
+        lqr_sum += fly(&cfg, &mut lqr, seed).0;
+    }
+    // Measured: MPC 0.0 cm, attitude-model LQR 0.0 cm, mean RMS over these six.
+    assert!(mpc_sum < lqr_sum, "mpc {mpc_sum} vs lqr-attitude {lqr_sum} m");
+    assert_eq!(fly(&cfg, &mut mpc, 5), fly(&cfg, &mut mpc, 5));
+}
+
+#[test]
+fn mpc_is_the_attitude_lqr_where_the_bound_never_binds() {
+    // Unconstrained, with the DARE's P at the end of the horizon, the MPC's first move is the
+    // LQR's: on gentle trajectories the two fly alike.
+    let mut cfg = TrackerConfig::thesis();
+    cfg.trajectory.limit_fraction = 0.3;
+    let same_weights = MpcConfig {
+        weights: AttitudeLqrConfig::tuned(),
+        ..MpcConfig::tuned()
+    };
+    let mut mpc = Mpc::new(same_weights, &cfg).unwrap();
+    let mut lqr = AttitudeLqr::tuned(&cfg).unwrap();
+    for episode in 0..3 {
+        let seed = derive(13, episode);
+        let (m, _) = fly(&cfg, &mut mpc, seed);
+        let (l, _) = fly(&cfg, &mut lqr, seed);
+        eprintln!("{m} {l}");
+        assert!((m - l).abs() < 1e-3 * l, "episode {episode}: {m} vs {l} m");
     }
 }

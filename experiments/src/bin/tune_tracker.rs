@@ -6,10 +6,12 @@
 //! Objective (lexicographic): fewest terminated episodes, then the smallest RMS position error
 //! √(x² + y²) in cm.
 //!
-//!     cargo run --release -p knotfly-experiments --bin tune_tracker -- [episodes] [seed] [attitude]
+//!     cargo run --release -p knotfly-experiments --bin tune_tracker -- [episodes] [seed] [attitude|thesis]
 //!
 //! (defaults 100 trajectories, tuning seed 1000; `attitude` runs only the attitude-model LQR's
-//! stage).
+//! stage; `thesis` searches the weights of the thesis's LQR and LQI as it built them — no lead, no
+//! drag feed-forward — for `FlatnessConfig::lqr_thesis` / `lqi_thesis`, recorded on validation
+//! seed 1 000 003).
 
 use knotfly_envs::tracker::TrackerConfig;
 use knotfly_policies::tracker::{
@@ -72,6 +74,11 @@ fn main() {
         tune_attitude(&cfg, episodes, seed);
         return;
     }
+    if args.get(3).map(String::as_str) == Some("thesis") {
+        println!("tuning the thesis's LQR and LQI on {episodes} trajectories, seed {seed}");
+        tune_thesis(&cfg, episodes, seed);
+        return;
+    }
     let better = |a: (u64, f64), b: (u64, f64)| a.0 < b.0 || (a.0 == b.0 && a.1 < b.1);
     println!("tuning on {episodes} trajectories, seed {seed}");
     for (name, bryson) in [
@@ -102,7 +109,7 @@ fn main() {
     // Stage 2: pattern search on (p, v, lead) from the grid's best: try ×/÷ (1 + h) on p and v
     // and ± h/2 s on the lead, h halving from 0.5 to 0.0625 whenever no move improves.
     let (bs, (p, v, lead, drag)) = best;
-    let ((p, v, _, lead), bs) = refine(&cfg, (p, v, None, lead), drag, bs, episodes, seed);
+    let ((p, v, _, lead), bs) = refine(&cfg, (p, v, None, lead), drag, true, bs, episodes, seed);
     println!("LQR best: p {p:.4} v {v:.4} lead {lead:.3} drag {drag}: {bs:?}");
     // Stage 3: LQI — a grid on the integral's acceptable value from the LQR's best, then the same
     // pattern search on all four.
@@ -118,6 +125,7 @@ fn main() {
         &cfg,
         (p, v, Some(lbest.1), lead),
         drag,
+        true,
         lbest.0,
         episodes,
         seed,
@@ -131,10 +139,14 @@ fn main() {
 
 type Point = (f64, f64, Option<f64>, f64);
 
+/// A pattern search from `start`: ×/÷ (1 + h) on p, v (and i), ± h/2 s on the lead when
+/// `move_lead`, h halving from 0.5 to 0.0625 whenever no move improves.
+#[allow(clippy::too_many_arguments)]
 fn refine(
     cfg: &TrackerConfig,
     start: Point,
     drag: bool,
+    move_lead: bool,
     start_score: (u64, f64),
     episodes: u64,
     seed: u64,
@@ -150,9 +162,11 @@ fn refine(
             (p / f, v, i, lead),
             (p, v * f, i, lead),
             (p, v / f, i, lead),
-            (p, v, i, lead + h / 2.0),
-            (p, v, i, (lead - h / 2.0).max(0.0)),
         ];
+        if move_lead {
+            candidates.push((p, v, i, lead + h / 2.0));
+            candidates.push((p, v, i, (lead - h / 2.0).max(0.0)));
+        }
         if let Some(i) = i {
             candidates.push((p, v, Some(i * f), lead));
             candidates.push((p, v, Some(i / f), lead));
@@ -230,4 +244,52 @@ fn tune_attitude(cfg: &TrackerConfig, episodes: u64, seed: u64) {
         }
     }
     println!("LQR-attitude best: p {p:.4} v {v:.4} drag {drag}: {best:?}");
+}
+
+/// The thesis's LQR and LQI as it built them (acceleration feed-forward only: lead 0, no drag):
+/// Bryson's rule first, a grid on the acceptable position and velocity errors, the pattern search
+/// on both; for the LQI a grid on the integral's from the LQR's best, then the pattern search on
+/// all three. Every grid point is printed.
+fn tune_thesis(cfg: &TrackerConfig, episodes: u64, seed: u64) {
+    let better = |a: (u64, f64), b: (u64, f64)| a.0 < b.0 || (a.0 == b.0 && a.1 < b.1);
+    for (name, bryson) in [
+        ("lqr-bryson", FlatnessConfig::lqr_bryson()),
+        ("lqi-bryson", FlatnessConfig::lqi_bryson()),
+    ] {
+        let (t, e) = score(cfg, &bryson, episodes, seed);
+        println!("{name}: terminated {t}, position {e:.2} cm");
+    }
+    let mut best = ((u64::MAX, f64::INFINITY), (0.0, 0.0));
+    for p in [0.04, 0.08, 0.16, 0.32, 0.64, 1.28, 2.56, 5.12] {
+        for v in [0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0] {
+            let s = score(cfg, &weights(p, v, None, 0.0, false), episodes, seed);
+            println!(
+                "lqr-thesis grid p {p} v {v}: terminated {} position {:.2} cm",
+                s.0, s.1
+            );
+            if better(s, best.0) {
+                best = (s, (p, v));
+            }
+        }
+    }
+    let (bs, (p, v)) = best;
+    let ((p, v, _, _), bs) = refine(cfg, (p, v, None, 0.0), false, false, bs, episodes, seed);
+    println!("LQR-thesis best: p {p:.4} v {v:.4}: {bs:?}");
+    let mut lbest = ((u64::MAX, f64::INFINITY), 0.0);
+    for i in [0.04, 0.08, 0.16, 0.32, 0.64, 1.28, 2.56, 5.12, 10.24] {
+        let s = score(cfg, &weights(p, v, Some(i), 0.0, false), episodes, seed);
+        println!(
+            "lqi-thesis grid i {i}: terminated {} position {:.2} cm",
+            s.0, s.1
+        );
+        if better(s, lbest.0) {
+            lbest = (s, i);
+        }
+    }
+    let start = (p, v, Some(lbest.1), 0.0);
+    let ((p, v, i, _), ls) = refine(cfg, start, false, false, lbest.0, episodes, seed);
+    println!(
+        "LQI-thesis best: p {p:.4} v {v:.4} i {:.4}: {ls:?}",
+        i.unwrap_or(0.0)
+    );
 }

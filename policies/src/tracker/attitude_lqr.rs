@@ -71,7 +71,7 @@ impl AttitudeLqrConfig {
         }
     }
 
-    fn validate(&self) -> Result<(), ControllerError> {
+    pub(crate) fn validate(&self) -> Result<(), ControllerError> {
         let fields = [
             ("q_position", self.q_position, self.q_position >= 0.0),
             ("q_velocity", self.q_velocity, self.q_velocity >= 0.0),

@@ -60,6 +60,17 @@ const BRYSON_VELOCITY: f64 = 0.5;
 const BRYSON_INTEGRAL: f64 = 0.04;
 const BRYSON_ACCELERATION: f64 = 7.0;
 
+/// The acceptable errors behind [`FlatnessConfig::lqr_thesis`] and [`FlatnessConfig::lqi_thesis`]
+/// (m, m/s, m·s; R stays Bryson's 1/7²), from the search of docs/recorded/tracker-thesis-controllers-search.md.
+/// The search's best, rounded: no weighting keeps every flight in the box (6 of the 100
+/// validation flights are lost at best), and the LQI's best drifts towards no weight on position
+/// and velocity at all, its integral alone doing the work.
+const THESIS_LQR_POSITION: f64 = 8.16;
+const THESIS_LQR_VELOCITY: f64 = 7.5294;
+const THESIS_LQI_POSITION: f64 = 331.17;
+const THESIS_LQI_VELOCITY: f64 = 73.351;
+const THESIS_LQI_INTEGRAL: f64 = 32.363;
+
 impl FlatnessConfig {
     /// The thesis's LQR: Bryson's rule, acceleration feed-forward only.
     pub fn lqr_bryson() -> Self {
@@ -78,6 +89,29 @@ impl FlatnessConfig {
     pub fn lqi_bryson() -> Self {
         Self {
             q_integral: Some(BRYSON_INTEGRAL.powi(-2)),
+            ..Self::lqr_bryson()
+        }
+    }
+
+    /// The thesis's LQR as the thesis built it — acceleration feed-forward only, no preview, no
+    /// drag — with Bryson's acceptable errors chosen for the lowest RMS position error without
+    /// terminations on validation trajectories disjoint from the evaluation's (docs/tracker.md,
+    /// `tune_tracker -- 100 1000003 thesis`).
+    pub fn lqr_thesis() -> Self {
+        Self {
+            q_position: THESIS_LQR_POSITION.powi(-2),
+            q_velocity: THESIS_LQR_VELOCITY.powi(-2),
+            ..Self::lqr_bryson()
+        }
+    }
+
+    /// The thesis's LQI (4.28)–(4.30) as the thesis built it, its weights found as for
+    /// [`Self::lqr_thesis`].
+    pub fn lqi_thesis() -> Self {
+        Self {
+            q_position: THESIS_LQI_POSITION.powi(-2),
+            q_velocity: THESIS_LQI_VELOCITY.powi(-2),
+            q_integral: Some(THESIS_LQI_INTEGRAL.powi(-2)),
             ..Self::lqr_bryson()
         }
     }

@@ -1,15 +1,18 @@
 //! What flies the tracker (docs/tracker.md): the [`TrackerController`] interface that every roll/pitch
 //! commander implements — the classical LQR and LQI of [`lqr`], the LQR on the attitude-loop
-//! model of [`attitude_lqr`] (beyond the thesis), a trained PPO checkpoint on the
+//! model of [`attitude_lqr`] and the constrained MPC on that model of [`mpc`] (both beyond the
+//! thesis), a trained PPO checkpoint on the
 //! fast path ([`TrainedTracker`]: a direct policy, or a residual one that corrects the LQR,
 //! [`residual`]) — and [`Tracker`], the embedding API a flight stack calls at 100 Hz.
 
 pub mod attitude_lqr;
 pub mod lqr;
+pub mod mpc;
 pub mod residual;
 
 pub use attitude_lqr::{AttitudeLqr, AttitudeLqrConfig};
 pub use lqr::{FlatnessConfig, FlatnessController, design_gain, inverse_map};
+pub use mpc::{Mpc, MpcConfig};
 pub use residual::{ResidualTrackerEnv, TrainedTracker};
 
 use crate::checkpoint::CheckpointError;
@@ -157,6 +160,13 @@ impl Tracker {
     pub fn lqr_attitude() -> Result<Self, TrackerError> {
         let config = TrackerConfig::thesis();
         let controller = AttitudeLqr::tuned(&config)?;
+        Self::new(config, controller)
+    }
+
+    /// The constrained MPC on the attitude-loop model ([`Mpc`]) on the thesis's task.
+    pub fn mpc() -> Result<Self, TrackerError> {
+        let config = TrackerConfig::thesis();
+        let controller = Mpc::tuned(&config)?;
         Self::new(config, controller)
     }
 

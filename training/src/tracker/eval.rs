@@ -10,8 +10,9 @@ use knotfly_envs::env::{Env, EnvError};
 use knotfly_envs::seeding::derive;
 use knotfly_envs::tracker::{OBSERVATION_DIM, TrackerConfig, TrackerConfigError, TrackerEnv};
 use knotfly_policies::checkpoint::ATTITUDE_LQR_BASE;
+use knotfly_policies::tracker::mpc::MPC_NAME;
 use knotfly_policies::tracker::{
-    AttitudeLqr, ControllerError, ControllerInput, FlatnessConfig, FlatnessController,
+    AttitudeLqr, ControllerError, ControllerInput, FlatnessConfig, FlatnessController, Mpc,
     TrackerController,
 };
 use rayon::prelude::*;
@@ -31,6 +32,13 @@ pub enum TrackerControllerKind {
     /// The LQR on the attitude-loop model with its inverting feed-forward, tuned (beyond the
     /// thesis; the residual policy's base).
     LqrAttitude,
+    /// The thesis's LQR as it built it (acceleration feed-forward only), its weights chosen for
+    /// the lowest error without terminations.
+    LqrThesis,
+    /// The thesis's LQI as it built it, its weights chosen as for `lqr-thesis`.
+    LqiThesis,
+    /// The box-constrained MPC on the attitude-loop model, horizon 0.3 s (beyond the thesis).
+    Mpc,
 }
 
 impl TrackerControllerKind {
@@ -41,6 +49,9 @@ impl TrackerControllerKind {
             Self::LqrBryson => "lqr-bryson",
             Self::LqiBryson => "lqi-bryson",
             Self::LqrAttitude => ATTITUDE_LQR_BASE,
+            Self::LqrThesis => "lqr-thesis",
+            Self::LqiThesis => "lqi-thesis",
+            Self::Mpc => MPC_NAME,
         }
     }
 
@@ -51,7 +62,10 @@ impl TrackerControllerKind {
             Self::Lqi => FlatnessConfig::lqi_tuned(),
             Self::LqrBryson => FlatnessConfig::lqr_bryson(),
             Self::LqiBryson => FlatnessConfig::lqi_bryson(),
+            Self::LqrThesis => FlatnessConfig::lqr_thesis(),
+            Self::LqiThesis => FlatnessConfig::lqi_thesis(),
             Self::LqrAttitude => return Ok(Box::new(AttitudeLqr::tuned(cfg)?)),
+            Self::Mpc => return Ok(Box::new(Mpc::tuned(cfg)?)),
         };
         Ok(Box::new(FlatnessController::new(
             self.name(),
