@@ -121,7 +121,11 @@ fn thesis_controllers_gains_match_scipy() {
         assert_eq!(Some(cfg.q_position), acceptable("position"), "{name}");
         assert_eq!(Some(cfg.q_velocity), acceptable("velocity"), "{name}");
         assert_eq!(cfg.q_integral, acceptable("integral"), "{name}");
-        assert_eq!(Some(cfg.r_acceleration), acceptable("acceleration"), "{name}");
+        assert_eq!(
+            Some(cfg.r_acceleration),
+            acceptable("acceleration"),
+            "{name}"
+        );
         assert!(cfg.lead == 0.0 && !cfg.drag_feedforward, "{name}");
         let want = matrix(&c["gain"]);
         let got = design_gain(&cfg, dt).unwrap();

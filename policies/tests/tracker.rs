@@ -166,7 +166,10 @@ fn mpc_commands_stay_in_the_box_on_random_states_and_references() {
                 };
                 let [roll, pitch] = mpc.command(&input).unwrap();
                 for c in [roll, pitch] {
-                    assert!(c.is_finite() && c.abs() <= cfg.action_limit, "{bound_deg}°: {c}");
+                    assert!(
+                        c.is_finite() && c.abs() <= cfg.action_limit,
+                        "{bound_deg}°: {c}"
+                    );
                 }
             }
         }
@@ -188,7 +191,10 @@ fn mpc_flies_the_thesis_trajectories_in_the_box() {
         lqr_sum += fly(&cfg, &mut lqr, seed).0;
     }
     // Measured: MPC 0.0 cm, attitude-model LQR 0.0 cm, mean RMS over these six.
-    assert!(mpc_sum < lqr_sum, "mpc {mpc_sum} vs lqr-attitude {lqr_sum} m");
+    assert!(
+        mpc_sum < lqr_sum,
+        "mpc {mpc_sum} vs lqr-attitude {lqr_sum} m"
+    );
     assert_eq!(fly(&cfg, &mut mpc, 5), fly(&cfg, &mut mpc, 5));
 }
 

@@ -78,7 +78,11 @@ struct Qp {
 }
 
 impl Qp {
-    fn new(design: &AxisDesign, horizon: usize, iterations: usize) -> Result<Self, ControllerError> {
+    fn new(
+        design: &AxisDesign,
+        horizon: usize,
+        iterations: usize,
+    ) -> Result<Self, ControllerError> {
         let (_, terminal) = design.lqr()?;
         let (ad, bd, q) = (&design.a, &design.b, &design.q);
         let r = design.r[(0, 0)];
@@ -100,8 +104,7 @@ impl Qp {
             let w = if k + 1 == horizon { &terminal } else { q };
             q_bar.view_mut((4 * k, 4 * k), (4, 4)).copy_from(w);
         }
-        let hessian =
-            gamma.transpose() * &q_bar * &gamma + DMatrix::identity(horizon, horizon) * r;
+        let hessian = gamma.transpose() * &q_bar * &gamma + DMatrix::identity(horizon, horizon) * r;
         let linear = gamma.transpose() * &q_bar * &phi;
         let lipschitz = hessian.clone().symmetric_eigenvalues().max();
         if !(lipschitz.is_finite() && lipschitz > 0.0) {
