@@ -117,15 +117,16 @@ fn thesis_controllers_gains_match_scipy() {
             "lqi-thesis" => FlatnessConfig::lqi_thesis(),
             other => panic!("unknown controller {other}"),
         };
-        let acceptable = |key: &str| c[key].as_f64().map(|x| x.powi(-2));
-        assert_eq!(Some(cfg.q_position), acceptable("position"), "{name}");
-        assert_eq!(Some(cfg.q_velocity), acceptable("velocity"), "{name}");
-        assert_eq!(cfg.q_integral, acceptable("integral"), "{name}");
-        assert_eq!(
-            Some(cfg.r_acceleration),
-            acceptable("acceleration"),
-            "{name}"
-        );
+        // The weights are the fixture's (powi may round the last bit differently at compile time).
+        let weight = |key: &str| c[key].as_f64().map(|x| x.powi(-2));
+        let close = |got: Option<f64>, key: &str| match (got, weight(key)) {
+            (Some(a), Some(b)) => (a - b).abs() <= 1e-12 * b,
+            (a, b) => a == b,
+        };
+        assert!(close(Some(cfg.q_position), "position"), "{name}");
+        assert!(close(Some(cfg.q_velocity), "velocity"), "{name}");
+        assert!(close(cfg.q_integral, "integral"), "{name}");
+        assert!(close(Some(cfg.r_acceleration), "acceleration"), "{name}");
         assert!(cfg.lead == 0.0 && !cfg.drag_feedforward, "{name}");
         let want = matrix(&c["gain"]);
         let got = design_gain(&cfg, dt).unwrap();
