@@ -18,7 +18,7 @@ use crate::cli::{ReplannerPolicy, ReportArgs};
 use crate::output::{OutputError, write_file, write_json};
 use crate::replanner::{Relocation, ReplannerEvalError, fly_forests};
 use crate::tracker::eval::{TrackerControllerKind, TrackerEvalError};
-use crate::tracker::{DEFAULT_CONTROLLERS, compare, controllers, shipped_policy};
+use crate::tracker::{compare, controllers, shipped_policy};
 use knotfly_envs::replanner::Preset;
 use knotfly_envs::tracker::TrackerPreset;
 use std::fmt::Write as _;
@@ -43,13 +43,22 @@ const RELOCATORS: [(&str, Option<ReplannerPolicy>); 5] = [
     ("margin oracle", Some(ReplannerPolicy::MarginOracle)),
 ];
 
-/// The tracker baselines evaluated beside the shipped policy.
-const TRACKER_BASELINES: [TrackerControllerKind; 5] = [
-    TrackerControllerKind::Lqr,
-    TrackerControllerKind::Lqi,
+/// The tracker controllers every report evaluates on both presets, in table order.
+const TRACKER_BASELINES: [TrackerControllerKind; 8] = [
+    TrackerControllerKind::LqrThesis,
+    TrackerControllerKind::LqiThesis,
     TrackerControllerKind::LqrBryson,
     TrackerControllerKind::LqiBryson,
+    TrackerControllerKind::Lqr,
+    TrackerControllerKind::Lqi,
     TrackerControllerKind::LqrAttitude,
+    TrackerControllerKind::Mpc,
+];
+
+/// The tracker presets, each with whether a shipped policy flies it.
+const TRACKER_PRESETS: [(TrackerPreset, bool); 2] = [
+    (TrackerPreset::Thesis, true),
+    (TrackerPreset::Default, false),
 ];
 
 /// What can go wrong in `eval report`.
@@ -241,36 +250,43 @@ fn evaluate_replanner(
     Ok(rows)
 }
 
-/// The tracker's baselines and its shipped policy on both seeds (the thesis's world).
+/// Every tracker controller on both presets and both seeds, and the shipped policy where one
+/// flies the preset.
 fn evaluate_tracker(
     episodes: u64,
     json_dir: Option<&Path>,
 ) -> Result<Vec<TrackerRows>, ResultsError> {
-    let cfg = crate::tracker::world(TrackerPreset::Thesis, None, None)?;
     let mut rows = Vec::new();
-    for seed in SEEDS {
-        // As `eval tracker --preset thesis --controller …` and `eval tracker --preset thesis` run them.
-        let baselines = controllers(&cfg, &TRACKER_BASELINES, None)?;
-        let mut summaries = compare(&cfg, &baselines, episodes, seed, None)?.summaries;
-        let shipped = controllers(&cfg, &DEFAULT_CONTROLLERS, Some(shipped_policy()?))?;
-        let default_run = compare(&cfg, &shipped, episodes, seed, None)?.summaries;
-        if let Some(dir) = json_dir {
-            write_json(
-                &dir.join(format!("tracker-baselines-s{seed}.json")),
-                &summaries,
-            )?;
-            write_json(
-                &dir.join(format!("tracker-default-s{seed}.json")),
-                &default_run,
-            )?;
+    for (preset, shipped) in TRACKER_PRESETS {
+        let cfg = crate::tracker::world(preset, None, None)?;
+        for seed in SEEDS {
+            // As `eval tracker --preset P --controller …` runs them.
+            let baselines = controllers(&cfg, &TRACKER_BASELINES, None)?;
+            let mut summaries = compare(&cfg, &baselines, episodes, seed, None)?.summaries;
+            let name = preset.name();
+            if let Some(dir) = json_dir {
+                let file = format!("tracker-{name}-baselines-s{seed}.json");
+                write_json(&dir.join(file), &summaries)?;
+            }
+            if shipped {
+                let policy = controllers(&cfg, &[], Some(shipped_policy()?))?;
+                let flown = compare(&cfg, &policy, episodes, seed, None)?.summaries;
+                if let Some(dir) = json_dir {
+                    let file = format!("tracker-{name}-shipped-s{seed}.json");
+                    write_json(&dir.join(file), &flown)?;
+                }
+                summaries.extend(flown);
+            }
+            println!(
+                "  tracker {name:<7} seed {seed:<4} {} controllers",
+                summaries.len()
+            );
+            rows.push(TrackerRows {
+                preset: name,
+                seed,
+                summaries,
+            });
         }
-        summaries.extend(
-            default_run
-                .into_iter()
-                .filter(|s| s.controller.starts_with("ppo")),
-        );
-        println!("  tracker seed {seed}: {} controllers", summaries.len());
-        rows.push(TrackerRows { seed, summaries });
     }
     Ok(rows)
 }
@@ -321,16 +337,19 @@ fn results_document(
     let _ = write!(
         doc,
         "## Tracker: the shipped policy and the classical controllers\n\n\
-         Thesis Table 4.3 on {episodes} random feasible trajectories (docs/tracker.md). Baselines: \
-         `cargo run --release --bin eval -- tracker --preset thesis --controller \
-         lqr,lqi,lqr-bryson,lqi-bryson,lqr-attitude --episodes {episodes} --seed <seed>`; the \
-         shipped policy (`ppo (tracker)`): `cargo run --release --bin eval -- tracker --preset thesis --episodes \
-         {episodes} --seed <seed>`.\n\n"
+         Thesis Table 4.3's RMS errors on {episodes} random feasible trajectories per table, on \
+         both presets (docs/tracker.md, \"Presets\"). A table's controllers: `cargo run \
+         --release --bin eval -- tracker --preset <preset> --controller lqr-thesis,lqi-thesis,lqr-bryson,lqi-bryson,lqr,lqi,lqr-attitude,mpc \
+         --episodes {episodes} --seed <seed>`; the shipped policy (`ppo (tracker)`, `thesis` \
+         only: no policy is shipped for `default` yet): `cargo run --release --bin eval -- \
+         tracker --preset thesis --episodes {episodes} --seed <seed>`. The RMS is over the steps \
+         flown, so a controller that loses flights is flattered.\n\n"
     );
     for rows in tracker {
         let _ = write!(
             doc,
-            "### Seed {}\n\n{}\n",
+            "### `{}` preset, seed {}\n\n{}\n",
+            rows.preset,
             rows.seed,
             tables::tracker_table(rows)
         );

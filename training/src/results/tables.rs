@@ -16,9 +16,10 @@ pub struct ReplannerRow {
     pub summary: ReplannerSummary,
 }
 
-/// One tracker evaluation: a seed and each controller's summary on its trajectories.
+/// One tracker evaluation: a preset, a seed and each controller's summary on its trajectories.
 #[derive(Debug, Clone)]
 pub struct TrackerRows {
+    pub preset: &'static str,
     pub seed: u64,
     pub summaries: Vec<TrackerSummary>,
 }
@@ -218,13 +219,13 @@ pub fn headline(
             &rows,
         ));
     }
-    if let Some(seed_rows) = tracker.first() {
+    if let Some(seed_rows) = tracker.iter().find(|rows| rows.preset == "thesis") {
         let _ = write!(
             out,
-            "\nTracker, {episodes} random trajectories, seed {}. Command: `cargo run --release --bin eval -- tracker --preset thesis --episodes {episodes} --seed {}` (the shipped policy beside `lqr`, `lqi` and `lqr-attitude`).\n\n",
+            "\nTracker, `thesis` preset, {episodes} random trajectories, seed {}. Command: `cargo run --release --bin eval -- tracker --preset thesis --controller mpc,lqr-attitude,lqr,lqi --episodes {episodes} --seed {}`, and without `--controller` for the shipped policy.\n\n",
             seed_rows.seed, seed_rows.seed
         );
-        let mut rows: Vec<Vec<String>> = ["ppo", "lqr-attitude", "lqr", "lqi"]
+        let mut rows: Vec<Vec<String>> = ["ppo", "mpc", "lqr-attitude", "lqr", "lqi"]
             .iter()
             .filter_map(|name| {
                 let s = seed_rows.summaries.iter().find(|s| {
