@@ -83,6 +83,55 @@ impl AttitudeLqrConfig {
     }
 }
 
+/// The two integrals an attitude-loop controller carries per axis (x, y): ξʳ, the firmware's
+/// attitude integral along the reference, and ξ̂, its estimate from the commands sent and the
+/// tilt flown, clamped like the firmware's (its `attitude_integral_limit`).
+#[derive(Debug, Clone)]
+pub(crate) struct FirmwareIntegrals {
+    dt: f64,
+    limit: f64,
+    /// ξʳ per axis.
+    pub(crate) reference: [f64; 2],
+    /// ξ̂ per axis.
+    pub(crate) estimate: [f64; 2],
+}
+
+impl FirmwareIntegrals {
+    pub(crate) fn new(task: &TrackerConfig) -> Self {
+        Self {
+            dt: task.step_dt(),
+            limit: task.firmware.attitude_integral_limit.to_radians(),
+            reference: [0.0; 2],
+            estimate: [0.0; 2],
+        }
+    }
+
+    pub(crate) fn reset(&mut self) {
+        self.reference = [0.0; 2];
+        self.estimate = [0.0; 2];
+    }
+
+    /// ξ̂ − ξʳ on `axis`: the integral error the gain acts on.
+    pub(crate) fn error(&self, axis: usize) -> f64 {
+        self.estimate[axis] - self.reference[axis]
+    }
+
+    /// One agent step on `axis`: the reference feed-forward `feedforward` against the reference
+    /// tilt `tilt_ref`, the command `command` sent against the tilt `tilt` flown.
+    pub(crate) fn advance(
+        &mut self,
+        axis: usize,
+        feedforward: f64,
+        tilt_ref: f64,
+        command: f64,
+        tilt: f64,
+    ) {
+        self.reference[axis] += self.dt * (feedforward - tilt_ref);
+        self.estimate[axis] =
+            (self.estimate[axis] + self.dt * (command - tilt)).clamp(-self.limit, self.limit);
+    }
+}
+
 /// The attitude-model LQR (module docs).
 #[derive(Debug, Clone)]
 pub struct AttitudeLqr {
@@ -91,13 +140,8 @@ pub struct AttitudeLqr {
     gain: [f64; 4],
     kp: f64,
     ki: f64,
-    integral_limit: f64,
-    dt: f64,
     action_limit: f64,
-    /// ξʳ per axis (x, y).
-    reference_integral: [f64; 2],
-    /// ξ̂ per axis (x, y).
-    integral_estimate: [f64; 2],
+    integrals: FirmwareIntegrals,
     /// ρ C_D A_eff / 2m when the drag is fed forward, else 0; 1/m.
     drag_per_mass: f64,
 }
@@ -118,11 +162,8 @@ impl AttitudeLqr {
             gain,
             kp: task.firmware.attitude_kp,
             ki: task.firmware.attitude_ki,
-            integral_limit: task.firmware.attitude_integral_limit.to_radians(),
-            dt,
             action_limit: task.action_limit,
-            reference_integral: [0.0; 2],
-            integral_estimate: [0.0; 2],
+            integrals: FirmwareIntegrals::new(task),
             drag_per_mass,
         })
     }
@@ -237,8 +278,7 @@ impl TrackerController for AttitudeLqr {
     }
 
     fn reset(&mut self) {
-        self.reference_integral = [0.0; 2];
-        self.integral_estimate = [0.0; 2];
+        self.integrals.reset();
     }
 
     fn command(&mut self, input: &ControllerInput<'_>) -> Result<[f64; 2], ControllerError> {
@@ -249,20 +289,18 @@ impl TrackerController for AttitudeLqr {
         let mut command = [0.0; 2];
         for axis in 0..2 {
             let feedforward = tilt_ref[axis]
-                + (tilt_rate[axis] - self.ki * self.reference_integral[axis]) / self.kp;
+                + (tilt_rate[axis] - self.ki * self.integrals.reference[axis]) / self.kp;
             let error = [
                 s.body.position[axis] - s.reference.position[axis],
                 s.velocity[axis] - s.reference.velocity[axis],
                 tilt[axis] - tilt_ref[axis],
-                self.integral_estimate[axis] - self.reference_integral[axis],
+                self.integrals.error(axis),
             ];
             let feedback: f64 = self.gain.iter().zip(error).map(|(k, e)| k * e).sum();
             let c = (feedforward - feedback).clamp(-self.action_limit, self.action_limit);
             command[axis] = c;
-            self.reference_integral[axis] += self.dt * (feedforward - tilt_ref[axis]);
-            self.integral_estimate[axis] = (self.integral_estimate[axis]
-                + self.dt * (c - tilt[axis]))
-                .clamp(-self.integral_limit, self.integral_limit);
+            self.integrals
+                .advance(axis, feedforward, tilt_ref[axis], c, tilt[axis]);
         }
         Ok([-command[1], command[0]])
     }

@@ -21,7 +21,7 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
-use super::attitude_lqr::{AxisDesign, reference_tilt_and_rate};
+use super::attitude_lqr::{AxisDesign, FirmwareIntegrals, reference_tilt_and_rate};
 use super::{AttitudeLqrConfig, ControllerError, ControllerInput, TrackerController};
 use knotfly_envs::tracker::TrackerConfig;
 
@@ -153,12 +153,10 @@ pub struct Mpc {
     kp: f64,
     ki: f64,
     action_limit: f64,
-    integral_limit: f64,
     /// ρ C_D A_eff / 2m when the drag is fed forward, else 0; 1/m.
     drag_per_mass: f64,
-    /// ξʳ and ξ̂ per axis (x, y), as in the attitude-model LQR.
-    reference_integral: [f64; 2],
-    integral_estimate: [f64; 2],
+    /// ξʳ and ξ̂, as in the attitude-model LQR.
+    integrals: FirmwareIntegrals,
     /// The previous solution per axis (warm start).
     previous: [Vec<f64>; 2],
 }
@@ -183,10 +181,8 @@ impl Mpc {
             kp: task.firmware.attitude_kp,
             ki: task.firmware.attitude_ki,
             action_limit: task.action_limit,
-            integral_limit: task.firmware.attitude_integral_limit.to_radians(),
             drag_per_mass,
-            reference_integral: [0.0; 2],
-            integral_estimate: [0.0; 2],
+            integrals: FirmwareIntegrals::new(task),
         })
     }
 
@@ -207,8 +203,7 @@ impl TrackerController for Mpc {
 
     fn reset(&mut self) {
         let n = self.qp.horizon;
-        self.reference_integral = [0.0; 2];
-        self.integral_estimate = [0.0; 2];
+        self.integrals.reset();
         self.previous = [vec![0.0; n], vec![0.0; n]];
     }
 
@@ -227,7 +222,7 @@ impl TrackerController for Mpc {
         let mut command = [0.0; 2];
         for axis in 0..2 {
             // The feed-forward along the horizon, integrating ξʳ forward.
-            let mut integral = self.reference_integral[axis];
+            let mut integral = self.integrals.reference[axis];
             let feedforward: Vec<f64> = preview
                 .iter()
                 .map(|(tilt_ref, rate)| {
@@ -240,7 +235,7 @@ impl TrackerController for Mpc {
                 s.body.position[axis] - s.reference.position[axis],
                 s.velocity[axis] - s.reference.velocity[axis],
                 tilt[axis] - preview[0].0[axis],
-                self.integral_estimate[axis] - self.reference_integral[axis],
+                self.integrals.error(axis),
             ]);
             let f = &qp.linear * error;
             let lo: Vec<f64> = feedforward.iter().map(|u| -lim - u).collect();
@@ -256,10 +251,8 @@ impl TrackerController for Mpc {
             }
             command[axis] = c;
             self.previous[axis] = deviation;
-            self.reference_integral[axis] += self.dt * (feedforward[0] - preview[0].0[axis]);
-            self.integral_estimate[axis] = (self.integral_estimate[axis]
-                + self.dt * (c - tilt[axis]))
-                .clamp(-self.integral_limit, self.integral_limit);
+            self.integrals
+                .advance(axis, feedforward[0], preview[0].0[axis], c, tilt[axis]);
         }
         Ok([-command[1], command[0]])
     }
