@@ -9,8 +9,9 @@
 //!   ([`Decision::evaluate`], the decision's samples already built); `search/sensitivities`, the
 //!   scores of the action origin with their gradients, what a repair policy sees
 //!   ([`Decision::sensitivities`], from the relocated spline itself).
-//! * `tracker/command`: one [`Tracker::command`] of the shipped tracker (`default-policy`) and of
-//!   the constrained MPC (`mpc`, [`Tracker::mpc`]).
+//! * `tracker/command`: one [`Tracker::command`] of each preset's shipped tracker
+//!   (`tracker-default`, which calls the MPC it corrects, and `tracker-thesis`) and of the
+//!   constrained MPC alone on each preset (`mpc-default`, `mpc-thesis`).
 //!
 //! Before criterion runs, the per-call replan latency distribution (p50, p99, max over every
 //! scenario, repeated) is printed, since criterion reports means and medians of batches.
@@ -23,8 +24,9 @@ use knotfly_envs::replanner::flight::{CONFLICT_GROUP_RADIUS, Event, Flight};
 use knotfly_envs::replanner::{
     Decision, Preset, Relocator, ReplanOutcome, ReplannerConfig, observation,
 };
-use knotfly_envs::tracker::TrackerEnv;
+use knotfly_envs::tracker::{TrackerEnv, TrackerPreset};
 use knotfly_envs::{Env, seeding::derive};
+use knotfly_policies::tracker::Mpc;
 use knotfly_policies::{FastPolicy, Policy, Replanner, Tracker, pretrained};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -119,7 +121,11 @@ fn print_latency_distribution(replanner: &mut Replanner, scenarios: &[Scenario],
 }
 
 fn inference(c: &mut Criterion) {
-    for shipped in [pretrained::REPLANNER_DEFAULT, pretrained::TRACKER] {
+    for shipped in [
+        pretrained::REPLANNER_DEFAULT,
+        pretrained::TRACKER_DEFAULT,
+        pretrained::TRACKER_THESIS,
+    ] {
         let Ok(checkpoint) = shipped.checkpoint() else {
             continue;
         };
@@ -226,27 +232,33 @@ fn replan(c: &mut Criterion) {
 }
 
 fn tracker(c: &mut Criterion) {
-    let Ok(mut tracker) = Tracker::default_policy() else {
-        return;
-    };
-    let mut env = match TrackerEnv::new(tracker.config().clone(), 0) {
-        Ok(env) => env,
-        Err(_) => return,
-    };
-    let mut obs = vec![0.0f32; 9];
-    if env.reset(Some(1), &mut obs).is_err() {
-        return;
-    }
-    let (Some(trajectory), Some(s)) = (env.trajectory().cloned(), env.snapshot()) else {
-        return;
-    };
-    c.bench_function("tracker/command/default-policy", |b| {
-        b.iter(|| tracker.command(black_box(&s.body), &trajectory, s.time))
-    });
-    if let Ok(mut mpc) = Tracker::mpc() {
-        c.bench_function("tracker/command/mpc", |b| {
-            b.iter(|| mpc.command(black_box(&s.body), &trajectory, s.time))
+    for preset in [TrackerPreset::Default, TrackerPreset::Thesis] {
+        let Ok(mut tracker) = Tracker::default_policy_for(preset) else {
+            continue;
+        };
+        let cfg = tracker.config().clone();
+        let Ok(mut env) = TrackerEnv::new(cfg.clone(), 0) else {
+            continue;
+        };
+        let mut obs = vec![0.0f32; cfg.observation_dim()];
+        if env.reset(Some(1), &mut obs).is_err() {
+            continue;
+        }
+        let (Some(trajectory), Some(s)) = (env.trajectory().cloned(), env.snapshot()) else {
+            continue;
+        };
+        let name = pretrained::tracker(preset).name;
+        c.bench_function(&format!("tracker/command/{name}"), |b| {
+            b.iter(|| tracker.command(black_box(&s.body), &trajectory, s.time))
         });
+        let Ok(controller) = Mpc::tuned(&cfg) else {
+            continue;
+        };
+        if let Ok(mut mpc) = Tracker::new(cfg, controller) {
+            c.bench_function(&format!("tracker/command/mpc-{preset}"), |b| {
+                b.iter(|| mpc.command(black_box(&s.body), &trajectory, s.time))
+            });
+        }
     }
 }
 

@@ -68,8 +68,8 @@ pub struct CheckpointMeta {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ResidualBase {
-    /// The base controller, one of [`RESIDUAL_BASES`]: `lqr` (the tracker's tuned flatness LQR)
-    /// or `lqr-attitude` (the LQR on the attitude-loop model).
+    /// The base controller, one of [`RESIDUAL_BASES`]: `lqr` (the tracker's tuned flatness LQR),
+    /// `lqr-attitude` (the LQR on the attitude-loop model) or `mpc` (the constrained MPC on it).
     pub controller: String,
     /// Command units (radians for the tracker) per unit of action.
     pub bound: f64,
@@ -81,8 +81,11 @@ pub const LQR_BASE: &str = "lqr";
 /// [`ResidualBase::controller`] of the tracker's LQR on the attitude-loop model.
 pub const ATTITUDE_LQR_BASE: &str = "lqr-attitude";
 
+/// [`ResidualBase::controller`] of the tracker's constrained MPC on the attitude-loop model.
+pub const MPC_BASE: &str = "mpc";
+
 /// The base controllers a residual checkpoint may name.
-pub const RESIDUAL_BASES: [&str; 2] = [LQR_BASE, ATTITUDE_LQR_BASE];
+pub const RESIDUAL_BASES: [&str; 3] = [LQR_BASE, ATTITUDE_LQR_BASE, MPC_BASE];
 
 impl CheckpointMeta {
     /// Metadata of the current format for a `task` network acting in `env`: no preset, an empty

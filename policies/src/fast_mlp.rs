@@ -309,8 +309,15 @@ mod tests {
     #[test]
     fn every_instruction_set_gives_the_same_bits() {
         let mut rng = StdRng::seed_from_u64(11);
-        use crate::pretrained::{REPLANNER_DEFAULT, REPLANNER_THESIS, TRACKER};
-        for policy in [REPLANNER_DEFAULT, REPLANNER_THESIS, TRACKER] {
+        use crate::pretrained::{
+            REPLANNER_DEFAULT, REPLANNER_THESIS, TRACKER_DEFAULT, TRACKER_THESIS,
+        };
+        for policy in [
+            REPLANNER_DEFAULT,
+            REPLANNER_THESIS,
+            TRACKER_DEFAULT,
+            TRACKER_THESIS,
+        ] {
             let mut policy = FastPolicy::new(&policy.checkpoint().unwrap());
             let (mut fast, mut portable) = (
                 vec![0.0; policy.action_dim()],

@@ -7,6 +7,7 @@
 use crate::checkpoint::{Checkpoint, CheckpointError};
 use crate::policy::inference_device;
 use knotfly_envs::replanner::Preset;
+use knotfly_envs::tracker::TrackerPreset;
 use std::path::{Path, PathBuf};
 
 /// A compiled-in checkpoint.
@@ -35,14 +36,24 @@ macro_rules! shipped {
 pub const REPLANNER_DEFAULT: Shipped = shipped!("replanner-default", "replanner");
 /// The replanner for the `thesis` preset.
 pub const REPLANNER_THESIS: Shipped = shipped!("replanner-thesis", "replanner");
-/// The tracker.
-pub const TRACKER: Shipped = shipped!("tracker", "tracker");
+/// The tracker for the `default` preset.
+pub const TRACKER_DEFAULT: Shipped = shipped!("tracker-default", "tracker");
+/// The tracker for the `thesis` preset.
+pub const TRACKER_THESIS: Shipped = shipped!("tracker-thesis", "tracker");
 
 /// The shipped replanner for a preset.
 pub fn replanner(preset: Preset) -> Shipped {
     match preset {
         Preset::Default => REPLANNER_DEFAULT,
         Preset::Thesis => REPLANNER_THESIS,
+    }
+}
+
+/// The shipped tracker for a preset.
+pub fn tracker(preset: TrackerPreset) -> Shipped {
+    match preset {
+        TrackerPreset::Default => TRACKER_DEFAULT,
+        TrackerPreset::Thesis => TRACKER_THESIS,
     }
 }
 

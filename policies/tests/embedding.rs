@@ -10,7 +10,7 @@ use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::constraints::{Tolerance, check_plan, plan_yaw};
 use knotfly_envs::replanner::flight::{CLEARANCE_TOLERANCE, LIMITS_TOLERANCE};
 use knotfly_envs::replanner::{Preset, ReplanError, ReplanOutcome, Verdict};
-use knotfly_envs::tracker::{TrackerConfig, TrackerEnv};
+use knotfly_envs::tracker::{TrackerConfig, TrackerEnv, TrackerPreset};
 use knotfly_policies::tracker::{
     AttitudeLqr, ControllerError, ControllerInput, ResidualTrackerEnv, TrackerController, residual,
 };
@@ -28,7 +28,8 @@ fn default_policies_load() {
     for shipped in [
         pretrained::REPLANNER_DEFAULT,
         pretrained::REPLANNER_THESIS,
-        pretrained::TRACKER,
+        pretrained::TRACKER_DEFAULT,
+        pretrained::TRACKER_THESIS,
     ] {
         assert!(
             shipped.dir().join("TRAINED.md").is_file(),
@@ -48,7 +49,7 @@ fn default_policies_load() {
 
 #[test]
 fn a_checkpoint_of_the_wrong_task_is_refused() {
-    let dir = pretrained::TRACKER.dir();
+    let dir = pretrained::TRACKER_THESIS.dir();
     let err = Replanner::load(&dir).unwrap_err().to_string();
     assert!(
         err.contains("policy.json") && err.contains("tracker"),
@@ -309,41 +310,44 @@ proptest! {
 
 #[test]
 fn tracker_commands_match_the_training_environment() {
-    // The shipped tracker flown through the environment it was trained in (residual on the base
+    // Each shipped tracker flown through the environment it was trained in (residual on the base
     // its checkpoint names): the API's command is what the environment applied.
-    let cfg = TrackerConfig::thesis();
-    let checkpoint = pretrained::TRACKER.checkpoint().unwrap();
-    let mut fast = FastPolicy::new(&checkpoint);
-    let mut tracker = Tracker::default_policy().unwrap();
-    let mut env: Box<dyn Env> = match &checkpoint.meta.residual {
-        Some(base) => Box::new(ResidualTrackerEnv::new(
-            TrackerEnv::new(cfg.clone(), 0).unwrap(),
-            residual::base_controller(base, &cfg).unwrap(),
-            base.bound,
-        )),
-        None => Box::new(TrackerEnv::new(cfg.clone(), 0).unwrap()),
-    };
-    let mut obs = vec![0.0f32; checkpoint.meta.env.observation_dim];
-    for seed in [1, 2, 3] {
-        // A twin of the environment, reset with the same seed, gives the state and trajectory.
-        let mut twin = TrackerEnv::new(cfg.clone(), 0).unwrap();
-        let mut twin_obs = vec![0.0f32; 9];
-        env.reset(Some(seed), &mut obs).unwrap();
-        twin.reset(Some(seed), &mut twin_obs).unwrap();
-        let trajectory = twin.trajectory().unwrap().clone();
-        tracker.reset();
-        for _ in 0..300 {
-            let s = twin.snapshot().unwrap();
-            let command = tracker.command(&s.body, &trajectory, s.time).unwrap();
-            let action = fast.act(&obs).unwrap();
-            let step = env.step(&action, &mut obs).unwrap();
-            // The twin receives the API's command; both must reach the same state, so the
-            // observation (4.21) (the start of a residual observation) is the same.
-            twin.step(&[command[0] as f32, command[1] as f32], &mut twin_obs)
-                .unwrap();
-            assert_eq!(&obs[..twin_obs.len()], &twin_obs[..]);
-            if step.terminated || step.truncated {
-                break;
+    for preset in [TrackerPreset::Default, TrackerPreset::Thesis] {
+        let cfg = preset.config();
+        let checkpoint = pretrained::tracker(preset).checkpoint().unwrap();
+        let mut fast = FastPolicy::new(&checkpoint);
+        let mut tracker = Tracker::default_policy_for(preset).unwrap();
+        assert_eq!(tracker.config().preset, preset);
+        let mut env: Box<dyn Env> = match &checkpoint.meta.residual {
+            Some(base) => Box::new(ResidualTrackerEnv::new(
+                TrackerEnv::new(cfg.clone(), 0).unwrap(),
+                residual::base_controller(base, &cfg).unwrap(),
+                base.bound,
+            )),
+            None => Box::new(TrackerEnv::new(cfg.clone(), 0).unwrap()),
+        };
+        let mut obs = vec![0.0f32; checkpoint.meta.env.observation_dim];
+        for seed in [1, 2, 3] {
+            // A twin of the environment, reset with the same seed, gives the state and trajectory.
+            let mut twin = TrackerEnv::new(cfg.clone(), 0).unwrap();
+            let mut twin_obs = vec![0.0f32; cfg.observation_dim()];
+            env.reset(Some(seed), &mut obs).unwrap();
+            twin.reset(Some(seed), &mut twin_obs).unwrap();
+            let trajectory = twin.trajectory().unwrap().clone();
+            tracker.reset();
+            for _ in 0..300 {
+                let s = twin.snapshot().unwrap();
+                let command = tracker.command(&s.body, &trajectory, s.time).unwrap();
+                let action = fast.act(&obs).unwrap();
+                let step = env.step(&action, &mut obs).unwrap();
+                // The twin receives the API's command; both must reach the same state, so the
+                // task's observation (the start of a residual observation) is the same.
+                twin.step(&[command[0] as f32, command[1] as f32], &mut twin_obs)
+                    .unwrap();
+                assert_eq!(&obs[..twin_obs.len()], &twin_obs[..], "{preset}");
+                if step.terminated || step.truncated {
+                    break;
+                }
             }
         }
     }

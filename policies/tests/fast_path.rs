@@ -107,7 +107,8 @@ fn fast_path_equals_burn_on_the_shipped_policies() {
     for shipped in [
         pretrained::REPLANNER_DEFAULT,
         pretrained::REPLANNER_THESIS,
-        pretrained::TRACKER,
+        pretrained::TRACKER_DEFAULT,
+        pretrained::TRACKER_THESIS,
     ] {
         let checkpoint = shipped.checkpoint().unwrap();
         let mut fast = FastPolicy::new(&checkpoint);

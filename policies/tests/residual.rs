@@ -59,6 +59,8 @@ fn a_zero_residual_flies_exactly_its_base() {
             let [roll, pitch] = reference.command(&input).unwrap();
             // The residual command travels as f32, like every action the environment receives.
             let as_sent = [roll, pitch].map(|x| f64::from(x as f32));
+            // A base with memory of the command sent (the MPC's integral estimate) hears it.
+            reference.sent(as_sent);
             let expected = knotfly_envs::tracker::applied_action(as_sent, cfg.action_limit);
             assert_eq!(command, expected, "{base}");
             let step = env.step(&[roll as f32, pitch as f32], &mut obs).unwrap();

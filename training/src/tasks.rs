@@ -46,9 +46,10 @@ impl Task {
         matches!(self, Task::Replanner | Task::Tracker)
     }
 
-    /// The shipped defaults for this task (the same for both replanner presets). How they were
-    /// chosen is in docs/training.md ("Task defaults").
-    pub fn default_config(self, _preset: Preset) -> TrainConfig {
+    /// The shipped defaults for this task on `preset` (the same for both replanner presets; the
+    /// tracker's residual base is the preset's, [`tracker_residual_base`]). How they were chosen
+    /// is in docs/training.md ("Task defaults").
+    pub fn default_config(self, preset: Preset) -> TrainConfig {
         let evaluation = EvaluationConfig::default();
         let (ppo, evaluation) = match self {
             Task::Pendulum => (
@@ -101,6 +102,7 @@ impl Task {
         let env = match self {
             Task::Tracker => EnvOptions {
                 tracker_residual_bound: knotfly_policies::tracker::residual::RESIDUAL_BOUND,
+                tracker_residual_base: tracker_residual_base(preset).into(),
                 ..EnvOptions::default()
             },
             Task::Replanner => EnvOptions {
@@ -114,6 +116,16 @@ impl Task {
             evaluation,
             env,
         }
+    }
+}
+
+/// The controller `train tracker`'s residual policy corrects on `preset`: on `thesis` the
+/// attitude-model LQR (the shipped `tracker-thesis`), on `default` the constrained MPC, the best
+/// classical controller there (docs/tracker.md, "The trained tracker").
+pub fn tracker_residual_base(preset: Preset) -> &'static str {
+    match preset {
+        Preset::Thesis => knotfly_policies::checkpoint::ATTITUDE_LQR_BASE,
+        Preset::Default => knotfly_policies::checkpoint::MPC_BASE,
     }
 }
 

@@ -85,7 +85,9 @@ fn config_values_train_cannot_use() {
         ),
         (
             "[env]\ntracker_residual_base = \"pid\"\n",
-            &["`env.tracker_residual_base`: `pid`: expected one of [\"lqr\", \"lqr-attitude\"]"],
+            &[
+                "`env.tracker_residual_base`: `pid`: expected one of [\"lqr\", \"lqr-attitude\", \"mpc\"]",
+            ],
         ),
         (
             "[env.replanner_forest]\nrun_up = -1\n",

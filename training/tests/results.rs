@@ -69,7 +69,8 @@ fn a_quick_report_writes_its_tables_the_recorded_ones_and_the_readme_block() {
         "| lqr-thesis |",
         "### `thesis` preset, seed 1",
         "### `default` preset, seed 2000",
-        "| ppo (tracker) |",
+        "| ppo (tracker-thesis) |",
+        "| ppo (tracker-default) |",
         "### A recorded table",
         "| 42 |",
     ] {
@@ -92,6 +93,10 @@ fn a_quick_report_writes_its_tables_the_recorded_ones_and_the_readme_block() {
     assert!(!new_readme.contains("stale"));
     assert!(new_readme.contains("| shipped policy | (none) |"));
     assert!(new_readme.contains("| `lqr-attitude` |"));
+    // Each tracker preset's headline, with its shipped policy.
+    assert!(new_readme.contains("Tracker, `default` preset"));
+    assert!(new_readme.contains("| `ppo (tracker-default)` |"));
+    assert!(new_readme.contains("| `ppo (tracker-thesis)` |"));
 }
 
 #[test]

@@ -37,7 +37,7 @@ fn json(path: &Path) -> serde_json::Value {
 
 fn shipped() -> String {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../policies/pretrained/tracker")
+        .join("../policies/pretrained/tracker-thesis")
         .display()
         .to_string()
 }
@@ -53,37 +53,31 @@ fn assert_refused(out: &Output, trained: &str, asked: &str) {
 }
 
 #[test]
-fn plain_eval_flies_default_with_the_classical_controllers_only() {
+fn plain_eval_flies_each_presets_shipped_tracker() {
     let dir = scratch("plain");
-    let path = dir.join("plain.json");
-    let stdout = ok(&eval(&[
-        "tracker",
-        "--episodes",
-        "2",
-        "--json",
-        path.to_str().unwrap(),
-    ]));
-    assert!(stdout.contains("no shipped tracker policy"), "{stdout}");
-    let v = json(&path);
-    let rows = v.as_array().unwrap();
-    let names: Vec<_> = rows.iter().map(|r| r["controller"].clone()).collect();
-    assert_eq!(names, ["lqr", "lqi", "lqr-attitude"]);
-    assert!(rows.iter().all(|r| r["preset"] == "default"));
-    // The shipped tracker is a thesis policy: `--preset thesis` flies it.
-    let path = dir.join("thesis.json");
-    ok(&eval(&[
-        "tracker",
-        "--preset",
-        "thesis",
-        "--episodes",
-        "2",
-        "--json",
-        path.to_str().unwrap(),
-    ]));
-    let v = json(&path);
-    let rows = v.as_array().unwrap();
-    assert_eq!(rows.len(), 4);
-    assert!(rows.iter().all(|r| r["preset"] == "thesis"));
+    for (preset, shipped) in [("default", "tracker-default"), ("thesis", "tracker-thesis")] {
+        let path = dir.join(format!("{preset}.json"));
+        let mut args = vec![
+            "tracker",
+            "--episodes",
+            "2",
+            "--json",
+            path.to_str().unwrap(),
+        ];
+        if preset == "thesis" {
+            args.extend(["--preset", "thesis"]);
+        }
+        ok(&eval(&args));
+        let v = json(&path);
+        let rows = v.as_array().unwrap();
+        let names: Vec<_> = rows.iter().map(|r| r["controller"].clone()).collect();
+        let policy = format!("ppo ({shipped})");
+        assert_eq!(
+            names,
+            ["lqr", "lqi", "lqr-attitude", "mpc", policy.as_str()]
+        );
+        assert!(rows.iter().all(|r| r["preset"] == preset), "{preset}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -94,6 +94,9 @@ pub(crate) struct FirmwareIntegrals {
     pub(crate) reference: [f64; 2],
     /// ξ̂ per axis.
     pub(crate) estimate: [f64; 2],
+    /// Per axis, ξ̂ before the last [`Self::advance`] and the tilt it used, so that the step can
+    /// be redone with the command actually sent ([`Self::resend`]).
+    last: [(f64, f64); 2],
 }
 
 impl FirmwareIntegrals {
@@ -103,12 +106,14 @@ impl FirmwareIntegrals {
             limit: task.firmware.attitude_integral_limit.to_radians(),
             reference: [0.0; 2],
             estimate: [0.0; 2],
+            last: [(0.0, 0.0); 2],
         }
     }
 
     pub(crate) fn reset(&mut self) {
         self.reference = [0.0; 2];
         self.estimate = [0.0; 2];
+        self.last = [(0.0, 0.0); 2];
     }
 
     /// ξ̂ − ξʳ on `axis`: the integral error the gain acts on.
@@ -127,8 +132,15 @@ impl FirmwareIntegrals {
         tilt: f64,
     ) {
         self.reference[axis] += self.dt * (feedforward - tilt_ref);
+        self.last[axis] = (self.estimate[axis], tilt);
         self.estimate[axis] =
             (self.estimate[axis] + self.dt * (command - tilt)).clamp(-self.limit, self.limit);
+    }
+
+    /// Redoes the last step's ξ̂ on `axis` with `command`, the command actually sent.
+    pub(crate) fn resend(&mut self, axis: usize, command: f64) {
+        let (before, tilt) = self.last[axis];
+        self.estimate[axis] = (before + self.dt * (command - tilt)).clamp(-self.limit, self.limit);
     }
 }
 

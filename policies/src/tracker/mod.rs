@@ -73,6 +73,10 @@ pub trait TrackerController: Send {
     fn reset(&mut self);
     /// The command (φ_cmd, θ_cmd) in radians for this step.
     fn command(&mut self, input: &ControllerInput<'_>) -> Result<[f64; 2], ControllerError>;
+    /// Told, after [`Self::command`], the command actually sent when a residual policy changed it,
+    /// for a controller whose memory depends on what the firmware received (the MPC's estimate of
+    /// the firmware's attitude integral). The default ignores it.
+    fn sent(&mut self, _command: [f64; 2]) {}
 }
 
 /// A policy's action as (roll, pitch).
@@ -210,9 +214,14 @@ impl Tracker {
         Self::from_policy(FastPolicy::load(dir, "tracker")?, dir)
     }
 
-    /// The shipped tracker policy (`policies/pretrained/tracker`, a `thesis` policy).
+    /// The shipped tracker policy of the `default` preset (`policies/pretrained/tracker-default`).
     pub fn default_policy() -> Result<Self, TrackerError> {
-        let shipped = pretrained::TRACKER;
+        Self::default_policy_for(TrackerPreset::Default)
+    }
+
+    /// The shipped tracker policy of `preset` (`policies/pretrained/tracker-<preset>`).
+    pub fn default_policy_for(preset: TrackerPreset) -> Result<Self, TrackerError> {
+        let shipped = pretrained::tracker(preset);
         Self::from_policy(FastPolicy::new(&shipped.checkpoint()?), &shipped.dir())
     }
 

@@ -23,10 +23,8 @@ use std::sync::Arc;
 
 use super::attitude_lqr::{AxisDesign, FirmwareIntegrals, reference_tilt_and_rate};
 use super::{AttitudeLqrConfig, ControllerError, ControllerInput, TrackerController};
+use crate::checkpoint::MPC_BASE;
 use knotfly_envs::tracker::TrackerConfig;
-
-/// The name tables give [`Mpc`].
-pub const MPC_NAME: &str = "mpc";
 
 /// Weights and solver settings of [`Mpc`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -121,23 +119,24 @@ impl Qp {
         })
     }
 
-    /// FISTA on min ½ xᵀHx + fᵀx, lo ≤ x ≤ hi, from `start` (projected onto the box).
+    /// FISTA on min ½ xᵀHx + fᵀx, lo ≤ x ≤ hi, from `start` (projected onto the box). The
+    /// iteration allocates nothing (one Hessian product into a reused buffer per step, the same `gemm` as `&H * y`).
     fn solve(&self, f: &DVector<f64>, lo: &[f64], hi: &[f64], start: &[f64]) -> Vec<f64> {
         let n = self.horizon;
         let project = |k: usize, v: f64| v.clamp(lo[k], hi[k]);
         let mut x: Vec<f64> = (0..n).map(|k| project(k, start[k])).collect();
-        let mut y = x.clone();
+        let mut y = DVector::from_column_slice(&x);
+        let mut gradient = DVector::zeros(n);
         let mut t = 1.0f64;
         for _ in 0..self.iterations {
-            let gradient = &self.hessian * DVector::from_column_slice(&y) + f;
-            let next: Vec<f64> = (0..n)
-                .map(|k| project(k, y[k] - gradient[k] / self.lipschitz))
-                .collect();
+            gradient.gemm(1.0, &self.hessian, &y, 0.0);
             let t_next = (1.0 + (1.0 + 4.0 * t * t).sqrt()) / 2.0;
-            y = (0..n)
-                .map(|k| next[k] + (t - 1.0) / t_next * (next[k] - x[k]))
-                .collect();
-            x = next;
+            let momentum = (t - 1.0) / t_next;
+            for k in 0..n {
+                let next = project(k, y[k] - (gradient[k] + f[k]) / self.lipschitz);
+                y[k] = next + momentum * (next - x[k]);
+                x[k] = next;
+            }
             t = t_next;
         }
         x
@@ -198,7 +197,7 @@ impl Mpc {
 
 impl TrackerController for Mpc {
     fn name(&self) -> &str {
-        MPC_NAME
+        MPC_BASE
     }
 
     fn reset(&mut self) {
@@ -256,6 +255,13 @@ impl TrackerController for Mpc {
         }
         Ok([-command[1], command[0]])
     }
+
+    /// The firmware integrates the command it receives: ξ̂ follows the command sent, (φ, θ) =
+    /// (−u_y, u_x).
+    fn sent(&mut self, command: [f64; 2]) {
+        self.integrals.resend(0, command[1]);
+        self.integrals.resend(1, -command[0]);
+    }
 }
 
 #[cfg(test)]
@@ -285,6 +291,24 @@ mod tests {
                 ..
             })
         ));
+    }
+
+    #[test]
+    fn the_integral_estimate_follows_the_command_sent() {
+        let task = TrackerConfig::thesis();
+        let mut mpc = Mpc::tuned(&task).unwrap();
+        mpc.integrals.advance(0, 0.1, 0.05, 0.2, 0.1);
+        mpc.integrals.advance(1, 0.0, 0.0, -0.1, 0.0);
+        let own = mpc.integrals.estimate;
+        // Its own command, (φ, θ) = (−u_y, u_x): nothing changes.
+        mpc.sent([0.1, 0.2]);
+        assert_eq!(mpc.integrals.estimate, own);
+        // 0.05 rad more pitch and 0.02 rad more roll reached the firmware.
+        mpc.sent([0.12, 0.25]);
+        let dt = task.step_dt();
+        assert!((mpc.integrals.estimate[0] - (own[0] + dt * 0.05)).abs() < 1e-12);
+        assert!((mpc.integrals.estimate[1] - (own[1] - dt * 0.02)).abs() < 1e-12);
+        assert_eq!(mpc.integrals.reference, [dt * 0.05, 0.0]);
     }
 
     #[test]

@@ -1,6 +1,10 @@
 //! Residual tracking (beyond the thesis; docs/tracker.md): the policy does not command roll and
-//! pitch itself but corrects a classical baseline (the checkpoint names it: the flatness LQR or
-//! the LQR on the attitude-loop model), command = base(state, reference) + bound × action.
+//! pitch itself but corrects a classical baseline (the checkpoint names it: the flatness LQR, the
+//! LQR on the attitude-loop model or the constrained MPC on it): the command is
+//! base(state, reference) plus bound × action. The base is told the command sent
+//! ([`TrackerController::sent`]), so that the MPC's estimate of the firmware's integral follows
+//! what the firmware received.
+//!
 //! A fresh policy (mean ≈ 0) flies exactly the base, so PPO starts from a controller that tracks
 //! to ≈ 8–15 cm and never has to learn not to crash from scratch.
 //!
@@ -12,8 +16,10 @@
 //! [`ResidualTrackerEnv`] is the training environment; [`TrainedTracker`] flies a checkpoint,
 //! residual or not, exactly as it was trained. Both build the observation and the command here.
 
-use super::{AttitudeLqr, ControllerError, ControllerInput, FlatnessController, TrackerController};
-use crate::checkpoint::{ATTITUDE_LQR_BASE, LQR_BASE, ResidualBase};
+use super::{
+    AttitudeLqr, ControllerError, ControllerInput, FlatnessController, Mpc, TrackerController,
+};
+use crate::checkpoint::{ATTITUDE_LQR_BASE, LQR_BASE, MPC_BASE, ResidualBase};
 use crate::fast_mlp::FastPolicy;
 use knotfly_envs::env::{Env, EnvError, EnvSpec, Step, check_len};
 use knotfly_envs::tracker::env::ACTION_DIM;
@@ -40,6 +46,8 @@ pub enum BaseController {
     Lqr(FlatnessController),
     /// The LQR on the attitude-loop model ([`AttitudeLqr::tuned`]).
     AttitudeLqr(AttitudeLqr),
+    /// The constrained MPC on the attitude-loop model ([`Mpc::tuned`]).
+    Mpc(Mpc),
 }
 
 impl TrackerController for BaseController {
@@ -47,6 +55,7 @@ impl TrackerController for BaseController {
         match self {
             Self::Lqr(c) => c.name(),
             Self::AttitudeLqr(c) => c.name(),
+            Self::Mpc(c) => c.name(),
         }
     }
 
@@ -54,6 +63,7 @@ impl TrackerController for BaseController {
         match self {
             Self::Lqr(c) => c.reset(),
             Self::AttitudeLqr(c) => c.reset(),
+            Self::Mpc(c) => c.reset(),
         }
     }
 
@@ -61,6 +71,15 @@ impl TrackerController for BaseController {
         match self {
             Self::Lqr(c) => c.command(input),
             Self::AttitudeLqr(c) => c.command(input),
+            Self::Mpc(c) => c.command(input),
+        }
+    }
+
+    fn sent(&mut self, command: [f64; 2]) {
+        match self {
+            Self::Lqr(c) => c.sent(command),
+            Self::AttitudeLqr(c) => c.sent(command),
+            Self::Mpc(c) => c.sent(command),
         }
     }
 }
@@ -73,6 +92,7 @@ pub fn base_controller(
     match base.controller.as_str() {
         LQR_BASE => Ok(BaseController::Lqr(FlatnessController::lqr(task)?)),
         ATTITUDE_LQR_BASE => Ok(BaseController::AttitudeLqr(AttitudeLqr::tuned(task)?)),
+        MPC_BASE => Ok(BaseController::Mpc(Mpc::tuned(task)?)),
         _ => Err(ControllerError::Policy(format!(
             "unknown residual base controller `{}`",
             base.controller
@@ -189,6 +209,7 @@ impl Env for ResidualTrackerEnv {
             observation.len(),
         )?;
         let [roll, pitch] = command(self.base_command, action, self.bound);
+        self.base.sent([roll, pitch]);
         let step = self
             .env
             .step(&[roll as f32, pitch as f32], &mut self.task_observation)?;
@@ -254,7 +275,9 @@ impl TrackerController for TrainedTracker {
                 let base_command = base.command(input)?;
                 let obs = observation(input.observation, base_command, input.state);
                 let action = super::roll_pitch(self.policy.act(&obs))?;
-                Ok(command(base_command, &action.map(|a| a as f32), *bound))
+                let sent = command(base_command, &action.map(|a| a as f32), *bound);
+                base.sent(sent);
+                Ok(sent)
             }
         }
     }

@@ -55,11 +55,8 @@ const TRACKER_BASELINES: [TrackerControllerKind; 8] = [
     TrackerControllerKind::Mpc,
 ];
 
-/// The tracker presets, each with whether a shipped policy flies it.
-const TRACKER_PRESETS: [(TrackerPreset, bool); 2] = [
-    (TrackerPreset::Thesis, true),
-    (TrackerPreset::Default, false),
-];
+/// The tracker presets, each flown by its shipped policy beside the classical controllers.
+const TRACKER_PRESETS: [TrackerPreset; 2] = [TrackerPreset::Thesis, TrackerPreset::Default];
 
 /// What can go wrong in `eval report`.
 #[derive(Debug, thiserror::Error)]
@@ -257,7 +254,7 @@ fn evaluate_tracker(
     json_dir: Option<&Path>,
 ) -> Result<Vec<TrackerRows>, ResultsError> {
     let mut rows = Vec::new();
-    for (preset, shipped) in TRACKER_PRESETS {
+    for preset in TRACKER_PRESETS {
         let cfg = crate::tracker::world(preset, None, None)?;
         for seed in SEEDS {
             // As `eval tracker --preset P --controller …` runs them.
@@ -268,15 +265,13 @@ fn evaluate_tracker(
                 let file = format!("tracker-{name}-baselines-s{seed}.json");
                 write_json(&dir.join(file), &summaries)?;
             }
-            if shipped {
-                let policy = controllers(&cfg, &[], Some(shipped_policy()?))?;
-                let flown = compare(&cfg, &policy, episodes, seed, None)?.summaries;
-                if let Some(dir) = json_dir {
-                    let file = format!("tracker-{name}-shipped-s{seed}.json");
-                    write_json(&dir.join(file), &flown)?;
-                }
-                summaries.extend(flown);
+            let policy = controllers(&cfg, &[], Some(shipped_policy(preset)?))?;
+            let flown = compare(&cfg, &policy, episodes, seed, None)?.summaries;
+            if let Some(dir) = json_dir {
+                let file = format!("tracker-{name}-shipped-s{seed}.json");
+                write_json(&dir.join(file), &flown)?;
             }
+            summaries.extend(flown);
             println!(
                 "  tracker {name:<7} seed {seed:<4} {} controllers",
                 summaries.len()
@@ -340,10 +335,11 @@ fn results_document(
          Thesis Table 4.3's RMS errors on {episodes} random feasible trajectories per table, on \
          both presets (docs/tracker.md, \"Presets\"). A table's controllers: `cargo run \
          --release --bin eval -- tracker --preset <preset> --controller lqr-thesis,lqi-thesis,lqr-bryson,lqi-bryson,lqr,lqi,lqr-attitude,mpc \
-         --episodes {episodes} --seed <seed>`; the shipped policy (`ppo (tracker)`, `thesis` \
-         only: no policy is shipped for `default` yet): `cargo run --release --bin eval -- \
-         tracker --preset thesis --episodes {episodes} --seed <seed>`. The RMS is over the steps \
-         flown, so a controller that loses flights is flattered.\n\n"
+         --episodes {episodes} --seed <seed>`; the preset's shipped policy (`ppo (tracker-<preset>)`): \
+         `cargo run --release --bin eval -- tracker --preset <preset> --episodes {episodes} \
+         --seed <seed>`. The whole-future floor of each preset is in the recorded table \
+         \"Tracker: the whole-future floor\" below. The RMS is over the steps flown, so a \
+         controller that loses flights is flattered.\n\n"
     );
     for rows in tracker {
         let _ = write!(

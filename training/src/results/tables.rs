@@ -183,7 +183,8 @@ const THESIS_TRACKER: [&str; 4] = [
 ];
 
 /// The README's headline: the `default` replanner's first world (ρ, seed) with every relocator
-/// (table name, `--policy`), and the tracker's first seed with its shipped policy and baselines.
+/// (table name, `--policy`), and each tracker preset's first seed with its shipped policy and
+/// baselines.
 pub fn headline(
     replanner: &[ReplannerRow],
     relocators: &[(&str, Option<&str>)],
@@ -219,36 +220,46 @@ pub fn headline(
             &rows,
         ));
     }
-    if let Some(seed_rows) = tracker.iter().find(|rows| rows.preset == "thesis") {
-        let _ = write!(
-            out,
-            "\nTracker, `thesis` preset, {episodes} random trajectories, seed {}. Command: `cargo run --release --bin eval -- tracker --preset thesis --controller mpc,lqr-attitude,lqr,lqi --episodes {episodes} --seed {}`, and without `--controller` for the shipped policy.\n\n",
-            seed_rows.seed, seed_rows.seed
-        );
-        let mut rows: Vec<Vec<String>> = ["ppo", "mpc", "lqr-attitude", "lqr", "lqi"]
-            .iter()
-            .filter_map(|name| {
-                let s = seed_rows.summaries.iter().find(|s| {
-                    s.controller == *name || (*name == "ppo" && s.controller.starts_with("ppo"))
-                })?;
-                Some(vec![
-                    format!("`{}`", s.controller),
-                    format!("{:.2} / {:.2}", s.rms.x_cm, s.rms.y_cm),
-                    format!("{:.3} / {:.3}", s.rms.vx_mps, s.rms.vy_mps),
-                    s.terminated.to_string(),
-                ])
-            })
-            .collect();
-        rows.push(THESIS_TRACKER.iter().map(|c| c.to_string()).collect());
-        out.push_str(&markdown(
-            &[
-                "controller",
-                "RMS x / y [cm]",
-                "RMS vx / vy [m/s]",
-                "left the box",
-            ],
-            &rows,
-        ));
+    for preset in ["default", "thesis"] {
+        if let Some(seed_rows) = tracker.iter().find(|rows| rows.preset == preset) {
+            tracker_headline(&mut out, seed_rows, episodes);
+        }
     }
     out
+}
+
+/// One tracker preset's headline table: the shipped policy, the MPC, the attitude-model LQR, the
+/// flatness LQR and LQI (and on `thesis` the thesis's own row).
+fn tracker_headline(out: &mut String, seed_rows: &TrackerRows, episodes: u64) {
+    let (preset, seed) = (seed_rows.preset, seed_rows.seed);
+    let _ = write!(
+        out,
+        "\nTracker, `{preset}` preset, {episodes} random trajectories, seed {seed}. Command: `cargo run --release --bin eval -- tracker --preset {preset} --episodes {episodes} --seed {seed}` (the shipped policy beside `lqr`, `lqi`, `lqr-attitude`, `mpc`).\n\n",
+    );
+    let mut rows: Vec<Vec<String>> = ["ppo", "mpc", "lqr-attitude", "lqr", "lqi"]
+        .iter()
+        .filter_map(|name| {
+            let s = seed_rows.summaries.iter().find(|s| {
+                s.controller == *name || (*name == "ppo" && s.controller.starts_with("ppo"))
+            })?;
+            Some(vec![
+                format!("`{}`", s.controller),
+                format!("{:.2} / {:.2}", s.rms.x_cm, s.rms.y_cm),
+                format!("{:.3} / {:.3}", s.rms.vx_mps, s.rms.vy_mps),
+                s.terminated.to_string(),
+            ])
+        })
+        .collect();
+    if preset == "thesis" {
+        rows.push(THESIS_TRACKER.iter().map(|c| c.to_string()).collect());
+    }
+    out.push_str(&markdown(
+        &[
+            "controller",
+            "RMS x / y [cm]",
+            "RMS vx / vy [m/s]",
+            "left the box",
+        ],
+        &rows,
+    ));
 }

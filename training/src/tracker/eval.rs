@@ -9,8 +9,7 @@ use clap::ValueEnum;
 use knotfly_envs::env::{Env, EnvError};
 use knotfly_envs::seeding::derive;
 use knotfly_envs::tracker::{TrackerConfig, TrackerConfigError, TrackerEnv};
-use knotfly_policies::checkpoint::ATTITUDE_LQR_BASE;
-use knotfly_policies::tracker::mpc::MPC_NAME;
+use knotfly_policies::checkpoint::{ATTITUDE_LQR_BASE, MPC_BASE};
 use knotfly_policies::tracker::{
     AttitudeLqr, ControllerError, ControllerInput, FlatnessConfig, FlatnessController, Mpc,
     TrackerController,
@@ -51,7 +50,7 @@ impl TrackerControllerKind {
             Self::LqrAttitude => ATTITUDE_LQR_BASE,
             Self::LqrThesis => "lqr-thesis",
             Self::LqiThesis => "lqi-thesis",
-            Self::Mpc => MPC_NAME,
+            Self::Mpc => MPC_BASE,
         }
     }
 

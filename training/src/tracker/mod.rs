@@ -15,10 +15,11 @@ use knotfly_policies::tracker::{TrackerController, TrainedTracker};
 use report::{TrackerSummary, table};
 
 /// The controllers `eval tracker` compares when none is named.
-pub const DEFAULT_CONTROLLERS: [TrackerControllerKind; 3] = [
+pub const DEFAULT_CONTROLLERS: [TrackerControllerKind; 4] = [
     TrackerControllerKind::Lqr,
     TrackerControllerKind::Lqi,
     TrackerControllerKind::LqrAttitude,
+    TrackerControllerKind::Mpc,
 ];
 
 /// The preset's tracker world with the trajectory limit fraction and the command bound given
@@ -60,9 +61,10 @@ pub fn choose_preset(
     }
 }
 
-/// The shipped tracker policy (policies/pretrained/tracker) and the name tables give it.
-pub fn shipped_policy() -> Result<(FastPolicy, String), TrackerEvalError> {
-    let shipped = knotfly_policies::pretrained::TRACKER;
+/// The shipped tracker policy of `preset` (policies/pretrained/tracker-<preset>) and the name
+/// tables give it.
+pub fn shipped_policy(preset: TrackerPreset) -> Result<(FastPolicy, String), TrackerEvalError> {
+    let shipped = knotfly_policies::pretrained::tracker(preset);
     let checkpoint = shipped
         .checkpoint()
         .map_err(|e| TrackerEvalError::Checkpoint(e.to_string()))?;
@@ -159,15 +161,7 @@ pub fn run(args: TrackerArgs) -> Result<(), TrackerEvalError> {
     };
     let policy = match checkpoint {
         Some((policy, _)) => Some((policy, "ppo".to_string())),
-        None if args.controller.is_empty() && preset == TrackerPreset::Thesis => {
-            Some(shipped_policy()?)
-        }
-        None if args.controller.is_empty() => {
-            println!(
-                "preset `{preset}` has no shipped tracker policy yet: flying the classical controllers only (`--preset thesis` adds the shipped one)"
-            );
-            None
-        }
+        None if args.controller.is_empty() => Some(shipped_policy(preset)?),
         None => None,
     };
     println!("preset: {preset}");
