@@ -21,6 +21,11 @@ pub enum EvalTask {
     /// Monte-Carlo trajectory tracking by LQR/LQI baselines (thesis §4.5, Table 4.3).
     #[command(allow_negative_numbers = true)]
     Tracker(TrackerArgs),
+    /// The tracker's whole-future floor: the best commands found on the simulator with the
+    /// whole reference known, beside the attitude-loop model's bound (docs/tracker.md, "What
+    /// limits tracking").
+    #[command(allow_negative_numbers = true)]
+    TrackerFloor(TrackerFloorArgs),
     /// Pendulum-v1 episodes under a trained policy's deterministic actions.
     #[command(allow_negative_numbers = true)]
     Pendulum(PendulumArgs),
@@ -169,6 +174,31 @@ pub struct TrackerArgs {
     /// policy keeps the bound it was trained with only when this is 30.
     #[arg(long)]
     pub action_limit_deg: Option<f64>,
+}
+
+/// `eval tracker-floor` options.
+#[derive(Debug, clap::Args)]
+pub struct TrackerFloorArgs {
+    /// Tracker preset, `thesis` or `default`.
+    #[arg(long, value_parser = parse_tracker_preset, default_value = "default")]
+    pub preset: TrackerPreset,
+    /// Number of trajectories: the first N that `eval tracker --seed S` flies.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
+    pub episodes: u64,
+    /// Run seed: trajectory i is drawn from (seed, i).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Gauss-Newton rounds at most on the simulator (each measures the response once; the
+    /// search stops earlier when a round finds no improvement).
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u64).range(1..))]
+    pub rounds: u64,
+    /// Fraction in (0, 1] of the trajectories' acceleration envelope they use (default: the
+    /// preset's, 1 on `thesis` and 0.9 on `default`).
+    #[arg(long)]
+    pub limit_fraction: Option<f64>,
+    /// Write the report (docs/cli.md, "JSON summaries") to this file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
 }
 
 /// `eval report` options.

@@ -13,6 +13,9 @@ fn main() -> ExitCode {
             replanner::run(args).map_err(|e| (e.exit_code(), e.to_string()))
         }
         EvalTask::Tracker(args) => tracker::run(args).map_err(|e| (e.exit_code(), e.to_string())),
+        EvalTask::TrackerFloor(args) => {
+            tracker::floor::run(args).map_err(|e| (e.exit_code(), e.to_string()))
+        }
         EvalTask::Pendulum(args) => pendulum::run(args).map_err(|e| (e.exit_code(), e.to_string())),
         EvalTask::Act(args) => act::run(args).map_err(|e| (2, e.to_string())),
         EvalTask::Report(args) => results::run(args).map_err(|e| (e.exit_code(), e.to_string())),

@@ -3,6 +3,7 @@
 //! the picture of one trajectory ([`plot`]).
 
 pub mod eval;
+pub mod floor;
 pub mod plot;
 pub mod report;
 

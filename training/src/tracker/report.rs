@@ -68,35 +68,59 @@ impl TrackerSummary {
     }
 }
 
-/// Formats one cell of the table.
-type Cell = fn(&TrackerSummary) -> String;
+/// The row labels of thesis Table 4.3's layout, in order.
+pub const ROWS: [&str; 5] = [
+    "|Px - x| [cm]",
+    "|Py - y| [cm]",
+    "|dPx - vx| [m/s]",
+    "|dPy - vy| [m/s]",
+    "terminated",
+];
+
+/// One column of the table: its name and its cells, one per row of [`ROWS`].
+pub type Column = (String, [String; 5]);
+
+/// A summary's cells, one per row of [`ROWS`].
+pub fn cells(s: &TrackerSummary) -> [String; 5] {
+    [
+        format!("{:.2}", s.rms.x_cm),
+        format!("{:.2}", s.rms.y_cm),
+        format!("{:.3}", s.rms.vx_mps),
+        format!("{:.3}", s.rms.vy_mps),
+        s.terminated.to_string(),
+    ]
+}
 
 /// Thesis Table 4.3's layout: one row per error, one column per controller.
 pub fn table(summaries: &[TrackerSummary]) -> String {
-    let mut out = String::new();
-    if let Some(first) = summaries.first() {
-        let _ = writeln!(
-            out,
+    let title = summaries.first().map(|first| {
+        format!(
             "tracker: RMS errors over {} random trajectories (seed {})",
             first.episodes, first.seed
-        );
+        )
+    });
+    let columns: Vec<Column> = summaries
+        .iter()
+        .map(|s| (s.controller.clone(), cells(s)))
+        .collect();
+    layout(title.as_deref(), &columns)
+}
+
+/// The table of `columns` under `title` (none when absent), in Table 4.3's layout.
+pub fn layout(title: Option<&str>, columns: &[Column]) -> String {
+    let mut out = String::new();
+    if let Some(title) = title {
+        let _ = writeln!(out, "{title}");
     }
     let _ = write!(out, "  {:<18}", "RMS value");
-    for s in summaries {
-        let _ = write!(out, " {:>12}", s.controller);
+    for (name, _) in columns {
+        let _ = write!(out, " {name:>12}");
     }
     out.push('\n');
-    let rows: [(&str, Cell); 5] = [
-        ("|Px - x| [cm]", |s| format!("{:.2}", s.rms.x_cm)),
-        ("|Py - y| [cm]", |s| format!("{:.2}", s.rms.y_cm)),
-        ("|dPx - vx| [m/s]", |s| format!("{:.3}", s.rms.vx_mps)),
-        ("|dPy - vy| [m/s]", |s| format!("{:.3}", s.rms.vy_mps)),
-        ("terminated", |s| s.terminated.to_string()),
-    ];
-    for (label, cell) in rows {
+    for (row, label) in ROWS.iter().enumerate() {
         let _ = write!(out, "  {label:<18}");
-        for s in summaries {
-            let _ = write!(out, " {:>12}", cell(s));
+        for (_, cells) in columns {
+            let _ = write!(out, " {:>12}", cells[row]);
         }
         out.push('\n');
     }
