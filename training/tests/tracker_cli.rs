@@ -1,5 +1,5 @@
-//! `eval tracker` (docs/cli.md): the JSON object, the table, bad input, and results that do not
-//! depend on the thread count.
+//! `eval tracker` and `eval tracker-floor` (docs/cli.md): the JSON objects, the tables, bad
+//! input, and results that do not depend on the thread count.
 
 use std::process::Command;
 
@@ -128,5 +128,91 @@ fn bad_input_exits_with_2() {
             String::from_utf8_lossy(&out.stderr)
         );
         assert!(!out.stderr.is_empty());
+    }
+}
+
+#[test]
+fn floor_bad_arguments_exit_with_2() {
+    for (bad, needle) in [
+        (vec!["--episodes", "0"], "--episodes"),
+        (vec!["--rounds", "0"], "--rounds"),
+        (vec!["--rounds", "-1"], "--rounds"),
+        (vec!["--preset", "moon"], "moon"),
+        (vec!["--frobnicate"], "--frobnicate"),
+        (vec!["--limit-fraction", "1.5"], "limit_fraction"),
+        (
+            vec!["--json", "/nonexistent-dir/floor.json"],
+            "/nonexistent-dir",
+        ),
+    ] {
+        let args: Vec<&str> = ["tracker-floor", "--episodes", "1"]
+            .into_iter()
+            .chain(bad.iter().copied())
+            .collect();
+        let out = eval(&args, "1");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{bad:?}: {stderr}");
+        assert!(
+            stderr.contains(needle),
+            "{bad:?}: `{needle}` not in {stderr}"
+        );
+    }
+}
+
+#[test]
+fn floor_of_one_trajectory_gives_the_table_and_the_json() {
+    let json = tmp("floor.json");
+    let out = eval(
+        &[
+            "tracker-floor",
+            "--episodes",
+            "1",
+            "--rounds",
+            "1",
+            "--seed",
+            "5",
+            "--json",
+            json.to_str().unwrap(),
+        ],
+        "2",
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for needle in [
+        "|Px - x| [cm]",
+        "lqr-attitude",
+        "floor",
+        "model bound",
+        "not a bound on the simulator",
+    ] {
+        assert!(stdout.contains(needle), "`{needle}` not in {stdout}");
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["task"], "tracker-floor");
+    assert_eq!(v["preset"], "default");
+    assert_eq!(
+        (
+            v["seed"].as_u64(),
+            v["episodes"].as_u64(),
+            v["rounds"].as_u64()
+        ),
+        (Some(5), Some(1), Some(1))
+    );
+    for row in ["lqr_attitude", "simulator_floor"] {
+        for k in ["x_cm", "y_cm", "vx_mps", "vy_mps"] {
+            assert!(
+                v[row]["rms"][k].as_f64().is_some_and(|x| x > 0.0),
+                "{row}.{k}"
+            );
+        }
+        assert!(v[row]["terminated"].as_u64().is_some());
+    }
+    for k in ["x_cm", "y_cm", "reached_x_cm", "reached_y_cm", "binding"] {
+        assert!(v["attitude_bound"][k].is_number(), "attitude_bound.{k}");
     }
 }

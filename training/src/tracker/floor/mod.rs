@@ -32,8 +32,8 @@ use rayon::prelude::*;
 use serde::Serialize;
 use simulator::{FloorFlight, SimulatorSettings, simulator_floor};
 
-/// FISTA iterations of each Gauss–Newton round's QP (docs/recorded/tracker-whole-future.md: 2000
-/// gives the simulator floor to about 0.03 cm of 24 rounds' worth).
+/// FISTA iterations of each Gauss–Newton round's QP (as in docs/recorded/tracker-whole-future.md,
+/// whose `simulator` rows the `thesis` preset reproduces).
 pub const SIMULATOR_QP_ITERATIONS: usize = 2000;
 /// FISTA iterations of the attitude-model QP.
 pub const MODEL_QP_ITERATIONS: usize = 20000;
