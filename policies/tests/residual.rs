@@ -1,17 +1,18 @@
 //! The residual tracker (`knotfly_policies::tracker::residual`): a policy with zero output flies
 //! exactly its base controller, for every base (the commands rounded to f32, as the environment
 //! receives every action); the embedding API commands exactly what the training environment
-//! applies;
-//! a residual checkpoint round-trips and a bad `residual` field is a typed error naming it.
+//! applies, and a base hears the command after the ±30° clip; a residual checkpoint round-trips
+//! and a bad `residual` field is a typed error naming it.
 
 mod common;
 
 use knotfly_envs::env::Env;
-use knotfly_envs::tracker::{TrackerConfig, TrackerEnv};
+use knotfly_envs::tracker::{TrackerConfig, TrackerEnv, applied_action};
 use knotfly_policies::checkpoint::RESIDUAL_BASES;
 use knotfly_policies::policy::inference_device;
 use knotfly_policies::tracker::residual::{
-    RESIDUAL_OBSERVATION_DIM, ResidualTrackerEnv, base_controller, residual_observation_dim,
+    self, RESIDUAL_OBSERVATION_DIM, ResidualTrackerEnv, base_controller, observation,
+    residual_observation_dim,
 };
 use knotfly_policies::tracker::{ControllerInput, TrackerController};
 use knotfly_policies::{Checkpoint, CheckpointError, FastPolicy, ResidualBase, Tracker};
@@ -59,9 +60,10 @@ fn a_zero_residual_flies_exactly_its_base() {
             let [roll, pitch] = reference.command(&input).unwrap();
             // The residual command travels as f32, like every action the environment receives.
             let as_sent = [roll, pitch].map(|x| f64::from(x as f32));
-            // A base with memory of the command sent (the MPC's integral estimate) hears it.
-            reference.sent(as_sent);
-            let expected = knotfly_envs::tracker::applied_action(as_sent, cfg.action_limit);
+            let expected = applied_action(as_sent, cfg.action_limit);
+            // A base with memory of the command sent (the MPC's integral estimate) hears what
+            // the vehicle receives, after the clip.
+            reference.sent(expected);
             assert_eq!(command, expected, "{base}");
             let step = env.step(&[roll as f32, pitch as f32], &mut obs).unwrap();
             if step.terminated || step.truncated {
@@ -159,5 +161,58 @@ fn a_direct_tracker_with_the_residual_observation_is_refused() {
     let dir = save(&checkpoint, "direct");
     let err = Tracker::load(&dir).unwrap_err();
     assert!(err.to_string().contains("policy.json"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Where base + bound × action leaves the ±30° box, the vehicle receives the clipped command, and
+/// a base with memory (the MPC's estimate of the firmware's attitude integral) must hear that one,
+/// not the unclipped sum. The reference below is the residual loop written out by hand.
+#[test]
+fn a_base_hears_the_clipped_command() {
+    let cfg = TrackerConfig::default_preset();
+    let dim = residual_observation_dim(&cfg);
+    // A large residual bound and output weights: the command often leaves the box.
+    let bound = 0.6;
+    let mut checkpoint = common::patterned_checkpoint("tracker", dim, 2, 0.3, 3.0);
+    checkpoint.meta.residual = Some(ResidualBase {
+        controller: "mpc".into(),
+        bound,
+    });
+    checkpoint.meta.preset = Some("default".into());
+    let dir = save(&checkpoint, "clipped");
+    let mut tracker = Tracker::load(&dir).unwrap();
+    let mut fast = FastPolicy::new(&checkpoint);
+    let mut reference = base_controller(checkpoint.meta.residual.as_ref().unwrap(), &cfg).unwrap();
+    let mut env = TrackerEnv::new(cfg.clone(), 0).unwrap();
+    let mut obs = vec![0.0f32; cfg.observation_dim()];
+    env.reset(Some(3), &mut obs).unwrap();
+    let trajectory = env.trajectory().unwrap().clone();
+    let mut clipped_steps = 0;
+    for _ in 0..300 {
+        let s = env.snapshot().unwrap();
+        let command = tracker.command(&s.body, &trajectory, s.time).unwrap();
+        let input = ControllerInput {
+            observation: &obs,
+            state: &s,
+            trajectory: &trajectory,
+        };
+        let base_command = reference.command(&input).unwrap();
+        let action = fast.act(&observation(&obs, base_command, &s)).unwrap();
+        let sent = residual::command(base_command, &action, bound);
+        let applied = applied_action(sent, cfg.action_limit);
+        reference.sent(applied);
+        if sent != applied {
+            clipped_steps += 1;
+        }
+        assert_eq!(command, applied);
+        let step = env.step(&applied.map(|x| x as f32), &mut obs).unwrap();
+        if step.terminated || step.truncated {
+            break;
+        }
+    }
+    assert!(
+        clipped_steps > 10,
+        "the clip was active {clipped_steps} times"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -23,7 +23,9 @@ use crate::checkpoint::{ATTITUDE_LQR_BASE, LQR_BASE, MPC_BASE, ResidualBase};
 use crate::fast_mlp::FastPolicy;
 use knotfly_envs::env::{Env, EnvError, EnvSpec, Step, check_len};
 use knotfly_envs::tracker::env::ACTION_DIM;
-use knotfly_envs::tracker::{OBSERVATION_DIM, TrackerConfig, TrackerEnv, TrackerSnapshot};
+use knotfly_envs::tracker::{
+    OBSERVATION_DIM, TrackerConfig, TrackerEnv, TrackerSnapshot, applied_action,
+};
 
 /// What the residual observation adds to the task's: φ_base, θ_base, P̈ₓ, P̈_y.
 pub const RESIDUAL_EXTRA: usize = 4;
@@ -209,7 +211,11 @@ impl Env for ResidualTrackerEnv {
             observation.len(),
         )?;
         let [roll, pitch] = command(self.base_command, action, self.bound);
-        self.base.sent([roll, pitch]);
+        // The base hears what the vehicle receives: the command after the ±limit clip.
+        self.base.sent(applied_action(
+            [roll, pitch],
+            self.env.config().action_limit,
+        ));
         let step = self
             .env
             .step(&[roll as f32, pitch as f32], &mut self.task_observation)?;
@@ -227,6 +233,8 @@ pub struct TrainedTracker {
     base: Option<(BaseController, f64)>,
     /// The observation length the policy must have on its task.
     observation_dim: usize,
+    /// The task's command clip: what the vehicle receives is what a base hears was sent.
+    action_limit: f64,
 }
 
 impl TrainedTracker {
@@ -244,6 +252,7 @@ impl TrainedTracker {
             policy,
             base,
             observation_dim,
+            action_limit: task.action_limit,
         })
     }
 
@@ -276,7 +285,7 @@ impl TrackerController for TrainedTracker {
                 let obs = observation(input.observation, base_command, input.state);
                 let action = super::roll_pitch(self.policy.act(&obs))?;
                 let sent = command(base_command, &action.map(|a| a as f32), *bound);
-                base.sent(sent);
+                base.sent(applied_action(sent, self.action_limit));
                 Ok(sent)
             }
         }
