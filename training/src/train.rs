@@ -52,16 +52,27 @@ struct LoopState {
 /// What a finished run reports.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrainSummary {
+    /// The run's global step at the end (a resumed run counts the steps before it too).
     pub steps: u64,
+    /// The steps this process trained (after `--resume`: those after the resumed checkpoint).
+    pub steps_this_run: u64,
+    /// This process's wall time, evaluations included.
     pub seconds: f64,
     pub best_score: f64,
     pub last_score: f64,
-    /// Seconds spent collecting rollouts and in PPO updates.
+    /// Seconds this process spent collecting rollouts and in PPO updates.
     pub rollout_seconds: f64,
     pub update_seconds: f64,
     pub checkpoints: PathBuf,
     /// The run stopped early on an interrupt (its `last` checkpoint is where it stopped).
     pub interrupted: bool,
+}
+
+impl TrainSummary {
+    /// This process's steps per wall second (a resumed run's earlier steps took other seconds).
+    pub fn steps_per_second(&self) -> f64 {
+        self.steps_this_run as f64 / self.seconds.max(1e-9)
+    }
 }
 
 /// Why a run stopped.
@@ -280,6 +291,11 @@ fn train_on<E: Env>(
         })?;
     let preset = run.task.has_presets().then(|| run.preset.name());
     let started = Instant::now();
+    let started_at = (
+        ppo.global_step(),
+        state.rollout_seconds,
+        state.update_seconds,
+    );
     let mut last_score = f64::NEG_INFINITY;
     while !ppo.finished() {
         let report = ppo.update()?;
@@ -334,11 +350,12 @@ fn train_on<E: Env>(
         .is_some_and(|f| f.load(Ordering::SeqCst));
     Ok(TrainSummary {
         steps: ppo.global_step(),
+        steps_this_run: ppo.global_step() - started_at.0,
         seconds: started.elapsed().as_secs_f64(),
         best_score: state.best.unwrap_or(last_score),
         last_score,
-        rollout_seconds: state.rollout_seconds,
-        update_seconds: state.update_seconds,
+        rollout_seconds: state.rollout_seconds - started_at.1,
+        update_seconds: state.update_seconds - started_at.2,
         checkpoints,
         interrupted,
     })

@@ -71,6 +71,13 @@ fn stop_and_resume_equals_one_run() {
         second.resume = Some(split.join("checkpoints/last"));
         let summary = train(&second).unwrap();
         assert_eq!(summary.steps, 2560);
+        // The summary's rate is this process's: the resumed part's steps over its own seconds.
+        assert_eq!(summary.steps_this_run, 1280);
+        assert!(summary.rollout_seconds + summary.update_seconds <= summary.seconds);
+        assert_eq!(
+            summary.steps_per_second(),
+            1280.0 / summary.seconds.max(1e-9)
+        );
 
         let a = files(&straight.join("checkpoints/last"));
         let b = files(&split.join("checkpoints/last"));

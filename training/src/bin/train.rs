@@ -130,10 +130,15 @@ fn run(cli: TrainCli) -> Result<bool, Error> {
     let pool = rayon::ThreadPoolBuilder::new().build()?;
     let summary = pool.install(|| train(&run))?;
     println!(
-        "done: {} steps in {:.1} s ({:.0} steps/s; rollout {:.1} s, update {:.1} s); last score {:.4}, best {:.4}; checkpoints in {}",
+        "done: {} steps{} in {:.1} s ({:.0} steps/s; rollout {:.1} s, update {:.1} s); last score {:.4}, best {:.4}; checkpoints in {}",
         summary.steps,
+        if summary.steps_this_run == summary.steps {
+            String::new()
+        } else {
+            format!(" ({} after the resumed checkpoint)", summary.steps_this_run)
+        },
         summary.seconds,
-        summary.steps as f64 / summary.seconds.max(1e-9),
+        summary.steps_per_second(),
         summary.rollout_seconds,
         summary.update_seconds,
         summary.last_score,

@@ -99,7 +99,7 @@ fn pendulum_training(provenance: &Provenance) -> Result<String, ResultsError> {
                 format!(
                     "{:.1} s ({:.0} steps/s; rollout {:.1} s, PPO update {:.1} s)",
                     summary.seconds,
-                    summary.steps as f64 / summary.seconds.max(1e-9),
+                    summary.steps_per_second(),
                     summary.rollout_seconds,
                     summary.update_seconds
                 ),
