@@ -137,9 +137,9 @@ pub struct ReplannerArgs {
 #[derive(Debug, clap::Args)]
 pub struct TrackerArgs {
     /// Controllers to compare on the same trajectories (repeat, or a comma list; `--policy` is
-    /// the name docs/cli.md gives it). Default: lqr, lqi and lqr-attitude, plus, when no
-    /// --checkpoint is given, the shipped policy of the preset (policies/pretrained/tracker on
-    /// `thesis`; `default` has none yet, so only the classical controllers fly).
+    /// the name docs/cli.md gives it). Default: lqr, lqi, lqr-attitude and mpc, plus, when no
+    /// --checkpoint is given, the shipped policy of the preset (policies/pretrained/tracker-default
+    /// or policies/pretrained/tracker-thesis).
     #[arg(long, visible_alias = "policy", value_enum, value_delimiter = ',')]
     pub controller: Vec<crate::tracker::eval::TrackerControllerKind>,
     /// A checkpoint written by `train tracker`, flown on the same trajectories as the

@@ -47,7 +47,8 @@ impl Task {
     }
 
     /// The shipped defaults for this task on `preset` (the same for both replanner presets; the
-    /// tracker's residual base is the preset's, [`tracker_residual_base`]). How they were chosen
+    /// tracker's residual base ([`tracker_residual_base`]), learning rate and length are the
+    /// preset's). How they were chosen
     /// is in docs/training.md ("Task defaults").
     pub fn default_config(self, preset: Preset) -> TrainConfig {
         let evaluation = EvaluationConfig::default();
@@ -83,7 +84,18 @@ impl Task {
             ),
             Task::Tracker => (
                 PpoConfig {
-                    total_steps: 2_000_000,
+                    // On `default` the residual corrects the MPC, already close to its floor:
+                    // small steps for longer learn more (lr 1e-3 / 3e-4 / 1e-4 / 5e-5 compared in
+                    // docs/experiments.md). `thesis` keeps the settings `tracker-thesis` was
+                    // trained with.
+                    total_steps: match preset {
+                        Preset::Thesis => 2_000_000,
+                        Preset::Default => 3_000_000,
+                    },
+                    learning_rate: match preset {
+                        Preset::Thesis => 3e-4,
+                        Preset::Default => 5e-5,
+                    },
                     num_envs: 16,
                     num_steps: 256,
                     num_minibatches: 8,
