@@ -1,19 +1,20 @@
 //! Proximal Policy Optimisation with the clipped objective (Schulman et al. 2017; thesis §2.3,
-//! eq. 3.36), following CleanRL's `ppo_continuous_action` detail for detail. One call of
+//! eq. 3.36), following CleanRL's `ppo_continuous_action` detail for detail (and its `ppo` for
+//! discrete actions: a categorical policy, [`crate::sampling`]). One call of
 //! [`Ppo::update`] is one iteration, top to bottom:
 //!
 //! 1. **Learning rate**, annealed linearly from `learning_rate` towards 0.
 //! 2. **Rollout**: `num_steps` steps of every environment. Observations are normalised by the
 //!    running statistics (updated first); the policy runs batched on the plain NdArray device;
-//!    actions are sampled from N(μ, σ²), stored unclipped with their log-probabilities, and
-//!    clipped by the vector env when applied. Rewards are scaled (optional) and a truncated
+//!    actions are sampled from N(μ, σ²) (or a discrete index from softmax(ℓ)), stored unclipped
+//!    with their log-probabilities, and clipped by the vector env when applied. Rewards are scaled (optional) and a truncated
 //!    episode's reward gets + γ·V(final observation).
 //! 3. **GAE** over the rollout ([`crate::rollout::gae`]).
 //! 4. **Epochs** over shuffled minibatches; per minibatch: advantage normalisation, the clipped
 //!    surrogate, the clipped value loss, the entropy bonus, backward, the *global* gradient-norm
 //!    clip, an Adam step. Optional early stop when the approximate KL exceeds `target_kl`.
 //! 5. **Statistics** CleanRL logs: losses, entropy, approximate KL (both estimators), clip
-//!    fraction, explained variance, σ, and the episodes that finished.
+//!    fraction, explained variance, σ (Gaussian), and the episodes that finished.
 //!
 //! All Burn work must run inside one rayon pool's `install` (the training binary does this):
 //! Burn hands every small op to rayon, and calls from outside the pool block on each.
@@ -25,18 +26,16 @@ use crate::resume::{
     OPTIMIZER_FILE, ResumeError, TRAINER_FILE, TRAINER_FORMAT_VERSION, TrainerState,
 };
 use crate::rollout::{Rollout, explained_variance, gae};
+use crate::sampling::{Sampler, Scored};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use knotfly_envs::{Env, EnvError, EpisodeStats, VecEnv};
-use knotfly_policies::network::{
-    ActorCritic, NetworkConfig, NetworkError, gaussian_entropy, gaussian_log_prob,
-};
+use knotfly_policies::network::{ActorCritic, NetworkConfig, NetworkError};
 use knotfly_policies::{Checkpoint, CheckpointMeta, ResidualBase, RunningMeanStd};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
-use rand_distr::{Distribution, StandardNormal};
 use std::path::Path;
 use std::time::Instant;
 
@@ -73,7 +72,7 @@ pub struct UpdateReport {
     pub approx_kl: f64,
     pub clip_fraction: f64,
     pub explained_variance: f64,
-    /// Mean σ of the policy after the update.
+    /// Mean σ of the policy after the update (NaN for a categorical policy: it has no σ).
     pub std: f64,
     /// Global gradient norm before clipping, averaged over minibatches.
     pub grad_norm: f64,
@@ -147,11 +146,7 @@ impl<E: Env> Ppo<E> {
         device.seed(config.seed);
         let envs = VecEnv::new(envs, config.seed)?;
         let spec = envs.spec().clone();
-        let network = NetworkConfig {
-            hidden: config.hidden.clone(),
-            log_std_init: config.log_std_init,
-            ..NetworkConfig::cleanrl(spec.observation_dim, spec.action_dim)
-        };
+        let network = network_config(&config, &spec);
         let model = ActorCritic::new(&network, config.seed, &device)?;
         let optimizer = AdamConfig::new()
             .with_epsilon(config.adam_eps as f32)
@@ -168,7 +163,7 @@ impl<E: Env> Ppo<E> {
             config.num_steps,
             config.num_envs,
             spec.observation_dim,
-            spec.action_dim,
+            spec.action_dim(),
         );
         Ok(Self {
             rng: update_rng(config.seed, 0),
@@ -241,11 +236,7 @@ impl<E: Env> Ppo<E> {
     /// The current policy as a checkpoint (network on the inference device, frozen statistics).
     pub fn checkpoint(&self, task: &str, preset: Option<&str>) -> Checkpoint {
         let spec = self.envs.spec().clone();
-        let network = NetworkConfig {
-            hidden: self.config.hidden.clone(),
-            log_std_init: self.config.log_std_init,
-            ..NetworkConfig::cleanrl(spec.observation_dim, spec.action_dim)
-        };
+        let network = network_config(&self.config, &spec);
         Checkpoint {
             meta: CheckpointMeta {
                 preset: preset.map(str::to_string),
@@ -349,7 +340,7 @@ impl<E: Env> Ppo<E> {
             config.num_steps,
             config.num_envs,
             spec.observation_dim,
-            spec.action_dim,
+            spec.action_dim(),
         );
         let residual = checkpoint.meta.residual.clone();
         let ppo = Self {
@@ -425,12 +416,9 @@ impl<E: Env> Ppo<E> {
         }
 
         // 5. Statistics.
-        let std = self
-            .model
-            .clamped_log_std()
-            .exp()
-            .mean()
-            .into_scalar::<f32>();
+        let std = self.model.clamped_log_std().map_or(f32::NAN, |log_std| {
+            log_std.exp().mean().into_scalar::<f32>()
+        });
         self.updates += 1;
         let n = stats.n.max(1.0);
         Ok(UpdateReport {
@@ -463,13 +451,7 @@ impl<E: Env> Ppo<E> {
             self.rollout.observation_dim,
             self.rollout.action_dim,
         );
-        let log_std = policy.clamped_log_std();
-        let std: Vec<f32> = log_std
-            .clone()
-            .exp()
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap_or_default();
+        let sampler = Sampler::new(&policy);
         for t in 0..self.config.num_steps {
             let mut obs = self.envs.observations().to_vec();
             if self.config.normalize_observations {
@@ -477,20 +459,9 @@ impl<E: Env> Ppo<E> {
             }
             self.observation_stats.normalize_batch(&mut obs);
             let x = Tensor::<2>::from_data(TensorData::new(obs.clone(), [n, d]), &device);
-            let mean = policy.mean(x.clone());
+            let head = policy.mean(x.clone());
             let values = to_vec(policy.value(x));
-            let mean_values = to_vec(mean.clone());
-            let actions: Vec<f32> = mean_values
-                .iter()
-                .enumerate()
-                .map(|(k, &m)| {
-                    let noise: f32 = StandardNormal.sample(&mut self.rng);
-                    m + std[k % a] * noise
-                })
-                .collect();
-            let action_tensor =
-                Tensor::<2>::from_data(TensorData::new(actions.clone(), [n, a]), &device);
-            let log_probs = to_vec(gaussian_log_prob(action_tensor, mean, log_std.clone()));
+            let (actions, log_probs) = sampler.sample(head, &mut self.rng, &device);
 
             self.envs.step(&actions)?;
             self.global_step += n as u64;
@@ -589,18 +560,17 @@ impl<E: Env> Ppo<E> {
         let tensor1 = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [m]), dev);
         let observations =
             Tensor::<2>::from_data(TensorData::new(rows(&r.observations, d), [m, d]), dev);
-        let actions = Tensor::<2>::from_data(TensorData::new(rows(&r.actions, a), [m, a]), dev);
+        let actions = rows(&r.actions, a);
         let old_log_probs = tensor1(rows(&r.log_probs, 1));
         let old_values = tensor1(rows(&r.values, 1));
         let returns = tensor1(rows(returns, 1));
         let adv = tensor1(adv);
 
         let model = &self.model;
-        let log_std = model.clamped_log_std();
-        let new_log_probs =
-            gaussian_log_prob(actions, model.mean(observations.clone()), log_std.clone());
+        let scored = Scored::new(model, observations.clone(), actions, dev);
+        let new_log_probs = scored.log_probs.clone();
         let new_values = model.value(observations);
-        let entropy = gaussian_entropy(log_std);
+        let entropy = scored.entropy();
 
         let log_ratio = new_log_probs - old_log_probs;
         let ratio = log_ratio.clone().exp();
@@ -651,6 +621,22 @@ impl<E: Env> Ppo<E> {
         stats.clip_fraction += clip_fraction;
         stats.grad_norm += grad_norm;
         Ok((approx_kl, ratio_error))
+    }
+}
+
+/// The network PPO trains for `spec`: CleanRL's MLPs with the configured hidden layers, a
+/// Gaussian head for a box action space, a categorical one (one logit per choice) for a
+/// discrete one.
+fn network_config(config: &PpoConfig, spec: &knotfly_envs::EnvSpec) -> NetworkConfig {
+    let (d, space) = (spec.observation_dim, &spec.action_space);
+    let base = match space.discrete_n() {
+        Some(n) => NetworkConfig::categorical(d, n),
+        None => NetworkConfig::cleanrl(d, space.dim()),
+    };
+    NetworkConfig {
+        hidden: config.hidden.clone(),
+        log_std_init: config.log_std_init,
+        ..base
     }
 }
 

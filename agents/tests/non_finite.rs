@@ -14,12 +14,7 @@ struct Faulty {
 
 impl Env for Faulty {
     fn spec(&self) -> EnvSpec {
-        EnvSpec {
-            observation_dim: 1,
-            action_dim: 1,
-            action_low: vec![-1.0],
-            action_high: vec![1.0],
-        }
+        EnvSpec::continuous(1, vec![-1.0], vec![1.0])
     }
     fn reset(&mut self, _seed: Option<u64>, obs: &mut [f32]) -> Result<(), EnvError> {
         obs[0] = 0.0;

@@ -162,7 +162,7 @@ fn all_gradients(model: &ActorCritic, grads: &GradientsParams) -> Vec<Vec<f32>> 
             out.push(get(grads, layer.bias.as_ref().unwrap()));
         }
     }
-    out.push(get(grads, &model.log_std));
+    out.push(get(grads, model.log_std.as_ref().unwrap()));
     out
 }
 
@@ -185,7 +185,11 @@ fn model_and_grads(scale: f32) -> (ActorCritic, GradientsParams) {
     let act: Vec<f32> = (0..10).map(|k| ((k * 3 % 7) as f32 - 3.0) / 2.0).collect();
     let obs = Tensor::<2>::from_data(TensorData::new(obs, [5, 3]), &dev);
     let act = Tensor::<2>::from_data(TensorData::new(act, [5, 2]), &dev);
-    let log_prob = gaussian_log_prob(act, model.mean(obs.clone()), model.clamped_log_std());
+    let log_prob = gaussian_log_prob(
+        act,
+        model.mean(obs.clone()),
+        model.clamped_log_std().unwrap(),
+    );
     let value = model.value(obs);
     let loss = (log_prob.mean().neg() + (value - 3.0).square().mean()).mul_scalar(scale);
     let grads = GradientsParams::from_grads(loss.backward(), &model);

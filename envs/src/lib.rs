@@ -5,11 +5,13 @@
 //! ([`forest`]), the replanner task of thesis chapter 3 ([`replanner`]: conflict decision, knot
 //! insertion, constraints, reward, presets, closed-loop flight), the tracker task of chapter 4
 //! ([`tracker`]: Crazyflie dynamics, firmware inner loops, feasible random trajectories, the
-//! 100 Hz roll/pitch environment), Gymnasium's Pendulum-v1 ([`pendulum`], the sanity task), the
-//! [`env::Env`] trait, and the rayon vector environment the PPO engine steps ([`vec_env`]).
+//! 100 Hz roll/pitch environment), Gymnasium's Pendulum-v1 ([`pendulum`]) and CartPole-v1
+//! ([`cartpole`]), the sanity tasks for continuous and discrete actions, the [`env::Env`] trait
+//! with its action spaces, and the rayon vector environment the PPO engine steps ([`vec_env`]).
 //! Equation numbers "(3.30)" refer to the thesis (Hasanzade, ITU 2021).
 
 pub mod bspline;
+pub mod cartpole;
 pub mod env;
 pub mod flatness;
 pub mod forest;
@@ -20,7 +22,8 @@ pub mod tracker;
 pub mod vec_env;
 
 pub use bspline::{BSpline, Point, SplineError, Trajectory};
-pub use env::{Env, EnvError, EnvSpec, Step};
+pub use cartpole::CartPole;
+pub use env::{ActionSpace, Env, EnvError, EnvSpec, Step};
 pub use forest::{Forest, ForestConfig, Obstacle, Sensor};
 pub use pendulum::Pendulum;
 pub use vec_env::{EpisodeStats, VecEnv};

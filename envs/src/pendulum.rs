@@ -78,12 +78,7 @@ pub fn angle_normalize(theta: f64) -> f64 {
 
 impl Env for Pendulum {
     fn spec(&self) -> EnvSpec {
-        EnvSpec {
-            observation_dim: 3,
-            action_dim: 1,
-            action_low: vec![-MAX_TORQUE as f32],
-            action_high: vec![MAX_TORQUE as f32],
-        }
+        EnvSpec::continuous(3, vec![-MAX_TORQUE as f32], vec![MAX_TORQUE as f32])
     }
 
     fn reset(&mut self, seed: Option<u64>, observation: &mut [f32]) -> Result<(), EnvError> {

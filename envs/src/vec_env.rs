@@ -7,8 +7,10 @@
 //!   reset at once; [`VecEnv::observations`] then holds the new episode's first observation and
 //!   [`VecEnv::final_observation`] the observation the episode ended in, which PPO needs to
 //!   bootstrap a truncated episode with V(final observation).
-//! * **Actions** are clipped to the spec's bounds before they reach an environment (the caller
-//!   keeps the unclipped ones for the log-probability); a non-finite action is an error.
+//! * **Actions** of a box space are clipped to the spec's bounds before they reach an
+//!   environment (the caller keeps the unclipped ones for the log-probability); a discrete
+//!   action must be an integer index in `0..n` ([`crate::env::discrete_index`]); a non-finite
+//!   action is an error.
 //! * **Episode statistics** (return, length) are collected per environment and handed out in
 //!   env-index order by [`VecEnv::drain_finished`].
 
@@ -74,7 +76,12 @@ impl<E: Env> VecEnv<E> {
                 spec.observation_dim,
                 other.observation_dim,
             )?;
-            check_len("action_dim", spec.action_dim, other.action_dim)?;
+            check_len("action_dim", spec.action_dim(), other.action_dim())?;
+            check_len(
+                "discrete action count",
+                spec.action_space.discrete_n().unwrap_or(0),
+                other.action_space.discrete_n().unwrap_or(0),
+            )?;
         }
         let n = envs.len();
         let d = spec.observation_dim;
@@ -104,7 +111,7 @@ impl<E: Env> VecEnv<E> {
             vec_env.envs.len(),
             counters.len(),
         )?;
-        let (d, a) = (vec_env.spec.observation_dim, vec_env.spec.action_dim);
+        let (d, a) = (vec_env.spec.observation_dim, vec_env.spec.action_dim());
         vec_env
             .envs
             .par_iter_mut()
@@ -184,7 +191,7 @@ impl<E: Env> VecEnv<E> {
         let (n, d, a) = (
             self.envs.len(),
             self.spec.observation_dim,
-            self.spec.action_dim,
+            self.spec.action_dim(),
         );
         check_len("actions", n * a, actions.len())?;
         if let Some(index) = actions.iter().position(|x| !x.is_finite()) {
@@ -193,7 +200,13 @@ impl<E: Env> VecEnv<E> {
                 index,
             });
         }
-        let (low, high, seed) = (&self.spec.action_low, &self.spec.action_high, self.seed);
+        let (space, seed) = (&self.spec.action_space, self.seed);
+        // Every index is checked before any environment moves.
+        if let Some(n) = space.discrete_n() {
+            actions
+                .iter()
+                .try_for_each(|&x| crate::env::discrete_index(&[x], n).map(|_| ()))?;
+        }
         let outcomes: Vec<Option<EpisodeStats>> = self
             .envs
             .par_iter_mut()
@@ -203,11 +216,8 @@ impl<E: Env> VecEnv<E> {
             .zip(self.counters.par_iter_mut())
             .enumerate()
             .map(|(i, ((((env, obs), final_obs), action), counters))| {
-                let clipped: Vec<f32> = action
-                    .iter()
-                    .zip(low.iter().zip(high))
-                    .map(|(&x, (&lo, &hi))| x.clamp(lo, hi))
-                    .collect();
+                let mut clipped = vec![0.0; action.len()];
+                space.apply(action, &mut clipped)?;
                 let step: Step = env.step(&clipped, obs)?;
                 counters.episode_actions.extend_from_slice(&clipped);
                 counters.episode_return += step.reward;

@@ -217,8 +217,11 @@ fn observation_layout_and_bad_input() {
     let mut e = env();
     let spec = e.spec();
     assert_eq!(spec.observation_dim, 9);
-    assert_eq!(spec.action_dim, 2);
-    assert!((spec.action_high[0] - 30f32.to_radians()).abs() < 1e-7);
+    assert_eq!(spec.action_dim(), 2);
+    let knotfly_envs::ActionSpace::Box { high, .. } = &spec.action_space else {
+        panic!("the tracker acts in a box");
+    };
+    assert!((high[0] - 30f32.to_radians()).abs() < 1e-7);
     let mut obs = [0f32; OBSERVATION_DIM];
     assert_eq!(e.step(&[0.0, 0.0], &mut obs), Err(EnvError::NotReset));
     assert!(e.reset(Some(1), &mut [0f32; 3]).is_err());

@@ -42,12 +42,7 @@ impl Counter {
 
 impl Env for Counter {
     fn spec(&self) -> EnvSpec {
-        EnvSpec {
-            observation_dim: 4,
-            action_dim: 2,
-            action_low: vec![-1.0, 0.0],
-            action_high: vec![1.0, 0.5],
-        }
+        EnvSpec::continuous(4, vec![-1.0, 0.0], vec![1.0, 0.5])
     }
 
     fn reset(&mut self, seed: Option<u64>, observation: &mut [f32]) -> Result<(), EnvError> {

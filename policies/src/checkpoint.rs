@@ -3,7 +3,7 @@
 //! * `policy.safetensors` — every parameter as an f32 tensor under a stable name:
 //!   `actor.{i}.weight` `[d_in, d_out]` and `actor.{i}.bias` `[d_out]` for layer i (y = x·W + b,
 //!   Burn's layout: transpose W for PyTorch's `nn.Linear`), the same for `critic.{i}.*`, and
-//!   `log_std` `[action_dim]` (unclamped);
+//!   for a Gaussian policy `log_std` `[action_dim]` (unclamped; a categorical one has none);
 //! * `policy.json` — [`CheckpointMeta`]: format version, task, preset, observation/action spec
 //!   and bounds, network config, observation-normalisation statistics, training config, steps,
 //!   seed, crate version and git commit.
@@ -15,11 +15,11 @@
 //! names, shapes, dtypes, finiteness — and returns a [`CheckpointError`] naming the file and
 //! what is wrong. The files load in Python with `safetensors.numpy.load_file` and `json.load`.
 
-use crate::network::{ActorCritic, Mlp, NetworkConfig, linear};
+use crate::network::{ActionDistribution, ActorCritic, Mlp, NetworkConfig, linear};
 use crate::normalization::RunningMeanStd;
 use burn::module::Param;
 use burn::tensor::{Device, Tensor, TensorData};
-use knotfly_envs::EnvSpec;
+use knotfly_envs::env::{ActionSpace, EnvSpec, EnvSpecFile};
 use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -194,7 +194,9 @@ pub fn expected_tensors(cfg: &NetworkConfig) -> Vec<(String, Vec<usize>)> {
             out.push((format!("{part}.{i}.bias"), vec![w[1]]));
         }
     }
-    out.push(("log_std".to_string(), vec![cfg.action_dim]));
+    if !cfg.is_categorical() {
+        out.push(("log_std".to_string(), vec![cfg.action_dim]));
+    }
     out
 }
 
@@ -220,11 +222,13 @@ pub fn named_tensors(model: &ActorCritic) -> Vec<NamedTensor> {
             });
         }
     }
-    out.push(NamedTensor {
-        name: "log_std".into(),
-        shape: model.log_std.val().dims().to_vec(),
-        values: values(&model.log_std),
-    });
+    if let Some(log_std) = &model.log_std {
+        out.push(NamedTensor {
+            name: "log_std".into(),
+            shape: log_std.val().dims().to_vec(),
+            values: values(log_std),
+        });
+    }
     out
 }
 
@@ -249,13 +253,11 @@ fn model_from_tensors(
     };
     let actor = mlp("actor", false);
     let critic = mlp("critic", true);
-    let log_std = take("log_std".into());
-    ActorCritic::from_parts(
-        cfg,
-        actor,
-        critic,
-        Tensor::from_data(TensorData::new(log_std, [cfg.action_dim]), device),
-    )
+    let log_std = (!cfg.is_categorical()).then(|| {
+        let values = take("log_std".into());
+        Tensor::from_data(TensorData::new(values, [cfg.action_dim]), device)
+    });
+    ActorCritic::from_parts(cfg, actor, critic, log_std)
 }
 
 impl Checkpoint {
@@ -335,11 +337,12 @@ impl Checkpoint {
 /// Parses and validates `policy.json`.
 pub fn parse_meta(path: &Path, text: &str) -> Result<CheckpointMeta, CheckpointError> {
     // Read the version first, so an old or future file gets a version error, not a field error.
-    let version = serde_json::from_str::<serde_json::Value>(text)
-        .map_err(|e| CheckpointError::Json {
+    let value =
+        serde_json::from_str::<serde_json::Value>(text).map_err(|e| CheckpointError::Json {
             path: path.into(),
             message: e.to_string(),
-        })?
+        })?;
+    let version = value
         .get("format_version")
         .and_then(serde_json::Value::as_u64);
     if let Some(found) = version
@@ -350,6 +353,17 @@ pub fn parse_meta(path: &Path, text: &str) -> Result<CheckpointMeta, CheckpointE
             found: u32::try_from(found).unwrap_or(u32::MAX),
             expected: FORMAT_VERSION,
         });
+    }
+    // The `env` object first, so a bad action space is an error naming its field (the typed
+    // parse below would report it as a JSON error).
+    if let Some(env) = value.get("env")
+        && let Ok(file) = serde_json::from_value::<EnvSpecFile>(env.clone())
+    {
+        EnvSpec::try_from(file).map_err(|e| CheckpointError::Invalid {
+            path: path.into(),
+            field: format!("env.{}", e.field),
+            message: e.message,
+        })?;
     }
     let meta: CheckpointMeta = serde_json::from_str(text).map_err(|e| CheckpointError::Json {
         path: path.into(),
@@ -371,33 +385,30 @@ pub fn parse_meta(path: &Path, text: &str) -> Result<CheckpointMeta, CheckpointE
         );
         return Err(invalid("env.observation_dim", message));
     }
-    if env.action_dim != net.action_dim {
-        return Err(invalid(
-            "env.action_dim",
-            format!("{} ≠ network.action_dim {}", env.action_dim, net.action_dim),
-        ));
-    }
-    for (field, bound) in [
-        ("env.action_low", &env.action_low),
-        ("env.action_high", &env.action_high),
-    ] {
-        if bound.len() != env.action_dim || bound.iter().any(|x| !x.is_finite()) {
-            return Err(invalid(
-                field,
-                format!("{bound:?}: need {} finite numbers", env.action_dim),
-            ));
+    match (&env.action_space, net.distribution) {
+        (ActionSpace::Box { .. }, ActionDistribution::Gaussian) => {
+            if env.action_dim() != net.action_dim {
+                let message = format!(
+                    "{} ≠ network.action_dim {}",
+                    env.action_dim(),
+                    net.action_dim
+                );
+                return Err(invalid("env.action_dim", message));
+            }
         }
-    }
-    if env
-        .action_low
-        .iter()
-        .zip(&env.action_high)
-        .any(|(lo, hi)| lo > hi)
-    {
-        return Err(invalid(
-            "env.action_low",
-            "a lower bound exceeds its upper bound".into(),
-        ));
+        (ActionSpace::Discrete { n }, ActionDistribution::Categorical) => {
+            if *n != net.action_dim {
+                let message = format!(
+                    "{} logits for env.action_space.n = {n} choices",
+                    net.action_dim
+                );
+                return Err(invalid("network.action_dim", message));
+            }
+        }
+        (space, distribution) => {
+            let message = format!("a {distribution:?} policy cannot act in {space:?}");
+            return Err(invalid("network.distribution", message));
+        }
     }
     let norm = &meta.observation_normalization;
     if norm.dim() != env.observation_dim || !norm.is_valid() {

@@ -9,7 +9,9 @@
 //! 2. each hidden layer y = tanh(x·W + b), with tanh(x) = 1 − 2/(exp(2x) + 1) in f32 as
 //!    [`crate::network::tanh`] computes it (the exponential by a polynomial that vectorises,
 //!    within 2e-7 of f32's);
-//! 3. the linear head gives the Gaussian's mean μ(s) (thesis §3.4), clipped to the action bounds.
+//! 3. the linear head gives the Gaussian's mean μ(s) (thesis §3.4), clipped to the action bounds;
+//!    for a categorical policy it gives the logits, and the action is the index of the largest
+//!    ([`crate::distribution::argmax`], the first of equal maxima) as an `f32`.
 //!
 //! Weights are kept in the checkpoint's `[d_in, d_out]` row-major layout, so x·W is computed as
 //! Σᵢ xᵢ·Wᵢ: a sum of rows scaled by one input each, whose inner loop over the outputs has no
@@ -21,8 +23,10 @@
 //! ≈ 30 % less time on this project's machine.
 
 use crate::checkpoint::{Checkpoint, CheckpointError, CheckpointMeta, named_tensors};
+use crate::distribution::argmax;
 use crate::network::ActorCritic;
 use crate::policy::{Policy, PolicyError, inference_device};
+use knotfly_envs::ActionSpace;
 use std::path::Path;
 
 /// Outputs of a layer accumulated together ([`Dense::forward`]): 16 f32 fill four SSE registers
@@ -164,8 +168,11 @@ pub struct FastPolicy {
     mean: Vec<f64>,
     std: Vec<f64>,
     clip: f64,
+    /// Box bounds (empty for a discrete space).
     action_low: Vec<f32>,
     action_high: Vec<f32>,
+    /// Set for a categorical policy: the action is the argmax of the logits.
+    discrete: bool,
     /// Two scratch vectors as wide as the widest layer.
     scratch: [Vec<f32>; 2],
 }
@@ -202,12 +209,17 @@ impl FastPolicy {
             .collect();
         let width = sizes.iter().copied().max().unwrap_or(0);
         let norm = &meta.observation_normalization;
+        let (action_low, action_high) = match &meta.env.action_space {
+            ActionSpace::Box { low, high } => (low.clone(), high.clone()),
+            ActionSpace::Discrete { .. } => (Vec::new(), Vec::new()),
+        };
         Self {
             mean: norm.mean.clone(),
             std: norm.var.iter().map(|v| (v + norm.epsilon).sqrt()).collect(),
             clip: norm.clip,
-            action_low: meta.env.action_low.clone(),
-            action_high: meta.env.action_high.clone(),
+            action_low,
+            action_high,
+            discrete: meta.network.is_categorical(),
             scratch: [vec![0.0; width], vec![0.0; width]],
             meta: meta.clone(),
             layers,
@@ -231,8 +243,13 @@ impl FastPolicy {
         self.mean.len()
     }
 
+    /// The length of the action: the box's dimension, 1 (the index) for a discrete space.
     pub fn action_dim(&self) -> usize {
-        self.action_low.len()
+        if self.discrete {
+            1
+        } else {
+            self.action_low.len()
+        }
     }
 
     /// Writes the deterministic action for one raw observation into `action`.
@@ -273,6 +290,11 @@ impl FastPolicy {
             *xi = ((f64::from(o) - m) / s).clamp(-self.clip, self.clip) as f32;
         }
         let output = run_layers_on_this_cpu(&self.layers, &mut self.scratch, portable);
+        if self.discrete {
+            let width = self.layers.last().map_or(0, |l| l.d_out);
+            action[0] = argmax(&self.scratch[output][..width]) as f32;
+            return Ok(());
+        }
         for (((a, &m), &lo), &hi) in action
             .iter_mut()
             .zip(self.scratch[output].iter())

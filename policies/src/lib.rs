@@ -9,7 +9,8 @@
 //!   allocation-free inference path [`FastPolicy`] ([`fast_mlp`]); the shipped default policies,
 //!   compiled in ([`pretrained`]).
 //! * **Learned policies** — the actor-critic network of docs/training.md, "PPO" ([`network`], a Burn module used
-//!   for training and as the reference forward), the checkpoint format of docs/checkpoint-format.md
+//!   for training and as the reference forward) with its Gaussian and categorical action
+//!   distributions ([`distribution`]), the checkpoint format of docs/checkpoint-format.md
 //!   ([`checkpoint`]), observation normalisation ([`normalization`]) and a loaded Burn-path
 //!   [`Policy`] ([`policy`]).
 //! * **Baselines** behind the same interfaces — the replanner's heuristic and oracle
@@ -20,6 +21,7 @@
 //!   discretisation, DARE and CARE by structure-preserving doubling).
 
 pub mod checkpoint;
+pub mod distribution;
 pub mod fast_mlp;
 pub mod network;
 pub mod normalization;
@@ -30,7 +32,7 @@ pub mod riccati;
 pub mod tracker;
 
 pub use checkpoint::{Checkpoint, CheckpointError, CheckpointMeta, ResidualBase};
-pub use network::{ActorCritic, NetworkConfig};
+pub use network::{ActionDistribution, ActorCritic, NetworkConfig};
 pub use normalization::RunningMeanStd;
 pub use policy::{Policy, PolicyError};
 

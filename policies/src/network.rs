@@ -1,16 +1,19 @@
-//! The actor-critic network of docs/training.md, "PPO" (CleanRL `ppo_continuous_action`), one Burn module used
-//! for training (on an autodiff device) and for inference (on the plain NdArray device).
+//! The actor-critic network of docs/training.md, "PPO" (CleanRL `ppo_continuous_action`, and
+//! `ppo` for discrete actions), one Burn module used for training (on an autodiff device) and for
+//! inference (on the plain NdArray device).
 //!
-//! * Actor: MLP obs → 64 → 64 → action mean, tanh hidden activations.
+//! * Actor: MLP obs → 64 → 64 → action mean (Gaussian) or one logit per choice (categorical),
+//!   tanh hidden activations.
 //! * Critic: a separate MLP of the same shape ending in one value.
-//! * A state-independent log standard deviation, initialised to `log_std_init` (0) and clamped
+//! * Gaussian only: a state-independent log standard deviation, initialised to `log_std_init` (0) and clamped
 //!   to `[log_std_min, log_std_max]` ([−5, 2]) wherever it is used, so σ never underflows.
 //! * Orthogonal initialisation with biases 0: gain √2 for hidden layers, 0.01 for the actor's
 //!   head (near-zero initial means), 1 for the critic's head. The weights are drawn from our own
 //!   seeded RNG, so a seed gives the same network on every machine.
 //!
-//! The policy is the diagonal Gaussian π(a|s) = N(μ(s), diag σ²) of thesis §3.4 (PPO, 3.36);
-//! [`gaussian_log_prob`] and [`gaussian_entropy`] are its closed forms.
+//! The policy is the diagonal Gaussian π(a|s) = N(μ(s), diag σ²) of thesis §3.4 (PPO, 3.36) for a
+//! box action space, the categorical softmax(ℓ(s)) for a discrete one ([`ActionDistribution`]);
+//! their closed forms are in [`crate::distribution`].
 
 use burn::module::{Module, Param, ParamId};
 use burn::nn::Linear;
@@ -21,20 +24,44 @@ use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-/// ln(2π).
-pub const LN_2PI: f32 = 1.837_877_1;
+pub use crate::distribution::{
+    LN_2PI, argmax, categorical_entropy, categorical_log_prob, gaussian_entropy, gaussian_log_prob,
+    one_hot,
+};
+
+/// The distribution the actor's outputs parameterise.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionDistribution {
+    /// N(μ, diag σ²): `action_dim` means and a `log_std` parameter (box action spaces).
+    #[default]
+    Gaussian,
+    /// softmax of `action_dim` logits, one per choice (discrete action spaces); no `log_std`.
+    Categorical,
+}
+
+impl ActionDistribution {
+    pub fn is_gaussian(&self) -> bool {
+        *self == Self::Gaussian
+    }
+}
 
 /// The shape of an actor-critic network.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NetworkConfig {
     pub observation_dim: usize,
+    /// The actor's outputs: the Gaussian's means, or the categorical's logits (one per choice).
     pub action_dim: usize,
     /// Hidden layer widths, shared by actor and critic (CleanRL: [64, 64]).
     pub hidden: Vec<usize>,
+    /// The Gaussian's log σ: initial value and clamp (written, unused, for a categorical one).
     pub log_std_init: f32,
     pub log_std_min: f32,
     pub log_std_max: f32,
+    /// Absent in `policy.json` for the Gaussian (format 1's only distribution).
+    #[serde(default, skip_serializing_if = "ActionDistribution::is_gaussian")]
+    pub distribution: ActionDistribution,
 }
 
 impl NetworkConfig {
@@ -47,7 +74,21 @@ impl NetworkConfig {
             log_std_init: 0.0,
             log_std_min: -5.0,
             log_std_max: 2.0,
+            distribution: ActionDistribution::Gaussian,
         }
+    }
+
+    /// CleanRL's discrete-action network (`ppo.py`): the same MLPs, `n` logits, no σ.
+    pub fn categorical(observation_dim: usize, n: usize) -> Self {
+        Self {
+            distribution: ActionDistribution::Categorical,
+            ..Self::cleanrl(observation_dim, n)
+        }
+    }
+
+    /// Whether the actor's outputs are a categorical's logits.
+    pub fn is_categorical(&self) -> bool {
+        self.distribution == ActionDistribution::Categorical
     }
 
     /// Checks the sizes and bounds.
@@ -96,7 +137,12 @@ impl NetworkConfig {
     /// Number of scalar parameters.
     pub fn parameter_count(&self) -> usize {
         let mlp = |sizes: Vec<usize>| sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum::<usize>();
-        mlp(self.layer_sizes(false)) + mlp(self.layer_sizes(true)) + self.action_dim
+        let log_std = if self.is_categorical() {
+            0
+        } else {
+            self.action_dim
+        };
+        mlp(self.layer_sizes(false)) + mlp(self.layer_sizes(true)) + log_std
     }
 }
 
@@ -143,8 +189,8 @@ pub fn tanh(x: Tensor<2>) -> Tensor<2> {
 pub struct ActorCritic {
     pub actor: Mlp,
     pub critic: Mlp,
-    /// Unclamped log σ, one per action component.
-    pub log_std: Param<Tensor<1>>,
+    /// Unclamped log σ, one per action component; `None` for a categorical policy.
+    pub log_std: Option<Param<Tensor<1>>>,
     log_std_min: f32,
     log_std_max: f32,
 }
@@ -174,14 +220,17 @@ impl ActorCritic {
         };
         let actor = mlp(false, 0.01);
         let critic = mlp(true, 1.0);
-        let log_std = vec![cfg.log_std_init; cfg.action_dim];
+        let log_std = (!cfg.is_categorical()).then(|| {
+            let values = vec![cfg.log_std_init; cfg.action_dim];
+            Param::from_tensor(Tensor::from_data(
+                TensorData::new(values, [cfg.action_dim]),
+                device,
+            ))
+        });
         Ok(Self::with_stable_ids(Self {
             actor,
             critic,
-            log_std: Param::from_tensor(Tensor::from_data(
-                TensorData::new(log_std, [cfg.action_dim]),
-                device,
-            )),
+            log_std,
             log_std_min: cfg.log_std_min,
             log_std_max: cfg.log_std_max,
         }))
@@ -206,24 +255,42 @@ impl ActorCritic {
                 bias.id = id();
             }
         }
-        self.log_std.id = id();
+        if let Some(log_std) = self.log_std.as_mut() {
+            log_std.id = id();
+        }
         self
     }
 
-    /// Assembles a network from its parts (checkpoint loading).
-    pub fn from_parts(cfg: &NetworkConfig, actor: Mlp, critic: Mlp, log_std: Tensor<1>) -> Self {
+    /// Assembles a network from its parts (checkpoint loading): `log_std` for a Gaussian
+    /// policy, `None` for a categorical one.
+    pub fn from_parts(
+        cfg: &NetworkConfig,
+        actor: Mlp,
+        critic: Mlp,
+        log_std: impl Into<Option<Tensor<1>>>,
+    ) -> Self {
         Self::with_stable_ids(Self {
             actor,
             critic,
-            log_std: Param::from_tensor(log_std),
+            log_std: log_std.into().map(Param::from_tensor),
             log_std_min: cfg.log_std_min,
             log_std_max: cfg.log_std_max,
         })
     }
 
-    /// The action means, `[batch, action_dim]`.
+    /// The action means, `[batch, action_dim]` (for a categorical policy: its logits).
     pub fn mean(&self, observations: Tensor<2>) -> Tensor<2> {
         self.actor.forward(observations)
+    }
+
+    /// A categorical policy's logits, `[batch, n]` (the actor's output, as [`Self::mean`]).
+    pub fn logits(&self, observations: Tensor<2>) -> Tensor<2> {
+        self.actor.forward(observations)
+    }
+
+    /// Whether the policy is categorical (it has no σ).
+    pub fn is_categorical(&self) -> bool {
+        self.log_std.is_none()
     }
 
     /// The state values, `[batch]`.
@@ -231,9 +298,10 @@ impl ActorCritic {
         self.critic.forward(observations).squeeze_dim::<1>(1)
     }
 
-    /// log σ clamped to its bounds, `[action_dim]`.
-    pub fn clamped_log_std(&self) -> Tensor<1> {
-        self.log_std.val().clamp(self.log_std_min, self.log_std_max)
+    /// log σ clamped to its bounds, `[action_dim]` (`None` for a categorical policy).
+    pub fn clamped_log_std(&self) -> Option<Tensor<1>> {
+        let log_std = self.log_std.as_ref()?;
+        Some(log_std.val().clamp(self.log_std_min, self.log_std_max))
     }
 }
 
@@ -279,21 +347,6 @@ fn orthogonal(d_in: usize, d_out: usize, gain: f64, rng: &mut StdRng) -> Vec<f32
         }
     }
     w
-}
-
-/// log N(a; μ, diag σ²) summed over action components, `[batch]`:
-/// Σᵢ −½((aᵢ − μᵢ)/σᵢ)² − log σᵢ − ½ ln 2π.
-pub fn gaussian_log_prob(actions: Tensor<2>, mean: Tensor<2>, log_std: Tensor<1>) -> Tensor<1> {
-    let log_std = log_std.unsqueeze::<2>();
-    let z = (actions - mean) / log_std.clone().exp();
-    (z.square().mul_scalar(-0.5) - log_std - 0.5 * LN_2PI)
-        .sum_dim(1)
-        .squeeze_dim::<1>(1)
-}
-
-/// Entropy of the diagonal Gaussian: Σᵢ log σᵢ + ½(1 + ln 2π), a one-element tensor.
-pub fn gaussian_entropy(log_std: Tensor<1>) -> Tensor<1> {
-    (log_std + 0.5 * (1.0 + LN_2PI)).sum()
 }
 
 #[cfg(test)]

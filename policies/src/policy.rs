@@ -1,10 +1,13 @@
 //! A trained policy ready to act: the network on the plain NdArray device plus the frozen
 //! observation normalisation and action bounds from its checkpoint. It acts deterministically
-//! (the Gaussian's mean), clipped to the bounds — what evaluation and deployment use.
+//! (the Gaussian's mean, clipped to the bounds; for a categorical policy the argmax of the
+//! logits, as an index in an `f32`) — what evaluation and deployment use.
 
 use crate::checkpoint::{Checkpoint, CheckpointError, CheckpointMeta};
+use crate::distribution::argmax;
 use crate::network::ActorCritic;
 use burn::tensor::{Device, Tensor, TensorData};
+use knotfly_envs::ActionSpace;
 use std::path::Path;
 
 /// A wrong-sized or non-finite observation.
@@ -53,7 +56,8 @@ impl Policy {
         &self.model
     }
 
-    /// Deterministic actions (clipped means) for a row-major batch of raw observations.
+    /// Deterministic actions (clipped means, or one index per row for a categorical policy) for a
+    /// row-major batch of raw observations.
     pub fn act_batch(&self, observations: &[f32]) -> Result<Vec<f32>, PolicyError> {
         let d = self.meta.env.observation_dim;
         if observations.is_empty() || !observations.len().is_multiple_of(d) {
@@ -75,7 +79,13 @@ impl Policy {
             .into_data()
             .try_to_vec::<f32>()
             .unwrap_or_default();
-        let (low, high) = (&self.meta.env.action_low, &self.meta.env.action_high);
+        let (low, high) = match &self.meta.env.action_space {
+            ActionSpace::Box { low, high } => (low, high),
+            ActionSpace::Discrete { n } => {
+                let indices = actions.chunks_exact((*n).max(1));
+                return Ok(indices.map(|row| argmax(row) as f32).collect());
+            }
+        };
         for row in actions.chunks_exact_mut(low.len().max(1)) {
             for ((a, lo), hi) in row.iter_mut().zip(low).zip(high) {
                 *a = a.clamp(*lo, *hi);

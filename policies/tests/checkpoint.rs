@@ -106,12 +106,7 @@ fn meta(task: &str) -> CheckpointMeta {
         format_version: FORMAT_VERSION,
         task: task.into(),
         preset: Some("default".into()),
-        env: EnvSpec {
-            observation_dim: 3,
-            action_dim: 1,
-            action_low: vec![-2.0],
-            action_high: vec![2.0],
-        },
+        env: EnvSpec::continuous(3, vec![-2.0], vec![2.0]),
         network: cfg,
         observation_normalization: stats,
         training: serde_json::json!({"gamma": 0.95, "learning_rate": 1e-3, "hidden": [64, 64]}),

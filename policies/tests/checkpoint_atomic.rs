@@ -30,12 +30,7 @@ fn scratch(name: &str) -> PathBuf {
 fn checkpoint(seed: u64) -> Checkpoint {
     let network = NetworkConfig::cleanrl(3, 1);
     let model = ActorCritic::new(&network, seed, &device()).unwrap();
-    let env = EnvSpec {
-        observation_dim: 3,
-        action_dim: 1,
-        action_low: vec![-2.0],
-        action_high: vec![2.0],
-    };
+    let env = EnvSpec::continuous(3, vec![-2.0], vec![2.0]);
     let stats = RunningMeanStd::new(3, 10.0);
     let meta = CheckpointMeta {
         steps: seed,

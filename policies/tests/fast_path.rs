@@ -51,12 +51,7 @@ fn random_checkpoint(seed: u64) -> Checkpoint {
     );
     let model = ActorCritic::from_parts(&network, actor, critic, log_std);
     let bound: f32 = rng.random_range(0.5..3.0);
-    let env = EnvSpec {
-        observation_dim: obs_dim,
-        action_dim: act_dim,
-        action_low: vec![-bound; act_dim],
-        action_high: vec![bound; act_dim],
-    };
+    let env = EnvSpec::continuous(obs_dim, vec![-bound; act_dim], vec![bound; act_dim]);
     let meta = CheckpointMeta::new("pendulum", env, network, stats);
     Checkpoint { meta, model }
 }

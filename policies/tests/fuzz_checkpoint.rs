@@ -37,12 +37,7 @@ fn original() -> &'static (String, Vec<u8>) {
         stats.mean = vec![0.1, -0.2, 0.3];
         stats.var = vec![0.5, 1.5, 2.5];
         stats.count = 4096.0;
-        let env = EnvSpec {
-            observation_dim: 3,
-            action_dim: 1,
-            action_low: vec![-2.0],
-            action_high: vec![2.0],
-        };
+        let env = EnvSpec::continuous(3, vec![-2.0], vec![2.0]);
         let meta = CheckpointMeta {
             training: serde_json::json!({"gamma": 0.95, "hidden": [64, 64]}),
             steps: 4096,
@@ -468,9 +463,12 @@ fn check(dir: &Path) -> Result<(), TestCaseError> {
                 let Ok(Ok(action)) = acted else {
                     return Err(TestCaseError::fail(format!("act failed: {acted:?}")));
                 };
-                let (lo, hi) = (&policy.meta.env.action_low, &policy.meta.env.action_high);
+                let (lo, hi) = match &policy.meta.env.action_space {
+                    knotfly_envs::ActionSpace::Box { low, high } => (low.clone(), high.clone()),
+                    knotfly_envs::ActionSpace::Discrete { n } => (vec![0.0], vec![*n as f32 - 1.0]),
+                };
                 prop_assert_eq!(action.len(), lo.len());
-                for ((a, l), h) in action.iter().zip(lo).zip(hi) {
+                for ((a, l), h) in action.iter().zip(&lo).zip(&hi) {
                     prop_assert!(
                         a.is_finite() && l <= a && a <= h,
                         "action {a} outside [{l}, {h}]"

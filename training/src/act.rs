@@ -1,4 +1,5 @@
-//! `eval act`: a checkpoint's deterministic action for one raw observation.
+//! `eval act`: a checkpoint's deterministic action for one raw observation (for a discrete
+//! policy, the index of its choice).
 
 use crate::cli::ActArgs;
 use knotfly_policies::{Checkpoint, CheckpointError, Policy, PolicyError};
@@ -18,8 +19,8 @@ pub enum ActError {
     Observation(#[from] PolicyError),
 }
 
-/// Prints the action as a comma list; says on stderr how a repair or residual policy's action
-/// is used.
+/// Prints the action as a comma list (a discrete policy's: its index); says on stderr how a
+/// discrete, repair or residual policy's action is used.
 pub fn run(args: ActArgs) -> Result<(), ActError> {
     let policy = Checkpoint::load(
         &args.checkpoint,
@@ -37,6 +38,9 @@ pub fn run(args: ActArgs) -> Result<(), ActError> {
     let action = policy.act(&args.obs)?;
     let text: Vec<String> = action.iter().map(|a| a.to_string()).collect();
     println!("{}", text.join(","));
+    if let Some(n) = policy.meta.env.action_space.discrete_n() {
+        eprintln!("eval: a discrete policy: the action is the index of one of {n} choices");
+    }
     if policy.meta.repair {
         eprintln!(
             "eval: a repair policy: a replan flies the action origin where the check accepts it, and asks the policy (observation + repair block) only where it does not"

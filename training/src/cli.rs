@@ -28,16 +28,21 @@ pub enum EvalTask {
     TrackerFloor(TrackerFloorArgs),
     /// Pendulum-v1 episodes under a trained policy's deterministic actions.
     #[command(allow_negative_numbers = true)]
-    Pendulum(PendulumArgs),
-    /// Print a checkpoint's deterministic action for one observation.
+    Pendulum(SanityArgs),
+    /// CartPole-v1 episodes under a trained policy's deterministic actions.
+    #[command(allow_negative_numbers = true)]
+    Cartpole(SanityArgs),
+    /// Print a checkpoint's deterministic action for one observation (for a discrete policy:
+    /// the action's index).
     Act(ActArgs),
     /// Re-evaluate the shipped policies and every baseline and write docs/results.md.
     Report(ReportArgs),
 }
 
+/// `eval pendulum` and `eval cartpole` options.
 #[derive(Debug, clap::Args)]
-pub struct PendulumArgs {
-    /// A checkpoint directory written by `train pendulum`.
+pub struct SanityArgs {
+    /// A checkpoint directory written by `train pendulum` (`train cartpole`).
     #[arg(long)]
     pub checkpoint: PathBuf,
     /// Number of episodes.
@@ -225,7 +230,7 @@ pub struct ReportArgs {
     #[arg(long)]
     pub json_dir: Option<PathBuf>,
     /// Re-run recorded tables that need training, and rewrite their files: a comma list of
-    /// `pendulum-training` (about 20 s on 2 cores).
+    /// `pendulum-training` and `cartpole-training` (about 20 s each on 2 cores).
     #[arg(long, value_enum, value_delimiter = ',')]
     pub rerun: Vec<crate::results::Rerun>,
 }

@@ -3,7 +3,8 @@
 //! `train` and `eval` (docs/cli.md): every argument ([`cli`]), the tasks and their tuned
 //! defaults ([`tasks`]), the training run ([`train`]) with its TensorBoard logging and progress
 //! ([`logging`]). Evaluation is by task, each with its Monte-Carlo runs, report and plot:
-//! [`replanner`], [`tracker`] and [`pendulum`]; [`act`] prints one action of a checkpoint, and
+//! [`replanner`], [`tracker`] and the sanity tasks Pendulum and CartPole ([`sanity`]); [`act`]
+//! prints one action of a checkpoint, and
 //! [`results`] regenerates docs/results.md from all of them.
 
 pub mod act;
@@ -11,9 +12,9 @@ pub mod checks;
 pub mod cli;
 pub mod logging;
 pub mod output;
-pub mod pendulum;
 pub mod replanner;
 pub mod results;
+pub mod sanity;
 pub mod tasks;
 pub mod tracker;
 pub mod train;

@@ -71,6 +71,10 @@ impl RunLog {
             ("time/update_seconds", report.update_seconds),
         ];
         for (tag, value) in scalars {
+            // A categorical policy has no σ (its `std` is NaN): nothing to chart.
+            if tag == "train/std" && value.is_nan() {
+                continue;
+            }
             tb.add_scalar(tag, value as f32, step);
         }
         self.recent_returns

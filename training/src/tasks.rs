@@ -24,8 +24,10 @@ use std::path::{Path, PathBuf};
 /// A trainable task.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Task {
-    /// Gymnasium's Pendulum-v1: the sanity task.
+    /// Gymnasium's Pendulum-v1: the sanity task for continuous actions.
     Pendulum,
+    /// Gymnasium's CartPole-v1: the sanity task for discrete actions (categorical PPO).
+    Cartpole,
     /// Relocate the new control point after knot insertion (thesis ch. 3).
     Replanner,
     /// Command roll and pitch to a Crazyflie following a random trajectory (thesis ch. 4).
@@ -36,8 +38,18 @@ impl Task {
     pub fn name(self) -> &'static str {
         match self {
             Task::Pendulum => "pendulum",
+            Task::Cartpole => "cartpole",
             Task::Replanner => "replanner",
             Task::Tracker => "tracker",
+        }
+    }
+
+    /// The sanity task this is, if it is one.
+    pub fn sanity(self) -> Option<crate::sanity::SanityTask> {
+        match self {
+            Task::Pendulum => Some(crate::sanity::SanityTask::Pendulum),
+            Task::Cartpole => Some(crate::sanity::SanityTask::CartPole),
+            Task::Replanner | Task::Tracker => None,
         }
     }
 
@@ -63,6 +75,28 @@ impl Task {
                     ..PpoConfig::default()
                 },
                 evaluation,
+            ),
+            // RL Zoo's CartPole-v1 PPO (8 envs, n_steps 32, batch 256, 20 epochs, γ 0.98,
+            // λ 0.8, lr 1e-3 annealed, clip 0.2, no entropy bonus, no normalisation).
+            Task::Cartpole => (
+                PpoConfig {
+                    total_steps: 100_000,
+                    num_envs: 8,
+                    num_steps: 32,
+                    num_minibatches: 1,
+                    update_epochs: 20,
+                    learning_rate: 1e-3,
+                    gamma: 0.98,
+                    gae_lambda: 0.8,
+                    clip_vloss: false,
+                    normalize_observations: false,
+                    normalize_rewards: false,
+                    ..PpoConfig::default()
+                },
+                EvaluationConfig {
+                    every_steps: 10_240,
+                    ..evaluation
+                },
             ),
             Task::Replanner => (
                 PpoConfig {
@@ -109,7 +143,7 @@ impl Task {
                 replanner_episodes: EpisodeKind::Repair,
                 ..EnvOptions::default()
             },
-            Task::Pendulum => EnvOptions::default(),
+            Task::Pendulum | Task::Cartpole => EnvOptions::default(),
         };
         TrainConfig {
             ppo,

@@ -2,16 +2,16 @@
 //! evaluation, and the `checkpoints/last` and `checkpoints/best` directories.
 
 use crate::logging::RunLog;
-use crate::pendulum::evaluate_episodes;
 use crate::replanner::eval::{ReplannerAgent, evaluate_replanner};
+use crate::sanity::SanityTask;
 use crate::tasks::{EnvOptions, Task, TrainConfig};
 use crate::tracker::eval::evaluate_tracker;
 use crate::tracker::report::TrackerSummary;
 use knotfly_agents::resume::TrainerState;
 use knotfly_agents::{Ppo, PpoError};
-use knotfly_envs::pendulum::{MAX_EPISODE_STEPS, Pendulum};
 use knotfly_envs::replanner::{EpisodeKind, Outcome, Preset, ReplannerConfig, ReplannerEnv};
 use knotfly_envs::tracker::{TrackerConfig, TrackerEnv, TrackerPreset};
+use knotfly_envs::{CartPole, Pendulum};
 use knotfly_envs::{Env, EnvError};
 use knotfly_policies::tracker::residual::base_controller;
 use knotfly_policies::tracker::{ResidualTrackerEnv, TrainedTracker};
@@ -108,21 +108,8 @@ pub fn tracker_preset(preset: Preset) -> TrackerPreset {
 pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
     run.config.validate()?;
     match run.task {
-        Task::Pendulum => {
-            let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
-                let returns = evaluate_episodes(
-                    || Pendulum::new(0),
-                    policy,
-                    episodes,
-                    seed,
-                    u64::from(MAX_EPISODE_STEPS),
-                )
-                .map_err(|e: EnvError| TrainError::Evaluation(e.to_string()))?;
-                Ok(returns.iter().sum::<f64>() / returns.len().max(1) as f64)
-            };
-            let role = Role::default();
-            train_on(run, || Ok(Pendulum::new(0)), role, "mean_return", &evaluate)
-        }
+        Task::Pendulum => train_sanity(run, SanityTask::Pendulum, || Ok(Pendulum::new(0))),
+        Task::Cartpole => train_sanity(run, SanityTask::CartPole, || Ok(CartPole::new(0))),
         Task::Replanner => {
             let world = replanner_world(run.preset, &run.config.env)?;
             let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
@@ -197,6 +184,21 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
             }
         }
     }
+}
+
+/// Trains a sanity task, scored by the mean return of its held-out episodes.
+fn train_sanity<E: Env>(
+    run: &TrainRun,
+    task: SanityTask,
+    make_env: impl Fn() -> Result<E, TrainError>,
+) -> Result<TrainSummary, TrainError> {
+    let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
+        let returns = task
+            .evaluate(policy, episodes, seed)
+            .map_err(|e: EnvError| TrainError::Evaluation(e.to_string()))?;
+        Ok(returns.iter().sum::<f64>() / returns.len().max(1) as f64)
+    };
+    train_on(run, make_env, Role::default(), "mean_return", &evaluate)
 }
 
 /// Points a held-out episode that left the box costs in [`tracker_score`]: more than any RMS a

@@ -184,12 +184,7 @@ fn next_decision(cfg: &ReplannerConfig, flight: &mut Flight) -> Result<Option<De
 impl Env for ReplannerEnv {
     fn spec(&self) -> EnvSpec {
         let n = self.cfg.action_dim();
-        EnvSpec {
-            observation_dim: self.observation.len(),
-            action_dim: n,
-            action_low: vec![-1.0; n],
-            action_high: vec![1.0; n],
-        }
+        EnvSpec::continuous(self.observation.len(), vec![-1.0; n], vec![1.0; n])
     }
 
     fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<(), EnvError> {

@@ -247,12 +247,11 @@ pub fn reward_term(value: f64, threshold: f64) -> f64 {
 impl Env for TrackerEnv {
     fn spec(&self) -> EnvSpec {
         let a = self.cfg.action_limit as f32;
-        EnvSpec {
-            observation_dim: self.cfg.observation_dim(),
-            action_dim: ACTION_DIM,
-            action_low: vec![-a; ACTION_DIM],
-            action_high: vec![a; ACTION_DIM],
-        }
+        EnvSpec::continuous(
+            self.cfg.observation_dim(),
+            vec![-a; ACTION_DIM],
+            vec![a; ACTION_DIM],
+        )
     }
 
     fn reset(&mut self, seed: Option<u64>, observation: &mut [f32]) -> Result<(), EnvError> {

@@ -46,7 +46,9 @@ fn run(n: usize) {
         let a = Tensor::<2>::from_data(TensorData::new(act.clone(), [n, 2]), &dev);
         let t1 = |v: &Vec<f32>| Tensor::<1>::from_data(TensorData::new(v.clone(), [n]), &dev);
         let (adv, ret, oldv, oldlp) = (t1(&adv), t1(&ret), t1(&oldv), t1(&oldlp));
-        let log_std = model.clamped_log_std();
+        let log_std = model
+            .clamped_log_std()
+            .expect("the Gaussian network built above has log σ");
         let lp = gaussian_log_prob(a, model.mean(o.clone()), log_std.clone());
         let v = model.value(o);
         let ratio = (lp - oldlp).exp();

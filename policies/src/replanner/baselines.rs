@@ -260,7 +260,7 @@ impl Relocator for Oracle {
 /// origin, and sees the repair block after the observation ([`repair_observation`]).
 impl Relocator for crate::Policy {
     fn relocate(&mut self, decision: &Decision, observation: &[f32]) -> Vec<f32> {
-        let (repair, action_dim) = (self.meta.repair, self.meta.env.action_dim);
+        let (repair, action_dim) = (self.meta.repair, self.meta.env.action_dim());
         trained_action(decision, observation, repair, action_dim, |o| self.act(o))
     }
 

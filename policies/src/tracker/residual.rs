@@ -184,12 +184,11 @@ impl ResidualTrackerEnv {
 
 impl Env for ResidualTrackerEnv {
     fn spec(&self) -> EnvSpec {
-        EnvSpec {
-            observation_dim: residual_observation_dim(self.env.config()),
-            action_dim: ACTION_DIM,
-            action_low: vec![-1.0; ACTION_DIM],
-            action_high: vec![1.0; ACTION_DIM],
-        }
+        EnvSpec::continuous(
+            residual_observation_dim(self.env.config()),
+            vec![-1.0; ACTION_DIM],
+            vec![1.0; ACTION_DIM],
+        )
     }
 
     fn reset(&mut self, seed: Option<u64>, observation: &mut [f32]) -> Result<(), EnvError> {

@@ -44,12 +44,11 @@ pub fn patterned_checkpoint(
         mlp(network.layer_sizes(true), 0.1),
         log_std,
     );
-    let env = EnvSpec {
+    let env = EnvSpec::continuous(
         observation_dim,
-        action_dim,
-        action_low: vec![-1.0; action_dim],
-        action_high: vec![1.0; action_dim],
-    };
+        vec![-1.0; action_dim],
+        vec![1.0; action_dim],
+    );
     let stats = RunningMeanStd::new(observation_dim, 10.0);
     let meta = CheckpointMeta::new(task, env, network, stats);
     Checkpoint { meta, model }

@@ -3,7 +3,8 @@
 
 use clap::Parser;
 use knotfly_training::cli::{EvalCli, EvalTask};
-use knotfly_training::{act, pendulum, replanner, results, tracker};
+use knotfly_training::sanity::{self, SanityTask};
+use knotfly_training::{act, replanner, results, tracker};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -16,7 +17,12 @@ fn main() -> ExitCode {
         EvalTask::TrackerFloor(args) => {
             tracker::floor::run(args).map_err(|e| (e.exit_code(), e.to_string()))
         }
-        EvalTask::Pendulum(args) => pendulum::run(args).map_err(|e| (e.exit_code(), e.to_string())),
+        EvalTask::Pendulum(args) => {
+            sanity::run(SanityTask::Pendulum, args).map_err(|e| (e.exit_code(), e.to_string()))
+        }
+        EvalTask::Cartpole(args) => {
+            sanity::run(SanityTask::CartPole, args).map_err(|e| (e.exit_code(), e.to_string()))
+        }
         EvalTask::Act(args) => act::run(args).map_err(|e| (2, e.to_string())),
         EvalTask::Report(args) => results::run(args).map_err(|e| (e.exit_code(), e.to_string())),
     };

@@ -4,10 +4,9 @@
 use super::tables::markdown;
 use super::{Provenance, ResultsError};
 use crate::output::write_file;
-use crate::pendulum::{PendulumSummary, evaluate_episodes};
+use crate::sanity::{SanitySummary, SanityTask};
 use crate::tasks::Task;
 use crate::train::{TrainRun, train};
-use knotfly_envs::pendulum::{MAX_EPISODE_STEPS, Pendulum};
 use knotfly_envs::replanner::Preset;
 use knotfly_policies::Policy;
 use std::path::{Path, PathBuf};
@@ -18,42 +17,61 @@ pub enum Rerun {
     /// `train pendulum` on its defaults (seed 1), then 100 held-out episodes of its best
     /// checkpoint: the return, the wall time and the learning curve.
     PendulumTraining,
+    /// The same for `train cartpole`.
+    CartpoleTraining,
 }
 
 impl Rerun {
+    /// The table's name (`--rerun` value).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::PendulumTraining => "pendulum-training",
+            Self::CartpoleTraining => "cartpole-training",
+        }
+    }
+
     /// The file it rewrites in the recorded folder.
     pub fn file_name(self) -> &'static str {
         match self {
             Self::PendulumTraining => "pendulum-training.md",
+            Self::CartpoleTraining => "cartpole-training.md",
+        }
+    }
+
+    /// The task it trains.
+    fn task(self) -> Task {
+        match self {
+            Self::PendulumTraining => Task::Pendulum,
+            Self::CartpoleTraining => Task::Cartpole,
         }
     }
 
     /// Re-runs the table and rewrites its file in `recorded`.
     pub fn run(self, provenance: &Provenance, recorded: &Path) -> Result<(), ResultsError> {
-        let text = match self {
-            Self::PendulumTraining => pendulum_training(provenance)?,
-        };
+        let text = sanity_training(self, provenance)?;
         write_file(&recorded.join(self.file_name()), &text)?;
         Ok(())
     }
 }
 
-fn rerun_error(message: impl std::fmt::Display) -> ResultsError {
-    ResultsError::Rerun {
-        table: "pendulum-training",
-        message: message.to_string(),
-    }
-}
-
-fn pendulum_training(provenance: &Provenance) -> Result<String, ResultsError> {
-    let out = PathBuf::from("target/results-rerun/pendulum");
+/// `train <task>` on its defaults, then 100 episodes (seed 1) of the best checkpoint.
+fn sanity_training(rerun: Rerun, provenance: &Provenance) -> Result<String, ResultsError> {
+    let rerun_error = |message: String| ResultsError::Rerun {
+        table: rerun.name(),
+        message,
+    };
+    let task = rerun.task();
+    let sanity = task
+        .sanity()
+        .ok_or_else(|| rerun_error(format!("{} is no sanity task", task.name())))?;
+    let out = PathBuf::from("target/results-rerun").join(task.name());
     if out.exists() {
-        std::fs::remove_dir_all(&out).map_err(rerun_error)?;
+        std::fs::remove_dir_all(&out).map_err(|e| rerun_error(e.to_string()))?;
     }
     let run = TrainRun {
-        task: Task::Pendulum,
+        task,
         preset: Preset::Default,
-        config: Task::Pendulum.default_config(Preset::Default),
+        config: task.default_config(Preset::Default),
         out: out.clone(),
         resume: None,
         stop_after: None,
@@ -62,21 +80,18 @@ fn pendulum_training(provenance: &Provenance) -> Result<String, ResultsError> {
     // All Burn work runs inside one rayon pool, as `train` runs it.
     let pool = rayon::ThreadPoolBuilder::new()
         .build()
-        .map_err(rerun_error)?;
-    let summary = pool.install(|| train(&run)).map_err(rerun_error)?;
-    let policy =
-        Policy::load(&summary.checkpoints.join("best"), "pendulum").map_err(rerun_error)?;
-    let returns = evaluate_episodes(
-        || Pendulum::new(0),
-        &policy,
-        100,
-        1,
-        u64::from(MAX_EPISODE_STEPS),
-    )
-    .map_err(rerun_error)?;
-    let eval = PendulumSummary::new("checkpoint", 1, &returns);
+        .map_err(|e| rerun_error(e.to_string()))?;
+    let summary = pool
+        .install(|| train(&run))
+        .map_err(|e| rerun_error(e.to_string()))?;
+    let policy = Policy::load(&summary.checkpoints.join("best"), task.name())
+        .map_err(|e| rerun_error(e.to_string()))?;
+    let returns = sanity
+        .evaluate(&policy, 100, 1)
+        .map_err(|e| rerun_error(e.to_string()))?;
+    let eval = SanitySummary::new(sanity, "checkpoint", 1, &returns);
     let curve_path = out.join("evaluations.csv");
-    let curve = std::fs::read_to_string(&curve_path).map_err(rerun_error)?;
+    let curve = std::fs::read_to_string(&curve_path).map_err(|e| rerun_error(e.to_string()))?;
     let points: Vec<String> = curve
         .lines()
         .filter_map(|line| {
@@ -106,16 +121,31 @@ fn pendulum_training(provenance: &Provenance) -> Result<String, ResultsError> {
             ],
         ],
     );
+    let (name, kind) = (
+        task.name(),
+        match sanity {
+            SanityTask::Pendulum => "PPO's sanity task",
+            SanityTask::CartPole => "PPO's sanity task for discrete actions (a categorical policy)",
+        },
+    );
     Ok(format!(
-        "## Pendulum-v1: training on the shipped defaults\n\n\
-         Recorded at commit `{}` ({}), {}-core machine: `cargo run --release --bin eval -- report --rerun pendulum-training` \
-         (the same as `cargo run --release --bin train -- pendulum --seed 1`, then `eval pendulum --checkpoint <run>/checkpoints/best --episodes 100`)\n\n\
-         PPO's sanity task; the bar is a mean return of at least −200.\n\n\
+        "## {}: training on the shipped defaults\n\n\
+         Recorded at commit `{}` ({}), {}-core machine: `cargo run --release --bin eval -- report --rerun {}` \
+         (the same as `cargo run --release --bin train -- {name} --seed 1`, then `eval {name} --checkpoint <run>/checkpoints/best --episodes 100`)\n\n\
+         {kind}; the bar is a mean return of at least {}.\n\n\
          {table}\n\
          Learning curve (steps → mean return on 100 held-out episodes): {}.\n",
+        sanity.gymnasium_id(),
         provenance.commit,
         provenance.date,
         provenance.cores,
+        rerun.name(),
+        bar(sanity.bar()),
         points.join(" · ")
     ))
+}
+
+/// A bar as the recorded tables write it (a true minus sign).
+fn bar(value: f64) -> String {
+    format!("{value}").replace('-', "−")
 }

@@ -1,0 +1,170 @@
+//! The policy's distribution in PPO: how a rollout draws actions from the actor's outputs, and how
+//! an update scores the stored actions again (log-probability and entropy, differentiable).
+//!
+//! * **Gaussian** (box action spaces; CleanRL `ppo_continuous_action.py`): a = μ + σ·z with
+//!   z ~ N(0, 1) drawn per component, stored unclipped; entropy Σᵢ log σᵢ + ½(1 + ln 2π).
+//! * **Categorical** (discrete action spaces; CleanRL `ppo.py`, `Categorical(logits=…)`): the
+//!   index is drawn by inverting the CDF of softmax(ℓ) at one u ~ U[0, 1) per environment, and
+//!   stored as an `f32`; the entropy term is the minibatch mean of −Σₖ πₖ log πₖ.
+//!
+//! Both draw from the update's generator in environment order, so the actions do not depend on
+//! the thread count. The log-probabilities a rollout stores and the ones an update recomputes are
+//! the same Burn functions ([`knotfly_policies::distribution`]), so the first minibatch's ratio
+//! is exactly 1.
+
+use burn::tensor::{Device, Tensor, TensorData};
+use knotfly_policies::ActorCritic;
+use knotfly_policies::distribution::{
+    categorical_entropy, categorical_log_prob, gaussian_entropy, gaussian_log_prob, one_hot,
+};
+use rand::Rng;
+use rand::rngs::StdRng;
+use rand_distr::{Distribution, StandardNormal};
+
+/// Draws a rollout's actions from a frozen policy.
+pub enum Sampler {
+    Gaussian {
+        /// σ per action component.
+        std: Vec<f32>,
+        /// Clamped log σ.
+        log_std: Tensor<1>,
+    },
+    Categorical,
+}
+
+impl Sampler {
+    /// The sampler of `policy`'s distribution (σ read once per rollout).
+    pub fn new(policy: &ActorCritic) -> Self {
+        match policy.clamped_log_std() {
+            Some(log_std) => {
+                let std = log_std
+                    .clone()
+                    .exp()
+                    .into_data()
+                    .try_to_vec::<f32>()
+                    .unwrap_or_default();
+                Self::Gaussian { std, log_std }
+            }
+            None => Self::Categorical,
+        }
+    }
+
+    /// Actions (row-major, `action_dim` per row: the box's dimension, or 1 index) and their
+    /// log-probabilities for the actor's outputs `head` (`[rows, outputs]`: means or logits).
+    pub fn sample(
+        &self,
+        head: Tensor<2>,
+        rng: &mut StdRng,
+        device: &Device,
+    ) -> (Vec<f32>, Vec<f32>) {
+        let [rows, width] = head.dims();
+        let outputs = to_vec(head.clone());
+        match self {
+            Self::Gaussian { std, log_std } => {
+                let actions: Vec<f32> = outputs
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &m)| {
+                        let noise: f32 = StandardNormal.sample(rng);
+                        m + std[k % width] * noise
+                    })
+                    .collect();
+                let action_tensor =
+                    Tensor::<2>::from_data(TensorData::new(actions.clone(), [rows, width]), device);
+                let log_probs = to_vec(gaussian_log_prob(action_tensor, head, log_std.clone()));
+                (actions, log_probs)
+            }
+            Self::Categorical => {
+                let actions: Vec<f32> = outputs
+                    .chunks_exact(width.max(1))
+                    .map(|logits| inverse_cdf(logits, rng.random::<f64>()) as f32)
+                    .collect();
+                let mask = one_hot(&actions, width, device);
+                (actions, to_vec(categorical_log_prob(head, mask)))
+            }
+        }
+    }
+}
+
+/// The index k of softmax(`logits`) with CDF(k − 1) ≤ u < CDF(k), in f64 (the last index with
+/// a positive probability when rounding leaves u above the total).
+pub fn inverse_cdf(logits: &[f32], u: f64) -> usize {
+    let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let weights: Vec<f64> = logits
+        .iter()
+        .map(|&l| (f64::from(l) - f64::from(max)).exp())
+        .collect();
+    let target = u * weights.iter().sum::<f64>();
+    let mut cumulative = 0.0;
+    let mut last_positive = 0;
+    for (k, &w) in weights.iter().enumerate() {
+        if w > 0.0 {
+            last_positive = k;
+        }
+        cumulative += w;
+        if target < cumulative {
+            return k;
+        }
+    }
+    last_positive
+}
+
+/// An update's view of the policy on a minibatch: the stored actions' new log-probabilities,
+/// and what the entropy term needs.
+pub struct Scored {
+    pub log_probs: Tensor<1>,
+    entropy_of: EntropyOf,
+}
+
+enum EntropyOf {
+    Gaussian(Tensor<1>),
+    Categorical(Tensor<2>),
+}
+
+impl Scored {
+    /// log π(a|s) of the minibatch's `actions` (`rows × action_dim`, as the rollout stored them)
+    /// under `model` (on the autodiff device).
+    pub fn new(
+        model: &ActorCritic,
+        observations: Tensor<2>,
+        actions: Vec<f32>,
+        device: &Device,
+    ) -> Self {
+        let rows = observations.dims()[0];
+        match model.clamped_log_std() {
+            Some(log_std) => {
+                let width = actions.len() / rows.max(1);
+                let actions =
+                    Tensor::<2>::from_data(TensorData::new(actions, [rows, width]), device);
+                let log_probs =
+                    gaussian_log_prob(actions, model.mean(observations), log_std.clone());
+                Self {
+                    log_probs,
+                    entropy_of: EntropyOf::Gaussian(log_std),
+                }
+            }
+            None => {
+                let logits = model.logits(observations);
+                let n = logits.dims()[1];
+                let mask = one_hot(&actions, n, device);
+                Self {
+                    log_probs: categorical_log_prob(logits.clone(), mask),
+                    entropy_of: EntropyOf::Categorical(logits),
+                }
+            }
+        }
+    }
+
+    /// The entropy term (one element): the Gaussian's (state-independent), or the mean of the
+    /// categorical's over the minibatch.
+    pub fn entropy(self) -> Tensor<1> {
+        match self.entropy_of {
+            EntropyOf::Gaussian(log_std) => gaussian_entropy(log_std),
+            EntropyOf::Categorical(logits) => categorical_entropy(logits).mean(),
+        }
+    }
+}
+
+fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data().try_to_vec::<f32>().unwrap_or_default()
+}
