@@ -1,6 +1,6 @@
 //! Determinism across thread counts (docs/training.md, "Environments"): the same seed and configuration
 //! give bit-identical checkpoints whether `train` runs with `RAYON_NUM_THREADS=1` or `=2`, for
-//! every task. Each run is a separate `train` process, as a user would start it.
+//! every task (CartPole checks the categorical sampling). Each run is a separate `train` process, as a user would start it.
 //!
 //! Compared byte for byte: `policy.safetensors` and `policy.json` of `checkpoints/last` and
 //! `checkpoints/best` (policy.json has no wall-clock field), and `trainer.json` except
@@ -164,4 +164,19 @@ every_steps = 1024
 episodes = 4
 ";
     check("tracker", config, 4096);
+}
+
+#[test]
+fn cartpole_is_bit_identical_with_1_and_2_threads() {
+    let config = "\
+[ppo]
+num_envs = 8
+num_steps = 32
+num_minibatches = 2
+update_epochs = 4
+[evaluation]
+every_steps = 512
+episodes = 4
+";
+    check("cartpole", config, 2048);
 }
