@@ -26,8 +26,8 @@ pub enum Sampler {
     Gaussian {
         /// σ per action component.
         std: Vec<f32>,
-        /// Clamped log σ.
-        log_std: Tensor<1>,
+        /// Clamped log σ (boxed: a tensor handle is large beside the empty categorical variant).
+        log_std: Box<Tensor<1>>,
     },
     Categorical,
 }
@@ -43,7 +43,10 @@ impl Sampler {
                     .into_data()
                     .try_to_vec::<f32>()
                     .unwrap_or_default();
-                Self::Gaussian { std, log_std }
+                Self::Gaussian {
+                    std,
+                    log_std: Box::new(log_std),
+                }
             }
             None => Self::Categorical,
         }
@@ -71,7 +74,7 @@ impl Sampler {
                     .collect();
                 let action_tensor =
                     Tensor::<2>::from_data(TensorData::new(actions.clone(), [rows, width]), device);
-                let log_probs = to_vec(gaussian_log_prob(action_tensor, head, log_std.clone()));
+                let log_probs = to_vec(gaussian_log_prob(action_tensor, head, (**log_std).clone()));
                 (actions, log_probs)
             }
             Self::Categorical => {

@@ -151,6 +151,9 @@ fn a_categorical_checkpoint_round_trips_and_both_paths_agree() {
     }
 }
 
+/// One edit of a `policy.json` value.
+type Edit = Box<dyn Fn(&mut serde_json::Value)>;
+
 /// The `policy.json` of a categorical checkpoint with one edit.
 fn edited(edit: impl Fn(&mut serde_json::Value)) -> String {
     let checkpoint = categorical_checkpoint(4, 2);
@@ -168,7 +171,7 @@ fn invalid_field(text: &str) -> (String, String) {
 
 #[test]
 fn bad_action_spaces_name_the_field() {
-    let cases: [(&str, Box<dyn Fn(&mut serde_json::Value)>); 6] = [
+    let cases: [(&str, Edit); 6] = [
         (
             "env.action_space.n",
             Box::new(|v| v["env"]["action_space"]["n"] = 0.into()),
@@ -211,7 +214,7 @@ fn bad_action_spaces_name_the_field() {
         (
             Box::new(|v: &mut serde_json::Value| {
                 v["env"]["action_space"]["type"] = "multi_discrete".into()
-            }) as Box<dyn Fn(&mut serde_json::Value)>,
+            }) as Edit,
             "multi_discrete",
         ),
         (

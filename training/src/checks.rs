@@ -10,7 +10,8 @@ use knotfly_policies::Policy;
 )]
 pub struct DimensionMismatch {
     pub checkpoint_observation: usize,
-    /// The checkpoint's action space, in words (`2 dimensions`, `2 discrete choices`).
+    /// The checkpoint's action space, in words (`a 2-dimensional box`, `a discrete space of 2
+    /// choices`).
     pub checkpoint_action: String,
     pub world_observation: usize,
     pub world_action: String,
@@ -19,8 +20,8 @@ pub struct DimensionMismatch {
 /// An action space in words.
 pub fn describe(space: &ActionSpace) -> String {
     match space {
-        ActionSpace::Box { low, .. } => format!("{} dimensions", low.len()),
-        ActionSpace::Discrete { n } => format!("{n} discrete choices"),
+        ActionSpace::Box { low, .. } => format!("a {}-dimensional box", low.len()),
+        ActionSpace::Discrete { n } => format!("a discrete space of {n} choices"),
     }
 }
 

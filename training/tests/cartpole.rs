@@ -167,7 +167,10 @@ fn bad_checkpoints_exit_with_2() {
     );
     refused(
         &["pendulum", "--checkpoint", &renamed],
-        &["2 discrete choices"],
+        &[
+            "acts in a discrete space of 2 choices",
+            "acts in a 1-dimensional box",
+        ],
     );
     let best_str = best.to_str().unwrap();
     refused(
