@@ -2,7 +2,8 @@
 //! checkpoints (weights, statistics and trainer state), also when N falls in the middle of the
 //! environments' episodes. `optimizer.bpk` is not compared byte for byte — Burn writes its
 //! parameter states in hash-map order — but the weights after N further Adam steps can only be
-//! bit-identical if the restored moments and step counts are. A resumed residual tracker keeps the
+//! bit-identical if the restored moments and step counts are; likewise for a categorical policy
+//! (CartPole). A resumed residual tracker keeps the
 //! base controller its checkpoint names, whatever the resuming config says.
 
 use knotfly_envs::replanner::Preset;
@@ -52,25 +53,26 @@ fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
         .collect()
 }
 
-#[test]
-fn stop_and_resume_equals_one_run() {
+/// "Train 2N steps" and "train N, stop, resume to 2N" (`make` builds the 2N-step run) write
+/// the same `checkpoints/last`.
+fn assert_resume_is_exact(name: &str, make: impl Fn(PathBuf) -> TrainRun + Send + Sync, n: u64) {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
         .build()
         .unwrap();
     pool.install(|| {
-        let straight = scratch("straight");
-        train(&small_run(straight.clone())).unwrap();
+        let straight = scratch(&format!("{name}-straight"));
+        train(&make(straight.clone())).unwrap();
 
-        let split = scratch("split");
-        let mut first = small_run(split.clone());
-        first.stop_after = Some(1280);
+        let split = scratch(&format!("{name}-split"));
+        let mut first = make(split.clone());
+        first.stop_after = Some(n);
         let summary = train(&first).unwrap();
-        assert_eq!(summary.steps, 1280);
-        let mut second = small_run(split.clone());
+        assert_eq!(summary.steps, n);
+        let mut second = make(split.clone());
         second.resume = Some(split.join("checkpoints/last"));
         let summary = train(&second).unwrap();
-        assert_eq!(summary.steps, 2560);
+        assert_eq!(summary.steps, 2 * n);
 
         let a = files(&straight.join("checkpoints/last"));
         let b = files(&split.join("checkpoints/last"));
@@ -91,6 +93,18 @@ fn stop_and_resume_equals_one_run() {
         let _ = std::fs::remove_dir_all(&straight);
         let _ = std::fs::remove_dir_all(&split);
     });
+}
+
+#[test]
+fn stop_and_resume_equals_one_run() {
+    assert_resume_is_exact("pendulum", small_run, 1280);
+}
+
+/// The same for a categorical policy (CartPole's episodes end and restart within each half).
+#[test]
+fn a_categorical_run_resumes_exactly() {
+    let make = |out| short_run(Task::Cartpole, out, 4, 2, 1280);
+    assert_resume_is_exact("cartpole", make, 1280);
 }
 
 /// A short residual tracker run on base controller `base`.
