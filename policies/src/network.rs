@@ -5,8 +5,9 @@
 //! * Actor: MLP obs → 64 → 64 → action mean (Gaussian) or one logit per choice (categorical),
 //!   tanh hidden activations.
 //! * Critic: a separate MLP of the same shape ending in one value.
-//! * Gaussian only: a state-independent log standard deviation, initialised to `log_std_init` (0) and clamped
-//!   to `[log_std_min, log_std_max]` ([−5, 2]) wherever it is used, so σ never underflows.
+//! * Gaussian only: a state-independent log standard deviation, initialised to `log_std_init`
+//!   (0) and clamped to `[log_std_min, log_std_max]` ([−5, 2]) wherever it is used, so σ never
+//!   underflows.
 //! * Orthogonal initialisation with biases 0: gain √2 for hidden layers, 0.01 for the actor's
 //!   head (near-zero initial means), 1 for the critic's head. The weights are drawn from our own
 //!   seeded RNG, so a seed gives the same network on every machine.

@@ -1,6 +1,7 @@
 //! Determinism across thread counts (docs/training.md, "Environments"): the same seed and configuration
 //! give bit-identical checkpoints whether `train` runs with `RAYON_NUM_THREADS=1` or `=2`, for
-//! every task (CartPole checks the categorical sampling). Each run is a separate `train` process, as a user would start it.
+//! every task (CartPole checks the categorical sampling). Each run is a separate `train`
+//! process, as a user would start it.
 //!
 //! Compared byte for byte: `policy.safetensors` and `policy.json` of `checkpoints/last` and
 //! `checkpoints/best` (policy.json has no wall-clock field), and `trainer.json` except
