@@ -49,12 +49,11 @@ impl SizedEnv {
 
 impl Env for SizedEnv {
     fn spec(&self) -> EnvSpec {
-        EnvSpec {
-            observation_dim: self.observation_dim,
-            action_dim: self.action_dim,
-            action_low: vec![-1.0; self.action_dim],
-            action_high: vec![1.0; self.action_dim],
-        }
+        EnvSpec::continuous(
+            self.observation_dim,
+            vec![-1.0; self.action_dim],
+            vec![1.0; self.action_dim],
+        )
     }
 
     fn reset(&mut self, seed: Option<u64>, observation: &mut [f32]) -> Result<(), EnvError> {
