@@ -121,10 +121,10 @@ pub struct Ppo<E: Env> {
     repair: bool,
 }
 
-/// The training device: NdArray with autodiff.
-#[allow(deprecated)]
+/// The training device: the inference device (NdArray, or `flex` with the `flex` feature) with
+/// autodiff.
 pub fn training_device() -> Device {
-    Device::ndarray().autodiff()
+    knotfly_policies::policy::inference_device().autodiff()
 }
 
 impl<E: Env> Ppo<E> {

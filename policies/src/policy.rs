@@ -29,9 +29,13 @@ pub struct Policy {
     device: Device,
 }
 
-/// The CPU inference device (Burn's NdArray backend).
+/// The CPU inference device: Burn's NdArray backend, or its `flex` backend with the `flex`
+/// feature (the measurement in docs/performance.md, "flex against NdArray").
 #[allow(deprecated)]
 pub fn inference_device() -> Device {
+    #[cfg(feature = "flex")]
+    return Device::flex();
+    #[cfg(not(feature = "flex"))]
     Device::ndarray()
 }
 
