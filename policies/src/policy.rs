@@ -29,14 +29,18 @@ pub struct Policy {
     device: Device,
 }
 
-/// The CPU inference device: Burn's NdArray backend, or its `flex` backend with the `flex`
-/// feature (the measurement in docs/performance.md, "flex against NdArray").
+/// The CPU inference device: Burn's NdArray backend (with the `flex` feature, its `flex` backend:
+/// the measurement in docs/performance.md, "flex against NdArray").
+#[cfg(not(feature = "flex"))]
 #[allow(deprecated)]
 pub fn inference_device() -> Device {
-    #[cfg(feature = "flex")]
-    return Device::flex();
-    #[cfg(not(feature = "flex"))]
     Device::ndarray()
+}
+
+/// The CPU inference device: Burn's `flex` backend (the `flex` feature).
+#[cfg(feature = "flex")]
+pub fn inference_device() -> Device {
+    Device::flex()
 }
 
 impl Policy {
