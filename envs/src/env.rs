@@ -1,11 +1,11 @@
 //! The environment interface every knotfly task implements, and the PPO engine vectorises.
 //!
-//! It is shaped so an adapter maps it onto burn-rl's `Environment` (`reset`, `step` →
-//! `{ next_state, reward, done, truncated }`): [`Env::step`] writes the next observation and
-//! returns reward, `terminated` (burn-rl's `done`) and `truncated` apart, because PPO bootstraps
-//! truncated episodes with V(final observation) and not terminated ones. Unlike burn-rl, reset
-//! takes a seed and observations are written into caller-owned slices, so N environments can
-//! share one contiguous buffer and results never depend on thread scheduling.
+//! [`Env::step`] writes the next observation and returns the reward with `terminated` and
+//! `truncated` apart, because PPO bootstraps truncated episodes with V(final observation) and not
+//! terminated ones. Reset takes a seed and observations are written into caller-owned slices, so
+//! N environments can share one contiguous buffer and results never depend on thread scheduling.
+//! (burn-rl's `Environment` has the same reset/step shape but neither the seed nor the buffers;
+//! knotfly ships no adapter to it.)
 
 use serde::{Deserialize, Serialize};
 
