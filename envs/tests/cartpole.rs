@@ -14,6 +14,9 @@
 //! and in the state to a few ulps while the pole falls, but the upright pole's instability grows
 //! an ulp to ≈ 1.5e-5 over 400–500 balanced steps. Each test states its bound.
 
+mod common;
+
+use common::floats;
 use knotfly_envs::cartpole::{
     ACTIONS, CartPole, MAX_EPISODE_STEPS, RESET_BOUND, THETA_THRESHOLD, X_THRESHOLD,
 };
@@ -21,20 +24,7 @@ use knotfly_envs::{ActionSpace, Env, EnvError, VecEnv};
 use serde_json::Value;
 
 fn fixture() -> Value {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/fixtures/cartpole_gymnasium.json"
-    );
-    let text = std::fs::read_to_string(path).expect("read the Gymnasium fixture");
-    serde_json::from_str(&text).expect("parse the Gymnasium fixture")
-}
-
-fn floats(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .expect("array")
-        .iter()
-        .map(|x| x.as_f64().expect("number"))
-        .collect()
+    common::gymnasium_fixture("cartpole_gymnasium.json")
 }
 
 fn state(v: &Value) -> [f64; 4] {

@@ -12,6 +12,9 @@
 //! differs by up to ~1.2e-8 in θ̇ when 3·u is not exact in float32; the observations are float32
 //! in both (one ulp is 9.5e-7 at |θ̇| = 8). Each test states its bound and why.
 
+mod common;
+
+use common::floats;
 use knotfly_envs::pendulum::{MAX_EPISODE_STEPS, Pendulum, angle_normalize};
 use knotfly_envs::{Env, EnvError, VecEnv};
 use serde_json::Value;
@@ -19,20 +22,7 @@ use serde_json::Value;
 const TOLERANCE: f64 = 1e-6;
 
 fn fixture() -> Value {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/fixtures/pendulum_gymnasium.json"
-    );
-    let text = std::fs::read_to_string(path).expect("read the Gymnasium fixture");
-    serde_json::from_str(&text).expect("parse the Gymnasium fixture")
-}
-
-fn floats(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .expect("array")
-        .iter()
-        .map(|x| x.as_f64().expect("number"))
-        .collect()
+    common::gymnasium_fixture("pendulum_gymnasium.json")
 }
 
 fn bools(v: &Value) -> Vec<bool> {
