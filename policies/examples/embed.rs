@@ -7,12 +7,10 @@
 //! Use `Replanner::load(dir)` / `Tracker::load(dir)` for a checkpoint of your own, and
 //! `Replanner::heuristic(preset)`, `Tracker::lqr()` for the baselines behind the same calls.
 
-use knotfly_envs::bspline::{BSpline, Point, Trajectory};
-use knotfly_envs::forest::Obstacle;
-use knotfly_envs::replanner::ReplanOutcome;
-use knotfly_envs::tracker::{RigidBodyState, TrackerTrajectory};
-use knotfly_policies::{Replanner, Tracker};
-use nalgebra::Vector3;
+use knotfly_policies::{
+    BSpline, Obstacle, Point, ReplanOutcome, Replanner, RigidBodyState, Tracker, TrackerTrajectory,
+    Trajectory, Vector3,
+};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {

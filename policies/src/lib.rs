@@ -44,3 +44,11 @@ pub use tracker::{
     ControllerError, ControllerInput, FlatnessConfig, FlatnessController, Tracker,
     TrackerController, TrackerError,
 };
+
+// The world types an embedder passes to and gets from `Replanner` and `Tracker`, so that one
+// dependency line is enough.
+pub use knotfly_envs::bspline::{BSpline, Point, Trajectory};
+pub use knotfly_envs::forest::Obstacle;
+pub use knotfly_envs::replanner::ReplanOutcome;
+pub use knotfly_envs::tracker::{RigidBodyState, TrackerTrajectory};
+pub use nalgebra::Vector3;
