@@ -8,8 +8,9 @@ use knotfly_envs::flatness::GRAVITY;
 use knotfly_envs::tracker::observation::scale;
 use knotfly_envs::tracker::trajectories::random_trajectory;
 use knotfly_envs::tracker::{
-    DEFAULT_MARGIN, DEFAULT_OBSERVATION_DIM, FlightEnvelope, OBSERVATION_DIM, PREVIEW_HORIZONS,
-    RigidBodyState, TrackerConfig, TrackerEnv, TrackerPreset, TrackerTrajectory,
+    DEFAULT_MARGIN, DEFAULT_OBSERVATION_DIM, DEFAULT_WALL_CLEARANCE, FlightEnvelope,
+    OBSERVATION_DIM, PREVIEW_HORIZONS, RigidBodyState, TrackerConfig, TrackerEnv, TrackerPreset,
+    TrackerTrajectory,
 };
 use nalgebra::Vector3;
 use rand::rngs::StdRng;
@@ -63,12 +64,14 @@ fn the_default_generator_respects_the_tilt_capped_envelope() {
     );
 }
 
-/// Same control points (same seed), longer durations: the cap only slows the thesis's curves.
+/// Same control points (same seed) moved by the wall clearance, longer durations: the cap only
+/// slows the thesis's curves, and the centring only moves them away from the walls.
 #[test]
-fn default_trajectories_are_the_thesis_curves_slowed_down() {
+fn default_trajectories_are_the_thesis_curves_moved_and_slowed_down() {
     let thesis = TrackerConfig::thesis();
     let default = TrackerConfig::default_preset();
     let envelope = FlightEnvelope::of(&thesis.vehicle);
+    let shift = Point::new(DEFAULT_WALL_CLEARANCE, DEFAULT_WALL_CLEARANCE);
     let mut total = [0.0; 2];
     for seed in 0..100u64 {
         let a = random_trajectory(
@@ -83,7 +86,17 @@ fn default_trajectories_are_the_thesis_curves_slowed_down() {
             &mut StdRng::seed_from_u64(seed),
         )
         .unwrap();
-        assert_eq!(a.path.spline, b.path.spline);
+        let (pa, pb) = (
+            a.path.spline.control_points(),
+            b.path.spline.control_points(),
+        );
+        assert_eq!(pa.len(), pb.len());
+        for (p, q) in pa.iter().zip(pb) {
+            assert!(
+                (*p + shift - *q).norm() < 1e-12,
+                "seed {seed}: {p:?} → {q:?}"
+            );
+        }
         assert!(b.duration() > a.duration(), "seed {seed}");
         total[0] += a.duration();
         total[1] += b.duration();
@@ -94,6 +107,32 @@ fn default_trajectories_are_the_thesis_curves_slowed_down() {
         total[1] / 100.0,
         total[1] / total[0]
     );
+}
+
+/// Every `default` reference keeps the clearance from all four walls (sampled densely over 500
+/// seeds); the thesis's, drawn in the box's corner, come closer than a centimetre to a wall.
+#[test]
+fn default_references_keep_clear_of_the_walls() {
+    let closest_approach = |cfg: &TrackerConfig| {
+        let envelope = FlightEnvelope::of(&cfg.vehicle);
+        let mut closest = f64::INFINITY;
+        for seed in 0..500u64 {
+            let mut rng = StdRng::seed_from_u64(seed);
+            let t = random_trajectory(&cfg.trajectory, &envelope, &mut rng).unwrap();
+            for k in 0..=2000 {
+                let r = t.reference(t.duration() * k as f64 / 2000.0).unwrap();
+                for i in 0..2 {
+                    let p = r.position[i];
+                    closest = closest.min(p).min(cfg.arena[i] - p);
+                }
+            }
+        }
+        closest
+    };
+    let default = closest_approach(&TrackerConfig::default_preset());
+    assert!(default >= DEFAULT_WALL_CLEARANCE - 1e-9, "{default}");
+    let thesis = closest_approach(&TrackerConfig::thesis());
+    assert!(thesis < 0.01, "{thesis}");
 }
 
 /// The preview (indices 9..21) is the reference at t + 0.1, 0.2, 0.3 s (held at its final point

@@ -16,7 +16,7 @@ pub use dynamics::{RigidBodyState, VehicleParams};
 pub use env::{OBSERVATION_DIM, TrackerEnv, TrackerSnapshot, applied_action, observation};
 pub use firmware::{Firmware, FirmwareGains, Setpoint};
 pub use observation::{DEFAULT_OBSERVATION_DIM, PREVIEW_HORIZONS, write_observation};
-pub use presets::{DEFAULT_MARGIN, TrackerPreset, UnknownTrackerPreset};
+pub use presets::{DEFAULT_MARGIN, DEFAULT_WALL_CLEARANCE, TrackerPreset, UnknownTrackerPreset};
 pub use trajectories::{FlightEnvelope, Reference, TrackerTrajectory, TrajectoryConfig};
 
 use serde::{Deserialize, Serialize};

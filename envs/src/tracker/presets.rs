@@ -10,7 +10,11 @@
 //!   for more tilt than the commands allow, with a margin left for control (the thesis's example
 //!   peaks at 6.2 of a feasible 7 m/s²: "nearly at its limits … to leave enough control space");
 //!   the observation of [`super::observation`] (no absolute x, y; the reference acceleration and a
-//!   0.1–0.3 s preview, scaled for the network).
+//!   0.1–0.3 s preview, scaled for the network); and the thesis's 3.5 m square of control points
+//!   centred in the 4 m box, [`DEFAULT_WALL_CLEARANCE`] from every wall. The thesis puts the
+//!   square in the box's corner, [0, 3.5]², so its references may run along the walls x = 0 and
+//!   y = 0, where a controller a centimetre behind leaves the box; a B-spline stays inside its
+//!   control points' convex hull, so the `default` references keep 0.25 m from every wall.
 
 use super::TrackerConfig;
 use super::env::OBSERVATION_DIM;
@@ -21,6 +25,10 @@ use std::str::FromStr;
 
 /// κ of the `default` preset: the fraction of the tilt-capped envelope its trajectories use.
 pub const DEFAULT_MARGIN: f64 = 0.9;
+
+/// The `default` preset's least distance from its references to the box's walls, m: the thesis's
+/// 3.5 m square centred in the 4 m box (module docs).
+pub const DEFAULT_WALL_CLEARANCE: f64 = 0.25;
 
 /// Which tracker preset a configuration came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -86,12 +94,16 @@ impl FromStr for TrackerPreset {
 
 impl TrackerConfig {
     /// The `default` preset (module docs): the thesis's task with trajectories within
-    /// κ · min(a_max(v), g·tan(bound) − c₂v²) and the `default` observation.
+    /// κ · min(a_max(v), g·tan(bound) − c₂v²), their control points
+    /// [`DEFAULT_WALL_CLEARANCE`] inside the walls, and the `default` observation.
     pub fn default_preset() -> Self {
         let mut cfg = Self::thesis();
         cfg.preset = TrackerPreset::Default;
         cfg.trajectory.limit_fraction = DEFAULT_MARGIN;
         cfg.trajectory.tilt_limit = Some(cfg.action_limit);
+        let side = cfg.trajectory.area_max - cfg.trajectory.area_min;
+        cfg.trajectory.area_min = DEFAULT_WALL_CLEARANCE;
+        cfg.trajectory.area_max = DEFAULT_WALL_CLEARANCE + side;
         cfg
     }
 
