@@ -10,12 +10,15 @@
 //! * [`policies`] — what acts, with no Burn on the serving path: the `Replanner` and `Tracker`
 //!   embedding API, the shipped policies, checkpoints, the fast f32 inference path, and the
 //!   classical baselines (push-away, smooth push, oracle; LQR, LQI, attitude-model LQR);
-//! * [`agents`] — how it learns: PPO with the clipped objective (Burn), rollout storage and GAE,
-//!   running normalisation, save and exact resume.
+//! * `agents` (the `training` feature) — how it learns: PPO with the clipped objective (Burn),
+//!   the actor-critic network, rollout storage and GAE, running normalisation, save and exact
+//!   resume. Without the feature nothing of Burn is compiled: `knotfly = "…"` serves,
+//!   `knotfly = { version = "…", features = ["training"] }` also trains.
 //!
 //! The `train` and `eval` binaries live in `knotfly-training`; research programs in
 //! `knotfly-experiments`.
 
+#[cfg(feature = "training")]
 pub use knotfly_agents as agents;
 pub use knotfly_envs as envs;
 pub use knotfly_policies as policies;

@@ -2,18 +2,25 @@
 //!
 //! PPO with the clipped objective (thesis eq. 3.36) in Burn, CleanRL's `ppo_continuous_action`
 //! detail for detail (and CleanRL's `ppo` for discrete actions): [`ppo`] is the algorithm,
-//! readable top to bottom; [`sampling`] the Gaussian and categorical action distributions;
+//! readable top to bottom; [`network`] the Burn actor-critic and [`distribution`] its Gaussian
+//! and categorical log-probabilities and entropies; [`policy`] a trained network acting on Burn's
+//! path (the reference for the fast path serving runs); [`sampling`] drawing actions;
 //! [`rollout`] the storage and GAE; [`grad_clip`] the global gradient-norm clip; [`normalize`]
 //! reward scaling; [`config`] the hyper-parameters; [`resume`] the training state a checkpoint keeps for an
 //! exact resume.
 
 pub mod config;
+pub mod distribution;
 pub mod grad_clip;
+pub mod network;
 pub mod normalize;
+pub mod policy;
 pub mod ppo;
 pub mod resume;
 pub mod rollout;
 pub mod sampling;
 
 pub use config::{ConfigError, PpoConfig};
+pub use network::ActorCritic;
+pub use policy::{Policy, inference_device};
 pub use ppo::{Ppo, PpoError, UpdateReport};

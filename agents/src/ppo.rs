@@ -22,6 +22,7 @@
 
 use crate::config::{ConfigError, PpoConfig};
 use crate::grad_clip::clip_global_norm;
+use crate::network::ActorCritic;
 use crate::normalize::RewardScaler;
 use crate::resume::{
     OPTIMIZER_FILE, ResumeError, TRAINER_FILE, TRAINER_FORMAT_VERSION, TrainerState,
@@ -32,7 +33,7 @@ use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use knotfly_envs::{Env, EnvError, EpisodeStats, VecEnv};
-use knotfly_policies::network::{ActorCritic, NetworkConfig, NetworkError};
+use knotfly_policies::network::{NetworkConfig, NetworkError};
 use knotfly_policies::{Checkpoint, CheckpointMeta, ResidualBase, RunningMeanStd};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -124,7 +125,7 @@ pub struct Ppo<E: Env> {
 /// The training device: the inference device (NdArray, or `flex` with the `flex` feature) with
 /// autodiff.
 pub fn training_device() -> Device {
-    knotfly_policies::policy::inference_device().autodiff()
+    crate::policy::inference_device().autodiff()
 }
 
 impl<E: Env> Ppo<E> {
@@ -234,7 +235,7 @@ impl<E: Env> Ppo<E> {
         &self.envs
     }
 
-    /// The current policy as a checkpoint (network on the inference device, frozen statistics).
+    /// The current policy as a checkpoint (its parameters and frozen statistics).
     pub fn checkpoint(&self, task: &str, preset: Option<&str>) -> Checkpoint {
         let spec = self.envs.spec().clone();
         let network = network_config(&self.config, &spec);
@@ -249,7 +250,7 @@ impl<E: Env> Ppo<E> {
                 repair: self.repair,
                 ..CheckpointMeta::new(task, spec, network, self.observation_stats.clone())
             },
-            model: self.model.valid(),
+            tensors: self.model.named_tensors(),
         }
     }
 
@@ -298,7 +299,7 @@ impl<E: Env> Ppo<E> {
     ) -> Result<(Self, serde_json::Value), PpoError> {
         let state = TrainerState::load(dir)?;
         let device = training_device();
-        let checkpoint = Checkpoint::load_for_task(dir, task, &device)?;
+        let checkpoint = Checkpoint::load_for_task(dir, task)?;
         let config = state.config.clone();
         config.validate()?;
         let mismatch = |message: String| ResumeError::Mismatch {
@@ -349,7 +350,7 @@ impl<E: Env> Ppo<E> {
             repair: checkpoint.meta.repair,
             rng: update_rng(config.seed, state.updates),
             envs,
-            model: checkpoint.model,
+            model: ActorCritic::from_checkpoint(&checkpoint, &device),
             optimizer,
             device,
             observation_stats: checkpoint.meta.observation_normalization,
@@ -446,7 +447,7 @@ impl<E: Env> Ppo<E> {
     /// Fills the rollout buffer; returns V of the observations after its last step.
     fn collect_rollout(&mut self) -> Result<Vec<f32>, PpoError> {
         let policy = self.model.valid();
-        let device = knotfly_policies::policy::inference_device();
+        let device = crate::policy::inference_device();
         let (n, d, a) = (
             self.config.num_envs,
             self.rollout.observation_dim,

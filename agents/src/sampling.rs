@@ -9,14 +9,14 @@
 //!
 //! Both draw from the update's generator in environment order, so the actions do not depend on
 //! the thread count. The log-probabilities a rollout stores and the ones an update recomputes are
-//! the same Burn functions ([`knotfly_policies::distribution`]), so the first minibatch's ratio
+//! the same Burn functions ([`crate::distribution`]), so the first minibatch's ratio
 //! is exactly 1.
 
-use burn::tensor::{Device, Tensor, TensorData};
-use knotfly_policies::ActorCritic;
-use knotfly_policies::distribution::{
+use crate::distribution::{
     categorical_entropy, categorical_log_prob, gaussian_entropy, gaussian_log_prob, one_hot,
 };
+use crate::network::ActorCritic;
+use burn::tensor::{Device, Tensor, TensorData};
 use rand::Rng;
 use rand::rngs::StdRng;
 use rand_distr::{Distribution, StandardNormal};

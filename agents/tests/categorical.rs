@@ -8,7 +8,6 @@
 use knotfly_agents::sampling::inverse_cdf;
 use knotfly_agents::{Ppo, PpoConfig};
 use knotfly_envs::{ActionSpace, CartPole};
-use knotfly_policies::checkpoint::named_tensors;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
@@ -80,10 +79,7 @@ fn the_network_is_categorical_with_one_logit_per_choice() {
         let checkpoint = ppo.checkpoint("cartpole", None);
         assert!(checkpoint.meta.network.is_categorical());
         assert_eq!(checkpoint.meta.network.action_dim, 2);
-        let names: Vec<String> = named_tensors(&checkpoint.model)
-            .into_iter()
-            .map(|t| t.name)
-            .collect();
+        let names: Vec<String> = checkpoint.tensors.into_iter().map(|t| t.name).collect();
         assert!(!names.contains(&"log_std".to_string()), "{names:?}");
     });
 }
@@ -113,7 +109,9 @@ fn short_run(seed: u64, updates: u64) -> (Vec<u32>, Vec<u64>) {
         let report = ppo.update().unwrap();
         lengths.extend(report.episodes.iter().map(|e| e.length));
     }
-    let params = named_tensors(&ppo.checkpoint("cartpole", None).model)
+    let params = ppo
+        .checkpoint("cartpole", None)
+        .tensors
         .into_iter()
         .flat_map(|t| t.values)
         .map(f32::to_bits)

@@ -8,15 +8,15 @@
 use burn::module::Param;
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor, TensorData};
+use knotfly_agents::distribution::{gaussian_entropy, gaussian_log_prob};
 use knotfly_agents::grad_clip::{clip_global_norm, global_norm};
 use knotfly_agents::ppo::training_device;
+use knotfly_agents::{ActorCritic, Policy};
 use knotfly_agents::{Ppo, PpoConfig, UpdateReport};
 use knotfly_envs::Env;
 use knotfly_envs::pendulum::{MAX_EPISODE_STEPS, Pendulum};
 use knotfly_envs::seeding::derive;
-use knotfly_policies::checkpoint::named_tensors;
-use knotfly_policies::network::{ActorCritic, NetworkConfig, gaussian_entropy, gaussian_log_prob};
-use knotfly_policies::{Policy, RunningMeanStd};
+use knotfly_policies::{NetworkConfig, RunningMeanStd};
 use std::time::Instant;
 
 fn pool(threads: usize) -> rayon::ThreadPool {
@@ -265,7 +265,9 @@ fn short_run(seed: u64, updates: u64) -> (Vec<u32>, Vec<u64>, Vec<u64>) {
             [r.policy_loss, r.value_loss, r.approx_kl, r.grad_norm, r.std].map(f64::to_bits),
         );
     }
-    let params = named_tensors(&ppo.checkpoint("pendulum", None).model)
+    let params = ppo
+        .checkpoint("pendulum", None)
+        .tensors
         .into_iter()
         .flat_map(|t| t.values)
         .map(f32::to_bits)
@@ -292,7 +294,8 @@ fn same_seed_same_parameters_for_one_and_two_threads() {
     // The network did train (it is not the initial one).
     let initial: Vec<u32> = pool(2).install(|| {
         let ppo = Ppo::new(small_config(7, 3), pendulums(2)).unwrap();
-        named_tensors(&ppo.checkpoint("pendulum", None).model)
+        ppo.checkpoint("pendulum", None)
+            .tensors
             .into_iter()
             .flat_map(|t| t.values)
             .map(f32::to_bits)
@@ -339,11 +342,11 @@ fn a_short_run_on_pendulum_improves_the_return() {
             ..PpoConfig::default()
         };
         let mut ppo = Ppo::new(config, pendulums(8)).unwrap();
-        let before = evaluate(&Policy::new(ppo.checkpoint("pendulum", None)), 20);
+        let before = evaluate(&Policy::new(&ppo.checkpoint("pendulum", None)), 20);
         while !ppo.finished() {
             ppo.update().unwrap();
         }
-        let after = evaluate(&Policy::new(ppo.checkpoint("pendulum", None)), 20);
+        let after = evaluate(&Policy::new(&ppo.checkpoint("pendulum", None)), 20);
         (before, after, ppo.global_step())
     });
     eprintln!(

@@ -1,7 +1,8 @@
 //! Serving latency: `cargo bench -p knotfly-policies --bench serving`.
 //!
 //! * `inference/*`: one observation through a shipped policy on the fast path
-//!   ([`FastPolicy::act_into`]) and, for scale, Burn's forward ([`Policy::act`]).
+//!   ([`FastPolicy::act_into`]); Burn's forward of the same networks, for scale, is
+//!   `cargo bench -p knotfly-agents --bench inference` (this crate has no Burn).
 //! * `replan/*`: a full [`Replanner::replan`] — detection, knot insertion, the policy, the new
 //!   spline and its check — on the first conflicts of real forest flights (`default` preset,
 //!   ρ = 0.1), cycling through them; then its stages one by one, to show where the time goes.
@@ -27,7 +28,7 @@ use knotfly_envs::replanner::{
 use knotfly_envs::tracker::{TrackerEnv, TrackerPreset};
 use knotfly_envs::{Env, seeding::derive};
 use knotfly_policies::tracker::Mpc;
-use knotfly_policies::{FastPolicy, Policy, Replanner, Tracker, pretrained};
+use knotfly_policies::{FastPolicy, Replanner, Tracker, pretrained};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use std::hint::black_box;
@@ -140,10 +141,6 @@ fn inference(c: &mut Criterion) {
         let mut action = vec![0.0; fast.action_dim()];
         c.bench_function(&format!("inference/fast/{}", shipped.name), |b| {
             b.iter(|| fast.act_into(black_box(&observation), &mut action))
-        });
-        let policy = Policy::new(checkpoint);
-        c.bench_function(&format!("inference/burn/{}", shipped.name), |b| {
-            b.iter(|| policy.act(black_box(&observation)))
         });
     }
 }

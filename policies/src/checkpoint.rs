@@ -14,11 +14,15 @@
 //! a mixture or nothing. Loading validates everything — version, fields, dimensions, tensor
 //! names, shapes, dtypes, finiteness — and returns a [`CheckpointError`] naming the file and
 //! what is wrong. The files load in Python with `safetensors.numpy.load_file` and `json.load`.
+//!
+//! A [`Checkpoint`] is the two files' contents — metadata and named f32 tensors — with no
+//! network library behind it: serving reads it straight into the fast path
+//! ([`crate::FastPolicy`]), training builds its Burn network from it
+//! (`knotfly_agents::network::ActorCritic::from_checkpoint`) and back
+//! (`ActorCritic::named_tensors`).
 
-use crate::network::{ActionDistribution, ActorCritic, Mlp, NetworkConfig, linear};
+use crate::network::{ActionDistribution, NetworkConfig};
 use crate::normalization::RunningMeanStd;
-use burn::module::Param;
-use burn::tensor::{Device, Tensor, TensorData};
 use knotfly_envs::env::{ActionSpace, EnvSpec, EnvSpecFile};
 use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 use serde::{Deserialize, Serialize};
@@ -115,11 +119,12 @@ impl CheckpointMeta {
     }
 }
 
-/// A loaded (or about to be saved) policy: metadata plus the network.
-#[derive(Debug, Clone)]
+/// A loaded (or about to be saved) policy: metadata plus the network's parameters.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Checkpoint {
     pub meta: CheckpointMeta,
-    pub model: ActorCritic,
+    /// Every parameter by its stable name, in [`expected_tensors`] order.
+    pub tensors: Vec<NamedTensor>,
 }
 
 /// What can be wrong with a checkpoint directory.
@@ -200,67 +205,12 @@ pub fn expected_tensors(cfg: &NetworkConfig) -> Vec<(String, Vec<usize>)> {
     out
 }
 
-fn values<const D: usize>(p: &Param<Tensor<D>>) -> Vec<f32> {
-    p.val().into_data().try_to_vec::<f32>().unwrap_or_default()
-}
-
-/// The network's parameters by their stable names, in [`expected_tensors`] order.
-pub fn named_tensors(model: &ActorCritic) -> Vec<NamedTensor> {
-    let mut out = Vec::new();
-    for (part, mlp) in [("actor", &model.actor), ("critic", &model.critic)] {
-        for (i, layer) in mlp.layers.iter().enumerate() {
-            out.push(NamedTensor {
-                name: format!("{part}.{i}.weight"),
-                shape: layer.weight.val().dims().to_vec(),
-                values: values(&layer.weight),
-            });
-            let bias = layer.bias.as_ref().map(values).unwrap_or_default();
-            out.push(NamedTensor {
-                name: format!("{part}.{i}.bias"),
-                shape: vec![bias.len()],
-                values: bias,
-            });
-        }
-    }
-    if let Some(log_std) = &model.log_std {
-        out.push(NamedTensor {
-            name: "log_std".into(),
-            shape: log_std.val().dims().to_vec(),
-            values: values(log_std),
-        });
-    }
-    out
-}
-
-/// Rebuilds a network from named tensors that [`validate_tensors`] accepted.
-fn model_from_tensors(
-    cfg: &NetworkConfig,
-    mut tensors: BTreeMap<String, Vec<f32>>,
-    device: &Device,
-) -> ActorCritic {
-    let mut take = |name: String| tensors.remove(&name).unwrap_or_default();
-    let mut mlp = |part: &str, value: bool| Mlp {
-        layers: cfg
-            .layer_sizes(value)
-            .windows(2)
-            .enumerate()
-            .map(|(i, w)| {
-                let weight = take(format!("{part}.{i}.weight"));
-                let bias = take(format!("{part}.{i}.bias"));
-                linear(weight, bias, w[0], w[1], device)
-            })
-            .collect(),
-    };
-    let actor = mlp("actor", false);
-    let critic = mlp("critic", true);
-    let log_std = (!cfg.is_categorical()).then(|| {
-        let values = take("log_std".into());
-        Tensor::from_data(TensorData::new(values, [cfg.action_dim]), device)
-    });
-    ActorCritic::from_parts(cfg, actor, critic, log_std)
-}
-
 impl Checkpoint {
+    /// The parameter named `name` (`actor.0.weight`, …, `log_std`).
+    pub fn tensor(&self, name: &str) -> Option<&NamedTensor> {
+        self.tensors.iter().find(|t| t.name == name)
+    }
+
     /// Writes the checkpoint to `dir` atomically (replacing what is there).
     pub fn save(&self, dir: &Path) -> Result<(), CheckpointError> {
         self.save_with(dir, &[])
@@ -272,12 +222,11 @@ impl Checkpoint {
             path: dir.join(META_FILE),
             message: e.to_string(),
         })?;
-        let weights = serialize_tensors(&named_tensors(&self.model)).map_err(|message| {
-            CheckpointError::Safetensors {
+        let weights =
+            serialize_tensors(&self.tensors).map_err(|message| CheckpointError::Safetensors {
                 path: dir.join(WEIGHTS_FILE),
                 message,
-            }
-        })?;
+            })?;
         let mut files = vec![
             (WEIGHTS_FILE, weights.as_slice()),
             (META_FILE, json.as_bytes()),
@@ -287,7 +236,7 @@ impl Checkpoint {
     }
 
     /// Loads and validates the checkpoint in `dir`.
-    pub fn load(dir: &Path, device: &Device) -> Result<Self, CheckpointError> {
+    pub fn load(dir: &Path) -> Result<Self, CheckpointError> {
         let meta_path = dir.join(META_FILE);
         let text = std::fs::read_to_string(&meta_path).map_err(|source| CheckpointError::Io {
             path: meta_path.clone(),
@@ -298,7 +247,7 @@ impl Checkpoint {
             path: weights_path.clone(),
             source,
         })?;
-        Self::from_bytes(dir, &text, &bytes, device)
+        Self::from_bytes(dir, &text, &bytes)
     }
 
     /// Validates and loads a checkpoint from the contents of its two files (`policy.json` text
@@ -308,17 +257,23 @@ impl Checkpoint {
         dir: &Path,
         meta_text: &str,
         weights: &[u8],
-        device: &Device,
     ) -> Result<Self, CheckpointError> {
         let meta = parse_meta(&dir.join(META_FILE), meta_text)?;
-        let tensors = validate_tensors(&dir.join(WEIGHTS_FILE), weights, &meta.network)?;
-        let model = model_from_tensors(&meta.network, tensors, device);
-        Ok(Self { meta, model })
+        let mut values = validate_tensors(&dir.join(WEIGHTS_FILE), weights, &meta.network)?;
+        let tensors = expected_tensors(&meta.network)
+            .into_iter()
+            .map(|(name, shape)| NamedTensor {
+                values: values.remove(&name).unwrap_or_default(),
+                name,
+                shape,
+            })
+            .collect();
+        Ok(Self { meta, tensors })
     }
 
     /// Loads `dir` and checks that it holds a policy for `task`.
-    pub fn load_for_task(dir: &Path, task: &str, device: &Device) -> Result<Self, CheckpointError> {
-        Self::load(dir, device)?.for_task(dir, task)
+    pub fn load_for_task(dir: &Path, task: &str) -> Result<Self, CheckpointError> {
+        Self::load(dir)?.for_task(dir, task)
     }
 
     /// This checkpoint if it holds a policy for `task` (`dir` names it in the error).

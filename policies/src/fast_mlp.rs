@@ -1,17 +1,18 @@
 //! The fast inference path: the actor's deterministic action as a hand-written f32 forward
 //! pass over a checkpoint's weights — no Burn, no tensor, no allocation per call. It is what the
-//! embedding API ([`crate::Replanner`], [`crate::Tracker`]) runs in a flight loop; Burn's forward
-//! ([`crate::Policy`]) stays the training and reference path, and a test holds the two to 1e-6.
+//! embedding API ([`crate::Replanner`], [`crate::Tracker`]) runs in a flight loop, read straight
+//! from a [`Checkpoint`]'s tensors; Burn's forward (`knotfly_agents::Policy`) stays the training
+//! and reference path, and a test holds the two to 1e-6.
 //!
-//! Per call, exactly as [`crate::Policy::act`]:
+//! Per call, exactly as `knotfly_agents::Policy::act`:
 //! 1. normalise the observation with the checkpoint's frozen statistics, in f64 as
 //!    [`crate::RunningMeanStd::normalize`] does: clip((x − mean)/√(var + ε), ±clip);
 //! 2. each hidden layer y = tanh(x·W + b), with tanh(x) = 1 − 2/(exp(2x) + 1) in f32 as
-//!    [`crate::network::tanh`] computes it (the exponential by a polynomial that vectorises,
+//!    `knotfly_agents::network::tanh` computes it (the exponential by a polynomial that vectorises,
 //!    within 2e-7 of f32's);
 //! 3. the linear head gives the Gaussian's mean μ(s) (thesis §3.4), clipped to the action bounds;
 //!    for a categorical policy it gives the logits, and the action is the index of the largest
-//!    ([`crate::distribution::argmax`], the first of equal maxima) as an `f32`.
+//!    ([`argmax`], the first of equal maxima) as an `f32`.
 //!
 //! Weights are kept in the checkpoint's `[d_in, d_out]` row-major layout, so x·W is computed as
 //! Σᵢ xᵢ·Wᵢ: a sum of rows scaled by one input each, whose inner loop over the outputs has no
@@ -22,12 +23,20 @@
 //! either way (no fused multiply-add), so both give the same bits (test); the AVX2 one takes
 //! ≈ 30 % less time on this project's machine.
 
-use crate::checkpoint::{Checkpoint, CheckpointError, CheckpointMeta, named_tensors};
-use crate::distribution::argmax;
-use crate::network::ActorCritic;
-use crate::policy::{Policy, PolicyError, inference_device};
+use crate::checkpoint::{Checkpoint, CheckpointError, CheckpointMeta};
 use knotfly_envs::ActionSpace;
 use std::path::Path;
+
+/// A wrong-sized or non-finite observation.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PolicyError {
+    #[error("observation batch has {got} numbers, expected a multiple of {dim}")]
+    ObservationLength { dim: usize, got: usize },
+    #[error("action buffer has {got} numbers, the policy acts in {dim}")]
+    ActionLength { dim: usize, got: usize },
+    #[error("observation element {index} is not finite")]
+    NonFinite { index: usize },
+}
 
 /// Outputs of a layer accumulated together ([`Dense::forward`]): 16 f32 fill four SSE registers
 /// or two AVX ones (32 spill out of AVX2's registers and run slower).
@@ -180,22 +189,15 @@ pub struct FastPolicy {
 impl FastPolicy {
     /// Copies the actor's weights, the normalisation and the bounds out of a checkpoint.
     pub fn new(checkpoint: &Checkpoint) -> Self {
-        Self::from_parts(&checkpoint.meta, &checkpoint.model)
-    }
-
-    /// As [`FastPolicy::new`], from a checkpoint's metadata and network.
-    pub fn from_parts(meta: &CheckpointMeta, model: &ActorCritic) -> Self {
-        let tensors = named_tensors(model);
+        let meta = &checkpoint.meta;
         let sizes = meta.network.layer_sizes(false);
         let layers: Vec<Dense> = sizes
             .windows(2)
             .enumerate()
             .map(|(i, w)| {
                 let take = |suffix: &str| {
-                    let name = format!("actor.{i}.{suffix}");
-                    tensors
-                        .iter()
-                        .find(|t| t.name == name)
+                    checkpoint
+                        .tensor(&format!("actor.{i}.{suffix}"))
                         .map(|t| t.values.clone())
                         .unwrap_or_default()
                 };
@@ -228,11 +230,7 @@ impl FastPolicy {
 
     /// Loads the checkpoint in `dir` (validated, [`Checkpoint::load_for_task`]) for `task`.
     pub fn load(dir: &Path, task: &str) -> Result<Self, CheckpointError> {
-        Ok(Self::new(&Checkpoint::load_for_task(
-            dir,
-            task,
-            &inference_device(),
-        )?))
+        Ok(Self::new(&Checkpoint::load_for_task(dir, task)?))
     }
 
     pub fn meta(&self) -> &CheckpointMeta {
@@ -314,10 +312,16 @@ impl FastPolicy {
     }
 }
 
-impl From<&Policy> for FastPolicy {
-    fn from(policy: &Policy) -> Self {
-        Self::from_parts(&policy.meta, policy.model())
+/// The index of the largest of `values` (the first of equal maxima; 0 when empty). NaN is never
+/// the largest.
+pub fn argmax(values: &[f32]) -> usize {
+    let mut best = 0;
+    for (k, &v) in values.iter().enumerate() {
+        if v > values[best] || values[best].is_nan() {
+            best = k;
+        }
     }
+    best
 }
 
 #[cfg(test)]
@@ -355,6 +359,14 @@ mod tests {
                 assert_eq!(bits(&fast), bits(&portable));
             }
         }
+    }
+
+    #[test]
+    fn argmax_takes_the_first_maximum() {
+        assert_eq!(argmax(&[0.5, 2.0, 2.0, -1.0]), 1);
+        assert_eq!(argmax(&[3.0]), 0);
+        assert_eq!(argmax(&[f32::NAN, 1.0, 0.0]), 1);
+        assert_eq!(argmax(&[]), 0);
     }
 
     #[test]

@@ -8,11 +8,11 @@
 //!   residual checkpoint the classical controller it corrects, [`tracker::residual`]); the fast
 //!   allocation-free inference path [`FastPolicy`] ([`fast_mlp`]); the shipped default policies,
 //!   compiled in ([`pretrained`]).
-//! * **Learned policies** — the actor-critic network of docs/training.md, "PPO" ([`network`], a Burn module used
-//!   for training and as the reference forward) with its Gaussian and categorical action
-//!   distributions ([`distribution`]), the checkpoint format of docs/checkpoint-format.md
-//!   ([`checkpoint`]), observation normalisation ([`normalization`]) and a loaded Burn-path
-//!   [`Policy`] ([`policy`]).
+//! * **Learned policies** — the checkpoint format of docs/checkpoint-format.md ([`checkpoint`]:
+//!   metadata and named f32 tensors, read and written with no network library), the network's
+//!   shape it records ([`network`]) and observation normalisation ([`normalization`]). The Burn
+//!   network PPO trains, and its reference forward, are on the training side
+//!   (`knotfly-agents`): this crate has no Burn in its dependency tree.
 //! * **Baselines** behind the same interfaces — the replanner's heuristic and oracle
 //!   ([`replanner::baselines`], docs/replanner.md, implementing [`knotfly_envs::replanner::Relocator`]) and
 //!   the tracker's flatness-based LQR and LQI ([`tracker::lqr`], docs/tracker.md) and the LQR on the
@@ -21,22 +21,19 @@
 //!   discretisation, DARE and CARE by structure-preserving doubling).
 
 pub mod checkpoint;
-pub mod distribution;
 pub mod fast_mlp;
 pub mod network;
 pub mod normalization;
-pub mod policy;
 pub mod pretrained;
 pub mod replanner;
 pub mod riccati;
 pub mod tracker;
 
 pub use checkpoint::{Checkpoint, CheckpointError, CheckpointMeta, ResidualBase};
-pub use network::{ActionDistribution, ActorCritic, NetworkConfig};
+pub use network::{ActionDistribution, NetworkConfig};
 pub use normalization::RunningMeanStd;
-pub use policy::{Policy, PolicyError};
 
-pub use fast_mlp::FastPolicy;
+pub use fast_mlp::{FastPolicy, PolicyError};
 pub use replanner::{
     Heuristic, Oracle, OracleConfig, OracleObjective, Replanner, ReplannerError, SmoothHeuristic,
 };

@@ -5,7 +5,6 @@
 //! embedded binary with no files beside it; loading still validates them like any checkpoint.
 
 use crate::checkpoint::{Checkpoint, CheckpointError};
-use crate::policy::inference_device;
 use knotfly_envs::replanner::Preset;
 use knotfly_envs::tracker::TrackerPreset;
 use std::path::{Path, PathBuf};
@@ -68,7 +67,6 @@ impl Shipped {
     /// The validated checkpoint.
     pub fn checkpoint(&self) -> Result<Checkpoint, CheckpointError> {
         let dir = self.dir();
-        Checkpoint::from_bytes(&dir, self.meta, self.weights, &inference_device())?
-            .for_task(&dir, self.task)
+        Checkpoint::from_bytes(&dir, self.meta, self.weights)?.for_task(&dir, self.task)
     }
 }

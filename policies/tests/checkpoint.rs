@@ -2,22 +2,15 @@
 //! metadata), atomic replacement, the documented safetensors names, and a typed error naming the
 //! file for every kind of damage.
 
-use burn::tensor::Device;
 use knotfly_envs::EnvSpec;
 use knotfly_policies::checkpoint::{
-    FORMAT_VERSION, META_FILE, NamedTensor, WEIGHTS_FILE, named_tensors, serialize_tensors,
+    FORMAT_VERSION, META_FILE, NamedTensor, WEIGHTS_FILE, expected_tensors, serialize_tensors,
 };
-use knotfly_policies::network::{Mlp, linear};
 use knotfly_policies::{
-    ActorCritic, Checkpoint, CheckpointError, CheckpointMeta, NetworkConfig, RunningMeanStd,
+    Checkpoint, CheckpointError, CheckpointMeta, NetworkConfig, RunningMeanStd,
 };
 use safetensors::{Dtype, SafeTensors};
 use std::path::{Path, PathBuf};
-
-#[allow(deprecated)]
-fn device() -> Device {
-    Device::ndarray()
-}
 
 /// A fresh, empty directory for one test (removed when dropped).
 struct TempDir(PathBuf);
@@ -67,32 +60,29 @@ fn network_config() -> NetworkConfig {
     NetworkConfig::cleanrl(3, 1)
 }
 
-/// A network with every parameter set from the awkward stream.
-fn awkward_model(cfg: &NetworkConfig, salt: u64) -> ActorCritic {
-    let dev = device();
+/// A network's parameters, every one set from the awkward stream (log σ = −ln 2).
+fn awkward_tensors(cfg: &NetworkConfig, salt: u64) -> Vec<NamedTensor> {
     let mut k = salt * 1_000_003;
-    let mut next = || {
-        k += 1;
-        awkward_f32(k)
-    };
-    let mut mlp = |value: bool| Mlp {
-        layers: cfg
-            .layer_sizes(value)
-            .windows(2)
-            .map(|w| {
-                let weight = (0..w[0] * w[1]).map(|_| next()).collect();
-                let bias = (0..w[1]).map(|_| next()).collect();
-                linear(weight, bias, w[0], w[1], &dev)
-            })
-            .collect(),
-    };
-    let actor = mlp(false);
-    let critic = mlp(true);
-    let log_std = burn::tensor::Tensor::from_data(
-        burn::tensor::TensorData::new(vec![-std::f32::consts::LN_2], [1]),
-        &dev,
-    );
-    ActorCritic::from_parts(cfg, actor, critic, log_std)
+    expected_tensors(cfg)
+        .into_iter()
+        .map(|(name, shape)| {
+            let values = if name == "log_std" {
+                vec![-std::f32::consts::LN_2]
+            } else {
+                (0..shape.iter().product::<usize>())
+                    .map(|_| {
+                        k += 1;
+                        awkward_f32(k)
+                    })
+                    .collect()
+            };
+            NamedTensor {
+                name,
+                shape,
+                values,
+            }
+        })
+        .collect()
 }
 
 fn meta(task: &str) -> CheckpointMeta {
@@ -121,17 +111,17 @@ fn meta(task: &str) -> CheckpointMeta {
 
 fn checkpoint(salt: u64) -> Checkpoint {
     let meta = meta("pendulum");
-    let model = awkward_model(&meta.network, salt);
-    Checkpoint { meta, model }
+    let tensors = awkward_tensors(&meta.network, salt);
+    Checkpoint { meta, tensors }
 }
 
-fn bits(model: &ActorCritic) -> Vec<(String, Vec<usize>, Vec<u32>)> {
-    named_tensors(model)
-        .into_iter()
+fn bits(tensors: &[NamedTensor]) -> Vec<(String, Vec<usize>, Vec<u32>)> {
+    tensors
+        .iter()
         .map(|t| {
             (
-                t.name,
-                t.shape,
+                t.name.clone(),
+                t.shape.clone(),
                 t.values.iter().map(|x| x.to_bits()).collect(),
             )
         })
@@ -155,7 +145,7 @@ fn saved(tmp: &TempDir) -> PathBuf {
 }
 
 fn load_err(dir: &Path) -> CheckpointError {
-    match Checkpoint::load(dir, &device()) {
+    match Checkpoint::load(dir) {
         Ok(_) => panic!("{} loaded, expected an error", dir.display()),
         Err(e) => e,
     }
@@ -184,7 +174,7 @@ fn write_tensors(dir: &Path, tensors: &[NamedTensor]) {
 }
 
 fn good_tensors() -> Vec<NamedTensor> {
-    named_tensors(&checkpoint(1).model)
+    checkpoint(1).tensors
 }
 
 #[test]
@@ -193,8 +183,8 @@ fn round_trip_is_bit_exact() {
     let original = checkpoint(1);
     let dir = tmp.path().join("nested/ckpt");
     original.save(&dir).unwrap();
-    let loaded = Checkpoint::load(&dir, &device()).unwrap();
-    assert_eq!(bits(&loaded.model), bits(&original.model));
+    let loaded = Checkpoint::load(&dir).unwrap();
+    assert_eq!(bits(&loaded.tensors), bits(&original.tensors));
     assert_eq!(
         stats_bits(&loaded.meta.observation_normalization),
         stats_bits(&original.meta.observation_normalization)
@@ -202,9 +192,10 @@ fn round_trip_is_bit_exact() {
     assert_eq!(loaded.meta, original.meta);
     // The awkward values really are in there (−0, subnormals, huge), so bit-equality means
     // something.
-    let all: Vec<f32> = named_tensors(&original.model)
-        .into_iter()
-        .flat_map(|t| t.values)
+    let all: Vec<f32> = original
+        .tensors
+        .iter()
+        .flat_map(|t| t.values.iter().copied())
         .collect();
     assert!(all.iter().any(|x| x.to_bits() == (-0.0f32).to_bits()));
     assert!(all.iter().any(|x| x.is_subnormal()));
@@ -233,7 +224,7 @@ fn normalisation_statistics_round_trip_bit_exactly_for_many_values() {
         s.var = (3..6).map(|j| awkward_f64(round * 10 + j).abs()).collect();
         s.count = awkward_f64(round * 10 + 7).abs() * 1e9 + 1.0;
         c.save(&dir).unwrap();
-        let loaded = Checkpoint::load(&dir, &device()).unwrap();
+        let loaded = Checkpoint::load(&dir).unwrap();
         assert_eq!(
             stats_bits(&loaded.meta.observation_normalization),
             stats_bits(&c.meta.observation_normalization),
@@ -252,10 +243,10 @@ fn save_replaces_an_existing_checkpoint_and_leaves_no_temporaries() {
     // A stray file in the old checkpoint must not survive the replacement.
     std::fs::write(dir.join("stray.txt"), b"old").unwrap();
     second.save(&dir).unwrap();
-    let loaded = Checkpoint::load(&dir, &device()).unwrap();
+    let loaded = Checkpoint::load(&dir).unwrap();
     assert_eq!(loaded.meta.steps, 999);
-    assert_eq!(bits(&loaded.model), bits(&second.model));
-    assert_ne!(bits(&loaded.model), bits(&checkpoint(1).model));
+    assert_eq!(bits(&loaded.tensors), bits(&second.tensors));
+    assert_ne!(bits(&loaded.tensors), bits(&checkpoint(1).tensors));
     let mut entries: Vec<String> = std::fs::read_dir(tmp.path())
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
@@ -296,8 +287,8 @@ fn safetensors_file_has_the_documented_names_and_shapes() {
     let mut expected_names: Vec<&str> = documented.iter().map(|(n, _)| *n).collect();
     expected_names.sort();
     assert_eq!(names, expected_names);
-    let model = &checkpoint(1).model;
-    for ((name, shape), t) in documented.iter().zip(named_tensors(model)) {
+    let tensors = checkpoint(1).tensors;
+    for ((name, shape), t) in documented.iter().zip(&tensors) {
         let view = file.tensor(name).unwrap();
         assert_eq!(view.dtype(), Dtype::F32, "{name}");
         assert_eq!(view.shape(), shape.as_slice(), "{name}");
@@ -311,25 +302,6 @@ fn safetensors_file_has_the_documented_names_and_shapes() {
         let want: Vec<u32> = t.values.iter().map(|x| x.to_bits()).collect();
         assert_eq!(values, want, "{name}");
     }
-    // The first layer's weight [i][j] multiplies observation i into hidden unit j.
-    let w = file.tensor("actor.0.weight").unwrap();
-    let first_row: Vec<f32> = w.data()[..64 * 4]
-        .chunks_exact(4)
-        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-        .collect();
-    let weight = model.actor.layers[0]
-        .weight
-        .val()
-        .into_data()
-        .try_to_vec::<f32>()
-        .unwrap();
-    assert_eq!(first_row.len(), 64);
-    assert!(
-        first_row
-            .iter()
-            .zip(&weight[..64])
-            .all(|(a, b)| a.to_bits() == b.to_bits())
-    );
 }
 
 #[test]
@@ -522,8 +494,8 @@ fn wrong_format_version() {
 fn wrong_task() {
     let tmp = TempDir::new("task");
     let dir = saved(&tmp);
-    assert!(Checkpoint::load_for_task(&dir, "pendulum", &device()).is_ok());
-    let e = Checkpoint::load_for_task(&dir, "replanner", &device()).unwrap_err();
+    assert!(Checkpoint::load_for_task(&dir, "pendulum").is_ok());
+    let e = Checkpoint::load_for_task(&dir, "replanner").unwrap_err();
     assert!(
         matches!(&e, CheckpointError::WrongTask { expected, found, .. }
             if expected == "replanner" && found == "pendulum"),

@@ -4,18 +4,13 @@
 //! behind neither break the next save nor survive it. The SIGKILL test of the `train` binary is
 //! `training/tests/crash_safety.rs`.
 
-use burn::tensor::Device;
-use knotfly_envs::EnvSpec;
+mod common;
+
+use knotfly_policies::Checkpoint;
 use knotfly_policies::checkpoint::{META_FILE, WEIGHTS_FILE, write_dir_atomically};
-use knotfly_policies::{ActorCritic, Checkpoint, CheckpointMeta, NetworkConfig, RunningMeanStd};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-
-#[allow(deprecated)]
-fn device() -> Device {
-    Device::ndarray()
-}
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!(
@@ -28,16 +23,9 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 fn checkpoint(seed: u64) -> Checkpoint {
-    let network = NetworkConfig::cleanrl(3, 1);
-    let model = ActorCritic::new(&network, seed, &device()).unwrap();
-    let env = EnvSpec::continuous(3, vec![-2.0], vec![2.0]);
-    let stats = RunningMeanStd::new(3, 10.0);
-    let meta = CheckpointMeta {
-        steps: seed,
-        seed,
-        ..CheckpointMeta::new("pendulum", env, network, stats)
-    };
-    Checkpoint { meta, model }
+    let mut checkpoint = common::patterned_checkpoint("pendulum", 3, 1, 0.5, 0.1 * seed as f32);
+    (checkpoint.meta.steps, checkpoint.meta.seed) = (seed, seed);
+    checkpoint
 }
 
 fn entries(dir: &Path) -> Vec<String> {
@@ -86,7 +74,7 @@ fn the_directory_is_never_missing_while_it_is_replaced() {
         misses.load(Ordering::Relaxed),
         looks.load(Ordering::Relaxed)
     );
-    let loaded = Checkpoint::load(&dir, &device()).unwrap();
+    let loaded = Checkpoint::load(&dir).unwrap();
     assert_eq!(loaded.meta.steps, saves % 3);
     assert_eq!(entries(&root), vec!["last".to_string()]);
     let _ = std::fs::remove_dir_all(&root);
@@ -112,8 +100,8 @@ fn leftovers_of_a_killed_writer_do_not_break_the_next_save() {
     write_dir_atomically(&root.join("unrelated"), &[("x", b"1")]).unwrap();
 
     checkpoint(5).save(&dir).unwrap();
-    assert_eq!(Checkpoint::load(&dir, &device()).unwrap().meta.steps, 5);
-    assert_eq!(Checkpoint::load(&best, &device()).unwrap().meta.steps, 4);
+    assert_eq!(Checkpoint::load(&dir).unwrap().meta.steps, 5);
+    assert_eq!(Checkpoint::load(&best).unwrap().meta.steps, 4);
     assert_eq!(entries(&root), ["best", "last", "unrelated"]);
     let _ = std::fs::remove_dir_all(&root);
 }

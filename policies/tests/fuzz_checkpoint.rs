@@ -3,7 +3,8 @@
 //! header length, rewrite its header JSON, retype, transpose or rename a tensor, write NaN into a weight, replace it by random bytes;
 //! flip, truncate or replace `policy.json`, or change, remove or add fields anywhere in its JSON
 //! tree; delete either file or the directory, or put a directory where a file belongs — one to
-//! three of these at a time. [`Checkpoint::load`] and [`Policy::load`] must return `Ok` or `Err`
+//! three of these at a time. [`Checkpoint::load`] and [`FastPolicy::load`] (what serving loads
+//! with) must return `Ok` or `Err`
 //! and never panic; every error names one of the checkpoint's files; whatever loads acts with
 //! finite actions inside its bounds.
 //!
@@ -11,11 +12,10 @@
 //! `PROPTEST_CASES=10000 cargo test --release -p knotfly-policies --test fuzz_checkpoint` is the
 //! long run (docs/cli.md, "Bad input").
 
-use burn::tensor::Device;
-use knotfly_envs::EnvSpec;
+mod common;
+
 use knotfly_policies::checkpoint::{META_FILE, WEIGHTS_FILE};
-use knotfly_policies::{ActorCritic, Checkpoint, CheckpointMeta, NetworkConfig, Policy};
-use knotfly_policies::{CheckpointError, RunningMeanStd};
+use knotfly_policies::{Checkpoint, CheckpointError, FastPolicy};
 use proptest::prelude::*;
 use proptest::sample::Index;
 use serde_json::Value;
@@ -23,35 +23,26 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-#[allow(deprecated)]
-fn device() -> Device {
-    Device::ndarray()
-}
-
 /// The valid checkpoint every case starts from: (policy.json text, policy.safetensors bytes).
 fn original() -> &'static (String, Vec<u8>) {
     static ORIGINAL: OnceLock<(String, Vec<u8>)> = OnceLock::new();
     ORIGINAL.get_or_init(|| {
-        let network = NetworkConfig::cleanrl(3, 1);
-        let mut stats = RunningMeanStd::new(3, 10.0);
+        let mut checkpoint = common::patterned_checkpoint("pendulum", 3, 1, 0.4, 0.3);
+        let meta = &mut checkpoint.meta;
+        let stats = &mut meta.observation_normalization;
         stats.mean = vec![0.1, -0.2, 0.3];
         stats.var = vec![0.5, 1.5, 2.5];
         stats.count = 4096.0;
-        let env = EnvSpec::continuous(3, vec![-2.0], vec![2.0]);
-        let meta = CheckpointMeta {
-            training: serde_json::json!({"gamma": 0.95, "hidden": [64, 64]}),
-            steps: 4096,
-            seed: 1,
-            ..CheckpointMeta::new("pendulum", env, network.clone(), stats)
-        };
-        let model = ActorCritic::new(&network, 1, &device()).unwrap();
+        meta.env = knotfly_envs::EnvSpec::continuous(3, vec![-2.0], vec![2.0]);
+        meta.training = serde_json::json!({"gamma": 0.95, "hidden": [8, 8]});
+        (meta.steps, meta.seed) = (4096, 1);
         let dir = scratch_root().join("original");
-        Checkpoint { meta, model }.save(&dir).unwrap();
+        checkpoint.save(&dir).unwrap();
         let files = (
             std::fs::read_to_string(dir.join(META_FILE)).unwrap(),
             std::fs::read(dir.join(WEIGHTS_FILE)).unwrap(),
         );
-        assert!(Checkpoint::load(&dir, &device()).is_ok());
+        assert!(Checkpoint::load(&dir).is_ok());
         files
     })
 }
@@ -437,44 +428,44 @@ fn write(dir: &Path, files: &Files) {
 }
 
 fn check(dir: &Path) -> Result<(), TestCaseError> {
-    let loaded = catch_unwind(AssertUnwindSafe(|| Checkpoint::load(dir, &device())));
+    let loaded = catch_unwind(AssertUnwindSafe(|| Checkpoint::load(dir)));
     let Ok(loaded) = loaded else {
         return Err(TestCaseError::fail("Checkpoint::load panicked"));
     };
-    let policy = catch_unwind(AssertUnwindSafe(|| Policy::load(dir, "pendulum")));
-    let Ok(policy) = policy else {
-        return Err(TestCaseError::fail("Policy::load panicked"));
+    let policy = catch_unwind(AssertUnwindSafe(|| FastPolicy::load(dir, "pendulum")));
+    let Ok(mut policy) = policy else {
+        return Err(TestCaseError::fail("FastPolicy::load panicked"));
     };
-    match (&loaded, &policy) {
-        (Err(e), _) | (Ok(_), Err(e)) => {
-            let message = e.to_string();
-            prop_assert!(
-                message.contains(META_FILE) || message.contains(WEIGHTS_FILE),
-                "error names no file: {message}"
-            );
-            if loaded.is_ok() {
-                prop_assert!(matches!(e, CheckpointError::WrongTask { .. }), "{message}");
-            }
+    if let Some(e) = loaded.as_ref().err().or(policy.as_ref().err()) {
+        let message = e.to_string();
+        prop_assert!(
+            message.contains(META_FILE) || message.contains(WEIGHTS_FILE),
+            "error names no file: {message}"
+        );
+        if loaded.is_ok() {
+            prop_assert!(matches!(e, CheckpointError::WrongTask { .. }), "{message}");
         }
-        (Ok(_), Ok(policy)) => {
-            let d = policy.meta.env.observation_dim;
-            for obs in [vec![0.0f32; d], vec![1e30; d], vec![-3.5; d]] {
-                let acted = catch_unwind(AssertUnwindSafe(|| policy.act(&obs)));
-                let Ok(Ok(action)) = acted else {
-                    return Err(TestCaseError::fail(format!("act failed: {acted:?}")));
-                };
-                let (lo, hi) = match &policy.meta.env.action_space {
-                    knotfly_envs::ActionSpace::Box { low, high } => (low.clone(), high.clone()),
-                    knotfly_envs::ActionSpace::Discrete { n } => (vec![0.0], vec![*n as f32 - 1.0]),
-                };
-                prop_assert_eq!(action.len(), lo.len());
-                for ((a, l), h) in action.iter().zip(&lo).zip(&hi) {
-                    prop_assert!(
-                        a.is_finite() && l <= a && a <= h,
-                        "action {a} outside [{l}, {h}]"
-                    );
-                }
-            }
+        return Ok(());
+    }
+    let Ok(policy) = policy.as_mut() else {
+        return Ok(());
+    };
+    let d = policy.observation_dim();
+    for obs in [vec![0.0f32; d], vec![1e30; d], vec![-3.5; d]] {
+        let acted = catch_unwind(AssertUnwindSafe(|| policy.act(&obs)));
+        let Ok(Ok(action)) = acted else {
+            return Err(TestCaseError::fail(format!("act failed: {acted:?}")));
+        };
+        let (lo, hi) = match &policy.meta().env.action_space {
+            knotfly_envs::ActionSpace::Box { low, high } => (low.clone(), high.clone()),
+            knotfly_envs::ActionSpace::Discrete { n } => (vec![0.0], vec![*n as f32 - 1.0]),
+        };
+        prop_assert_eq!(action.len(), lo.len());
+        for ((a, l), h) in action.iter().zip(&lo).zip(&hi) {
+            prop_assert!(
+                a.is_finite() && l <= a && a <= h,
+                "action {a} outside [{l}, {h}]"
+            );
         }
     }
     Ok(())
@@ -510,7 +501,7 @@ fn the_undamaged_original_loads() {
         weights: Some(Ok(weights.clone())),
     };
     write(&dir, &files);
-    assert!(Checkpoint::load(&dir, &device()).is_ok());
+    assert!(Checkpoint::load(&dir).is_ok());
     check(&dir).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -7,7 +7,6 @@
 mod common;
 
 use knotfly_envs::replanner::{Preset, ReplanOutcome, ReplannerConfig, fly, observation, replan};
-use knotfly_policies::policy::inference_device;
 use knotfly_policies::replanner::ReplannerError;
 use knotfly_policies::{Checkpoint, CheckpointError, FastPolicy, Replanner, SmoothHeuristic};
 use rand::SeedableRng;
@@ -86,7 +85,7 @@ fn the_repair_flag_round_trips_and_is_checked() {
     let _ = std::fs::remove_dir_all(&dir);
     let checkpoint = policy_checkpoint(repair_dim(&cfg), 0.4, true);
     checkpoint.save(&dir).unwrap();
-    let loaded = Checkpoint::load(&dir, &inference_device()).unwrap();
+    let loaded = Checkpoint::load(&dir).unwrap();
     assert_eq!(loaded.meta, checkpoint.meta);
     assert!(Replanner::load(&dir).is_ok());
 
@@ -117,7 +116,7 @@ fn the_repair_flag_round_trips_and_is_checked() {
     );
     assert_ne!(repaired, text);
     std::fs::write(&json, repaired).unwrap();
-    match Checkpoint::load(&dir, &inference_device()) {
+    match Checkpoint::load(&dir) {
         Err(CheckpointError::Invalid { field, .. }) => assert_eq!(field, "repair"),
         other => panic!("expected an invalid `repair`, got {other:?}"),
     }

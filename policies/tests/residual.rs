@@ -9,7 +9,6 @@ mod common;
 use knotfly_envs::env::Env;
 use knotfly_envs::tracker::{TrackerConfig, TrackerEnv, applied_action};
 use knotfly_policies::checkpoint::RESIDUAL_BASES;
-use knotfly_policies::policy::inference_device;
 use knotfly_policies::tracker::residual::{
     self, RESIDUAL_OBSERVATION_DIM, ResidualTrackerEnv, base_controller, observation,
     residual_observation_dim,
@@ -133,7 +132,7 @@ fn the_api_flies_as_trained(cfg: TrackerConfig, preset: Option<&str>) {
 fn a_residual_checkpoint_round_trips_and_bad_fields_are_named() {
     let checkpoint = residual_checkpoint(0.3, 0.4, 0.1, "lqr");
     let dir = save(&checkpoint, "fields");
-    let loaded = Checkpoint::load(&dir, &inference_device()).unwrap();
+    let loaded = Checkpoint::load(&dir).unwrap();
     assert_eq!(loaded.meta, checkpoint.meta);
     let json = dir.join("policy.json");
     let text = std::fs::read_to_string(&json).unwrap();
@@ -143,14 +142,14 @@ fn a_residual_checkpoint_round_trips_and_bad_fields_are_named() {
     ] {
         assert!(text.contains(from), "{from} not in {text}");
         std::fs::write(&json, text.replace(from, to)).unwrap();
-        match Checkpoint::load(&dir, &inference_device()) {
+        match Checkpoint::load(&dir) {
             Err(CheckpointError::Invalid { field: f, .. }) => assert_eq!(f, field),
             other => panic!("expected an invalid `{field}`, got {other:?}"),
         }
     }
     // A direct (non-residual) tracker of the residual's observation size is refused.
     std::fs::write(&json, text.replace("\"residual\"", "\"unknown_field\"")).unwrap();
-    assert!(Checkpoint::load(&dir, &inference_device()).is_err());
+    assert!(Checkpoint::load(&dir).is_err());
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -2,7 +2,7 @@
 //! policy, the index of its choice).
 
 use crate::cli::ActArgs;
-use knotfly_policies::{Checkpoint, CheckpointError, Policy, PolicyError};
+use knotfly_policies::{Checkpoint, CheckpointError, FastPolicy, PolicyError};
 
 /// What can go wrong in `eval act` (all of it bad input: exit code 2).
 #[derive(Debug, thiserror::Error)]
@@ -22,31 +22,27 @@ pub enum ActError {
 /// Prints the action as a comma list (a discrete policy's: its index); says on stderr how a
 /// discrete, repair or residual policy's action is used.
 pub fn run(args: ActArgs) -> Result<(), ActError> {
-    let policy = Checkpoint::load(
-        &args.checkpoint,
-        &knotfly_policies::policy::inference_device(),
-    )
-    .map(Policy::new)?;
-    let expected = policy.meta.env.observation_dim;
+    let mut policy = Checkpoint::load(&args.checkpoint).map(|c| FastPolicy::new(&c))?;
+    let expected = policy.observation_dim();
     if args.obs.len() != expected {
         return Err(ActError::ObservationLength {
             given: args.obs.len(),
-            task: policy.meta.task.clone(),
+            task: policy.meta().task.clone(),
             expected,
         });
     }
     let action = policy.act(&args.obs)?;
     let text: Vec<String> = action.iter().map(|a| a.to_string()).collect();
     println!("{}", text.join(","));
-    if let Some(n) = policy.meta.env.action_space.discrete_n() {
+    if let Some(n) = policy.meta().env.action_space.discrete_n() {
         eprintln!("eval: a discrete policy: the action is the index of one of {n} choices");
     }
-    if policy.meta.repair {
+    if policy.meta().repair {
         eprintln!(
             "eval: a repair policy: a replan flies the action origin where the check accepts it, and asks the policy (observation + repair block) only where it does not"
         );
     }
-    if let Some(base) = &policy.meta.residual {
+    if let Some(base) = &policy.meta().residual {
         eprintln!(
             "eval: a residual policy: the command is the {} command + {} × this action",
             base.controller, base.bound

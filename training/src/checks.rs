@@ -1,7 +1,7 @@
 //! The check every `eval` makes before flying a checkpoint: that it acts in this world.
 
 use knotfly_envs::{ActionSpace, Env};
-use knotfly_policies::Policy;
+use knotfly_policies::CheckpointMeta;
 
 /// A checkpoint whose observation size or action space is not its world's.
 #[derive(Debug, thiserror::Error)]
@@ -25,10 +25,10 @@ pub fn describe(space: &ActionSpace) -> String {
     }
 }
 
-/// Checks that `policy` acts in an environment with `env`'s observation size and the same kind
-/// and size of action space.
-pub fn check_dims(policy: &Policy, env: &impl Env) -> Result<(), DimensionMismatch> {
-    let (spec, meta) = (env.spec(), &policy.meta.env);
+/// Checks that the checkpoint `meta` describes acts in an environment with `env`'s observation
+/// size and the same kind and size of action space.
+pub fn check_dims(meta: &CheckpointMeta, env: &impl Env) -> Result<(), DimensionMismatch> {
+    let (spec, meta) = (env.spec(), &meta.env);
     let same_space = match (&spec.action_space, &meta.action_space) {
         (ActionSpace::Box { low: a, .. }, ActionSpace::Box { low: b, .. }) => a.len() == b.len(),
         (ActionSpace::Discrete { n: a }, ActionSpace::Discrete { n: b }) => a == b,

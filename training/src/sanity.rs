@@ -7,9 +7,10 @@
 use crate::checks::{DimensionMismatch, check_dims};
 use crate::cli::SanityArgs;
 use crate::output::{OutputError, print_report};
+use knotfly_agents::Policy;
 use knotfly_envs::seeding::derive;
 use knotfly_envs::{CartPole, Env, EnvError, Pendulum, cartpole, pendulum};
-use knotfly_policies::{CheckpointError, Policy};
+use knotfly_policies::CheckpointError;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -71,8 +72,8 @@ impl SanityTask {
     /// Checks that `policy` acts in this task's world.
     pub fn check_dims(self, policy: &Policy) -> Result<(), DimensionMismatch> {
         match self {
-            Self::Pendulum => check_dims(policy, &Pendulum::new(0)),
-            Self::CartPole => check_dims(policy, &CartPole::new(0)),
+            Self::Pendulum => check_dims(&policy.meta, &Pendulum::new(0)),
+            Self::CartPole => check_dims(&policy.meta, &CartPole::new(0)),
         }
     }
 }

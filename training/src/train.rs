@@ -7,6 +7,7 @@ use crate::sanity::SanityTask;
 use crate::tasks::{EnvOptions, Task, TrainConfig};
 use crate::tracker::eval::evaluate_tracker;
 use crate::tracker::report::TrackerSummary;
+use knotfly_agents::Policy;
 use knotfly_agents::resume::TrainerState;
 use knotfly_agents::{Ppo, PpoError};
 use knotfly_envs::replanner::{EpisodeKind, Outcome, Preset, ReplannerConfig, ReplannerEnv};
@@ -15,7 +16,7 @@ use knotfly_envs::{CartPole, Pendulum};
 use knotfly_envs::{Env, EnvError};
 use knotfly_policies::tracker::residual::base_controller;
 use knotfly_policies::tracker::{ResidualTrackerEnv, TrainedTracker};
-use knotfly_policies::{Checkpoint, CheckpointError, FastPolicy, Policy, ResidualBase};
+use knotfly_policies::{Checkpoint, CheckpointError, ResidualBase};
 use knotfly_policies::{ControllerError, TrackerController};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -124,7 +125,7 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
         Task::Replanner => {
             let world = replanner_world(run.preset, &run.config.env)?;
             let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
-                let policy = FastPolicy::from(policy);
+                let policy = policy.fast();
                 let flights =
                     evaluate_replanner(&world, ReplannerAgent::Trained(&policy), episodes, seed)
                         .map_err(|e| TrainError::Evaluation(e.to_string()))?;
@@ -145,7 +146,7 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
         Task::Tracker => {
             let world = tracker_preset(run.preset).config();
             let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
-                let tracker = TrainedTracker::new(FastPolicy::from(policy), &world)
+                let tracker = TrainedTracker::new(policy.fast(), &world)
                     .map_err(|e| TrainError::Evaluation(e.to_string()))?;
                 let make = || -> Result<Box<dyn TrackerController>, ControllerError> {
                     Ok(Box::new(tracker.clone()))
@@ -165,13 +166,7 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
             let make_env = || TrackerEnv::new(training_world.clone(), 0).map_err(TrainError::from);
             // A resumed run keeps the base its checkpoint was trained on, whatever the config says.
             let residual = match &run.resume {
-                Some(dir) => {
-                    let device = knotfly_policies::policy::inference_device();
-                    Checkpoint::load(dir, &device)
-                        .map_err(PpoError::from)?
-                        .meta
-                        .residual
-                }
+                Some(dir) => Checkpoint::load(dir).map_err(PpoError::from)?.meta.residual,
                 None => {
                     let bound = run.config.env.tracker_residual_bound;
                     (bound > 0.0).then(|| ResidualBase {
@@ -313,7 +308,7 @@ fn train_on<E: Env>(
         let stopping = interrupted || run.stop_after.is_some_and(|s| report.global_step >= s);
         if report.global_step >= state.next_eval || ppo.finished() || stopping {
             state.next_eval += run.config.evaluation.every_steps;
-            let policy = Policy::new(ppo.checkpoint(task, preset));
+            let policy = Policy::new(&ppo.checkpoint(task, preset));
             let eval = &run.config.evaluation;
             last_score = evaluate(&policy, eval.episodes, eval.seed)?;
             let improved = state.best.is_none_or(|b| last_score >= b);

@@ -3,7 +3,8 @@
 //! fast path and the Burn path all serve alike; bad checkpoints exit with code 2 and name the
 //! field or task.
 
-use knotfly_policies::{FastPolicy, Policy};
+use knotfly_agents::Policy;
+use knotfly_policies::FastPolicy;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

@@ -9,8 +9,9 @@
 //! and a resumed run must finish, writing over whatever temporaries the killed one left.
 //! `std::process::Child::kill` sends SIGKILL on Unix.
 
+use knotfly_agents::Policy;
 use knotfly_agents::resume::TrainerState;
-use knotfly_policies::{Checkpoint, Policy};
+use knotfly_policies::Checkpoint;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -101,8 +102,7 @@ fn leftovers(checkpoints: &Path) -> Vec<String> {
 
 /// Loads `dir` every way `train` and `eval` do; returns its step count.
 fn check_loadable(dir: &Path, context: &str) -> u64 {
-    let device = knotfly_policies::policy::inference_device();
-    let checkpoint = Checkpoint::load(dir, &device)
+    let checkpoint = Checkpoint::load(dir)
         .unwrap_or_else(|e| panic!("{context}: {} does not load: {e}", dir.display()));
     Policy::load(dir, "pendulum").unwrap_or_else(|e| panic!("{context}: policy: {e}"));
     let state = TrainerState::load(dir).unwrap_or_else(|e| panic!("{context}: trainer: {e}"));

@@ -69,8 +69,7 @@ fn sigint_writes_a_checkpoint_and_exits_130() {
     let status = child.wait().unwrap();
     assert_eq!(status.code(), Some(130));
     let last = out.join("checkpoints/last");
-    let device = knotfly_policies::policy::inference_device();
-    let checkpoint = knotfly_policies::Checkpoint::load(&last, &device).unwrap();
+    let checkpoint = knotfly_policies::Checkpoint::load(&last).unwrap();
     assert!(checkpoint.meta.steps > 0);
     // The interrupted run resumes (here: to a total just past where it stopped).
     let steps = (checkpoint.meta.steps + 2048).to_string();
@@ -84,7 +83,7 @@ fn sigint_writes_a_checkpoint_and_exits_130() {
         "{}",
         String::from_utf8_lossy(&resumed.stderr)
     );
-    let after = knotfly_policies::Checkpoint::load(&last, &device).unwrap();
+    let after = knotfly_policies::Checkpoint::load(&last).unwrap();
     assert!(after.meta.steps > checkpoint.meta.steps);
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -4,9 +4,11 @@
 
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Tensor, TensorData};
+use knotfly_agents::ActorCritic;
+use knotfly_agents::distribution::{gaussian_entropy, gaussian_log_prob};
 use knotfly_agents::grad_clip::clip_global_norm;
 use knotfly_agents::ppo::training_device;
-use knotfly_policies::network::{ActorCritic, NetworkConfig, gaussian_entropy, gaussian_log_prob};
+use knotfly_policies::NetworkConfig;
 use std::time::Instant;
 
 fn main() {

@@ -258,18 +258,6 @@ impl Relocator for Oracle {
 /// action — the action's origin — which the constraint check then judges. A repair policy
 /// ([`crate::checkpoint::CheckpointMeta::repair`]) is asked only where the check rejects the
 /// origin, and sees the repair block after the observation ([`repair_observation`]).
-impl Relocator for crate::Policy {
-    fn relocate(&mut self, decision: &Decision, observation: &[f32]) -> Vec<f32> {
-        let (repair, action_dim) = (self.meta.repair, self.meta.env.action_dim());
-        trained_action(decision, observation, repair, action_dim, |o| self.act(o))
-    }
-
-    fn repairs(&self) -> bool {
-        self.meta.repair
-    }
-}
-
-/// The fast path relocates exactly as [`crate::Policy`] does.
 impl Relocator for crate::FastPolicy {
     fn relocate(&mut self, decision: &Decision, observation: &[f32]) -> Vec<f32> {
         let (repair, action_dim) = (self.meta().repair, self.action_dim());

@@ -1,9 +1,8 @@
 //! What several policy tests build: a small checkpoint with patterned weights.
 
 use knotfly_envs::EnvSpec;
-use knotfly_policies::network::{Mlp, linear};
-use knotfly_policies::policy::inference_device;
-use knotfly_policies::{ActorCritic, Checkpoint, CheckpointMeta, NetworkConfig, RunningMeanStd};
+use knotfly_policies::checkpoint::{NamedTensor, expected_tensors};
+use knotfly_policies::{Checkpoint, CheckpointMeta, NetworkConfig, RunningMeanStd};
 
 /// A `task` checkpoint observing `observation_dim` numbers and acting in `action_dim` components
 /// in [−1, 1]: 8-8 tanh actor and critic with weights ±`w` (alternating signs, so the features
@@ -20,30 +19,34 @@ pub fn patterned_checkpoint(
         hidden: vec![8, 8],
         ..NetworkConfig::cleanrl(observation_dim, action_dim)
     };
-    let device = inference_device();
-    let mlp = |sizes: Vec<usize>, last: f32| Mlp {
-        layers: sizes
-            .windows(2)
-            .enumerate()
-            .map(|(i, s)| {
-                let value = if i + 2 == sizes.len() { last } else { w };
-                let weight = (0..s[0] * s[1])
+    let (actor_head, critic_head) = (
+        format!("actor.{}.weight", network.hidden.len()),
+        format!("critic.{}.weight", network.hidden.len()),
+    );
+    let tensors = expected_tensors(&network)
+        .into_iter()
+        .map(|(name, shape)| {
+            let value = if name == actor_head {
+                out
+            } else if name == critic_head {
+                0.1
+            } else {
+                w
+            };
+            let values = if name.ends_with(".weight") {
+                (0..shape[0] * shape[1])
                     .map(|k| if k % 3 == 0 { -value } else { value })
-                    .collect();
-                linear(weight, vec![0.0; s[1]], s[0], s[1], &device)
-            })
-            .collect(),
-    };
-    let log_std = burn::tensor::Tensor::from_data(
-        burn::tensor::TensorData::new(vec![0.0f32; action_dim], [action_dim]),
-        &device,
-    );
-    let model = ActorCritic::from_parts(
-        &network,
-        mlp(network.layer_sizes(false), out),
-        mlp(network.layer_sizes(true), 0.1),
-        log_std,
-    );
+                    .collect()
+            } else {
+                vec![0.0; shape[0]]
+            };
+            NamedTensor {
+                name,
+                shape,
+                values,
+            }
+        })
+        .collect();
     let env = EnvSpec::continuous(
         observation_dim,
         vec![-1.0; action_dim],
@@ -51,5 +54,5 @@ pub fn patterned_checkpoint(
     );
     let stats = RunningMeanStd::new(observation_dim, 10.0);
     let meta = CheckpointMeta::new(task, env, network, stats);
-    Checkpoint { meta, model }
+    Checkpoint { meta, tensors }
 }

@@ -53,8 +53,7 @@ fn main() -> ExitCode {
 
 /// The world preset a checkpoint was trained on (a tracker checkpoint without one is `thesis`).
 fn saved_preset(dir: &std::path::Path, task: Task) -> Result<Option<Preset>, Error> {
-    let device = knotfly_policies::policy::inference_device();
-    let checkpoint = knotfly_policies::Checkpoint::load(dir, &device)
+    let checkpoint = knotfly_policies::Checkpoint::load(dir)
         .map_err(|e| TrainError::Ppo(knotfly_agents::PpoError::Checkpoint(e)))?;
     Ok(match checkpoint.meta.preset {
         Some(name) => name.parse().ok(),

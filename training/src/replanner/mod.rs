@@ -12,7 +12,7 @@ use crate::output::{OutputError, plot_error, print_report, write_file};
 use eval::{EvaluatedFlight, ReplannerAgent, evaluate_replanner};
 use knotfly_envs::SplineError;
 use knotfly_envs::replanner::{ConfigError, EpisodeKind, Preset, ReplannerConfig, ReplannerEnv};
-use knotfly_policies::{CheckpointError, FastPolicy, Policy, pretrained};
+use knotfly_policies::{CheckpointError, FastPolicy, pretrained};
 use report::{ReplannerSummary, trace_lines};
 
 /// What can go wrong in `eval replanner`.
@@ -49,7 +49,7 @@ impl ReplannerEvalError {
 pub enum Relocation {
     Baseline(ReplannerPolicy),
     /// A trained policy and the name reports give it.
-    Trained(Box<Policy>, String),
+    Trained(Box<FastPolicy>, String),
 }
 
 impl Relocation {
@@ -58,7 +58,7 @@ impl Relocation {
         let shipped = pretrained::replanner(preset);
         let name = format!("default ({})", shipped.name);
         Ok(Self::Trained(
-            Box::new(Policy::new(shipped.checkpoint()?)),
+            Box::new(FastPolicy::new(&shipped.checkpoint()?)),
             name,
         ))
     }
@@ -81,21 +81,19 @@ pub fn fly_forests(
     episodes: u64,
     seed: u64,
 ) -> Result<(Vec<EvaluatedFlight>, ReplannerSummary), ReplannerEvalError> {
-    let fast;
     let (agent, name) = match relocation {
         Relocation::Baseline(baseline) => (baseline.agent(), baseline.name().to_string()),
         Relocation::Trained(policy, name) => {
-            let episodes = if policy.meta.repair {
+            let episodes = if policy.meta().repair {
                 EpisodeKind::Repair
             } else {
                 EpisodeKind::OneDecision
             };
             check_dims(
-                policy,
+                policy.meta(),
                 &ReplannerEnv::with_episodes(cfg.clone(), episodes, 0),
             )?;
-            fast = FastPolicy::from(policy.as_ref());
-            (ReplannerAgent::Trained(&fast), name.clone())
+            (ReplannerAgent::Trained(policy), name.clone())
         }
     };
     let flights = evaluate_replanner(cfg, agent, episodes, seed)?;
@@ -107,12 +105,12 @@ pub fn fly_forests(
 /// `--plot`.
 pub fn run(args: ReplannerArgs) -> Result<(), ReplannerEvalError> {
     let checkpoint = match &args.checkpoint {
-        Some(dir) => Some(Policy::load(dir, "replanner")?),
+        Some(dir) => Some(FastPolicy::load(dir, "replanner")?),
         None => None,
     };
     let trained_preset: Option<Preset> = checkpoint
         .as_ref()
-        .and_then(|p| p.meta.preset.as_deref())
+        .and_then(|p| p.meta().preset.as_deref())
         .and_then(|name| name.parse().ok());
     let preset = match (args.preset, trained_preset) {
         (Some(asked), Some(trained)) if asked != trained => {

@@ -7,8 +7,8 @@ use crate::output::write_file;
 use crate::sanity::{SanitySummary, SanityTask};
 use crate::tasks::Task;
 use crate::train::{TrainRun, train};
+use knotfly_agents::Policy;
 use knotfly_envs::replanner::Preset;
-use knotfly_policies::Policy;
 use std::path::{Path, PathBuf};
 
 /// A recorded table that `--rerun` re-runs.

@@ -1,14 +1,13 @@
-//! The fast inference path ([`FastPolicy`]) computes the same deterministic actions as Burn's
-//! forward ([`Policy`]) to 1e-6, on random networks, random normalisation statistics and random
+//! The fast inference path ([`FastPolicy`], what serving runs, with no Burn) computes the same
+//! deterministic actions as Burn's forward ([`Policy`], the training side's) to 1e-6, on random networks, random normalisation statistics and random
 //! observations, and on every shipped policy; it rejects bad input with a typed error.
 
+use knotfly_agents::network::{Mlp, linear};
+use knotfly_agents::{ActorCritic, Policy, inference_device};
 use knotfly_envs::EnvSpec;
 use knotfly_envs::seeding::derive;
-use knotfly_policies::network::{Mlp, linear};
-use knotfly_policies::policy::inference_device;
 use knotfly_policies::{
-    ActorCritic, Checkpoint, CheckpointMeta, FastPolicy, NetworkConfig, Policy, PolicyError,
-    RunningMeanStd, pretrained,
+    Checkpoint, CheckpointMeta, FastPolicy, NetworkConfig, PolicyError, RunningMeanStd, pretrained,
 };
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -53,7 +52,10 @@ fn random_checkpoint(seed: u64) -> Checkpoint {
     let bound: f32 = rng.random_range(0.5..3.0);
     let env = EnvSpec::continuous(obs_dim, vec![-bound; act_dim], vec![bound; act_dim]);
     let meta = CheckpointMeta::new("pendulum", env, network, stats);
-    Checkpoint { meta, model }
+    Checkpoint {
+        meta,
+        tensors: model.named_tensors(),
+    }
 }
 
 /// Largest |fast − burn| / max(1, |burn|) over `batch` random observations within ±4 standard
@@ -88,7 +90,7 @@ fn fast_path_equals_burn_on_random_networks() {
     for k in 0..40 {
         let checkpoint = random_checkpoint(derive(7, k));
         let mut fast = FastPolicy::new(&checkpoint);
-        let policy = Policy::new(checkpoint);
+        let policy = Policy::new(&checkpoint);
         let worst = largest_difference(&policy, &mut fast, k, 64);
         assert!(
             worst <= 1e-6,
@@ -107,7 +109,7 @@ fn fast_path_equals_burn_on_the_shipped_policies() {
     ] {
         let checkpoint = shipped.checkpoint().unwrap();
         let mut fast = FastPolicy::new(&checkpoint);
-        let policy = Policy::new(checkpoint);
+        let policy = Policy::new(&checkpoint);
         let worst = largest_difference(&policy, &mut fast, 3, 256);
         assert!(worst <= 1e-6, "{}: differ by {worst}", shipped.name);
     }

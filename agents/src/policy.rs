@@ -1,25 +1,15 @@
-//! A trained policy ready to act: the network on the plain NdArray device plus the frozen
-//! observation normalisation and action bounds from its checkpoint. It acts deterministically
+//! A trained policy ready to act on Burn's path: the network on the plain CPU device plus the
+//! frozen observation normalisation and action bounds from its checkpoint. It is the reference
+//! the fast path (`knotfly_policies::FastPolicy`, what serving runs) is held to. It acts deterministically
 //! (the Gaussian's mean, clipped to the bounds; for a categorical policy the argmax of the
 //! logits, as an index in an `f32`) — what evaluation and deployment use.
 
-use crate::checkpoint::{Checkpoint, CheckpointError, CheckpointMeta};
-use crate::distribution::argmax;
 use crate::network::ActorCritic;
 use burn::tensor::{Device, Tensor, TensorData};
 use knotfly_envs::ActionSpace;
+use knotfly_policies::fast_mlp::argmax;
+use knotfly_policies::{Checkpoint, CheckpointError, CheckpointMeta, FastPolicy, PolicyError};
 use std::path::Path;
-
-/// A wrong-sized or non-finite observation.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum PolicyError {
-    #[error("observation batch has {got} numbers, expected a multiple of {dim}")]
-    ObservationLength { dim: usize, got: usize },
-    #[error("action buffer has {got} numbers, the policy acts in {dim}")]
-    ActionLength { dim: usize, got: usize },
-    #[error("observation element {index} is not finite")]
-    NonFinite { index: usize },
-}
 
 /// A loaded policy.
 #[derive(Debug, Clone)]
@@ -44,24 +34,36 @@ pub fn inference_device() -> Device {
 }
 
 impl Policy {
-    /// Wraps a checkpoint, moving its network to the inference device.
-    pub fn new(checkpoint: Checkpoint) -> Self {
+    /// Builds a checkpoint's network on the inference device.
+    pub fn new(checkpoint: &Checkpoint) -> Self {
         let device = inference_device();
         Self {
-            meta: checkpoint.meta,
-            model: checkpoint.model,
+            model: ActorCritic::from_checkpoint(checkpoint, &device),
+            meta: checkpoint.meta.clone(),
             device,
         }
     }
 
     /// Loads the checkpoint in `dir`, checking that it was trained for `task`.
     pub fn load(dir: &Path, task: &str) -> Result<Self, CheckpointError> {
-        let device = inference_device();
-        Ok(Self::new(Checkpoint::load_for_task(dir, task, &device)?))
+        Ok(Self::new(&Checkpoint::load_for_task(dir, task)?))
     }
 
     pub fn model(&self) -> &ActorCritic {
         &self.model
+    }
+
+    /// The checkpoint this policy would save: its metadata and parameters.
+    pub fn checkpoint(&self) -> Checkpoint {
+        Checkpoint {
+            meta: self.meta.clone(),
+            tensors: self.model.named_tensors(),
+        }
+    }
+
+    /// The same policy on the fast inference path.
+    pub fn fast(&self) -> FastPolicy {
+        FastPolicy::new(&self.checkpoint())
     }
 
     /// Deterministic actions (clipped means, or one index per row for a categorical policy) for a

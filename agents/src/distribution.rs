@@ -7,7 +7,8 @@
 //! * **Categorical** π(a|s) = softmax(ℓ(s))ₐ for a discrete one: the actor outputs one logit ℓₖ
 //!   per choice; log π(a|s) = ℓₐ − log Σₖ exp ℓₖ (Burn's `log_softmax`, which subtracts the
 //!   maximum first) and the entropy is −Σₖ πₖ log πₖ, per state. The deterministic action is the
-//!   argmax of the logits ([`argmax`], the first of equal maxima, as NumPy and PyTorch pick).
+//!   argmax of the logits (`knotfly_policies::fast_mlp::argmax`, the first of equal maxima, as NumPy
+//!   and PyTorch pick).
 
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -57,27 +58,4 @@ pub fn one_hot(indices: &[f32], n: usize, device: &Device) -> Tensor<2> {
         }
     }
     Tensor::from_data(TensorData::new(mask, [indices.len(), n]), device)
-}
-
-/// The index of the largest of `values` (the first of equal maxima; 0 when empty). NaN is never
-/// the largest.
-pub fn argmax(values: &[f32]) -> usize {
-    let mut best = 0;
-    for (k, &v) in values.iter().enumerate() {
-        if v > values[best] || values[best].is_nan() {
-            best = k;
-        }
-    }
-    best
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn argmax_takes_the_first_maximum() {
-        assert_eq!(super::argmax(&[0.5, 2.0, 2.0, -1.0]), 1);
-        assert_eq!(super::argmax(&[3.0]), 0);
-        assert_eq!(super::argmax(&[f32::NAN, 1.0, 0.0]), 1);
-        assert_eq!(super::argmax(&[]), 0);
-    }
 }
