@@ -6,10 +6,11 @@
 //! and categorical log-probabilities and entropies; [`policy`] a trained network acting on Burn's
 //! path (the reference for the fast path serving runs); [`sampling`] drawing actions;
 //! [`rollout`] the storage and GAE; [`grad_clip`] the global gradient-norm clip; [`normalize`]
-//! reward scaling; [`config`] the hyper-parameters; [`resume`] the training state a checkpoint keeps for an
+//! reward scaling; [`config`] the hyper-parameters; [`device`] the CPU or GPU it runs on; [`resume`] the training state a checkpoint keeps for an
 //! exact resume.
 
 pub mod config;
+pub mod device;
 pub mod distribution;
 pub mod grad_clip;
 pub mod network;
@@ -21,6 +22,7 @@ pub mod rollout;
 pub mod sampling;
 
 pub use config::{ConfigError, PpoConfig};
+pub use device::{ComputeDevice, DeviceError};
 pub use network::ActorCritic;
 pub use policy::{Policy, inference_device};
 pub use ppo::{Ppo, PpoError, UpdateReport};

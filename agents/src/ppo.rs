@@ -122,16 +122,22 @@ pub struct Ppo<E: Env> {
     repair: bool,
 }
 
-/// The training device: the inference device (NdArray, or `flex` with the `flex` feature) with
-/// autodiff.
+/// The CPU training device: the inference device (NdArray, or `flex` with the `flex` feature)
+/// with autodiff ([`crate::device`] for the others).
 pub fn training_device() -> Device {
     crate::policy::inference_device().autodiff()
 }
 
 impl<E: Env> Ppo<E> {
-    /// A fresh learner: `envs` (`config.num_envs` of them) are reset with seeds from
+    /// A fresh learner on the CPU: `envs` (`config.num_envs` of them) are reset with seeds from
     /// `config.seed`, the network is initialised from it.
     pub fn new(config: PpoConfig, envs: Vec<E>) -> Result<Self, PpoError> {
+        Self::new_on(training_device(), config, envs)
+    }
+
+    /// [`Ppo::new`] on `device`, an autodiff device
+    /// ([`crate::device::ComputeDevice::training_device`]).
+    pub fn new_on(device: Device, config: PpoConfig, envs: Vec<E>) -> Result<Self, PpoError> {
         config.validate()?;
         if envs.len() != config.num_envs {
             return Err(ConfigError {
@@ -144,7 +150,6 @@ impl<E: Env> Ppo<E> {
             }
             .into());
         }
-        let device = training_device();
         device.seed(config.seed);
         let envs = VecEnv::new(envs, config.seed)?;
         let spec = envs.spec().clone();
@@ -297,8 +302,17 @@ impl<E: Env> Ppo<E> {
         dir: &Path,
         task: &str,
     ) -> Result<(Self, serde_json::Value), PpoError> {
+        Self::resume_on(training_device(), envs, dir, task)
+    }
+
+    /// [`Ppo::resume`] on `device`, an autodiff device.
+    pub fn resume_on(
+        device: Device,
+        envs: Vec<E>,
+        dir: &Path,
+        task: &str,
+    ) -> Result<(Self, serde_json::Value), PpoError> {
         let state = TrainerState::load(dir)?;
-        let device = training_device();
         let checkpoint = Checkpoint::load_for_task(dir, task)?;
         let config = state.config.clone();
         config.validate()?;
@@ -447,7 +461,7 @@ impl<E: Env> Ppo<E> {
     /// Fills the rollout buffer; returns V of the observations after its last step.
     fn collect_rollout(&mut self) -> Result<Vec<f32>, PpoError> {
         let policy = self.model.valid();
-        let device = crate::policy::inference_device();
+        let device = self.device.clone().without_autodiff();
         let (n, d, a) = (
             self.config.num_envs,
             self.rollout.observation_dim,

@@ -239,6 +239,11 @@ fn parse_preset(s: &str) -> Result<Preset, String> {
     s.parse::<Preset>().map_err(|e| e.to_string())
 }
 
+fn parse_device(s: &str) -> Result<knotfly_agents::ComputeDevice, String> {
+    s.parse()
+        .map_err(|e: knotfly_agents::DeviceError| e.to_string())
+}
+
 fn parse_tracker_preset(s: &str) -> Result<TrackerPreset, String> {
     s.parse::<TrackerPreset>().map_err(|e| e.to_string())
 }
@@ -285,4 +290,8 @@ pub struct TrainCli {
     /// follows the new total).
     #[arg(long)]
     pub resume: Option<PathBuf>,
+    /// Where Burn trains: `cpu`, `wgpu` or `cuda` (the GPU ones need the binary built with the
+    /// `wgpu` or `cuda` feature; docs/training.md, "Devices").
+    #[arg(long, value_parser = parse_device, default_value = "cpu")]
+    pub device: knotfly_agents::ComputeDevice,
 }

@@ -7,8 +7,8 @@ use crate::sanity::SanityTask;
 use crate::tasks::{EnvOptions, Task, TrainConfig};
 use crate::tracker::eval::evaluate_tracker;
 use crate::tracker::report::TrackerSummary;
-use knotfly_agents::Policy;
 use knotfly_agents::resume::TrainerState;
+use knotfly_agents::{ComputeDevice, Policy};
 use knotfly_agents::{Ppo, PpoError};
 use knotfly_envs::replanner::{EpisodeKind, Outcome, Preset, ReplannerConfig, ReplannerEnv};
 use knotfly_envs::tracker::{TrackerConfig, TrackerEnv, TrackerPreset};
@@ -33,6 +33,8 @@ pub struct TrainRun {
     pub out: PathBuf,
     /// Continue the run saved in this checkpoint directory instead of starting afresh.
     pub resume: Option<PathBuf>,
+    /// Where Burn trains (CPU unless a GPU feature is built and asked for).
+    pub device: ComputeDevice,
     /// Stop (after writing `checkpoints/last`) once this many steps are trained, as if the run
     /// had been interrupted there; a later `resume` continues it.
     pub stop_after: Option<u64>,
@@ -98,6 +100,8 @@ pub enum TrainError {
     Evaluation(String),
     #[error("residual base controller: {0}")]
     BaseController(#[from] ControllerError),
+    #[error("{0}")]
+    Device(#[from] knotfly_agents::DeviceError),
 }
 
 /// The preset's replanner world with the run's `[env.replanner_forest]` lengths.
@@ -247,9 +251,11 @@ fn train_on<E: Env>(
 ) -> Result<TrainSummary, TrainError> {
     let task = run.task.name();
     let fresh_envs = |n: usize| (0..n).map(|_| make_env()).collect::<Result<Vec<E>, _>>();
+    let device = run.device.training_device()?;
     let (mut ppo, mut state) = match &run.resume {
         None => {
-            let ppo = Ppo::new(run.config.ppo.clone(), fresh_envs(run.config.ppo.num_envs)?)?
+            let envs = fresh_envs(run.config.ppo.num_envs)?;
+            let ppo = Ppo::new_on(device, run.config.ppo.clone(), envs)?
                 .with_residual(role.residual)
                 .with_repair(role.repair);
             let state = LoopState {
@@ -262,7 +268,8 @@ fn train_on<E: Env>(
         }
         Some(dir) => {
             let saved = TrainerState::load(dir).map_err(PpoError::from)?;
-            let (mut ppo, run_state) = Ppo::resume(fresh_envs(saved.config.num_envs)?, dir, task)?;
+            let envs = fresh_envs(saved.config.num_envs)?;
+            let (mut ppo, run_state) = Ppo::resume_on(device, envs, dir, task)?;
             ppo.set_total_steps(run.config.ppo.total_steps);
             let state = serde_json::from_value(run_state).map_err(|e| TrainError::Io {
                 path: dir.join(knotfly_agents::resume::TRAINER_FILE),

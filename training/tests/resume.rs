@@ -37,6 +37,7 @@ fn short_run(task: Task, out: PathBuf, num_envs: usize, epochs: usize, every: u6
         config,
         out,
         resume: None,
+        device: knotfly_agents::ComputeDevice::Cpu,
         stop_after: None,
         interrupt: None,
     }

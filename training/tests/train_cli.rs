@@ -46,6 +46,33 @@ fn bad_input_exits_with_2() {
     );
 }
 
+/// `--device` takes `cpu`, `wgpu` or `cuda`; another name, or a GPU device whose cargo feature
+/// this build lacks, exits with 2 before anything is written, the latter naming the feature.
+#[test]
+fn bad_devices_exit_with_2() {
+    let out_dir = scratch("device");
+    let mut cases = vec![("tpu", "unknown device `tpu`".to_string())];
+    for (device, compiled) in [
+        ("wgpu", cfg!(feature = "wgpu")),
+        ("cuda", cfg!(feature = "cuda")),
+    ] {
+        if !compiled {
+            cases.push((device, format!("needs the `{device}` feature")));
+        }
+    }
+    for (device, message) in cases {
+        let out = Command::new(env!("CARGO_BIN_EXE_train"))
+            .args(["pendulum", "--steps", "1024", "--device", device, "--out"])
+            .arg(&out_dir)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{device}: {stderr}");
+        assert!(stderr.contains(&message), "{device}: {stderr}");
+        assert!(!out_dir.exists(), "{device}: the run directory was created");
+    }
+}
+
 #[test]
 fn sigint_writes_a_checkpoint_and_exits_130() {
     let out = scratch("sigint");

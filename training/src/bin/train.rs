@@ -34,6 +34,7 @@ impl Error {
             ) => 2,
             Error::Train(TrainError::Ppo(knotfly_agents::PpoError::Resume(_))) => 2,
             Error::Train(TrainError::Ppo(knotfly_agents::PpoError::Checkpoint(_))) => 2,
+            Error::Train(TrainError::Device(_)) => 2,
             _ => 1,
         }
     }
@@ -67,6 +68,8 @@ fn run(cli: TrainCli) -> Result<bool, Error> {
     let interrupt = Arc::new(AtomicBool::new(false));
     let flag = interrupt.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))?;
+    // A device this build cannot use is refused before anything is read or written.
+    cli.device.training_device().map_err(TrainError::from)?;
     let preset = match &cli.resume {
         Some(dir) => saved_preset(dir, cli.task)?
             .or(cli.preset)
@@ -114,6 +117,7 @@ fn run(cli: TrainCli) -> Result<bool, Error> {
         config,
         out,
         resume: cli.resume.clone(),
+        device: cli.device,
         stop_after: None,
         interrupt: Some(interrupt.clone()),
     };

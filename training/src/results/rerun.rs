@@ -74,6 +74,7 @@ fn sanity_training(rerun: Rerun, provenance: &Provenance) -> Result<String, Resu
         config: task.default_config(Preset::Default),
         out: out.clone(),
         resume: None,
+        device: knotfly_agents::ComputeDevice::Cpu,
         stop_after: None,
         interrupt: None,
     };
