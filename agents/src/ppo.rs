@@ -22,6 +22,7 @@
 
 use crate::config::{ConfigError, PpoConfig};
 use crate::grad_clip::clip_global_norm;
+use crate::network::ActorCritic;
 use crate::normalize::RewardScaler;
 use crate::resume::{
     OPTIMIZER_FILE, ResumeError, TRAINER_FILE, TRAINER_FORMAT_VERSION, TrainerState,
@@ -32,7 +33,7 @@ use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use knotfly_envs::{Env, EnvError, EpisodeStats, VecEnv};
-use knotfly_policies::network::{ActorCritic, NetworkConfig, NetworkError};
+use knotfly_policies::network::{NetworkConfig, NetworkError};
 use knotfly_policies::{Checkpoint, CheckpointMeta, ResidualBase, RunningMeanStd};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -121,16 +122,22 @@ pub struct Ppo<E: Env> {
     repair: bool,
 }
 
-/// The training device: the inference device (NdArray, or `flex` with the `flex` feature) with
-/// autodiff.
+/// The CPU training device: the inference device (NdArray, or `flex` with the `flex` feature)
+/// with autodiff ([`crate::device`] for the others).
 pub fn training_device() -> Device {
-    knotfly_policies::policy::inference_device().autodiff()
+    crate::policy::inference_device().autodiff()
 }
 
 impl<E: Env> Ppo<E> {
-    /// A fresh learner: `envs` (`config.num_envs` of them) are reset with seeds from
+    /// A fresh learner on the CPU: `envs` (`config.num_envs` of them) are reset with seeds from
     /// `config.seed`, the network is initialised from it.
     pub fn new(config: PpoConfig, envs: Vec<E>) -> Result<Self, PpoError> {
+        Self::new_on(training_device(), config, envs)
+    }
+
+    /// [`Ppo::new`] on `device`, an autodiff device
+    /// ([`crate::device::ComputeDevice::training_device`]).
+    pub fn new_on(device: Device, config: PpoConfig, envs: Vec<E>) -> Result<Self, PpoError> {
         config.validate()?;
         if envs.len() != config.num_envs {
             return Err(ConfigError {
@@ -143,7 +150,6 @@ impl<E: Env> Ppo<E> {
             }
             .into());
         }
-        let device = training_device();
         device.seed(config.seed);
         let envs = VecEnv::new(envs, config.seed)?;
         let spec = envs.spec().clone();
@@ -234,7 +240,7 @@ impl<E: Env> Ppo<E> {
         &self.envs
     }
 
-    /// The current policy as a checkpoint (network on the inference device, frozen statistics).
+    /// The current policy as a checkpoint (its parameters and frozen statistics).
     pub fn checkpoint(&self, task: &str, preset: Option<&str>) -> Checkpoint {
         let spec = self.envs.spec().clone();
         let network = network_config(&self.config, &spec);
@@ -249,7 +255,7 @@ impl<E: Env> Ppo<E> {
                 repair: self.repair,
                 ..CheckpointMeta::new(task, spec, network, self.observation_stats.clone())
             },
-            model: self.model.valid(),
+            tensors: self.model.named_tensors(),
         }
     }
 
@@ -296,9 +302,18 @@ impl<E: Env> Ppo<E> {
         dir: &Path,
         task: &str,
     ) -> Result<(Self, serde_json::Value), PpoError> {
+        Self::resume_on(training_device(), envs, dir, task)
+    }
+
+    /// [`Ppo::resume`] on `device`, an autodiff device.
+    pub fn resume_on(
+        device: Device,
+        envs: Vec<E>,
+        dir: &Path,
+        task: &str,
+    ) -> Result<(Self, serde_json::Value), PpoError> {
         let state = TrainerState::load(dir)?;
-        let device = training_device();
-        let checkpoint = Checkpoint::load_for_task(dir, task, &device)?;
+        let checkpoint = Checkpoint::load_for_task(dir, task)?;
         let config = state.config.clone();
         config.validate()?;
         let mismatch = |message: String| ResumeError::Mismatch {
@@ -349,7 +364,7 @@ impl<E: Env> Ppo<E> {
             repair: checkpoint.meta.repair,
             rng: update_rng(config.seed, state.updates),
             envs,
-            model: checkpoint.model,
+            model: ActorCritic::from_checkpoint(&checkpoint, &device),
             optimizer,
             device,
             observation_stats: checkpoint.meta.observation_normalization,
@@ -446,7 +461,7 @@ impl<E: Env> Ppo<E> {
     /// Fills the rollout buffer; returns V of the observations after its last step.
     fn collect_rollout(&mut self) -> Result<Vec<f32>, PpoError> {
         let policy = self.model.valid();
-        let device = knotfly_policies::policy::inference_device();
+        let device = self.device.clone().without_autodiff();
         let (n, d, a) = (
             self.config.num_envs,
             self.rollout.observation_dim,

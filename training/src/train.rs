@@ -8,6 +8,7 @@ use crate::tasks::{EnvOptions, Task, TrainConfig};
 use crate::tracker::eval::evaluate_tracker;
 use crate::tracker::report::TrackerSummary;
 use knotfly_agents::resume::TrainerState;
+use knotfly_agents::{ComputeDevice, Policy};
 use knotfly_agents::{Ppo, PpoError};
 use knotfly_envs::replanner::{EpisodeKind, Outcome, Preset, ReplannerConfig, ReplannerEnv};
 use knotfly_envs::tracker::{TrackerConfig, TrackerEnv, TrackerPreset};
@@ -15,7 +16,7 @@ use knotfly_envs::{CartPole, Pendulum};
 use knotfly_envs::{Env, EnvError};
 use knotfly_policies::tracker::residual::base_controller;
 use knotfly_policies::tracker::{ResidualTrackerEnv, TrainedTracker};
-use knotfly_policies::{Checkpoint, CheckpointError, FastPolicy, Policy, ResidualBase};
+use knotfly_policies::{Checkpoint, CheckpointError, ResidualBase};
 use knotfly_policies::{ControllerError, TrackerController};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -32,6 +33,8 @@ pub struct TrainRun {
     pub out: PathBuf,
     /// Continue the run saved in this checkpoint directory instead of starting afresh.
     pub resume: Option<PathBuf>,
+    /// Where Burn trains (CPU unless a GPU feature is built and asked for).
+    pub device: ComputeDevice,
     /// Stop (after writing `checkpoints/last`) once this many steps are trained, as if the run
     /// had been interrupted there; a later `resume` continues it.
     pub stop_after: Option<u64>,
@@ -97,6 +100,8 @@ pub enum TrainError {
     Evaluation(String),
     #[error("residual base controller: {0}")]
     BaseController(#[from] ControllerError),
+    #[error("{0}")]
+    Device(#[from] knotfly_agents::DeviceError),
 }
 
 /// The preset's replanner world with the run's `[env.replanner_forest]` lengths.
@@ -124,7 +129,7 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
         Task::Replanner => {
             let world = replanner_world(run.preset, &run.config.env)?;
             let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
-                let policy = FastPolicy::from(policy);
+                let policy = policy.fast();
                 let flights =
                     evaluate_replanner(&world, ReplannerAgent::Trained(&policy), episodes, seed)
                         .map_err(|e| TrainError::Evaluation(e.to_string()))?;
@@ -145,7 +150,7 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
         Task::Tracker => {
             let world = tracker_preset(run.preset).config();
             let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
-                let tracker = TrainedTracker::new(FastPolicy::from(policy), &world)
+                let tracker = TrainedTracker::new(policy.fast(), &world)
                     .map_err(|e| TrainError::Evaluation(e.to_string()))?;
                 let make = || -> Result<Box<dyn TrackerController>, ControllerError> {
                     Ok(Box::new(tracker.clone()))
@@ -165,13 +170,7 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
             let make_env = || TrackerEnv::new(training_world.clone(), 0).map_err(TrainError::from);
             // A resumed run keeps the base its checkpoint was trained on, whatever the config says.
             let residual = match &run.resume {
-                Some(dir) => {
-                    let device = knotfly_policies::policy::inference_device();
-                    Checkpoint::load(dir, &device)
-                        .map_err(PpoError::from)?
-                        .meta
-                        .residual
-                }
+                Some(dir) => Checkpoint::load(dir).map_err(PpoError::from)?.meta.residual,
                 None => {
                     let bound = run.config.env.tracker_residual_bound;
                     (bound > 0.0).then(|| ResidualBase {
@@ -252,9 +251,11 @@ fn train_on<E: Env>(
 ) -> Result<TrainSummary, TrainError> {
     let task = run.task.name();
     let fresh_envs = |n: usize| (0..n).map(|_| make_env()).collect::<Result<Vec<E>, _>>();
+    let device = run.device.training_device()?;
     let (mut ppo, mut state) = match &run.resume {
         None => {
-            let ppo = Ppo::new(run.config.ppo.clone(), fresh_envs(run.config.ppo.num_envs)?)?
+            let envs = fresh_envs(run.config.ppo.num_envs)?;
+            let ppo = Ppo::new_on(device, run.config.ppo.clone(), envs)?
                 .with_residual(role.residual)
                 .with_repair(role.repair);
             let state = LoopState {
@@ -267,7 +268,8 @@ fn train_on<E: Env>(
         }
         Some(dir) => {
             let saved = TrainerState::load(dir).map_err(PpoError::from)?;
-            let (mut ppo, run_state) = Ppo::resume(fresh_envs(saved.config.num_envs)?, dir, task)?;
+            let envs = fresh_envs(saved.config.num_envs)?;
+            let (mut ppo, run_state) = Ppo::resume_on(device, envs, dir, task)?;
             ppo.set_total_steps(run.config.ppo.total_steps);
             let state = serde_json::from_value(run_state).map_err(|e| TrainError::Io {
                 path: dir.join(knotfly_agents::resume::TRAINER_FILE),
@@ -313,7 +315,7 @@ fn train_on<E: Env>(
         let stopping = interrupted || run.stop_after.is_some_and(|s| report.global_step >= s);
         if report.global_step >= state.next_eval || ppo.finished() || stopping {
             state.next_eval += run.config.evaluation.every_steps;
-            let policy = Policy::new(ppo.checkpoint(task, preset));
+            let policy = Policy::new(&ppo.checkpoint(task, preset));
             let eval = &run.config.evaluation;
             last_score = evaluate(&policy, eval.episodes, eval.seed)?;
             let improved = state.best.is_none_or(|b| last_score >= b);

@@ -34,6 +34,7 @@ impl Error {
             ) => 2,
             Error::Train(TrainError::Ppo(knotfly_agents::PpoError::Resume(_))) => 2,
             Error::Train(TrainError::Ppo(knotfly_agents::PpoError::Checkpoint(_))) => 2,
+            Error::Train(TrainError::Device(_)) => 2,
             _ => 1,
         }
     }
@@ -53,8 +54,7 @@ fn main() -> ExitCode {
 
 /// The world preset a checkpoint was trained on (a tracker checkpoint without one is `thesis`).
 fn saved_preset(dir: &std::path::Path, task: Task) -> Result<Option<Preset>, Error> {
-    let device = knotfly_policies::policy::inference_device();
-    let checkpoint = knotfly_policies::Checkpoint::load(dir, &device)
+    let checkpoint = knotfly_policies::Checkpoint::load(dir)
         .map_err(|e| TrainError::Ppo(knotfly_agents::PpoError::Checkpoint(e)))?;
     Ok(match checkpoint.meta.preset {
         Some(name) => name.parse().ok(),
@@ -68,6 +68,8 @@ fn run(cli: TrainCli) -> Result<bool, Error> {
     let interrupt = Arc::new(AtomicBool::new(false));
     let flag = interrupt.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))?;
+    // A device this build cannot use is refused before anything is read or written.
+    cli.device.training_device().map_err(TrainError::from)?;
     let preset = match &cli.resume {
         Some(dir) => saved_preset(dir, cli.task)?
             .or(cli.preset)
@@ -115,6 +117,7 @@ fn run(cli: TrainCli) -> Result<bool, Error> {
         config,
         out,
         resume: cli.resume.clone(),
+        device: cli.device,
         stop_after: None,
         interrupt: Some(interrupt.clone()),
     };

@@ -7,8 +7,8 @@ use crate::output::write_file;
 use crate::sanity::{SanitySummary, SanityTask};
 use crate::tasks::Task;
 use crate::train::{TrainRun, train};
+use knotfly_agents::Policy;
 use knotfly_envs::replanner::Preset;
-use knotfly_policies::Policy;
 use std::path::{Path, PathBuf};
 
 /// A recorded table that `--rerun` re-runs.
@@ -74,6 +74,7 @@ fn sanity_training(rerun: Rerun, provenance: &Provenance) -> Result<String, Resu
         config: task.default_config(Preset::Default),
         out: out.clone(),
         resume: None,
+        device: knotfly_agents::ComputeDevice::Cpu,
         stop_after: None,
         interrupt: None,
     };
