@@ -16,7 +16,7 @@ use knotfly_envs::{CartPole, Pendulum};
 use knotfly_envs::{Env, EnvError};
 use knotfly_policies::tracker::residual::base_controller;
 use knotfly_policies::tracker::{ResidualTrackerEnv, TrainedTracker};
-use knotfly_policies::{Checkpoint, CheckpointError, ResidualBase};
+use knotfly_policies::{Checkpoint, CheckpointError, FastPolicy, ResidualBase};
 use knotfly_policies::{ControllerError, TrackerController};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -128,8 +128,8 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
         Task::Cartpole => train_sanity(run, SanityTask::CartPole, || Ok(CartPole::new(0))),
         Task::Replanner => {
             let world = replanner_world(run.preset, &run.config.env)?;
-            let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
-                let policy = policy.fast();
+            let evaluate = |checkpoint: &Checkpoint, episodes: u64, seed: u64| {
+                let policy = FastPolicy::new(checkpoint);
                 let flights =
                     evaluate_replanner(&world, ReplannerAgent::Trained(&policy), episodes, seed)
                         .map_err(|e| TrainError::Evaluation(e.to_string()))?;
@@ -149,8 +149,8 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
         }
         Task::Tracker => {
             let world = tracker_preset(run.preset).config();
-            let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
-                let tracker = TrainedTracker::new(policy.fast(), &world)
+            let evaluate = |checkpoint: &Checkpoint, episodes: u64, seed: u64| {
+                let tracker = TrainedTracker::new(FastPolicy::new(checkpoint), &world)
                     .map_err(|e| TrainError::Evaluation(e.to_string()))?;
                 let make = || -> Result<Box<dyn TrackerController>, ControllerError> {
                     Ok(Box::new(tracker.clone()))
@@ -202,9 +202,9 @@ fn train_sanity<E: Env>(
     task: SanityTask,
     make_env: impl Fn() -> Result<E, TrainError>,
 ) -> Result<TrainSummary, TrainError> {
-    let evaluate = |policy: &Policy, episodes: u64, seed: u64| {
+    let evaluate = |checkpoint: &Checkpoint, episodes: u64, seed: u64| {
         let returns = task
-            .evaluate(policy, episodes, seed)
+            .evaluate(&Policy::new(checkpoint), episodes, seed)
             .map_err(|e: EnvError| TrainError::Evaluation(e.to_string()))?;
         Ok(returns.iter().sum::<f64>() / returns.len().max(1) as f64)
     };
@@ -230,7 +230,8 @@ pub fn tracker_score(summary: &TrackerSummary) -> f64 {
     -(TRACKER_CRASH_COST * summary.terminated as f64 + rms_cm)
 }
 
-type Evaluator<'a> = dyn Fn(&Policy, u64, u64) -> Result<f64, TrainError> + 'a;
+/// Scores a checkpoint on `episodes` held-out episodes of run `seed`.
+type Evaluator<'a> = dyn Fn(&Checkpoint, u64, u64) -> Result<f64, TrainError> + 'a;
 
 /// What the checkpoints say of how the policy's action is used.
 #[derive(Debug, Clone, Default)]
@@ -315,9 +316,9 @@ fn train_on<E: Env>(
         let stopping = interrupted || run.stop_after.is_some_and(|s| report.global_step >= s);
         if report.global_step >= state.next_eval || ppo.finished() || stopping {
             state.next_eval += run.config.evaluation.every_steps;
-            let policy = Policy::new(&ppo.checkpoint(task, preset));
+            let checkpoint = ppo.checkpoint(task, preset);
             let eval = &run.config.evaluation;
-            last_score = evaluate(&policy, eval.episodes, eval.seed)?;
+            last_score = evaluate(&checkpoint, eval.episodes, eval.seed)?;
             let improved = state.best.is_none_or(|b| last_score >= b);
             if improved {
                 state.best = Some(last_score);
