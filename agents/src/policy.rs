@@ -8,7 +8,7 @@ use crate::network::ActorCritic;
 use burn::tensor::{Device, Tensor, TensorData};
 use knotfly_envs::ActionSpace;
 use knotfly_policies::fast_mlp::argmax;
-use knotfly_policies::{Checkpoint, CheckpointError, CheckpointMeta, FastPolicy, PolicyError};
+use knotfly_policies::{Checkpoint, CheckpointError, CheckpointMeta, PolicyError};
 use std::path::Path;
 
 /// A loaded policy.
@@ -59,11 +59,6 @@ impl Policy {
             meta: self.meta.clone(),
             tensors: self.model.named_tensors(),
         }
-    }
-
-    /// The same policy on the fast inference path.
-    pub fn fast(&self) -> FastPolicy {
-        FastPolicy::new(&self.checkpoint())
     }
 
     /// Deterministic actions (clipped means, or one index per row for a categorical policy) for a
