@@ -34,7 +34,7 @@ use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use knotfly_envs::{Env, EnvError, EpisodeStats, VecEnv};
 use knotfly_policies::network::{NetworkConfig, NetworkError};
-use knotfly_policies::{Checkpoint, CheckpointMeta, ResidualBase, RunningMeanStd};
+use knotfly_policies::{Checkpoint, CheckpointMeta, RunningMeanStd};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
@@ -116,10 +116,6 @@ pub struct Ppo<E: Env> {
     rollout: Rollout,
     global_step: u64,
     updates: u64,
-    /// The base controller the policy's action corrects, written into every checkpoint.
-    residual: Option<ResidualBase>,
-    /// Whether the policy is a replanner repair policy, written into every checkpoint.
-    repair: bool,
 }
 
 /// The CPU training device: the inference device (NdArray, or `flex` with the `flex` feature)
@@ -184,24 +180,7 @@ impl<E: Env> Ppo<E> {
             rollout,
             global_step: 0,
             updates: 0,
-            residual: None,
-            repair: false,
         })
-    }
-
-    /// Marks the policy as residual on `base` (its checkpoints say so, so inference adds the
-    /// action to the same base controller).
-    pub fn with_residual(mut self, base: Option<ResidualBase>) -> Self {
-        self.residual = base;
-        self
-    }
-
-    /// Marks the policy as a replanner repair policy
-    /// ([`knotfly_policies::checkpoint::CheckpointMeta::repair`]), so inference asks it only
-    /// where the action origin fails.
-    pub fn with_repair(mut self, repair: bool) -> Self {
-        self.repair = repair;
-        self
     }
 
     pub fn config(&self) -> &PpoConfig {
@@ -240,7 +219,9 @@ impl<E: Env> Ppo<E> {
         &self.envs
     }
 
-    /// The current policy as a checkpoint (its parameters and frozen statistics).
+    /// The current policy as a checkpoint (its parameters and frozen statistics), of role
+    /// [`knotfly_policies::PolicyRole::Direct`]: how the action is used is the task's to say
+    /// (`CheckpointMeta::with_role`), not the learner's.
     pub fn checkpoint(&self, task: &str, preset: Option<&str>) -> Checkpoint {
         let spec = self.envs.spec().clone();
         let network = network_config(&self.config, &spec);
@@ -251,21 +232,19 @@ impl<E: Env> Ppo<E> {
                 steps: self.global_step,
                 seed: self.config.seed,
                 git_commit: option_env!("KNOTFLY_GIT_COMMIT").map(str::to_string),
-                residual: self.residual.clone(),
-                repair: self.repair,
                 ..CheckpointMeta::new(task, spec, network, self.observation_stats.clone())
             },
             tensors: self.model.named_tensors(),
         }
     }
 
-    /// Writes the policy checkpoint plus everything an exact resume needs ([`crate::resume`])
-    /// to `dir`, atomically. `run` is the caller's own state, handed back by [`Ppo::resume`].
+    /// Writes `checkpoint` (this learner's [`Ppo::checkpoint`], its role set by the task) plus
+    /// everything an exact resume needs ([`crate::resume`]) to `dir`, atomically. `run` is the
+    /// caller's own state, handed back by [`Ppo::resume`].
     pub fn save(
         &self,
         dir: &Path,
-        task: &str,
-        preset: Option<&str>,
+        checkpoint: &Checkpoint,
         run: serde_json::Value,
     ) -> Result<(), PpoError> {
         let state = TrainerState {
@@ -290,7 +269,7 @@ impl<E: Env> Ppo<E> {
                     message: format!("{e:?}"),
                 })?;
         let files: [(&str, &[u8]); 2] = [(TRAINER_FILE, &trainer), (OPTIMIZER_FILE, &optimizer)];
-        self.checkpoint(task, preset).save_with(dir, &files)?;
+        checkpoint.save_with(dir, &files)?;
         Ok(())
     }
 
@@ -358,10 +337,7 @@ impl<E: Env> Ppo<E> {
             spec.observation_dim,
             spec.action_dim(),
         );
-        let residual = checkpoint.meta.residual.clone();
         let ppo = Self {
-            residual,
-            repair: checkpoint.meta.repair,
             rng: update_rng(config.seed, state.updates),
             envs,
             model: ActorCritic::from_checkpoint(&checkpoint, &device),

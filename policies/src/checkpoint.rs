@@ -91,6 +91,20 @@ pub const MPC_BASE: &str = "mpc";
 /// The base controllers a residual checkpoint may name.
 pub const RESIDUAL_BASES: [&str; 3] = [LQR_BASE, ATTITUDE_LQR_BASE, MPC_BASE];
 
+/// How a policy's action is used: what a learner does not need to know and a server must.
+/// `policy.json` stores it in two fields, `residual` and `repair` (at most one of them set).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub enum PolicyRole {
+    /// The action is the command (every task's default).
+    #[default]
+    Direct,
+    /// The action corrects a base controller's command ([`crate::tracker::residual`]).
+    Residual(ResidualBase),
+    /// A replanner repair policy, asked only where the check rejects the action origin
+    /// ([`CheckpointMeta::repair`]).
+    Repair,
+}
+
 impl CheckpointMeta {
     /// Metadata of the current format for a `task` network acting in `env`: no preset, an empty
     /// training config, step and seed 0, this crate's version, no git commit. Callers override
@@ -115,6 +129,30 @@ impl CheckpointMeta {
             git_commit: None,
             residual: None,
             repair: false,
+        }
+    }
+
+    /// How the policy's action is used (a repair flag wins over a residual base; loading refuses
+    /// a file that sets both).
+    pub fn role(&self) -> PolicyRole {
+        match (&self.residual, self.repair) {
+            (_, true) => PolicyRole::Repair,
+            (Some(base), false) => PolicyRole::Residual(base.clone()),
+            (None, false) => PolicyRole::Direct,
+        }
+    }
+
+    /// This metadata with its role set to `role`.
+    pub fn with_role(self, role: PolicyRole) -> Self {
+        let (residual, repair) = match role {
+            PolicyRole::Direct => (None, false),
+            PolicyRole::Residual(base) => (Some(base), false),
+            PolicyRole::Repair => (None, true),
+        };
+        Self {
+            residual,
+            repair,
+            ..self
         }
     }
 }
@@ -382,6 +420,10 @@ pub fn parse_meta(path: &Path, text: &str) -> Result<CheckpointMeta, CheckpointE
             let message = format!("{} must be a positive number", r.bound);
             return Err(invalid("residual.bound", message));
         }
+    }
+    if meta.repair && meta.residual.is_some() {
+        let message = "a repair policy cannot also be residual".to_string();
+        return Err(invalid("repair", message));
     }
     if meta.repair && meta.task != "replanner" {
         let message = format!("a `{}` policy cannot be a repair policy", meta.task);

@@ -29,7 +29,7 @@ pub mod replanner;
 pub mod riccati;
 pub mod tracker;
 
-pub use checkpoint::{Checkpoint, CheckpointError, CheckpointMeta, ResidualBase};
+pub use checkpoint::{Checkpoint, CheckpointError, CheckpointMeta, PolicyRole, ResidualBase};
 pub use network::{ActionDistribution, NetworkConfig};
 pub use normalization::RunningMeanStd;
 

@@ -7,7 +7,8 @@ use knotfly_policies::checkpoint::{
     FORMAT_VERSION, META_FILE, NamedTensor, WEIGHTS_FILE, expected_tensors, serialize_tensors,
 };
 use knotfly_policies::{
-    Checkpoint, CheckpointError, CheckpointMeta, NetworkConfig, RunningMeanStd,
+    Checkpoint, CheckpointError, CheckpointMeta, NetworkConfig, PolicyRole, ResidualBase,
+    RunningMeanStd,
 };
 use safetensors::{Dtype, SafeTensors};
 use std::path::{Path, PathBuf};
@@ -501,6 +502,45 @@ fn wrong_task() {
             if expected == "replanner" && found == "pendulum"),
         "{e}"
     );
+    names_file(&e, &dir.join(META_FILE));
+}
+
+/// A role is written as format 1's `residual` and `repair` fields and read back as it was; a
+/// file claiming both is refused, naming the field.
+#[test]
+fn the_policy_role_round_trips_through_its_two_fields() {
+    let tmp = TempDir::new("role");
+    let base = ResidualBase {
+        controller: "mpc".into(),
+        bound: 0.1,
+    };
+    let roles = [
+        ("tracker", PolicyRole::Direct),
+        ("tracker", PolicyRole::Residual(base)),
+        ("replanner", PolicyRole::Repair),
+    ];
+    for (k, (task, role)) in roles.into_iter().enumerate() {
+        let meta = meta(task).with_role(role.clone());
+        let tensors = awkward_tensors(&meta.network, 1);
+        let dir = tmp.path().join(format!("role-{k}"));
+        Checkpoint { meta, tensors }.save(&dir).unwrap();
+        let text = std::fs::read_to_string(dir.join(META_FILE)).unwrap();
+        assert_eq!(
+            text.contains("\"residual\""),
+            matches!(role, PolicyRole::Residual(_))
+        );
+        assert_eq!(text.contains("\"repair\""), role == PolicyRole::Repair);
+        assert_eq!(Checkpoint::load(&dir).unwrap().meta.role(), role);
+    }
+    let dir = tmp.path().join("role-2");
+    edit_json(&dir, |m| {
+        m.insert(
+            "residual".into(),
+            serde_json::json!({"controller": "mpc", "bound": 0.1}),
+        );
+    });
+    let e = load_err(&dir);
+    assert!(e.to_string().contains("repair"), "{e}");
     names_file(&e, &dir.join(META_FILE));
 }
 

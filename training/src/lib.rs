@@ -1,8 +1,9 @@
 //! # knotfly-training — the binaries and their reports
 //!
 //! `train` and `eval` (docs/cli.md): every argument ([`cli`]), the tasks and their tuned
-//! defaults ([`tasks`]), the training run ([`train`]) with its TensorBoard logging and progress
-//! ([`logging`]). Evaluation is by task, each with its Monte-Carlo runs, report and plot:
+//! defaults ([`tasks`]), the generic training loop for any environment ([`trainer`]: PPO on the
+//! user's own `Env`, with checkpoints, resume, callbacks), the built-in tasks registered with it
+//! ([`train`]), TensorBoard logging and progress ([`logging`]). Evaluation is by task, each with its Monte-Carlo runs, report and plot:
 //! [`replanner`], [`tracker`] and the sanity tasks Pendulum and CartPole ([`sanity`]); [`act`]
 //! prints one action of a checkpoint, and
 //! [`results`] regenerates docs/results.md from all of them.
@@ -18,3 +19,4 @@ pub mod sanity;
 pub mod tasks;
 pub mod tracker;
 pub mod train;
+pub mod trainer;

@@ -2,6 +2,7 @@
 //! run directory with the metric names SB3 and CleanRL use, an indicatif progress bar (steps,
 //! SPS, mean return), and `evaluations.csv` (the learning curve: steps, seconds, score).
 
+use crate::trainer::Evaluation;
 use indicatif::{ProgressBar, ProgressStyle};
 use knotfly_agents::UpdateReport;
 use std::io::Write;
@@ -94,14 +95,14 @@ impl RunLog {
     }
 
     /// Records a held-out evaluation.
-    pub fn evaluation(
-        &mut self,
-        step: u64,
-        seconds: f64,
-        score: f64,
-        best: f64,
-        label: &str,
-    ) -> std::io::Result<()> {
+    pub fn evaluation(&mut self, evaluation: &Evaluation, label: &str) -> std::io::Result<()> {
+        let Evaluation {
+            step,
+            seconds,
+            score,
+            best,
+            ..
+        } = *evaluation;
         self.tensorboard
             .add_scalar(&format!("eval/{label}"), score as f32, step as usize);
         writeln!(self.curve, "{step},{seconds:.2},{score}")?;

@@ -1,27 +1,25 @@
-//! The training run behind `train` (docs/cli.md): PPO updates, logging, periodic held-out
-//! evaluation, and the `checkpoints/last` and `checkpoints/best` directories.
+//! The built-in tasks' training behind `train` (docs/cli.md): each task registers with the
+//! generic loop ([`crate::trainer`]) as one [`TrainTask`]: its environments, its held-out score
+//! and its policy's role.
 
-use crate::logging::RunLog;
 use crate::replanner::eval::{ReplannerAgent, evaluate_replanner};
 use crate::sanity::SanityTask;
 use crate::tasks::{EnvOptions, Task, TrainConfig};
 use crate::tracker::eval::evaluate_tracker;
 use crate::tracker::report::TrackerSummary;
-use knotfly_agents::resume::TrainerState;
-use knotfly_agents::{ComputeDevice, Policy};
-use knotfly_agents::{Ppo, PpoError};
+pub use crate::trainer::{Callbacks, TrainError, TrainSummary};
+use crate::trainer::{RunOptions, TrainTask, train_task};
+use knotfly_agents::{ComputeDevice, Policy, PpoError};
 use knotfly_envs::replanner::{EpisodeKind, Outcome, Preset, ReplannerConfig, ReplannerEnv};
 use knotfly_envs::tracker::{TrackerConfig, TrackerEnv, TrackerPreset};
-use knotfly_envs::{CartPole, Pendulum};
-use knotfly_envs::{Env, EnvError};
+use knotfly_envs::{CartPole, Env, Pendulum};
 use knotfly_policies::tracker::residual::base_controller;
 use knotfly_policies::tracker::{ResidualTrackerEnv, TrainedTracker};
-use knotfly_policies::{Checkpoint, CheckpointError, FastPolicy, ResidualBase};
+use knotfly_policies::{Checkpoint, FastPolicy, PolicyRole, ResidualBase};
 use knotfly_policies::{ControllerError, TrackerController};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Instant;
+use std::sync::atomic::AtomicBool;
 
 /// What to train.
 #[derive(Debug, Clone)]
@@ -35,73 +33,23 @@ pub struct TrainRun {
     pub resume: Option<PathBuf>,
     /// Where Burn trains (CPU unless a GPU feature is built and asked for).
     pub device: ComputeDevice,
-    /// Stop (after writing `checkpoints/last`) once this many steps are trained, as if the run
-    /// had been interrupted there; a later `resume` continues it.
-    pub stop_after: Option<u64>,
     /// Set from outside (the binary's Ctrl-C handler) to stop after the current update, writing
     /// `checkpoints/last` first.
     pub interrupt: Option<Arc<AtomicBool>>,
 }
 
-/// The training loop's own state, saved in every checkpoint for `--resume`.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-struct LoopState {
-    best: Option<f64>,
-    next_eval: u64,
-    rollout_seconds: f64,
-    update_seconds: f64,
-}
-
-/// What a finished run reports.
-#[derive(Debug, Clone, PartialEq)]
-pub struct TrainSummary {
-    /// The run's global step at the end (a resumed run counts the steps before it too).
-    pub steps: u64,
-    /// The steps this process trained (after `--resume`: those after the resumed checkpoint).
-    pub steps_this_run: u64,
-    /// This process's wall time, evaluations included.
-    pub seconds: f64,
-    pub best_score: f64,
-    pub last_score: f64,
-    /// Seconds this process spent collecting rollouts and in PPO updates.
-    pub rollout_seconds: f64,
-    pub update_seconds: f64,
-    pub checkpoints: PathBuf,
-    /// The run stopped early on an interrupt (its `last` checkpoint is where it stopped).
-    pub interrupted: bool,
-}
-
-impl TrainSummary {
-    /// This process's steps per wall second (a resumed run's earlier steps took other seconds).
-    pub fn steps_per_second(&self) -> f64 {
-        self.steps_this_run as f64 / self.seconds.max(1e-9)
+impl TrainRun {
+    /// The generic loop's options for this run.
+    fn options(&self) -> RunOptions {
+        RunOptions {
+            ppo: self.config.ppo.clone(),
+            evaluation: self.config.evaluation.clone(),
+            out: self.out.clone(),
+            resume: self.resume.clone(),
+            device: self.device,
+            interrupt: self.interrupt.clone(),
+        }
     }
-}
-
-/// Why a run stopped.
-#[derive(Debug, thiserror::Error)]
-pub enum TrainError {
-    #[error(transparent)]
-    Ppo(#[from] PpoError),
-    #[error("invalid world configuration: {0}")]
-    World(#[from] knotfly_envs::replanner::ConfigError),
-    #[error("invalid tracker configuration: {0}")]
-    TrackerWorld(#[from] knotfly_envs::tracker::TrackerConfigError),
-    #[error("checkpoint: {0}")]
-    Checkpoint(#[from] CheckpointError),
-    #[error("{0}")]
-    Config(#[from] crate::tasks::TrainConfigError),
-    #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("evaluation failed: {0}")]
-    Evaluation(String),
-    #[error("residual base controller: {0}")]
-    BaseController(#[from] ControllerError),
-    #[error("{0}")]
-    Device(#[from] knotfly_agents::DeviceError),
 }
 
 /// The preset's replanner world with the run's `[env.replanner_forest]` lengths.
@@ -120,46 +68,31 @@ pub fn tracker_preset(preset: Preset) -> TrackerPreset {
     }
 }
 
-/// Trains `run.task` to completion.
-pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
+/// Trains `run.task` to completion (or until a callback, an interrupt or an error stops it).
+pub fn train<C: Callbacks + Send + ?Sized>(
+    run: &TrainRun,
+    callbacks: &mut C,
+) -> Result<TrainSummary, TrainError> {
     run.config.validate()?;
+    let options = run.options();
     match run.task {
-        Task::Pendulum => train_sanity(run, SanityTask::Pendulum, || Ok(Pendulum::new(0))),
-        Task::Cartpole => train_sanity(run, SanityTask::CartPole, || Ok(CartPole::new(0))),
+        Task::Pendulum => {
+            let task = SanityTraining::new(SanityTask::Pendulum, || Pendulum::new(0));
+            train_task(&task, &options, callbacks)
+        }
+        Task::Cartpole => {
+            let task = SanityTraining::new(SanityTask::CartPole, || CartPole::new(0));
+            train_task(&task, &options, callbacks)
+        }
         Task::Replanner => {
-            let world = replanner_world(run.preset, &run.config.env)?;
-            let evaluate = |checkpoint: &Checkpoint, episodes: u64, seed: u64| {
-                let policy = FastPolicy::new(checkpoint);
-                let flights =
-                    evaluate_replanner(&world, ReplannerAgent::Trained(&policy), episodes, seed)
-                        .map_err(|e| TrainError::Evaluation(e.to_string()))?;
-                let successes = flights
-                    .iter()
-                    .filter(|f| f.report.outcome == Outcome::Success)
-                    .count();
-                Ok(successes as f64 / flights.len().max(1) as f64)
+            let task = ReplannerTraining {
+                world: replanner_world(run.preset, &run.config.env)?,
+                episodes: run.config.env.replanner_episodes,
             };
-            let episodes = run.config.env.replanner_episodes;
-            let make_env = || Ok(ReplannerEnv::with_episodes(world.clone(), episodes, 0));
-            let role = Role {
-                residual: None,
-                repair: episodes == EpisodeKind::Repair,
-            };
-            train_on(run, make_env, role, "success_rate", &evaluate)
+            train_task(&task, &options, callbacks)
         }
         Task::Tracker => {
             let world = tracker_preset(run.preset).config();
-            let evaluate = |checkpoint: &Checkpoint, episodes: u64, seed: u64| {
-                let tracker = TrainedTracker::new(FastPolicy::new(checkpoint), &world)
-                    .map_err(|e| TrainError::Evaluation(e.to_string()))?;
-                let make = || -> Result<Box<dyn TrackerController>, ControllerError> {
-                    Ok(Box::new(tracker.clone()))
-                };
-                let results = evaluate_tracker(&world, make, episodes, seed, None)
-                    .map_err(|e| TrainError::Evaluation(e.to_string()))?;
-                let summary = TrackerSummary::new("ppo", world.preset, seed, &results);
-                Ok(tracker_score(&summary))
-            };
             // The termination penalty is configurable (`[env] tracker_termination_reward`, the
             // thesis's −100 by default); the held-out evaluation measures RMS errors and
             // terminations, which do not depend on it.
@@ -167,7 +100,10 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                 termination_reward: run.config.env.tracker_termination_reward,
                 ..world.clone()
             };
-            let make_env = || TrackerEnv::new(training_world.clone(), 0).map_err(TrainError::from);
+            let direct = TrackerTraining {
+                world,
+                training_world,
+            };
             // A resumed run keeps the base its checkpoint was trained on, whatever the config says.
             let residual = match &run.resume {
                 Some(dir) => Checkpoint::load(dir).map_err(PpoError::from)?.meta.residual,
@@ -179,36 +115,182 @@ pub fn train(run: &TrainRun) -> Result<TrainSummary, TrainError> {
                     })
                 }
             };
-            if let Some(base) = residual {
-                let make_residual = || {
-                    let controller = base_controller(&base, &world)?;
-                    Ok(ResidualTrackerEnv::new(make_env()?, controller, base.bound))
-                };
-                let role = Role {
-                    residual: Some(base.clone()),
-                    repair: false,
-                };
-                train_on(run, make_residual, role, "tracker_score", &evaluate)
-            } else {
-                train_on(run, make_env, Role::default(), "tracker_score", &evaluate)
+            match residual {
+                Some(base) => {
+                    let task = ResidualTrackerTraining {
+                        tracker: direct,
+                        base,
+                    };
+                    train_task(&task, &options, callbacks)
+                }
+                None => train_task(&direct, &options, callbacks),
             }
         }
     }
 }
 
-/// Trains a sanity task, scored by the mean return of its held-out episodes.
-fn train_sanity<E: Env>(
-    run: &TrainRun,
+/// `train pendulum` and `train cartpole`: scored by the mean return of the held-out episodes.
+struct SanityTraining<E> {
     task: SanityTask,
-    make_env: impl Fn() -> Result<E, TrainError>,
-) -> Result<TrainSummary, TrainError> {
-    let evaluate = |checkpoint: &Checkpoint, episodes: u64, seed: u64| {
-        let returns = task
+    make: fn() -> E,
+}
+
+impl<E> SanityTraining<E> {
+    fn new(task: SanityTask, make: fn() -> E) -> Self {
+        Self { task, make }
+    }
+}
+
+impl<E: Env> TrainTask for SanityTraining<E> {
+    type Env = E;
+
+    fn name(&self) -> &str {
+        self.task.name()
+    }
+
+    fn make_env(&self) -> Result<E, TrainError> {
+        Ok((self.make)())
+    }
+
+    fn score(&self, checkpoint: &Checkpoint, episodes: u64, seed: u64) -> Result<f64, TrainError> {
+        let returns = self
+            .task
             .evaluate(&Policy::new(checkpoint), episodes, seed)
-            .map_err(|e: EnvError| TrainError::Evaluation(e.to_string()))?;
+            .map_err(|e| TrainError::Evaluation(e.to_string()))?;
         Ok(returns.iter().sum::<f64>() / returns.len().max(1) as f64)
-    };
-    train_on(run, make_env, Role::default(), "mean_return", &evaluate)
+    }
+
+    fn score_name(&self) -> &str {
+        "mean_return"
+    }
+}
+
+/// `train replanner`: scored by the share of held-out forest crossings flown to the goal.
+struct ReplannerTraining {
+    world: ReplannerConfig,
+    episodes: EpisodeKind,
+}
+
+impl TrainTask for ReplannerTraining {
+    type Env = ReplannerEnv;
+
+    fn name(&self) -> &str {
+        Task::Replanner.name()
+    }
+
+    fn preset(&self) -> Option<&str> {
+        Some(self.world.preset.name())
+    }
+
+    fn make_env(&self) -> Result<ReplannerEnv, TrainError> {
+        Ok(ReplannerEnv::with_episodes(
+            self.world.clone(),
+            self.episodes,
+            0,
+        ))
+    }
+
+    fn score(&self, checkpoint: &Checkpoint, episodes: u64, seed: u64) -> Result<f64, TrainError> {
+        let policy = FastPolicy::new(checkpoint);
+        let agent = ReplannerAgent::Trained(&policy);
+        let flights = evaluate_replanner(&self.world, agent, episodes, seed)
+            .map_err(|e| TrainError::Evaluation(e.to_string()))?;
+        let successes = flights
+            .iter()
+            .filter(|f| f.report.outcome == Outcome::Success)
+            .count();
+        Ok(successes as f64 / flights.len().max(1) as f64)
+    }
+
+    fn score_name(&self) -> &str {
+        "success_rate"
+    }
+
+    /// Repair episodes train a repair policy, asked only where the action origin fails.
+    fn role(&self) -> PolicyRole {
+        match self.episodes {
+            EpisodeKind::Repair => PolicyRole::Repair,
+            _ => PolicyRole::Direct,
+        }
+    }
+}
+
+/// `train tracker` with `[env] tracker_residual_bound = 0`: the thesis's policy, commanding roll
+/// and pitch itself; scored by [`tracker_score`].
+struct TrackerTraining {
+    /// The evaluated world (the preset's).
+    world: TrackerConfig,
+    /// The world trained in: the preset's with the configured termination reward.
+    training_world: TrackerConfig,
+}
+
+impl TrainTask for TrackerTraining {
+    type Env = TrackerEnv;
+
+    fn name(&self) -> &str {
+        Task::Tracker.name()
+    }
+
+    fn preset(&self) -> Option<&str> {
+        Some(self.world.preset.name())
+    }
+
+    fn make_env(&self) -> Result<TrackerEnv, TrainError> {
+        Ok(TrackerEnv::new(self.training_world.clone(), 0)?)
+    }
+
+    fn score(&self, checkpoint: &Checkpoint, episodes: u64, seed: u64) -> Result<f64, TrainError> {
+        let world = &self.world;
+        let tracker = TrainedTracker::new(FastPolicy::new(checkpoint), world)
+            .map_err(|e| TrainError::Evaluation(e.to_string()))?;
+        let make = || -> Result<Box<dyn TrackerController>, ControllerError> {
+            Ok(Box::new(tracker.clone()))
+        };
+        let results = evaluate_tracker(world, make, episodes, seed, None)
+            .map_err(|e| TrainError::Evaluation(e.to_string()))?;
+        let summary = TrackerSummary::new("ppo", world.preset, seed, &results);
+        Ok(tracker_score(&summary))
+    }
+
+    fn score_name(&self) -> &str {
+        "tracker_score"
+    }
+}
+
+/// `train tracker` (its default): a residual policy correcting `base`, scored as the direct one.
+struct ResidualTrackerTraining {
+    tracker: TrackerTraining,
+    base: ResidualBase,
+}
+
+impl TrainTask for ResidualTrackerTraining {
+    type Env = ResidualTrackerEnv;
+
+    fn name(&self) -> &str {
+        self.tracker.name()
+    }
+
+    fn preset(&self) -> Option<&str> {
+        self.tracker.preset()
+    }
+
+    fn make_env(&self) -> Result<ResidualTrackerEnv, TrainError> {
+        let controller = base_controller(&self.base, &self.tracker.world)?;
+        let env = self.tracker.make_env()?;
+        Ok(ResidualTrackerEnv::new(env, controller, self.base.bound))
+    }
+
+    fn score(&self, checkpoint: &Checkpoint, episodes: u64, seed: u64) -> Result<f64, TrainError> {
+        self.tracker.score(checkpoint, episodes, seed)
+    }
+
+    fn score_name(&self) -> &str {
+        self.tracker.score_name()
+    }
+
+    fn role(&self) -> PolicyRole {
+        PolicyRole::Residual(self.base.clone())
+    }
 }
 
 /// Points a held-out episode that left the box costs in [`tracker_score`]: more than any RMS a
@@ -228,142 +310,6 @@ pub fn tracker_score(summary: &TrackerSummary) -> f64 {
         TRACKER_CRASH_COST - 1.0
     };
     -(TRACKER_CRASH_COST * summary.terminated as f64 + rms_cm)
-}
-
-/// Scores a checkpoint on `episodes` held-out episodes of run `seed`.
-type Evaluator<'a> = dyn Fn(&Checkpoint, u64, u64) -> Result<f64, TrainError> + 'a;
-
-/// What the checkpoints say of how the policy's action is used.
-#[derive(Debug, Clone, Default)]
-struct Role {
-    /// The base controller a residual policy corrects.
-    residual: Option<ResidualBase>,
-    /// A replanner repair policy.
-    repair: bool,
-}
-
-/// The training loop for any task; `role` is stamped into its checkpoints.
-fn train_on<E: Env>(
-    run: &TrainRun,
-    make_env: impl Fn() -> Result<E, TrainError>,
-    role: Role,
-    score_name: &str,
-    evaluate: &Evaluator<'_>,
-) -> Result<TrainSummary, TrainError> {
-    let task = run.task.name();
-    let fresh_envs = |n: usize| (0..n).map(|_| make_env()).collect::<Result<Vec<E>, _>>();
-    let device = run.device.training_device()?;
-    let (mut ppo, mut state) = match &run.resume {
-        None => {
-            let envs = fresh_envs(run.config.ppo.num_envs)?;
-            let ppo = Ppo::new_on(device, run.config.ppo.clone(), envs)?
-                .with_residual(role.residual)
-                .with_repair(role.repair);
-            let state = LoopState {
-                best: None,
-                next_eval: run.config.evaluation.every_steps,
-                rollout_seconds: 0.0,
-                update_seconds: 0.0,
-            };
-            (ppo, state)
-        }
-        Some(dir) => {
-            let saved = TrainerState::load(dir).map_err(PpoError::from)?;
-            let envs = fresh_envs(saved.config.num_envs)?;
-            let (mut ppo, run_state) = Ppo::resume_on(device, envs, dir, task)?;
-            ppo.set_total_steps(run.config.ppo.total_steps);
-            let state = serde_json::from_value(run_state).map_err(|e| TrainError::Io {
-                path: dir.join(knotfly_agents::resume::TRAINER_FILE),
-                source: std::io::Error::new(
-                    std::io::ErrorKind::InvalidData,
-                    format!("field `run`: {e}"),
-                ),
-            })?;
-            (ppo, state)
-        }
-    };
-    let cfg = ppo.config().clone();
-    let checkpoints = run.out.join("checkpoints");
-    // A run killed mid-save left temporaries; `best` may never be written again by this run.
-    for name in ["last", "best"] {
-        knotfly_policies::checkpoint::remove_leftovers(&checkpoints, name);
-    }
-    let total = cfg.num_updates() * cfg.batch_size() as u64;
-    let mut log =
-        RunLog::open(&run.out, total, ppo.global_step()).map_err(|source| TrainError::Io {
-            path: run.out.clone(),
-            source,
-        })?;
-    let preset = run.task.has_presets().then(|| run.preset.name());
-    let started = Instant::now();
-    let started_at = (
-        ppo.global_step(),
-        state.rollout_seconds,
-        state.update_seconds,
-    );
-    let mut last_score = f64::NEG_INFINITY;
-    while !ppo.finished() {
-        let report = ppo.update()?;
-        state.rollout_seconds += report.rollout_seconds;
-        state.update_seconds += report.update_seconds;
-        let sps =
-            report.global_step as f64 / (state.rollout_seconds + state.update_seconds).max(1e-9);
-        log.update(&report, sps);
-        let interrupted = run
-            .interrupt
-            .as_ref()
-            .is_some_and(|f| f.load(Ordering::SeqCst));
-        let stopping = interrupted || run.stop_after.is_some_and(|s| report.global_step >= s);
-        if report.global_step >= state.next_eval || ppo.finished() || stopping {
-            state.next_eval += run.config.evaluation.every_steps;
-            let checkpoint = ppo.checkpoint(task, preset);
-            let eval = &run.config.evaluation;
-            last_score = evaluate(&checkpoint, eval.episodes, eval.seed)?;
-            let improved = state.best.is_none_or(|b| last_score >= b);
-            if improved {
-                state.best = Some(last_score);
-            }
-            let saved = serde_json::to_value(state).unwrap_or_default();
-            // `best` before `last`: the loop state in `last` must never claim a best score whose
-            // checkpoint was not written (a kill between the two saves). Killed after `best`,
-            // the resumed run repeats this update exactly, scores the same, and writes both.
-            if improved {
-                ppo.save(&checkpoints.join("best"), task, preset, saved.clone())?;
-            }
-            ppo.save(&checkpoints.join("last"), task, preset, saved)?;
-            let best = state.best.unwrap_or(last_score);
-            log.evaluation(
-                report.global_step,
-                started.elapsed().as_secs_f64(),
-                last_score,
-                best,
-                score_name,
-            )
-            .map_err(|source| TrainError::Io {
-                path: log.curve_path().to_path_buf(),
-                source,
-            })?;
-        }
-        if stopping {
-            break;
-        }
-    }
-    log.finish();
-    let interrupted = run
-        .interrupt
-        .as_ref()
-        .is_some_and(|f| f.load(Ordering::SeqCst));
-    Ok(TrainSummary {
-        steps: ppo.global_step(),
-        steps_this_run: ppo.global_step() - started_at.0,
-        seconds: started.elapsed().as_secs_f64(),
-        best_score: state.best.unwrap_or(last_score),
-        last_score,
-        rollout_seconds: state.rollout_seconds - started_at.1,
-        update_seconds: state.update_seconds - started_at.2,
-        checkpoints,
-        interrupted,
-    })
 }
 
 /// The default run directory: `runs/<task>-<unix seconds>`.

@@ -9,6 +9,7 @@
 use knotfly_envs::replanner::Preset;
 use knotfly_training::tasks::{EvaluationConfig, Task, TrainConfig};
 use knotfly_training::train::{TrainRun, train};
+use knotfly_training::trainer::{Callbacks, Flow};
 use std::path::{Path, PathBuf};
 
 fn scratch(name: &str) -> PathBuf {
@@ -38,13 +39,25 @@ fn short_run(task: Task, out: PathBuf, num_envs: usize, epochs: usize, every: u6
         out,
         resume: None,
         device: knotfly_agents::ComputeDevice::Cpu,
-        stop_after: None,
         interrupt: None,
     }
 }
 
 fn small_run(out: PathBuf) -> TrainRun {
     short_run(Task::Pendulum, out, 4, 2, 1280)
+}
+
+/// Stops a run once it has trained `.0` steps, as an interrupt there would.
+struct StopAt(u64);
+
+impl Callbacks for StopAt {
+    fn after_update(&mut self, update: &knotfly_agents::UpdateReport) -> Flow {
+        if update.global_step >= self.0 {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        }
+    }
 }
 
 fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
@@ -63,16 +76,15 @@ fn assert_resume_is_exact(name: &str, make: impl Fn(PathBuf) -> TrainRun + Send 
         .unwrap();
     pool.install(|| {
         let straight = scratch(&format!("{name}-straight"));
-        train(&make(straight.clone())).unwrap();
+        train(&make(straight.clone()), &mut ()).unwrap();
 
         let split = scratch(&format!("{name}-split"));
-        let mut first = make(split.clone());
-        first.stop_after = Some(n);
-        let summary = train(&first).unwrap();
+        let summary = train(&make(split.clone()), &mut StopAt(n)).unwrap();
         assert_eq!(summary.steps, n);
+        assert!(summary.stopped && !summary.interrupted);
         let mut second = make(split.clone());
         second.resume = Some(split.join("checkpoints/last"));
-        let summary = train(&second).unwrap();
+        let summary = train(&second, &mut ()).unwrap();
         assert_eq!(summary.steps, 2 * n);
         // The summary's rate is this process's: the resumed part's steps over its own seconds.
         assert_eq!(summary.steps_this_run, n);
@@ -130,15 +142,14 @@ fn a_resumed_tracker_keeps_its_residual_base() {
         .unwrap();
     pool.install(|| {
         let straight = scratch("tracker-straight");
-        train(&small_tracker_run(straight.clone(), "lqr")).unwrap();
+        train(&small_tracker_run(straight.clone(), "lqr"), &mut ()).unwrap();
         let split = scratch("tracker-split");
-        let mut first = small_tracker_run(split.clone(), "lqr");
-        first.stop_after = Some(128);
-        train(&first).unwrap();
+        let first = small_tracker_run(split.clone(), "lqr");
+        train(&first, &mut StopAt(128)).unwrap();
         // Resumed with the default base in its config (lqr-attitude): the checkpoint's wins.
         let mut second = small_tracker_run(split.clone(), "lqr-attitude");
         second.resume = Some(split.join("checkpoints/last"));
-        train(&second).unwrap();
+        train(&second, &mut ()).unwrap();
         let weights = |dir: &Path| std::fs::read(dir.join("checkpoints/last/policy.safetensors"));
         assert!(weights(&straight).unwrap() == weights(&split).unwrap());
         let _ = std::fs::remove_dir_all(&straight);
@@ -156,11 +167,11 @@ fn resuming_a_checkpoint_of_another_task_is_a_typed_error() {
         let out = scratch("wrong-task");
         let mut run = small_run(out.clone());
         run.config.ppo.total_steps = 256;
-        train(&run).unwrap();
+        train(&run, &mut ()).unwrap();
         let mut resumed = small_run(out.clone());
         resumed.task = Task::Replanner;
         resumed.resume = Some(out.join("checkpoints/last"));
-        let err = train(&resumed).unwrap_err().to_string();
+        let err = train(&resumed, &mut ()).unwrap_err().to_string();
         assert!(
             err.contains("pendulum") && err.contains("policy.json"),
             "{err}"

@@ -18,8 +18,6 @@ enum Error {
     Config(#[from] knotfly_agents::ConfigError),
     #[error("{0}")]
     Train(#[from] TrainError),
-    #[error("cannot start the thread pool: {0}")]
-    Pool(#[from] rayon::ThreadPoolBuildError),
     #[error("cannot install the Ctrl-C handler: {0}")]
     Signal(#[from] ctrlc::Error),
 }
@@ -118,7 +116,6 @@ fn run(cli: TrainCli) -> Result<bool, Error> {
         out,
         resume: cli.resume.clone(),
         device: cli.device,
-        stop_after: None,
         interrupt: Some(interrupt.clone()),
     };
     println!(
@@ -129,9 +126,8 @@ fn run(cli: TrainCli) -> Result<bool, Error> {
         run.config.ppo.seed,
         run.out.display()
     );
-    // All Burn work runs inside one rayon pool (burn-0.22 notes: 8× faster small ops).
-    let pool = rayon::ThreadPoolBuilder::new().build()?;
-    let summary = pool.install(|| train(&run))?;
+    // The loop runs all Burn work inside one rayon pool (docs/training.md).
+    let summary = train(&run, &mut ())?;
     println!(
         "done: {} steps{} in {:.1} s ({:.0} steps/s; rollout {:.1} s, update {:.1} s); last score {:.4}, best {:.4}; checkpoints in {}",
         summary.steps,

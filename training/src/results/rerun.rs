@@ -75,16 +75,9 @@ fn sanity_training(rerun: Rerun, provenance: &Provenance) -> Result<String, Resu
         out: out.clone(),
         resume: None,
         device: knotfly_agents::ComputeDevice::Cpu,
-        stop_after: None,
         interrupt: None,
     };
-    // All Burn work runs inside one rayon pool, as `train` runs it.
-    let pool = rayon::ThreadPoolBuilder::new()
-        .build()
-        .map_err(|e| rerun_error(e.to_string()))?;
-    let summary = pool
-        .install(|| train(&run))
-        .map_err(|e| rerun_error(e.to_string()))?;
+    let summary = train(&run, &mut ()).map_err(|e| rerun_error(e.to_string()))?;
     let policy = Policy::load(&summary.checkpoints.join("best"), task.name())
         .map_err(|e| rerun_error(e.to_string()))?;
     let returns = sanity
