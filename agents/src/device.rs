@@ -1,6 +1,6 @@
 //! Where Burn trains: `--device cpu|wgpu|cuda`.
 //!
-//! * `cpu` (the default): Burn's NdArray backend, or `flex` with the `flex` feature
+//! * `cpu` (the default): Burn's `flex` backend, or NdArray with the `ndarray` feature
 //!   ([`crate::policy::inference_device`]); training is bit-for-bit deterministic for a seed at
 //!   any thread count.
 //! * `wgpu`: Burn's wgpu backend on the default adapter (Vulkan, Metal, DirectX or WebGPU, as the

@@ -19,18 +19,19 @@ pub struct Policy {
     device: Device,
 }
 
-/// The CPU inference device: Burn's NdArray backend (with the `flex` feature, its `flex` backend:
-/// the measurement in docs/performance.md, "flex against NdArray").
-#[cfg(not(feature = "flex"))]
+/// The CPU device: Burn's `flex` backend, faster than NdArray at every PPO shape
+/// (docs/recorded/flex-vs-ndarray.md).
+#[cfg(not(feature = "ndarray"))]
+pub fn inference_device() -> Device {
+    Device::flex()
+}
+
+/// The CPU device with the `ndarray` feature: Burn's NdArray backend, on which the shipped
+/// policies were trained (their training commands reproduce them bit for bit with it).
+#[cfg(feature = "ndarray")]
 #[allow(deprecated)]
 pub fn inference_device() -> Device {
     Device::ndarray()
-}
-
-/// The CPU inference device: Burn's `flex` backend (the `flex` feature).
-#[cfg(feature = "flex")]
-pub fn inference_device() -> Device {
-    Device::flex()
 }
 
 impl Policy {

@@ -26,9 +26,8 @@ fn pool(threads: usize) -> rayon::ThreadPool {
         .expect("rayon pool")
 }
 
-#[allow(deprecated)]
 fn cpu() -> Device {
-    Device::ndarray()
+    knotfly_agents::inference_device()
 }
 
 fn pendulums(n: usize) -> Vec<Pendulum> {

@@ -1,6 +1,7 @@
 //! What a training run shows and records: TensorBoard event files (tensorboard-rs) under the
 //! run directory with the metric names SB3 and CleanRL use, an indicatif progress bar (steps,
-//! SPS, mean return), and `evaluations.csv` (the learning curve: steps, seconds, score).
+//! SPS, mean return), and `evaluations.csv` (the learning curve: steps, wall seconds, score, and the seconds spent
+//! training, rollouts and updates, without the evaluations).
 
 use crate::trainer::Evaluation;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -29,7 +30,7 @@ impl RunLog {
             .append(true)
             .open(&curve_path)?;
         if fresh {
-            writeln!(curve, "steps,seconds,score")?;
+            writeln!(curve, "steps,seconds,score,training_seconds")?;
         }
         let progress = ProgressBar::new(total_steps);
         progress.set_style(
@@ -101,11 +102,15 @@ impl RunLog {
             seconds,
             score,
             best,
+            training_seconds,
             ..
         } = *evaluation;
         self.tensorboard
             .add_scalar(&format!("eval/{label}"), score as f32, step as usize);
-        writeln!(self.curve, "{step},{seconds:.2},{score}")?;
+        writeln!(
+            self.curve,
+            "{step},{seconds:.2},{score},{training_seconds:.3}"
+        )?;
         let line = format!(
             "step {step:>9}  {seconds:>7.1} s  train return {:.3}  eval {label} {score:.4}  (best {best:.4})",
             self.mean_recent_return()

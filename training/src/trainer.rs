@@ -107,6 +107,9 @@ pub struct Evaluation {
     pub step: u64,
     /// This process's wall seconds so far, evaluations included.
     pub seconds: f64,
+    /// The run's seconds in rollouts and PPO updates so far, evaluations excluded (a resumed
+    /// run counts those before the resume too).
+    pub training_seconds: f64,
     pub score: f64,
     /// The best score of the run so far (this one included).
     pub best: f64,
@@ -321,6 +324,7 @@ fn train_in_pool<T: TrainTask, C: Callbacks + ?Sized>(
             let evaluation = Evaluation {
                 step: report.global_step,
                 seconds: started.elapsed().as_secs_f64(),
+                training_seconds: state.rollout_seconds + state.update_seconds,
                 score: last_score,
                 best: state.best.unwrap_or(last_score),
                 improved,

@@ -6,7 +6,7 @@
 //! Compared byte for byte: `policy.safetensors` and `policy.json` of `checkpoints/last` and
 //! `checkpoints/best` (policy.json has no wall-clock field), and `trainer.json` except
 //! `run.rollout_seconds` and `run.update_seconds` — the only fields that are wall-clock time by
-//! nature. `evaluations.csv` is compared without its `seconds` column (wall-clock) — the
+//! nature. `evaluations.csv` is compared without its wall-clock columns (`seconds`, `training_seconds`) — the
 //! held-out scores must agree too. `optimizer.bpk` is not compared byte for byte: Burn writes its
 //! parameter states in hash-map order, which differs between processes; `resume.rs` shows that
 //! the restored optimizer state is exact. `MATMUL_NUM_THREADS` is set alike; matrixmultiply is
@@ -65,15 +65,15 @@ fn trainer_state(dir: &Path) -> serde_json::Value {
     v
 }
 
-/// `evaluations.csv` without its wall-clock `seconds` column: (steps, score) rows.
+/// `evaluations.csv` without its wall-clock columns: (steps, score) rows.
 fn curve(out: &Path) -> Vec<(String, String)> {
     let text = String::from_utf8(read(&out.join("evaluations.csv"))).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next(), Some("steps,seconds,score"));
+    assert_eq!(lines.next(), Some("steps,seconds,score,training_seconds"));
     lines
         .map(|l| {
             let f: Vec<&str> = l.split(',').collect();
-            assert_eq!(f.len(), 3, "{l}");
+            assert_eq!(f.len(), 4, "{l}");
             (f[0].to_string(), f[2].to_string())
         })
         .collect()
