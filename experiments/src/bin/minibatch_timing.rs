@@ -1,6 +1,7 @@
 //! Times one PPO minibatch step (forward, backward, global clip, Adam) on the tracker's sizes
 //! (8 → 64 → 64 → 2 actor, same critic), split into its parts. `cargo run --release -p
-//! knotfly-experiments --bin minibatch_timing [samples]`.
+//! knotfly-experiments --bin minibatch_timing [samples] [hidden]`: `hidden` (default 64) sets the
+//! width of both hidden layers, so the same operations run on more or less arithmetic.
 
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Tensor, TensorData};
@@ -16,15 +17,22 @@ fn main() {
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(512);
+    let hidden: usize = std::env::args()
+        .nth(2)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(64);
     let pool = rayon::ThreadPoolBuilder::new()
         .build()
         .expect("thread pool");
-    pool.install(|| run(n));
+    pool.install(|| run(n, hidden));
 }
 
-fn run(n: usize) {
+fn run(n: usize, hidden: usize) {
     let dev = training_device();
-    let cfg = NetworkConfig::cleanrl(8, 2);
+    let cfg = NetworkConfig {
+        hidden: vec![hidden, hidden],
+        ..NetworkConfig::cleanrl(8, 2)
+    };
     let mut model = ActorCritic::new(&cfg, 1, &dev).expect("network");
     let mut optim = AdamConfig::new().with_epsilon(1e-5).init();
     let data = |k: usize, scale: f32| -> Vec<f32> {
@@ -80,7 +88,7 @@ fn run(n: usize) {
     }
     let ms = |x: f64| x * 1e3 / reps as f64;
     println!(
-        "{n} samples: forward+loss {:.2} ms, backward {:.2} ms, global clip {:.2} ms, Adam {:.2} ms, total {:.2} ms",
+        "{n} samples, hidden {hidden}: forward+loss {:.2} ms, backward {:.2} ms, global clip {:.2} ms, Adam {:.2} ms, total {:.2} ms",
         ms(t[0]),
         ms(t[1]),
         ms(t[2]),
