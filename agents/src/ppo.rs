@@ -6,10 +6,9 @@
 //! 1. **Learning rate**, annealed linearly from `learning_rate` towards 0.
 //! 2. **Rollout**: `num_steps` steps of every environment. Observations are normalised by the
 //!    running statistics (updated first); the policy runs batched on the training device without
-//!    autodiff;
-//!    actions are sampled from N(μ, σ²) (a discrete one as an index from softmax(ℓ)), stored
-//!    unclipped with their log-probabilities, and clipped (an index: checked) by the vector env
-//!    when applied. Rewards are scaled (optional) and a truncated episode's reward gets
+//!    autodiff; actions are sampled from N(μ, σ²) (a discrete one as an index from softmax(ℓ)),
+//!    stored unclipped with their log-probabilities, and clipped (an index: checked) by the
+//!    vector env when applied. Rewards are scaled (optional) and a truncated episode's reward gets
 //!    + γ·V(final observation).
 //! 3. **GAE** over the rollout ([`crate::rollout::gae`]).
 //! 4. **Epochs** over shuffled minibatches; per minibatch: advantage normalisation, the clipped

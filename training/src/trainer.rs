@@ -48,7 +48,7 @@ pub trait TrainTask {
     /// `checkpoints/best` keeps the checkpoint that scored highest.
     fn score(&self, checkpoint: &Checkpoint, episodes: u64, seed: u64) -> Result<f64, TrainError>;
 
-    /// The score's name in `evaluations.csv`'s progress line and TensorBoard (`eval/<name>`).
+    /// The score's name in the progress line and in TensorBoard (`eval/<name>`).
     fn score_name(&self) -> &str {
         "score"
     }
