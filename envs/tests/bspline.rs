@@ -1280,3 +1280,50 @@ fn basis_derivatives_from_lower_degree_equal_a2_3() {
     );
     assert!(spline.span_polynomial(p, 0, [0.0; MAX_DEGREE + 1]).is_err());
 }
+
+/// The lower-degree basis functions at several parameters of a span, weighted by
+/// `derivative_coefficients`, give A2.3's derivatives of every basis function, and each degree's
+/// functions sum to one (the partition of unity).
+#[test]
+fn lower_basis_functions_weighted_by_derivative_coefficients_equal_a2_3() {
+    let points: Vec<Point> = (0..10)
+        .map(|i| Point::new(i as f64, ((i * 5) % 3) as f64))
+        .collect();
+    let spline = BSpline::clamped_uniform(6, points)
+        .unwrap()
+        .insert_knot(0.37)
+        .unwrap();
+    let p = spline.degree();
+    for (k, a, b) in spline.spans() {
+        let us: [f64; 4] = std::array::from_fn(|s| a + (b - a) * (0.1 + 0.25 * s as f64));
+        for order in 0..=3 {
+            let q = p - order;
+            let bases = spline.lower_basis_functions(q, k, &us).unwrap();
+            for basis in &bases {
+                let sum: f64 = basis[..=q].iter().sum();
+                assert!((sum - 1.0).abs() < 1e-12, "degree {q}, span {k}: sum {sum}");
+            }
+            for i in 0..spline.len() {
+                let unit: Vec<f64> = (0..spline.len()).map(|j| f64::from(j == i)).collect();
+                let weights = spline.derivative_coefficients(order, 0, &unit).unwrap();
+                for (u, basis) in us.iter().zip(&bases) {
+                    // weights[j] weighs B_{order+j, q}; basis[r] is B_{k−q+r, q}.
+                    let got: f64 = (0..=q).map(|r| weights[k - q + r - order] * basis[r]).sum();
+                    let mut ders = [[0.0; MAX_DEGREE + 1]; MAX_DEGREE + 1];
+                    spline.basis_derivatives(*u, order, &mut ders).unwrap();
+                    let want = if i + p >= k && i <= k {
+                        ders[order][i + p - k]
+                    } else {
+                        0.0
+                    };
+                    assert!(
+                        (got - want).abs() <= 1e-9 * (1.0 + want.abs()),
+                        "B_{i} order {order}, span {k}, u {u}: {got} vs {want}"
+                    );
+                }
+            }
+        }
+    }
+    assert!(spline.lower_basis_functions(p + 1, p, &[0.5]).is_err());
+    assert!(spline.lower_basis_functions(p, 0, &[0.0]).is_err());
+}

@@ -74,16 +74,18 @@ fn basis_triangle<const P: usize, const N: usize, const AT_START: bool>(
     out
 }
 
-/// The degree-P basis functions nonzero on a knot span at u, from its [`knot_window`] (A2.2).
+/// The degree-P basis functions nonzero on a knot span at each of `us`, from its
+/// [`knot_window`] (A2.2): `out[i]` at `us[i]`, the knot differences' reciprocals taken once.
 pub(super) fn basis_on_span<const P: usize, const N: usize>(
     window: &[f64; 2 * ORDER],
-    u: f64,
-) -> [f64; ORDER] {
-    let mut out = [0.0; ORDER];
-    out[..N].copy_from_slice(
-        &basis_triangle::<P, N, false>(window, &reciprocals::<P, N>(window), u)[P],
-    );
-    out
+    us: &[f64],
+    out: &mut [[f64; ORDER]],
+) {
+    let inverse = reciprocals::<P, N>(window);
+    for (o, &u) in out.iter_mut().zip(us) {
+        *o = [0.0; ORDER];
+        o[..N].copy_from_slice(&basis_triangle::<P, N, false>(window, &inverse, u)[P]);
+    }
 }
 
 /// The Taylor coefficients at u_span of Σᵢ bᵢ B_{span−P+i, P} on knot span `span`

@@ -284,11 +284,46 @@ impl BSpline {
     /// BasisFuns (A2.2, thesis Alg. 2): `out[j]` = B_{span−p+j,p}(u) for j = 0..=p.
     pub fn basis_functions(&self, u: f64, out: &mut [f64; ORDER]) -> Result<usize, SplineError> {
         let span = self.find_span(u)?;
-        let window = knot_window(&self.knots, self.degree, span);
-        let mut constant = [0.0; ORDER];
-        constant[0] = 1.0;
-        *out = for_degree!(self.degree, basis_on_span(&window, u), constant);
+        *out = self.lower_basis_functions(self.degree, span, &[u])?[0];
         Ok(span)
+    }
+
+    /// The degree-q (q ≤ p) B-splines of this spline's knots that are nonzero on the non-empty
+    /// knot span `span`, at each of `us` (in the span): `out[i][r]` = B_{span−q+r, q}(us[i]),
+    /// r = 0..=q (A2.2). These are what a derivative of order p − q is a combination of
+    /// ([`BSpline::derivative_coefficients`]).
+    pub fn lower_basis_functions<const K: usize>(
+        &self,
+        q: usize,
+        span: usize,
+        us: &[f64; K],
+    ) -> Result<[[f64; ORDER]; K], SplineError> {
+        self.check_span(q, span)?;
+        let window = knot_window(&self.knots, q, span);
+        let mut out = [[0.0; ORDER]; K];
+        if q == 0 {
+            for o in &mut out {
+                o[0] = 1.0;
+            }
+        }
+        for_degree!(q, basis_on_span(&window, us, &mut out), ());
+        Ok(out)
+    }
+
+    /// Ok when `span` is a non-empty knot span and q ≤ p: what the span kernels need.
+    fn check_span(&self, q: usize, span: usize) -> Result<(), SplineError> {
+        let knots = &self.knots;
+        if q > self.degree
+            || span < self.degree
+            || span >= self.len()
+            || knots[span + 1] <= knots[span]
+        {
+            return Err(SplineError::IndexOutOfRange {
+                index: span,
+                count: self.len(),
+            });
+        }
+        Ok(())
     }
 
     /// DersBasisFuns (A2.3): `out[k][j]` = k-th derivative (in u) of B_{span−p+j,p} at u, for

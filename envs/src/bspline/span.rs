@@ -39,18 +39,8 @@ impl BSpline {
         span: usize,
         combination: [T; ORDER],
     ) -> Result<[T; ORDER], SplineError> {
-        let knots = &self.knots;
-        if q > self.degree
-            || span < self.degree
-            || span >= self.len()
-            || knots[span + 1] <= knots[span]
-        {
-            return Err(SplineError::IndexOutOfRange {
-                index: span,
-                count: self.len(),
-            });
-        }
-        let window = knot_window(knots, q, span);
+        self.check_span(q, span)?;
+        let window = knot_window(&self.knots, q, span);
         Ok(for_degree!(
             q,
             taylor_on_span[T](&window, combination),

@@ -191,9 +191,8 @@ fn jerk_integrals<const L: usize>(
     let (p, cps) = (spline.degree(), spline.control_points());
     // The jerks of the moved basis functions and of the curve along n (Σᵢ (Pᵢ·n) B_i‴) are
     // combinations of the degree-(p−3) B-splines, carried together: the moved ones in the first
-    // m lanes, the curve's in the last. Their coefficients come from differentiating the
-    // window of basis functions the modified spans use three times; on each span they make one
-    // polynomial.
+    // m lanes, the curve's in the last. Their weights come from differentiating the window of
+    // basis functions the modified spans use three times.
     let (first, last) = (spans[0].span - p, spans[spans.len() - 1].span);
     let carried: Vec<Jerks<L>> = (first..=last)
         .map(|i| {
@@ -207,40 +206,43 @@ fn jerk_integrals<const L: usize>(
         .collect();
     let third = spline.derivative_coefficients(3, first, &carried)?;
     let q = p - 3;
+    // Only the upper triangle of the symmetric G is summed, then mirrored.
     let mut gram = nalgebra::SMatrix::<f64, L, L>::zeros();
     let mut linear = Jerks::<L>::zeros();
     for span in spans {
         let k = span.span;
         // third[j] weighs B_{first+3+j, q}; the span needs B_{k−q}, …, B_k.
-        let mut combination = [Jerks::<L>::zeros(); MAX_DEGREE + 1];
-        for (slot, c) in combination
-            .iter_mut()
-            .zip(&third[k - q - first - 3..=k - first - 3])
-        {
-            *slot = *c;
-        }
-        let poly = spline.span_polynomial(q, k, combination)?;
-        for (u, dt) in span.quadrature(&GAUSS_LEGENDRE_4, t) {
-            let x = u - span.a;
-            let jerks = poly[..=q]
+        let weights = &third[k - q - first - 3..=k - first - 3];
+        let nodes: [(f64, f64); 4] = std::array::from_fn(|i| {
+            let (x, w) = GAUSS_LEGENDRE_4[i];
+            span.node(x, w, t)
+        });
+        let bases = spline.lower_basis_functions(q, k, &nodes.map(|(u, _)| u))?;
+        for (&(_, dt), basis) in nodes.iter().zip(&bases) {
+            let jerks = weights
                 .iter()
-                .rev()
-                .fold(Jerks::<L>::zeros(), |acc, c| acc * x + c)
+                .zip(basis)
+                .fold(Jerks::<L>::zeros(), |acc, (w, b)| acc + w * *b)
                 * scale[3];
-            let along = jerks[m];
-            for j in 0..m {
-                for l in 0..m {
-                    gram[(j, l)] += dt * jerks[j] * jerks[l];
+            let weighted = jerks * dt;
+            for l in 0..m {
+                for j in 0..=l {
+                    gram[(j, l)] += weighted[j] * jerks[l];
                 }
-                linear[j] -= dt * along * jerks[j];
+                linear[l] -= weighted[l] * jerks[m];
             }
+        }
+    }
+    for l in 0..m {
+        for j in 0..l {
+            gram[(l, j)] = gram[(j, l)];
         }
     }
     Ok((gram, linear))
 }
 
-/// The jerks [`smooth_push`] carries through one polynomial: the moved basis functions' and,
-/// last, the curve's along the push direction (`L` = moved points + 1).
+/// The jerks [`smooth_push`] carries together: the moved basis functions' and, last, the
+/// curve's along the push direction (`L` = moved points + 1).
 type Jerks<const L: usize> = nalgebra::SVector<f64, L>;
 
 /// Margin added to the push-away displacement, metres.

@@ -31,9 +31,13 @@ impl ModifiedSpan {
         rule: &'r [(f64, f64)],
         duration: f64,
     ) -> impl Iterator<Item = (f64, f64)> + 'r {
+        rule.iter().map(move |&(x, w)| self.node(x, w, duration))
+    }
+
+    /// One Gauss–Legendre node x ∈ [−1, 1] with weight w on the span: (u, weight in seconds).
+    pub(super) fn node(&self, x: f64, w: f64, duration: f64) -> (f64, f64) {
         let half = 0.5 * self.h * self.count as f64;
-        rule.iter()
-            .map(move |&(x, w)| (self.a + half * (1.0 + x), w * half * duration))
+        (self.a + half * (1.0 + x), w * half * duration)
     }
 
     /// Position, velocity, acceleration and jerk in real time (`scale` from
