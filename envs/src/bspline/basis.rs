@@ -48,10 +48,11 @@ fn reciprocals<const P: usize, const N: usize>(window: &[f64; 2 * ORDER]) -> [[f
 }
 
 /// AllBasisFuns (P&T §3, A2.2's recurrence): `out[q][r]` = B_{span−q+r, q}(u) for every degree
-/// q ≤ P, from a [`knot_window`] and its [`reciprocals`]. `AT_START`: u is the span's start
-/// u_span, where B_{span,q}(u_span) = 0 for q ≥ 1, so the recurrence skips the products with
-/// those zeros (the same values).
-fn basis_triangle<const P: usize, const N: usize, const AT_START: bool>(
+/// q ≤ P, from a [`knot_window`] and its [`reciprocals`]. The loop over r runs over all N
+/// entries, so that it unrolls: past r = q the lower degree's entries and the reciprocals are
+/// zero, so the extra terms add exact zeros (and at the span's start, B_{span,q}(u_span) = 0
+/// comes out as an exact zero too).
+fn basis_triangle<const P: usize, const N: usize>(
     window: &[f64; 2 * ORDER],
     inverse: &[[f64; N]; N],
     u: f64,
@@ -60,16 +61,13 @@ fn basis_triangle<const P: usize, const N: usize, const AT_START: bool>(
     out[0][0] = 1.0;
     for q in 1..=P {
         let mut saved = 0.0;
-        // At the start, out[q − 1][q − 1] = 0 for q ≥ 2: its term would only carry `saved` on.
-        let live = if AT_START && q >= 2 { q - 1 } else { q };
-        for r in 0..live {
+        for r in 0..N {
             // right + left = u_{span+r+1} − u_{span+r+1−q}.
             let (right, left) = (window[P + r] - u, u - window[P + r - q]);
             let temp = out[q - 1][r] * inverse[q][r];
             out[q][r] = saved + right * temp;
             saved = left * temp;
         }
-        out[q][live] = saved;
     }
     out
 }
@@ -84,7 +82,7 @@ pub(super) fn basis_on_span<const P: usize, const N: usize>(
     let inverse = reciprocals::<P, N>(window);
     for (o, &u) in out.iter_mut().zip(us) {
         *o = [0.0; ORDER];
-        o[..N].copy_from_slice(&basis_triangle::<P, N, false>(window, &inverse, u)[P]);
+        o[..N].copy_from_slice(&basis_triangle::<P, N>(window, &inverse, u)[P]);
     }
 }
 
@@ -101,25 +99,27 @@ pub(super) fn taylor_on_span<const P: usize, const N: usize, T: Coefficient>(
     mut points: [T; ORDER],
 ) -> [T; ORDER] {
     let inverse = reciprocals::<P, N>(window);
-    let lower = basis_triangle::<P, N, true>(window, &inverse, window[P - 1]);
+    let lower = basis_triangle::<P, N>(window, &inverse, window[P - 1]);
     let zero = points[0] * 0.0;
     let mut coefficients = [zero; ORDER];
     let mut factorial = 1.0;
-    for m in 0..=P {
+    // The loops run over fixed lengths, so that they unroll: the entries past the live ones
+    // meet zero reciprocals and zero basis values (B_{span, q}(u_span) = 0 for q ≥ 1, and
+    // `lower` is zero past each degree), so they add exact zeros.
+    for (m, coefficient) in coefficients.iter_mut().enumerate().take(N) {
         let l = P - m + 1;
         if m > 0 {
-            for i in 0..l {
-                points[i] = (points[i + 1] - points[i]) * (l as f64 * inverse[l][i]);
+            let scale = l as f64;
+            for i in 0..N - 1 {
+                points[i] = (points[i + 1] - points[i]) * (scale * inverse[l][i]);
             }
             factorial *= m as f64;
         }
-        // B_{span, P−m}(u_span) = 0 unless P − m = 0: the last term only counts for m = P.
-        let terms = if m == P { 1 } else { l - 1 };
         let mut derivative = zero;
-        for i in 0..terms {
+        for i in 0..N {
             derivative = derivative + points[i] * lower[P - m][i];
         }
-        coefficients[m] = derivative * (1.0 / factorial);
+        *coefficient = derivative * (1.0 / factorial);
     }
     coefficients
 }
