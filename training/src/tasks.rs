@@ -58,8 +58,8 @@ impl Task {
         matches!(self, Task::Replanner | Task::Tracker)
     }
 
-    /// The shipped defaults for this task on `preset` (the same for both replanner presets; the
-    /// tracker's residual base ([`tracker_residual_base`]), learning rate and length are the
+    /// The shipped defaults for this task on `preset` (the replanner's length, and the
+    /// tracker's residual base ([`tracker_residual_base`]), learning rate and length, are the
     /// preset's). How they were chosen
     /// is in docs/training.md ("Task defaults").
     pub fn default_config(self, preset: Preset) -> TrainConfig {
@@ -101,10 +101,15 @@ impl Task {
             ),
             Task::Replanner => (
                 PpoConfig {
-                    // A crossing's repair episode costs about 1.3 ms to draw (a 20 m sensor, 8
-                    // relocated points), so this is ≈ 8 min on 2 cores; 102,400 steps fly 5 points
-                    // fewer of the forests (docs/experiments.md).
-                    total_steps: 307_200,
+                    // Length is the one setting that kept paying on `default`: 102,400 /
+                    // 307,200 / 1,228,800 steps fly 67.2 / 72.4 / 75.0 % of the crossings
+                    // (docs/experiments.md); a repair episode costs about 1 ms to draw, so this
+                    // is ≈ 40 min on 2 cores. On `thesis` almost no conflict has a feasible
+                    // relocation, nothing more is learned, and it keeps 307,200 (≈ 1 min).
+                    total_steps: match preset {
+                        Preset::Thesis => 307_200,
+                        Preset::Default => 1_228_800,
+                    },
                     num_envs: 32,
                     num_steps: 64,
                     num_minibatches: 4,
