@@ -1,7 +1,7 @@
 //! What a training run shows and records: TensorBoard event files (tensorboard-rs) under the
 //! run directory with the metric names SB3 and CleanRL use, an indicatif progress bar (steps,
-//! SPS, mean return), and `evaluations.csv` (the learning curve: steps, wall seconds, score, and the seconds spent
-//! training, rollouts and updates, without the evaluations).
+//! SPS, mean return), and `evaluations.csv` (the learning curve: steps, wall seconds, score,
+//! and the seconds spent training, rollouts and updates, without the evaluations).
 
 use crate::trainer::Evaluation;
 use indicatif::{ProgressBar, ProgressStyle};

@@ -103,9 +103,9 @@ impl Task {
                 PpoConfig {
                     // Length is the one setting that kept paying on `default`: 102,400 /
                     // 307,200 / 1,228,800 steps fly 67.2 / 72.4 / 75.0 % of the crossings
-                    // (docs/experiments.md); a repair episode costs about 1 ms to draw, so this
-                    // is ≈ 40 min on 2 cores. On `thesis` almost no conflict has a feasible
-                    // relocation, nothing more is learned, and it keeps 307,200 (≈ 1 min).
+                    // (NdArray; docs/experiments.md); a repair episode costs about 1 ms to draw,
+                    // so this is ≈ 40 min on 2 cores. `thesis`, where almost no conflict has a
+                    // feasible relocation, keeps 307,200 (≈ 1 min).
                     total_steps: match preset {
                         Preset::Thesis => 307_200,
                         Preset::Default => 1_228_800,

@@ -6,10 +6,10 @@
 //! Compared byte for byte: `policy.safetensors` and `policy.json` of `checkpoints/last` and
 //! `checkpoints/best` (policy.json has no wall-clock field), and `trainer.json` except
 //! `run.rollout_seconds` and `run.update_seconds` — the only fields that are wall-clock time by
-//! nature. `evaluations.csv` is compared without its wall-clock columns (`seconds`, `training_seconds`) — the
-//! held-out scores must agree too. `optimizer.bpk` is not compared byte for byte: Burn writes its
-//! parameter states in hash-map order, which differs between processes; `resume.rs` shows that
-//! the restored optimizer state is exact. `MATMUL_NUM_THREADS` is set alike; matrixmultiply is
+//! nature. `evaluations.csv` is compared without its wall-clock columns (`seconds`,
+//! `training_seconds`) — the held-out scores must agree too. `optimizer.bpk` is not compared
+//! byte for byte: Burn writes its parameter states in hash-map order, which differs between
+//! processes; `resume.rs` shows that the restored optimizer state is exact. `MATMUL_NUM_THREADS` is set alike; matrixmultiply is
 //! built without its `threading` feature here, so matrix products are single-threaded anyway.
 
 use std::path::{Path, PathBuf};

@@ -73,7 +73,8 @@ fn basis_triangle<const P: usize, const N: usize>(
 }
 
 /// The degree-P basis functions nonzero on a knot span at each of `us`, from its
-/// [`knot_window`] (A2.2): `out[i]` at `us[i]`, the knot differences' reciprocals taken once.
+/// [`knot_window`] (A2.2): the first N entries of `out[i]` at `us[i]` (the caller's zeros stay
+/// past them), the knot differences' reciprocals taken once.
 pub(super) fn basis_on_span<const P: usize, const N: usize>(
     window: &[f64; 2 * ORDER],
     us: &[f64],
@@ -81,7 +82,6 @@ pub(super) fn basis_on_span<const P: usize, const N: usize>(
 ) {
     let inverse = reciprocals::<P, N>(window);
     for (o, &u) in out.iter_mut().zip(us) {
-        *o = [0.0; ORDER];
         o[..N].copy_from_slice(&basis_triangle::<P, N>(window, &inverse, u)[P]);
     }
 }
