@@ -7,8 +7,9 @@ use knotfly::envs::bspline::{BSpline, Point, Trajectory};
 use knotfly::envs::forest::Obstacle;
 use knotfly::envs::replanner::constraints::{Tolerance, check_plan, plan_yaw};
 use knotfly::envs::replanner::{Limits, Outcome, Preset, Verdict};
-use knotfly_training::replanner::eval::ReplannerAgent;
-use knotfly_training::replanner::eval::evaluate_replanner;
+use knotfly::envs::replanner::{Objective, fly};
+use knotfly::policies::{FastPolicy, PolicySearch, SearchSettings, pretrained};
+use knotfly_training::replanner::eval::{ReplannerAgent, episode_forest, evaluate_replanner};
 use knotfly_training::replanner::report::{ReplannerSummary, trace_lines};
 use serde_json::Value;
 
@@ -28,10 +29,35 @@ fn points(v: &Value) -> Vec<Point> {
         .collect()
 }
 
+/// The shipped `default` policy searching `k` candidates ranked by `ranking`.
+fn shipped_search(k: usize, ranking: Objective) -> PolicySearch {
+    let checkpoint = pretrained::replanner(Preset::Default).checkpoint().unwrap();
+    let settings = SearchSettings {
+        candidates: k,
+        ranking,
+        ..SearchSettings::default()
+    };
+    PolicySearch::new(FastPolicy::new(&checkpoint), settings).unwrap()
+}
+
 #[test]
 fn trace_lines_recheck_from_their_own_numbers() {
+    recheck_traces(ReplannerAgent::Oracle, 12);
+}
+
+#[test]
+fn traces_of_policy_guided_search_recheck_too() {
+    for ranking in [Objective::Reward, Objective::Margin] {
+        let search = shipped_search(16, ranking);
+        recheck_traces(ReplannerAgent::Trained(&search), 40);
+    }
+}
+
+/// Every trace line of `episodes` `default` crossings (seed 3) flown by `agent` re-checks from
+/// its own numbers.
+fn recheck_traces(agent: ReplannerAgent<'_>, episodes: u64) {
     let cfg = Preset::Default.config();
-    let flights = evaluate_replanner(&cfg, ReplannerAgent::Oracle, 12, 3).unwrap();
+    let flights = evaluate_replanner(&cfg, agent, episodes, 3).unwrap();
     let lines = trace_lines(&cfg, &flights);
     assert!(
         !lines.is_empty(),
@@ -219,4 +245,58 @@ fn evaluation_does_not_depend_on_the_thread_count() {
         assert_eq!(a.report.outcome, b.report.outcome);
         assert_eq!(a.report.flown, b.report.flown);
     }
+}
+
+#[test]
+fn policy_guided_search_is_deterministic_whatever_the_thread_count() {
+    let cfg = Preset::Default.config();
+    let search = shipped_search(8, Objective::Reward);
+    let run = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| evaluate_replanner(&cfg, ReplannerAgent::Trained(&search), 60, 5).unwrap())
+    };
+    let (one, two, again) = (run(1), run(2), run(2));
+    let mut searched = 0;
+    for ((a, b), c) in one.iter().zip(&two).zip(&again) {
+        assert_eq!(a.report.outcome, b.report.outcome);
+        assert_eq!(a.report.flown, b.report.flown);
+        assert_eq!(b.report.flown, c.report.flown);
+        for (ra, rb) in a.report.replans.iter().zip(&b.report.replans) {
+            assert_eq!(ra.action, rb.action);
+            assert_eq!(ra.candidates_checked, rb.candidates_checked);
+        }
+        searched += a
+            .report
+            .replans
+            .iter()
+            .filter(|r| r.candidates_checked == 8)
+            .count();
+    }
+    assert!(searched > 0, "60 crossings ask the policy somewhere");
+}
+
+#[test]
+fn one_candidate_flies_exactly_as_the_policy_alone() {
+    let cfg = Preset::Default.config();
+    let checkpoint = pretrained::replanner(Preset::Default).checkpoint().unwrap();
+    let search = shipped_search(1, Objective::Reward);
+    let flights = evaluate_replanner(&cfg, ReplannerAgent::Trained(&search), 40, 1).unwrap();
+    let mut asked = 0;
+    for f in &flights {
+        assert_eq!(f.forest, episode_forest(&cfg, 1, f.episode));
+        // The policy as a plain relocator, as every evaluation flew it before the search.
+        let alone = fly(&cfg, &f.forest, &mut FastPolicy::new(&checkpoint)).unwrap();
+        assert_eq!(f.report.outcome, alone.outcome);
+        assert_eq!(f.report.flown, alone.flown);
+        assert_eq!(f.report.replans.len(), alone.replans.len());
+        for (a, b) in f.report.replans.iter().zip(&alone.replans) {
+            assert_eq!((&a.action, &a.verdict), (&b.action, &b.verdict));
+            assert!(a.candidates_checked <= 1);
+            asked += a.candidates_checked;
+        }
+    }
+    assert!(asked > 0, "40 crossings ask the policy somewhere");
 }

@@ -182,6 +182,9 @@ pub struct FastPolicy {
     action_high: Vec<f32>,
     /// Set for a categorical policy: the action is the argmax of the logits.
     discrete: bool,
+    /// The Gaussian's standard deviation σ = exp(log σ) per action component, log σ clamped to
+    /// the network's range as in training (empty for a discrete space).
+    action_std: Vec<f32>,
     /// Two scratch vectors as wide as the widest layer.
     scratch: [Vec<f32>; 2],
 }
@@ -215,7 +218,17 @@ impl FastPolicy {
             ActionSpace::Box { low, high } => (low.clone(), high.clone()),
             ActionSpace::Discrete { .. } => (Vec::new(), Vec::new()),
         };
+        let net = &meta.network;
+        let action_std = match checkpoint.tensor("log_std") {
+            Some(t) if !net.is_categorical() => t
+                .values
+                .iter()
+                .map(|l| l.clamp(net.log_std_min, net.log_std_max).exp())
+                .collect(),
+            _ => Vec::new(),
+        };
         Self {
+            action_std,
             mean: norm.mean.clone(),
             std: norm.var.iter().map(|v| (v + norm.epsilon).sqrt()).collect(),
             clip: norm.clip,
@@ -248,6 +261,18 @@ impl FastPolicy {
         } else {
             self.action_low.len()
         }
+    }
+
+    /// The standard deviation of the policy's Gaussian per action component (the trained
+    /// state-independent σ; empty for a discrete policy): what [`crate::replanner::PolicySearch`]
+    /// samples candidates with.
+    pub fn action_std(&self) -> &[f32] {
+        &self.action_std
+    }
+
+    /// The action's lower and upper bounds (empty for a discrete space).
+    pub fn action_bounds(&self) -> (&[f32], &[f32]) {
+        (&self.action_low, &self.action_high)
     }
 
     /// Writes the deterministic action for one raw observation into `action`.

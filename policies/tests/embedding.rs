@@ -11,10 +11,13 @@ use knotfly_envs::replanner::constraints::{Tolerance, check_plan, plan_yaw};
 use knotfly_envs::replanner::flight::{CLEARANCE_TOLERANCE, LIMITS_TOLERANCE};
 use knotfly_envs::replanner::{Preset, ReplanError, ReplanOutcome, Verdict};
 use knotfly_envs::tracker::{TrackerConfig, TrackerEnv, TrackerPreset};
+use knotfly_policies::replanner::{DEFAULT_CANDIDATES, SearchError};
 use knotfly_policies::tracker::{
     AttitudeLqr, ControllerError, ControllerInput, ResidualTrackerEnv, TrackerController, residual,
 };
-use knotfly_policies::{FastPolicy, FlatnessController, Replanner, Tracker, pretrained};
+use knotfly_policies::{
+    FastPolicy, FlatnessController, Replanner, ReplannerError, SearchSettings, Tracker, pretrained,
+};
 use proptest::prelude::*;
 
 #[test]
@@ -100,6 +103,46 @@ fn an_obstacle_ahead_is_dodged_with_a_checked_plan() {
         replanner.replan(&plan, 0.1, &[]).unwrap(),
         ReplanOutcome::Clear
     );
+}
+
+#[test]
+fn candidate_counts_outside_the_search_are_typed_errors() {
+    let replanner = Replanner::default_policy().unwrap();
+    assert_eq!(
+        replanner.search().map(|s| s.candidates),
+        Some(DEFAULT_CANDIDATES)
+    );
+    for k in [0, 65] {
+        let err = Replanner::default_policy()
+            .unwrap()
+            .with_candidates(k)
+            .unwrap_err();
+        assert!(
+            matches!(err, ReplannerError::Search(SearchError::Candidates(got)) if got == k),
+            "{err}"
+        );
+        assert!(err.to_string().contains("1..=64"), "{err}");
+    }
+    let nan_stop = SearchSettings {
+        stop_margin: Some(f64::NAN),
+        ..SearchSettings::default()
+    };
+    assert!(matches!(
+        replanner.with_search(nan_stop),
+        Err(ReplannerError::Search(SearchError::StopMargin(_)))
+    ));
+    let err = Replanner::heuristic(Preset::Default)
+        .with_candidates(4)
+        .unwrap_err();
+    assert!(
+        matches!(err, ReplannerError::SearchNeedsPolicy { .. }),
+        "{err}"
+    );
+    let searching = Replanner::default_policy()
+        .unwrap()
+        .with_candidates(32)
+        .unwrap();
+    assert_eq!(searching.search().map(|s| s.candidates), Some(32));
 }
 
 #[test]
@@ -280,13 +323,22 @@ proptest! {
         plan in plan_strategy(),
         u0 in prop_oneof![Just(0.0), Just(1.0), 0.0f64..1.0],
         spec in obstacles_strategy(),
-        which in 0u8..3,
+        which in 0u8..4,
     ) {
         let sensed = place(&plan, u0, &spec);
         let mut replanner = match which {
             0 => Replanner::heuristic(Preset::Default),
             1 => Replanner::heuristic(Preset::Thesis),
-            _ => Replanner::default_policy().unwrap(),
+            2 => Replanner::default_policy().unwrap(),
+            // Policy-guided search with the most candidates, ranked by margin.
+            _ => Replanner::default_policy()
+                .unwrap()
+                .with_search(SearchSettings {
+                    candidates: 64,
+                    ranking: knotfly_envs::replanner::Objective::Margin,
+                    ..SearchSettings::default()
+                })
+                .unwrap(),
         };
         let outcome = replanner.replan(&plan, u0, &sensed);
         match outcome {

@@ -136,6 +136,38 @@ pub struct ReplannerArgs {
     /// Which episode --plot draws.
     #[arg(long, default_value_t = 0)]
     pub plot_episode: u64,
+    /// Policy-guided search: a trained policy proposes its mean action and K − 1 samples of its
+    /// Gaussian, and the best one that passes the exact check flies (1..=64; 1: the policy
+    /// alone; default: knotfly_policies::replanner::DEFAULT_CANDIDATES).
+    #[arg(long, value_name = "K")]
+    pub candidates: Option<usize>,
+    /// Which passing candidate flies: the highest reward (least agility cost) or the largest
+    /// safety margin (default: reward).
+    #[arg(long, value_enum)]
+    pub candidate_ranking: Option<CandidateRanking>,
+    /// The candidates' standard deviation in units of the policy's own σ (default: 1).
+    #[arg(long, value_name = "S")]
+    pub candidate_spread: Option<f32>,
+    /// Stop checking candidates at the first that passes with at least this safety margin (1:
+    /// 10 cm from every inflated obstacle and 10 % from every limit; default: check all K).
+    #[arg(long, value_name = "M", allow_negative_numbers = true)]
+    pub candidate_stop_margin: Option<f64>,
+}
+
+/// `--candidate-ranking`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum CandidateRanking {
+    Reward,
+    Margin,
+}
+
+impl From<CandidateRanking> for knotfly_envs::replanner::Objective {
+    fn from(r: CandidateRanking) -> Self {
+        match r {
+            CandidateRanking::Reward => Self::Reward,
+            CandidateRanking::Margin => Self::Margin,
+        }
+    }
 }
 
 /// `eval tracker` options.

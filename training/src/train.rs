@@ -15,7 +15,9 @@ use knotfly_envs::tracker::{TrackerConfig, TrackerEnv, TrackerPreset};
 use knotfly_envs::{CartPole, Env, Pendulum};
 use knotfly_policies::tracker::residual::base_controller;
 use knotfly_policies::tracker::{ResidualTrackerEnv, TrainedTracker};
-use knotfly_policies::{Checkpoint, FastPolicy, PolicyRole, ResidualBase};
+use knotfly_policies::{
+    Checkpoint, FastPolicy, PolicyRole, PolicySearch, ResidualBase, SearchSettings,
+};
 use knotfly_policies::{ControllerError, TrackerController};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -191,8 +193,11 @@ impl TrainTask for ReplannerTraining {
     }
 
     fn score(&self, checkpoint: &Checkpoint, episodes: u64, seed: u64) -> Result<f64, TrainError> {
+        // The policy alone (one candidate): what training improves.
         let policy = FastPolicy::new(checkpoint);
-        let agent = ReplannerAgent::Trained(&policy);
+        let search = PolicySearch::new(policy, SearchSettings::default().with_candidates(1))
+            .map_err(|e| TrainError::Evaluation(e.to_string()))?;
+        let agent = ReplannerAgent::Trained(&search);
         let flights = evaluate_replanner(&self.world, agent, episodes, seed)
             .map_err(|e| TrainError::Evaluation(e.to_string()))?;
         let successes = flights

@@ -64,6 +64,33 @@ fn negative_counts_name_the_value() {
 }
 
 #[test]
+fn candidate_counts_outside_the_search_are_refused() {
+    for k in ["0", "65"] {
+        refused(
+            EVAL,
+            &["replanner", "--episodes", "1", "--candidates", k],
+            &[&format!(
+                "candidates = {k}: a replan checks 1..=64 candidates"
+            )],
+        );
+    }
+    // A baseline proposes one relocation: asking it for candidates is a mistake, not a no-op.
+    refused(
+        EVAL,
+        &[
+            "replanner",
+            "--episodes",
+            "1",
+            "--policy",
+            "heuristic",
+            "--candidates",
+            "4",
+        ],
+        &["the --candidate… options apply to a trained policy, not to --policy heuristic"],
+    );
+}
+
+#[test]
 fn config_values_train_cannot_use() {
     let dir = scratch("config");
     for (toml, needles) in [

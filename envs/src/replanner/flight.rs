@@ -78,6 +78,10 @@ pub struct ReplanRecord {
     pub moved: Vec<usize>,
     /// The relocator's action (vehicle frame, before clipping).
     pub action: Vec<f32>,
+    /// How many candidate actions the replan checked ([`Relocation::candidates_checked`]): 0
+    /// when it asked no relocator (the action origin of a repair relocator passed, or no control
+    /// point could move).
+    pub candidates_checked: usize,
     /// Obstacles known when deciding.
     pub sensed: Vec<Obstacle>,
     /// "accepted", or why not.
@@ -300,6 +304,7 @@ fn replan_recorded(
         after: None,
         moved: Vec::new(),
         action: Vec::new(),
+        candidates_checked: 0,
         sensed: Vec::new(),
         verdict: String::new(),
         latency_us,
@@ -309,6 +314,7 @@ fn replan_recorded(
         record.u_bar = r.inserted_knot;
         record.moved = r.moved;
         record.action = r.action;
+        record.candidates_checked = r.candidates_checked;
     };
     match outcome {
         Err(ReplanError::Spline(e)) => return Err(e),

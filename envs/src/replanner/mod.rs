@@ -23,7 +23,7 @@ pub use flight::{FailureReason, FlightReport, Outcome, ReplanRecord, fly};
 pub use presets::{
     ActionOrigin, AgilityWeights, ConfigError, Preset, ReplannerConfig, UnknownPreset,
 };
-pub use relocator::Relocator;
+pub use relocator::{Candidates, Objective, Relocator};
 pub use replan::{MAX_PLAN_DURATION_S, Rejection, Relocation, ReplanError, ReplanOutcome, replan};
 
 use serde::{Deserialize, Serialize};

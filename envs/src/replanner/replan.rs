@@ -14,7 +14,7 @@
 //! [`super::fly`] does on its next sensing tick) until the outcome is [`ReplanOutcome::Clear`].
 
 use super::conflict::{CONFLICT_GROUP_RADIUS, conflict_group_on};
-use super::relocator::Relocator;
+use super::relocator::{Candidates, Relocator};
 use super::{Decision, DecisionError, Evaluation, ReplannerConfig, Verdict, observation};
 use crate::bspline::{Point, SplineError, SplineEvaluator, Trajectory};
 use crate::forest::Obstacle;
@@ -70,6 +70,9 @@ pub struct Relocation {
     /// limit), both margins conservative. A rejected relocation's check stopped at its first
     /// broken constraint: only its verdict is complete.
     pub evaluation: Evaluation,
+    /// How many of the relocator's candidates were checked ([`Relocator::candidates`]); 0 when
+    /// a repair relocator was not asked (the action origin passed).
+    pub candidates_checked: usize,
 }
 
 /// Why no new plan was returned.
@@ -178,15 +181,13 @@ pub fn replan(
     } else {
         None
     };
-    let (action, new_plan, evaluation) = match origin {
-        Some((plan, evaluation)) => (vec![0.0; cfg.action_dim()], plan, evaluation),
+    let (action, new_plan, evaluation, candidates_checked) = match origin {
+        Some((plan, evaluation)) => (vec![0.0; cfg.action_dim()], plan, evaluation, 0),
         None => {
             observation.resize(cfg.observation_dim(), 0.0);
             observation::write(&decision, cfg, observation);
-            let action = relocator.relocate(&decision, observation);
-            let new_plan = decision.apply(&decision.displacements(&action))?;
-            let evaluation = decision.score_plan(&new_plan)?;
-            (action, new_plan, evaluation)
+            let candidates = relocator.candidates(&decision, observation);
+            check_candidates(&decision, candidates)?
         }
     };
     let displacements = decision.displacements(&action);
@@ -196,6 +197,7 @@ pub fn replan(
         action,
         displacements,
         evaluation,
+        candidates_checked,
     };
     if !evaluation.is_feasible() {
         return Ok(unchanged(
@@ -207,4 +209,43 @@ pub fn replan(
         plan: new_plan,
         relocation,
     })
+}
+
+/// Checks `candidates` in order with the exact check ([`Decision::score_plan`]) and returns the
+/// best that passes by their ranking (the first of equals), with its plan, its check and how many
+/// were checked; when none passes, the first candidate's. Checking stops early at a passing
+/// candidate whose safety margin reaches the stop margin.
+fn check_candidates(
+    decision: &Decision,
+    candidates: Candidates,
+) -> Result<(Vec<f32>, Trajectory, Evaluation, usize), DecisionError> {
+    type Checked = (Vec<f32>, Trajectory, Evaluation);
+    let (mut best, mut first): (Option<(Checked, f64)>, Option<Checked>) = (None, None);
+    let mut checked = 0;
+    for action in candidates.actions {
+        checked += 1;
+        let plan = decision.apply(&decision.displacements(&action))?;
+        let evaluation = decision.score_plan(&plan)?;
+        if !evaluation.is_feasible() {
+            if checked == 1 {
+                first = Some((action, plan, evaluation));
+            }
+            continue;
+        }
+        let score = candidates.ranking.score(&evaluation);
+        let stop = candidates
+            .stop_margin
+            .is_some_and(|m| evaluation.safety_margin() >= m);
+        if best.as_ref().is_none_or(|(_, s)| score > *s) {
+            best = Some(((action, plan, evaluation), score));
+        }
+        if stop {
+            break;
+        }
+    }
+    let (action, plan, evaluation) = best
+        .map(|(c, _)| c)
+        .or(first)
+        .ok_or(DecisionError::NoCandidates)?;
+    Ok((action, plan, evaluation, checked))
 }

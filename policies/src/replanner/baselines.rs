@@ -71,16 +71,8 @@ pub struct OracleConfig {
 }
 
 /// What the oracle maximises among feasible relocations (infeasible ones always rank below, by
-/// their constraint excess).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum OracleObjective {
-    /// The reward (3.39): −agility cost. The best any policy could score.
-    #[default]
-    Reward,
-    /// The safety margin ([`Evaluation::safety_margin`]), ties broken by the agility cost: the
-    /// relocation farthest inside the feasible set.
-    Margin,
-}
+/// their constraint excess): the reward (3.39), or the safety margin.
+pub use knotfly_envs::replanner::Objective as OracleObjective;
 
 impl Default for OracleConfig {
     fn default() -> Self {
@@ -241,10 +233,7 @@ fn search_score(e: &Evaluation, objective: OracleObjective) -> f64 {
     if !e.is_feasible() {
         return -1e6 - e.violation;
     }
-    match objective {
-        OracleObjective::Reward => -e.agility_cost,
-        OracleObjective::Margin => e.safety_margin() - 1e-3 * e.agility_cost,
-    }
+    objective.score(e)
 }
 
 impl Relocator for Oracle {

@@ -17,13 +17,18 @@
 //! baselines of [`baselines`] ([`Heuristic`], [`Oracle`]) — the same interface the closed-loop
 //! flight and `eval` use, so they swap freely. Every call goes detect → insert → relocate →
 //! check ([`fn@knotfly_envs::replanner::replan`]): a plan is returned as feasible only after a
-//! direct check of the new spline accepted every constraint. The shipped policies are *repair*
+//! direct check of the new spline accepted every constraint. A trained policy proposes
+//! [`DEFAULT_CANDIDATES`] candidates per replan, its mean and samples of its Gaussian, and the
+//! best that passes the check flies ([`search`], policy-guided search;
+//! [`Replanner::with_search`] sets K, 1 for the policy alone). The shipped policies are *repair*
 //! policies ([`crate::checkpoint::CheckpointMeta::repair`]): the replan flies the action origin
 //! (the smooth push) when the check accepts it and asks the policy only when it does not.
 
 pub mod baselines;
+pub mod search;
 
 pub use baselines::{Heuristic, Oracle, OracleConfig, OracleObjective, SmoothHeuristic};
+pub use search::{DEFAULT_CANDIDATES, MAX_CANDIDATES, PolicySearch, SearchError, SearchSettings};
 
 use crate::checkpoint::CheckpointError;
 use crate::fast_mlp::FastPolicy;
@@ -57,14 +62,33 @@ pub enum ReplannerError {
     },
     #[error("invalid replanner config: {0}")]
     Config(#[from] ConfigError),
+    #[error("policy-guided search: {0}")]
+    Search(#[from] SearchError),
+    #[error("`{name}` is no trained policy: only a policy proposes candidates to search")]
+    SearchNeedsPolicy { name: String },
 }
 
 /// A preset and a relocator, ready to replan.
 pub struct Replanner {
     config: ReplannerConfig,
-    relocator: Box<dyn Relocator + Send>,
+    relocator: Relocating,
     name: String,
     observation: Vec<f32>,
+}
+
+/// Who relocates: a trained policy with its search, or anything else.
+enum Relocating {
+    Policy(PolicySearch),
+    Other(Box<dyn Relocator + Send>),
+}
+
+impl Relocating {
+    fn as_dyn(&mut self) -> &mut dyn Relocator {
+        match self {
+            Relocating::Policy(search) => search,
+            Relocating::Other(relocator) => relocator.as_mut(),
+        }
+    }
 }
 
 impl std::fmt::Debug for Replanner {
@@ -84,12 +108,20 @@ impl Replanner {
         name: &str,
     ) -> Result<Self, ReplannerError> {
         config.validate()?;
-        Ok(Self {
+        Ok(Self::with_relocating(
+            config,
+            Relocating::Other(Box::new(relocator)),
+            name,
+        ))
+    }
+
+    fn with_relocating(config: ReplannerConfig, relocator: Relocating, name: &str) -> Self {
+        Self {
             observation: vec![0.0; config.observation_dim()],
             config,
-            relocator: Box::new(relocator),
-            name: name.to_string(),
-        })
+            relocator,
+            name: name.into(),
+        }
     }
 
     /// The push-away baseline on a preset.
@@ -103,16 +135,11 @@ impl Replanner {
     }
 
     fn baseline(preset: Preset, relocator: Box<dyn Relocator + Send>, name: &str) -> Self {
-        let config = preset.config();
-        Self {
-            observation: vec![0.0; config.observation_dim()],
-            config,
-            relocator,
-            name: name.into(),
-        }
+        Self::with_relocating(preset.config(), Relocating::Other(relocator), name)
     }
 
-    /// A trained policy on the fast inference path, with the preset it was trained on.
+    /// A trained policy on the fast inference path, with the preset it was trained on, searching
+    /// [`DEFAULT_CANDIDATES`] candidates per replan ([`Replanner::with_search`]).
     pub fn from_policy(policy: FastPolicy, dir: &Path) -> Result<Self, ReplannerError> {
         let preset_name = policy.meta().preset.clone().unwrap_or_default();
         let preset: Preset = preset_name
@@ -138,7 +165,46 @@ impl Replanner {
                 expected,
             });
         }
-        Self::new(config, policy, &dir.display().to_string())
+        config.validate()?;
+        let search = PolicySearch::new(policy, SearchSettings::default())?;
+        Ok(Self::with_relocating(
+            config,
+            Relocating::Policy(search),
+            &dir.display().to_string(),
+        ))
+    }
+
+    /// The same policy searching as `settings` say (K = 1: the policy's mean action alone).
+    /// Refused for a baseline, and for K outside 1..=[`MAX_CANDIDATES`].
+    pub fn with_search(mut self, settings: SearchSettings) -> Result<Self, ReplannerError> {
+        let Relocating::Policy(search) = self.relocator else {
+            return Err(ReplannerError::SearchNeedsPolicy { name: self.name });
+        };
+        let policy = search.policy().clone();
+        self.relocator = Relocating::Policy(PolicySearch::new(policy, settings)?);
+        Ok(self)
+    }
+
+    /// [`Replanner::with_search`] with `k` candidates and the other settings as they are.
+    pub fn with_candidates(self, k: usize) -> Result<Self, ReplannerError> {
+        let settings = self.search().copied().unwrap_or_default();
+        self.with_search(settings.with_candidates(k))
+    }
+
+    /// A policy's search settings (`None` for a baseline).
+    pub fn search(&self) -> Option<&SearchSettings> {
+        match &self.relocator {
+            Relocating::Policy(search) => Some(search.settings()),
+            Relocating::Other(_) => None,
+        }
+    }
+
+    /// Starts the candidates' sample streams again from `seed` (for instance at each new
+    /// flight): the same seed and the same calls give the same plans. Nothing for a baseline.
+    pub fn reseed(&mut self, seed: u64) {
+        if let Relocating::Policy(search) = &mut self.relocator {
+            search.reseed(seed);
+        }
     }
 
     /// Loads the trained replanner in checkpoint directory `dir`.
@@ -184,7 +250,7 @@ impl Replanner {
             plan,
             u_now,
             sensed,
-            self.relocator.as_mut(),
+            self.relocator.as_dyn(),
             &mut self.observation,
         )
     }
@@ -196,10 +262,21 @@ impl Relocator for Replanner {
         decision: &knotfly_envs::replanner::Decision,
         observation: &[f32],
     ) -> Vec<f32> {
-        self.relocator.relocate(decision, observation)
+        self.relocator.as_dyn().relocate(decision, observation)
     }
 
     fn repairs(&self) -> bool {
-        self.relocator.repairs()
+        match &self.relocator {
+            Relocating::Policy(search) => search.repairs(),
+            Relocating::Other(relocator) => relocator.repairs(),
+        }
+    }
+
+    fn candidates(
+        &mut self,
+        decision: &knotfly_envs::replanner::Decision,
+        observation: &[f32],
+    ) -> knotfly_envs::replanner::Candidates {
+        self.relocator.as_dyn().candidates(decision, observation)
     }
 }

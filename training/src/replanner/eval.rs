@@ -7,7 +7,7 @@ use knotfly_envs::bspline::SplineError;
 use knotfly_envs::forest::Forest;
 use knotfly_envs::replanner::{FlightReport, ReplannerConfig, fly};
 use knotfly_envs::seeding::derive;
-use knotfly_policies::FastPolicy;
+use knotfly_policies::PolicySearch;
 use knotfly_policies::{Heuristic, Oracle, OracleConfig, OracleObjective, SmoothHeuristic};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -24,8 +24,10 @@ pub enum ReplannerAgent<'a> {
     /// The same search maximising the smallest constraint margin instead
     /// ([`OracleObjective::Margin`]): the relocation farthest inside the feasible set.
     MarginOracle,
-    /// A trained policy, on the fast inference path the embedding API uses.
-    Trained(&'a FastPolicy),
+    /// A trained policy, on the fast inference path the embedding API uses, proposing the
+    /// candidates its search settings say (K = 1: the policy alone). Each flight's samples are
+    /// seeded from (run seed, episode); the settings' own seed is not used.
+    Trained(&'a PolicySearch),
 }
 
 impl ReplannerAgent<'_> {
@@ -36,7 +38,7 @@ impl ReplannerAgent<'_> {
             ReplannerAgent::SmoothHeuristic => "smooth-heuristic",
             ReplannerAgent::Oracle => "oracle",
             ReplannerAgent::MarginOracle => "margin-oracle",
-            ReplannerAgent::Trained(_) => "checkpoint",
+            ReplannerAgent::Trained(..) => "checkpoint",
         }
     }
 }
@@ -76,7 +78,11 @@ pub fn evaluate_replanner(
             let report = match agent {
                 ReplannerAgent::Heuristic => fly(cfg, &forest, &mut Heuristic),
                 ReplannerAgent::SmoothHeuristic => fly(cfg, &forest, &mut SmoothHeuristic),
-                ReplannerAgent::Trained(policy) => fly(cfg, &forest, &mut policy.clone()),
+                ReplannerAgent::Trained(search) => {
+                    let mut search = search.clone();
+                    search.reseed(derive(seed ^ 0xCA4D_1DA7, episode));
+                    fly(cfg, &forest, &mut search)
+                }
                 ReplannerAgent::Oracle => fly(cfg, &forest, &mut oracle(OracleObjective::Reward)),
                 ReplannerAgent::MarginOracle => {
                     fly(cfg, &forest, &mut oracle(OracleObjective::Margin))

@@ -12,6 +12,7 @@ use crate::output::{OutputError, plot_error, print_report, write_file};
 use eval::{EvaluatedFlight, ReplannerAgent, evaluate_replanner};
 use knotfly_envs::SplineError;
 use knotfly_envs::replanner::{ConfigError, EpisodeKind, Preset, ReplannerConfig, ReplannerEnv};
+use knotfly_policies::replanner::{PolicySearch, SearchError, SearchSettings};
 use knotfly_policies::{CheckpointError, FastPolicy, pretrained};
 use report::{ReplannerSummary, trace_lines};
 
@@ -28,6 +29,10 @@ pub enum ReplannerEvalError {
     Checkpoint(#[from] CheckpointError),
     #[error("{0}")]
     Dimensions(#[from] DimensionMismatch),
+    #[error("{0}")]
+    Search(#[from] SearchError),
+    #[error("the --candidate… options apply to a trained policy, not to --policy {0}")]
+    SearchNeedsPolicy(&'static str),
     #[error("the checkpoint was trained on preset `{trained}`, not `{asked}`")]
     PresetMismatch {
         trained: &'static str,
@@ -48,19 +53,27 @@ impl ReplannerEvalError {
 /// What flies the forests.
 pub enum Relocation {
     Baseline(ReplannerPolicy),
-    /// A trained policy and the name reports give it.
-    Trained(Box<FastPolicy>, String),
+    /// A trained policy with its candidate search, and the name reports give it.
+    Trained(Box<PolicySearch>, String),
 }
 
 impl Relocation {
-    /// The shipped default policy of `preset` (policies/pretrained/).
-    pub fn shipped(preset: Preset) -> Result<Self, CheckpointError> {
+    /// A trained policy searching as `settings` say.
+    pub fn trained(
+        policy: FastPolicy,
+        settings: SearchSettings,
+        name: &str,
+    ) -> Result<Self, ReplannerEvalError> {
+        let search = PolicySearch::new(policy, settings)?;
+        Ok(Self::Trained(Box::new(search), name.to_string()))
+    }
+
+    /// The shipped default policy of `preset` (policies/pretrained/), searching as `settings`
+    /// say.
+    pub fn shipped(preset: Preset, settings: SearchSettings) -> Result<Self, ReplannerEvalError> {
         let shipped = pretrained::replanner(preset);
         let name = format!("default ({})", shipped.name);
-        Ok(Self::Trained(
-            Box::new(FastPolicy::new(&shipped.checkpoint()?)),
-            name,
-        ))
+        Self::trained(FastPolicy::new(&shipped.checkpoint()?), settings, &name)
     }
 }
 
@@ -83,7 +96,8 @@ pub fn fly_forests(
 ) -> Result<(Vec<EvaluatedFlight>, ReplannerSummary), ReplannerEvalError> {
     let (agent, name) = match relocation {
         Relocation::Baseline(baseline) => (baseline.agent(), baseline.name().to_string()),
-        Relocation::Trained(policy, name) => {
+        Relocation::Trained(search, name) => {
+            let policy = search.policy();
             let episodes = if policy.meta().repair {
                 EpisodeKind::Repair
             } else {
@@ -93,11 +107,15 @@ pub fn fly_forests(
                 policy.meta(),
                 &ReplannerEnv::with_episodes(cfg.clone(), episodes, 0),
             )?;
-            (ReplannerAgent::Trained(policy), name.clone())
+            (ReplannerAgent::Trained(search), name.clone())
         }
     };
     let flights = evaluate_replanner(cfg, agent, episodes, seed)?;
-    let summary = ReplannerSummary::new(cfg, &name, seed, &flights);
+    let mut summary = ReplannerSummary::new(cfg, &name, seed, &flights);
+    if let Relocation::Trained(search, _) = relocation {
+        summary.candidates = Some(search.settings().candidates);
+        summary.candidate_ranking = Some(search.settings().ranking.name());
+    }
     Ok((flights, summary))
 }
 
@@ -124,11 +142,26 @@ pub fn run(args: ReplannerArgs) -> Result<(), ReplannerEvalError> {
         (None, None) => Preset::Default,
     };
     let cfg = world(preset, args.density)?;
+    let asked_search = args.candidates.is_some()
+        || args.candidate_ranking.is_some()
+        || args.candidate_spread.is_some()
+        || args.candidate_stop_margin.is_some();
+    let defaults = SearchSettings::default();
+    let settings = SearchSettings {
+        candidates: args.candidates.unwrap_or(defaults.candidates),
+        ranking: args.candidate_ranking.map_or(defaults.ranking, Into::into),
+        spread: args.candidate_spread.unwrap_or(defaults.spread),
+        stop_margin: args.candidate_stop_margin.or(defaults.stop_margin),
+        ..defaults
+    };
     let relocation = match (checkpoint, args.policy) {
-        (Some(policy), _) => Relocation::Trained(Box::new(policy), "checkpoint".to_string()),
+        (Some(policy), _) => Relocation::trained(policy, settings, "checkpoint")?,
+        (None, Some(baseline)) if asked_search => {
+            return Err(ReplannerEvalError::SearchNeedsPolicy(baseline.name()));
+        }
         (None, Some(baseline)) => Relocation::Baseline(baseline),
         // Neither --checkpoint nor --policy: the shipped default policy of the preset.
-        (None, None) => Relocation::shipped(preset)?,
+        (None, None) => Relocation::shipped(preset, settings)?,
     };
     let started = std::time::Instant::now();
     let (flights, summary) = fly_forests(&cfg, &relocation, args.episodes, args.seed)?;

@@ -25,6 +25,22 @@ pub struct Latency {
     pub max: f64,
 }
 
+impl Latency {
+    /// "p50 / p99 / max µs".
+    fn microseconds(&self) -> String {
+        format!("{:.1} / {:.1} / {:.1} µs", self.p50, self.p99, self.max)
+    }
+
+    /// The percentiles of sorted latencies (0 when empty).
+    pub fn of(sorted: &[f64]) -> Self {
+        Self {
+            p50: percentile(sorted, 0.50),
+            p99: percentile(sorted, 0.99),
+            max: sorted.last().copied().unwrap_or(0.0),
+        }
+    }
+}
+
 /// The replanner summary object (docs/cli.md, "JSON summaries").
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ReplannerSummary {
@@ -40,6 +56,13 @@ pub struct ReplannerSummary {
     /// Replans over all flights (accepted or not).
     pub replans: u64,
     pub latency_us: Latency,
+    /// The same over the replans that asked the relocator (a repair policy is asked only where
+    /// the action origin fails its check; a baseline on every replan).
+    pub latency_relocator_us: Latency,
+    /// K, the candidates a trained policy proposes per replan (`null` for a baseline).
+    pub candidates: Option<usize>,
+    /// How the passing candidate is chosen, `reward` or `margin` (`null` for a baseline).
+    pub candidate_ranking: Option<&'static str>,
     /// Mean agility cost (3.39) of the accepted modifications; 0 when there were none.
     pub mean_agility_cost: f64,
     /// Path length flown inside the forest's square over all flights (each failed one up to where
@@ -75,6 +98,12 @@ impl ReplannerSummary {
         let records = flights.iter().flat_map(|f| &f.report.replans);
         let mut latencies: Vec<f64> = records.clone().map(|r| r.latency_us).collect();
         latencies.sort_by(f64::total_cmp);
+        let mut asked: Vec<f64> = records
+            .clone()
+            .filter(|r| r.candidates_checked > 0)
+            .map(|r| r.latency_us)
+            .collect();
+        asked.sort_by(f64::total_cmp);
         let costs: Vec<f64> = records.filter_map(|r| r.agility_cost).collect();
         let episodes = flights.len() as u64;
         let forest_m: f64 = flights.iter().map(|f| f.report.forest_length_m).sum();
@@ -93,11 +122,10 @@ impl ReplannerSummary {
             },
             failures,
             replans: latencies.len() as u64,
-            latency_us: Latency {
-                p50: percentile(&latencies, 0.50),
-                p99: percentile(&latencies, 0.99),
-                max: latencies.last().copied().unwrap_or(0.0),
-            },
+            latency_us: Latency::of(&latencies),
+            latency_relocator_us: Latency::of(&asked),
+            candidates: None,
+            candidate_ranking: None,
             mean_agility_cost: if costs.is_empty() {
                 0.0
             } else {
@@ -117,6 +145,9 @@ impl ReplannerSummary {
             "replanner · policy {} · preset {} · ρ = {} obstacles/m² · {} flights · seed {}",
             self.policy, self.preset, self.density, self.episodes, self.seed
         );
+        if let (Some(k), Some(ranking)) = (self.candidates, self.candidate_ranking) {
+            let _ = writeln!(s, "  candidates per replan K = {k}, ranked by {ranking}");
+        }
         let rows = [
             (
                 "success rate",
@@ -129,10 +160,11 @@ impl ReplannerSummary {
             ("replans", self.replans.to_string()),
             (
                 "replan latency p50 / p99 / max",
-                format!(
-                    "{:.1} / {:.1} / {:.1} µs",
-                    self.latency_us.p50, self.latency_us.p99, self.latency_us.max
-                ),
+                self.latency_us.microseconds(),
+            ),
+            (
+                "  … asking the relocator",
+                self.latency_relocator_us.microseconds(),
             ),
             (
                 "mean agility cost",
@@ -194,6 +226,7 @@ pub fn trace_lines(cfg: &ReplannerConfig, flights: &[EvaluatedFlight]) -> Vec<St
                 "u_bar": if r.u_bar.is_finite() { json!(r.u_bar) } else { Value::Null },
                 "moved": r.moved,
                 "action": r.action,
+                "candidates_checked": r.candidates_checked,
                 "obstacles": r.sensed.iter().map(|o| [o.center.x, o.center.y, o.radius]).collect::<Vec<_>>(),
                 "limits": limits,
                 "verdict": r.verdict,

@@ -7,6 +7,7 @@
 //! the Markdown files of docs/recorded/ (each with its commit and command), included as they
 //! are. `--rerun` re-runs those this command can produce itself and rewrites their files.
 
+mod candidates;
 mod provenance;
 mod rerun;
 pub mod tables;
@@ -21,6 +22,7 @@ use crate::tracker::eval::{TrackerControllerKind, TrackerEvalError};
 use crate::tracker::{compare, controllers, shipped_policy};
 use knotfly_envs::replanner::Preset;
 use knotfly_envs::tracker::TrackerPreset;
+use knotfly_policies::SearchSettings;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use tables::{ReplannerRow, TrackerRows};
@@ -125,7 +127,7 @@ pub fn run(args: ReportArgs) -> Result<(), ResultsError> {
     }
     let provenance = Provenance::here();
     for table in &args.rerun {
-        table.run(&provenance, &args.recorded)?;
+        table.run(&provenance, &args.recorded, args.episodes.unwrap_or(500))?;
     }
     let recorded = recorded_tables(&args.recorded)?;
     if let Some(dir) = &args.json_dir {
@@ -219,7 +221,7 @@ fn evaluate_replanner(
                 for (relocator, baseline) in RELOCATORS {
                     let relocation = match baseline {
                         Some(b) => Relocation::Baseline(b),
-                        None => Relocation::shipped(preset).map_err(ReplannerEvalError::from)?,
+                        None => Relocation::shipped(preset, SearchSettings::default())?,
                     };
                     let (_, summary) = fly_forests(&cfg, &relocation, episodes, seed)?;
                     if let Some(dir) = json_dir {

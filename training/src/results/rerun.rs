@@ -19,6 +19,9 @@ pub enum Rerun {
     PendulumTraining,
     /// The same for `train cartpole`.
     CartpoleTraining,
+    /// Policy-guided search on the four `default` worlds, K = 1 … 32, with both oracles, one
+    /// thread: success and latency (docs/recorded/replanner-candidates.md and its plot).
+    ReplannerCandidates,
 }
 
 impl Rerun {
@@ -27,6 +30,7 @@ impl Rerun {
         match self {
             Self::PendulumTraining => "pendulum-training",
             Self::CartpoleTraining => "cartpole-training",
+            Self::ReplannerCandidates => "replanner-candidates",
         }
     }
 
@@ -35,32 +39,48 @@ impl Rerun {
         match self {
             Self::PendulumTraining => "pendulum-training.md",
             Self::CartpoleTraining => "cartpole-training.md",
+            Self::ReplannerCandidates => "replanner-candidates.md",
         }
     }
 
-    /// The task it trains.
-    fn task(self) -> Task {
+    /// The sanity task it trains.
+    fn task(self) -> Option<Task> {
         match self {
-            Self::PendulumTraining => Task::Pendulum,
-            Self::CartpoleTraining => Task::Cartpole,
+            Self::PendulumTraining => Some(Task::Pendulum),
+            Self::CartpoleTraining => Some(Task::Cartpole),
+            Self::ReplannerCandidates => None,
         }
     }
 
-    /// Re-runs the table and rewrites its file in `recorded`.
-    pub fn run(self, provenance: &Provenance, recorded: &Path) -> Result<(), ResultsError> {
-        let text = sanity_training(self, provenance)?;
-        write_file(&recorded.join(self.file_name()), &text)?;
-        Ok(())
+    /// Re-runs the table (its evaluations `episodes` long where it has any) and rewrites its
+    /// file in `recorded`.
+    pub fn run(
+        self,
+        provenance: &Provenance,
+        recorded: &Path,
+        episodes: u64,
+    ) -> Result<(), ResultsError> {
+        match self.task() {
+            Some(task) => {
+                let text = sanity_training(self, task, provenance)?;
+                write_file(&recorded.join(self.file_name()), &text)?;
+                Ok(())
+            }
+            None => super::candidates::record(provenance, recorded, episodes),
+        }
     }
 }
 
 /// `train <task>` on its defaults, then 100 episodes (seed 1) of the best checkpoint.
-fn sanity_training(rerun: Rerun, provenance: &Provenance) -> Result<String, ResultsError> {
+fn sanity_training(
+    rerun: Rerun,
+    task: Task,
+    provenance: &Provenance,
+) -> Result<String, ResultsError> {
     let rerun_error = |message: String| ResultsError::Rerun {
         table: rerun.name(),
         message,
     };
-    let task = rerun.task();
     let sanity = task
         .sanity()
         .ok_or_else(|| rerun_error(format!("{} is no sanity task", task.name())))?;

@@ -64,6 +64,8 @@ pub enum DecisionError {
     NoConflict,
     #[error("the plan to score does not have the decision's knots and duration")]
     OtherKnots,
+    #[error("the relocator proposed no candidate action")]
+    NoCandidates,
 }
 
 /// The outcome of checking a relocated plan: accepted, or the first constraint it breaks.
