@@ -1,6 +1,6 @@
 //! A relocator's candidates ([`Relocator::candidates`]): the replan checks each one exactly and
-//! flies the best that passes by their ranking, stops at the stop margin, and reports the first
-//! candidate when none passes.
+//! flies the best that passes by their ranking, stops at the stop margin, repairs the first by
+//! Newton steps when none passes and it is asked to, and otherwise reports the first.
 
 use knotfly_envs::bspline::{BSpline, Point, Trajectory};
 use knotfly_envs::forest::Obstacle;
@@ -23,6 +23,7 @@ struct Recording {
     actions: Vec<Vec<f32>>,
     ranking: Objective,
     stop_margin: Option<f64>,
+    newton_steps: usize,
     checks: Vec<Evaluation>,
 }
 
@@ -32,6 +33,7 @@ impl Recording {
             actions,
             ranking,
             stop_margin,
+            newton_steps: 0,
             checks: Vec::new(),
         }
     }
@@ -55,6 +57,7 @@ impl Relocator for Recording {
             actions: self.actions.clone(),
             ranking: self.ranking,
             stop_margin: self.stop_margin,
+            newton_steps: self.newton_steps,
         }
     }
 }
@@ -149,5 +152,32 @@ fn when_no_candidate_passes_the_first_is_reported() {
             assert_eq!(plan, conflict().0, "the plan is returned unchanged");
         }
         other => panic!("expected no feasible relocation, got {other:?}"),
+    }
+}
+
+#[test]
+fn newton_steps_repair_a_rejected_candidate() {
+    let dim = Preset::Default.config().action_dim();
+    // Into the obstacle (collision) and everything far back (too slow).
+    for v in [0.2f32, 0.4, 0.6, -1.0] {
+        let start = vec![v; dim];
+        let mut plain = Recording::new(vec![start.clone()], Objective::Reward, None);
+        assert!(
+            matches!(run(&mut plain), ReplanOutcome::NoFeasibleRelocation { .. }),
+            "{v}: the start itself is rejected"
+        );
+        let mut newton = Recording::new(vec![start.clone()], Objective::Reward, None);
+        newton.newton_steps = 8;
+        match run(&mut newton) {
+            ReplanOutcome::Replanned { relocation, .. } => {
+                assert!(relocation.evaluation.is_feasible());
+                assert_eq!(
+                    relocation.candidates_checked, 2,
+                    "the start, then its repair"
+                );
+                assert_ne!(relocation.action, start);
+            }
+            other => panic!("{v}: the Newton steps should repair it, got {other:?}"),
+        }
     }
 }

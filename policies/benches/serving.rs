@@ -3,9 +3,10 @@
 //! * `inference/*`: one observation through a shipped policy on the fast path
 //!   ([`FastPolicy::act_into`]); Burn's forward of the same networks, for scale, is
 //!   `cargo bench -p knotfly-agents --bench inference` (this crate has no Burn).
-//! * `replan/*`: a full [`Replanner::replan`] — detection, knot insertion, the policy, the new
-//!   spline and its check — on the first conflicts of real forest flights (`default` preset,
-//!   ρ = 0.1), cycling through them; then its stages one by one, to show where the time goes.
+//! * `replan/*`: a full [`Replanner::replan`] — detection, knot insertion, the policy (with the
+//!   default policy-guided search, and alone), the new spline and its check — on the first
+//!   conflicts of real forest flights (`default` preset, ρ = 0.1), cycling through them; then its
+//!   stages one by one, to show where the time goes.
 //! * `search/evaluate-candidate`: one candidate scored by the fast path a search uses
 //!   ([`Decision::evaluate`], the decision's samples already built); `search/sensitivities`, the
 //!   scores of the action origin with their gradients, what a repair policy sees
@@ -67,24 +68,24 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 
 /// Per-call latency of `replan` over every scenario, `rounds` times.
 fn print_latency_distribution(replanner: &mut Replanner, scenarios: &[Scenario], rounds: usize) {
-    // Every call, and apart the calls that flew the action origin (a zero action: for a repair
-    // policy, the replans it was not asked on) and the others.
+    // Every call, and apart the calls that flew the action origin (for a repair policy, the
+    // replans it was not asked on) and those that asked the relocator.
     let (mut all, mut origin, mut moved) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..rounds {
         for s in scenarios {
             let started = Instant::now();
             let outcome = replanner.replan(&s.plan, s.u0, &s.sensed);
             let micros = started.elapsed().as_secs_f64() * 1e6;
-            let action = match &outcome {
+            let checked = match &outcome {
                 Ok(ReplanOutcome::Replanned { relocation, .. })
                 | Ok(ReplanOutcome::NoFeasibleRelocation {
                     relocation: Some(relocation),
                     ..
-                }) => Some(&relocation.action),
+                }) => Some(relocation.candidates_checked),
                 _ => None,
             };
-            if let Some(action) = action {
-                let group = if action.iter().all(|&a| a == 0.0) {
+            if let Some(checked) = checked {
+                let group = if checked == 0 {
                     &mut origin
                 } else {
                     &mut moved
@@ -104,8 +105,11 @@ fn print_latency_distribution(replanner: &mut Replanner, scenarios: &[Scenario],
             micros[micros.len() - 1]
         )
     };
+    let search = replanner
+        .search()
+        .map_or(String::new(), |s| format!(", K = {}", s.candidates));
     println!(
-        "replan latency ({}, {} scenarios × {rounds}): {}",
+        "replan latency ({}{search}, {} scenarios × {rounds}): {}",
         replanner.name(),
         scenarios.len(),
         summary(&mut all)
@@ -113,7 +117,7 @@ fn print_latency_distribution(replanner: &mut Replanner, scenarios: &[Scenario],
     if !origin.is_empty() && !moved.is_empty() {
         let share = origin.len() as f64 / (origin.len() + moved.len()) as f64;
         println!(
-            "  origin flown ({:.0} % of the calls): {}; relocator's action: {}",
+            "  origin flown ({:.0} % of the calls): {}; relocator asked: {}",
             100.0 * share,
             summary(&mut origin),
             summary(&mut moved)
@@ -152,6 +156,9 @@ fn replan(c: &mut Criterion) {
         return;
     };
     print_latency_distribution(&mut replanner, &scenarios, 20);
+    if let Ok(mut alone) = Replanner::default_policy().and_then(|r| r.with_candidates(1)) {
+        print_latency_distribution(&mut alone, &scenarios, 20);
+    }
     print_latency_distribution(&mut Replanner::heuristic(Preset::Default), &scenarios, 20);
     let mut k = 0;
     let mut next = || {
@@ -263,10 +270,18 @@ criterion_group!(benches, inference, replan, tracker);
 
 /// `KNOTFLY_REPLAN_ROUNDS=N cargo bench --bench serving` replans every scenario N times and
 /// exits: a fixed amount of work, for `perf stat` (cycles and instructions are steadier than
-/// wall time on a shared machine) and `perf record`.
+/// wall time on a shared machine) and `perf record`. `KNOTFLY_REPLAN_CANDIDATES=K` sets the
+/// policy-guided search's K (default: the embedding API's).
 fn replan_rounds(rounds: usize) {
     let scenarios = scenarios(&Preset::Default.config(), 200);
-    let Ok(mut replanner) = Replanner::default_policy() else {
+    let candidates = std::env::var("KNOTFLY_REPLAN_CANDIDATES")
+        .ok()
+        .and_then(|k| k.parse().ok());
+    let replanner = Replanner::default_policy();
+    let Ok(mut replanner) = (match candidates {
+        Some(k) => replanner.and_then(|r| r.with_candidates(k)),
+        None => replanner,
+    }) else {
         return;
     };
     eprintln!("{} scenarios × {rounds} rounds", scenarios.len());

@@ -152,6 +152,10 @@ pub struct ReplannerArgs {
     /// 10 cm from every inflated obstacle and 10 % from every limit; default: check all K).
     #[arg(long, value_name = "M", allow_negative_numbers = true)]
     pub candidate_stop_margin: Option<f64>,
+    /// Where no candidate passes: up to N Newton steps toward the feasible set from the policy's
+    /// mean, checked as one more candidate (0..=32; 0: none).
+    #[arg(long, value_name = "N")]
+    pub candidate_newton_steps: Option<usize>,
 }
 
 /// `--candidate-ranking`.

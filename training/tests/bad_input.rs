@@ -74,6 +74,22 @@ fn candidate_counts_outside_the_search_are_refused() {
             )],
         );
     }
+    refused(
+        EVAL,
+        &["replanner", "--episodes", "1", "--candidate-spread", "0"],
+        &["spread = 0: it must be finite and positive"],
+    );
+    refused(
+        EVAL,
+        &[
+            "replanner",
+            "--episodes",
+            "1",
+            "--candidate-stop-margin",
+            "nan",
+        ],
+        &["stop margin = NaN: it must be finite"],
+    );
     // A baseline proposes one relocation: asking it for candidates is a mistake, not a no-op.
     refused(
         EVAL,

@@ -3,7 +3,8 @@
 //!
 //! A relocator proposes one action, or several ([`Relocator::candidates`]): the replan checks
 //! each one exactly ([`super::Decision::score_plan`]) and flies the best that passes by the
-//! candidates' [`Objective`] (policy-guided search, docs/replanner.md).
+//! candidates' [`Objective`]; where none passes, it may take Newton steps toward the feasible
+//! set from the first (policy-guided search, docs/replanner.md).
 
 use super::{Decision, Evaluation};
 
@@ -68,6 +69,9 @@ pub struct Candidates {
     /// Stop checking at the first passing candidate whose [`Evaluation::safety_margin`] is at
     /// least this (`None`: check them all).
     pub stop_margin: Option<f64>,
+    /// Where none passes: up to this many Newton steps toward the feasible set from the first
+    /// ([`Decision::newton_repair`]), and the result checked as one more candidate (0: none).
+    pub newton_steps: usize,
 }
 
 impl Candidates {
@@ -77,6 +81,7 @@ impl Candidates {
             actions: vec![action],
             ranking: Objective::Reward,
             stop_margin: None,
+            newton_steps: 0,
         }
     }
 }

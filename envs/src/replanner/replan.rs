@@ -213,22 +213,28 @@ pub fn replan(
 
 /// Checks `candidates` in order with the exact check ([`Decision::score_plan`]) and returns the
 /// best that passes by their ranking (the first of equals), with its plan, its check and how many
-/// were checked; when none passes, the first candidate's. Checking stops early at a passing
-/// candidate whose safety margin reaches the stop margin.
+/// were checked. Checking stops early at a passing candidate whose safety margin reaches the stop
+/// margin. When none passes, the first candidate's Newton repair is checked as one more
+/// ([`Candidates::newton_steps`]); when that fails too, the first candidate is returned.
 fn check_candidates(
     decision: &Decision,
     candidates: Candidates,
 ) -> Result<(Vec<f32>, Trajectory, Evaluation, usize), DecisionError> {
     type Checked = (Vec<f32>, Trajectory, Evaluation);
+    let check = |action: Vec<f32>| -> Result<Checked, DecisionError> {
+        let plan = decision.apply(&decision.displacements(&action))?;
+        let evaluation = decision.score_plan(&plan)?;
+        Ok((action, plan, evaluation))
+    };
     let (mut best, mut first): (Option<(Checked, f64)>, Option<Checked>) = (None, None);
     let mut checked = 0;
     for action in candidates.actions {
         checked += 1;
-        let plan = decision.apply(&decision.displacements(&action))?;
-        let evaluation = decision.score_plan(&plan)?;
+        let candidate = check(action)?;
+        let evaluation = candidate.2;
         if !evaluation.is_feasible() {
             if checked == 1 {
-                first = Some((action, plan, evaluation));
+                first = Some(candidate);
             }
             continue;
         }
@@ -237,15 +243,24 @@ fn check_candidates(
             .stop_margin
             .is_some_and(|m| evaluation.safety_margin() >= m);
         if best.as_ref().is_none_or(|(_, s)| score > *s) {
-            best = Some(((action, plan, evaluation), score));
+            best = Some((candidate, score));
         }
         if stop {
             break;
         }
     }
-    let (action, plan, evaluation) = best
-        .map(|(c, _)| c)
-        .or(first)
-        .ok_or(DecisionError::NoCandidates)?;
-    Ok((action, plan, evaluation, checked))
+    if let Some((candidate, _)) = best {
+        return Ok((candidate.0, candidate.1, candidate.2, checked));
+    }
+    let first = first.ok_or(DecisionError::NoCandidates)?;
+    if candidates.newton_steps > 0 {
+        let start = decision.displacements(&first.0);
+        let repaired = decision.newton_repair(&start, candidates.newton_steps)?;
+        checked += 1;
+        let candidate = check(decision.action_for(&repaired))?;
+        if candidate.2.is_feasible() {
+            return Ok((candidate.0, candidate.1, candidate.2, checked));
+        }
+    }
+    Ok((first.0, first.1, first.2, checked))
 }

@@ -5,7 +5,10 @@
 //! policy's samples miss a feasible set that exists); if it flies far fewer, the failures come
 //! from earlier choices that led into a decision nobody can solve.
 //!
-//! `cargo run --release -p knotfly-experiments --bin search_diagnosis -- K SPREAD [EPISODES] [SEED] [DENSITY]`
+//! With REFINE > 0, Newton steps on the constraint excess from the least-broken candidate take
+//! the oracle's place: how much of that gap a few gradient steps recover.
+//!
+//! `cargo run --release -p knotfly-experiments --bin search_diagnosis -- K SPREAD [EPISODES] [SEED] [DENSITY] [REFINE]`
 
 use knotfly_envs::replanner::{Candidates, Decision, Outcome, Preset, Relocator, fly};
 use knotfly_envs::seeding::derive;
@@ -15,11 +18,42 @@ use knotfly_policies::{
 use knotfly_training::replanner::eval::episode_forest;
 use rayon::prelude::*;
 
-/// The policy's candidates, and the oracle's relocation after them where none of them passes.
+/// The policy's candidates, and after them, where none of them passes, the oracle's relocation
+/// (`refine == 0`) or `refine` Newton steps on the constraint excess from the candidate that
+/// breaks the constraints least.
 struct Hybrid {
     search: PolicySearch,
     oracle: Oracle,
+    refine: usize,
+    stride: usize,
+    overshoot: f64,
     rescued: usize,
+}
+
+impl Hybrid {
+    /// Newton steps on the summed constraint excess v: each moves the displacements by
+    /// −overshoot · v ∇v / |∇v|², from `start`; the first displacement the check accepts, else
+    /// the last.
+    fn refined(&self, decision: &Decision, start: &[f32]) -> Vec<f32> {
+        let mut d = decision.displacements(start);
+        for _ in 0..self.refine {
+            let Ok(s) = decision.sensitivities(&d, self.stride) else {
+                break;
+            };
+            if s.verdict == knotfly_envs::replanner::Verdict::Accepted {
+                break;
+            }
+            let v = s.scores[2];
+            let n2: f64 = s.gradients.iter().map(|g| g[2].norm_squared()).sum();
+            if n2 <= 0.0 || !v.is_finite() {
+                break;
+            }
+            for (dj, g) in d.iter_mut().zip(&s.gradients) {
+                *dj -= g[2] * (self.overshoot * v / n2);
+            }
+        }
+        decision.action_for(&d)
+    }
 }
 
 impl Relocator for Hybrid {
@@ -38,8 +72,23 @@ impl Relocator for Hybrid {
                 .is_ok_and(|e| e.is_feasible())
         };
         if !candidates.actions.iter().any(passes) {
-            let (action, evaluation) = self.oracle.search(decision);
-            if evaluation.is_feasible() {
+            let action = if self.refine == 0 {
+                self.oracle.search(decision).0
+            } else {
+                let violation = |a: &Vec<f32>| {
+                    decision
+                        .sensitivities(&decision.displacements(a), 1)
+                        .map_or(f64::INFINITY, |s| s.scores[2])
+                };
+                let start = candidates
+                    .actions
+                    .iter()
+                    .min_by(|a, b| violation(a).total_cmp(&violation(b)))
+                    .cloned()
+                    .unwrap_or_default();
+                self.refined(decision, &start)
+            };
+            if passes(&action) {
                 self.rescued += 1;
             }
             candidates.actions.push(action);
@@ -56,6 +105,9 @@ fn main() {
     let episodes: u64 = arg(2, "500").parse().unwrap_or(500);
     let seed: u64 = arg(3, "1").parse().unwrap_or(1);
     let density: f64 = arg(4, "0.1").parse().unwrap_or(0.1);
+    let refine: usize = arg(5, "0").parse().unwrap_or(0);
+    let stride: usize = arg(6, "1").parse().unwrap_or(1);
+    let overshoot: f64 = arg(7, "1.5").parse().unwrap_or(1.5);
     let mut cfg = Preset::Default.config();
     cfg.forest.density = density;
     let checkpoint = match pretrained::replanner(Preset::Default).checkpoint() {
@@ -89,6 +141,9 @@ fn main() {
                     seed: derive(seed ^ 0x5EED, episode),
                     ..OracleConfig::default()
                 }),
+                refine,
+                stride,
+                overshoot,
                 rescued: 0,
             };
             let a = fly(&cfg, &forest, &mut alone).map(|r| r.outcome == Outcome::Success);
@@ -101,7 +156,7 @@ fn main() {
     let hybrid = results.iter().filter(|r| r.1).count() as f64;
     let rescues: usize = results.iter().map(|r| r.2).sum();
     println!(
-        "K {k} spread {spread} ρ {density} seed {seed}: search {:.1} %, search + oracle where none passes {:.1} %, oracle rescues {rescues}",
+        "K {k} spread {spread} ρ {density} seed {seed} refine {refine} stride {stride} overshoot {overshoot}: search {:.1} %, search + rescue where none passes {:.1} %, rescues {rescues}",
         100.0 * alone / n,
         100.0 * hybrid / n
     );

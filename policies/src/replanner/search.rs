@@ -3,7 +3,8 @@
 //! checks each one exactly ([`knotfly_envs::replanner::Decision::score_plan`]) and flies the
 //! best that passes ([`Candidates`]). The policy's distribution is where it learned feasible
 //! relocations lie, so a handful of exact checks recovers part of what the search oracle finds
-//! with about a thousand.
+//! with about a thousand. Where none passes, Newton steps on the constraint excess from the
+//! policy's mean recover most of the rest ([`SearchSettings::newton_steps`]).
 //!
 //! The samples are deterministic: replan r of a [`PolicySearch`] draws them from the stream
 //! `derive(seed, r)` ([`knotfly_envs::seeding::derive`]), r counting the replans that asked the
@@ -20,6 +21,9 @@ use rand_distr::{Distribution, StandardNormal};
 
 /// The most candidates one replan may check.
 pub const MAX_CANDIDATES: usize = 64;
+
+/// The most Newton steps one replan may take ([`SearchSettings::newton_steps`]).
+pub const MAX_NEWTON_STEPS: usize = 32;
 
 /// Candidates per replan that `eval replanner` and [`crate::Replanner`] use unless told
 /// otherwise (docs/replanner.md, "Policy-guided search": the highest success within the
@@ -38,6 +42,10 @@ pub struct SearchSettings {
     pub stop_margin: Option<f64>,
     /// The samples' standard deviation in units of the policy's own σ (1: its Gaussian).
     pub spread: f32,
+    /// Where no candidate passes: up to this many Newton steps toward the feasible set from the
+    /// policy's mean ([`knotfly_envs::replanner::Decision::newton_repair`]), the result checked
+    /// as one more candidate; 0..=[`MAX_NEWTON_STEPS`].
+    pub newton_steps: usize,
     /// The seed of the samples' streams.
     pub seed: u64,
 }
@@ -49,6 +57,7 @@ impl Default for SearchSettings {
             ranking: Objective::Reward,
             stop_margin: None,
             spread: 1.0,
+            newton_steps: 0,
             seed: 0,
         }
     }
@@ -63,6 +72,8 @@ pub enum SearchError {
     StopMargin(f64),
     #[error("spread = {0}: it must be finite and positive")]
     Spread(f32),
+    #[error("newton steps = {0}: a replan takes 0..={MAX_NEWTON_STEPS}")]
+    NewtonSteps(usize),
     #[error("candidates = {0}: sampling needs a Gaussian policy, this one has discrete actions")]
     NotGaussian(usize),
 }
@@ -85,6 +96,9 @@ impl SearchSettings {
         }
         if !(self.spread.is_finite() && self.spread > 0.0) {
             return Err(SearchError::Spread(self.spread));
+        }
+        if self.newton_steps > MAX_NEWTON_STEPS {
+            return Err(SearchError::NewtonSteps(self.newton_steps));
         }
         Ok(())
     }
@@ -161,6 +175,7 @@ impl Relocator for PolicySearch {
             actions,
             ranking: s.ranking,
             stop_margin: s.stop_margin,
+            newton_steps: s.newton_steps,
         }
     }
 }

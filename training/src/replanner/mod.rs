@@ -145,13 +145,15 @@ pub fn run(args: ReplannerArgs) -> Result<(), ReplannerEvalError> {
     let asked_search = args.candidates.is_some()
         || args.candidate_ranking.is_some()
         || args.candidate_spread.is_some()
-        || args.candidate_stop_margin.is_some();
+        || args.candidate_stop_margin.is_some()
+        || args.candidate_newton_steps.is_some();
     let defaults = SearchSettings::default();
     let settings = SearchSettings {
         candidates: args.candidates.unwrap_or(defaults.candidates),
         ranking: args.candidate_ranking.map_or(defaults.ranking, Into::into),
         spread: args.candidate_spread.unwrap_or(defaults.spread),
         stop_margin: args.candidate_stop_margin.or(defaults.stop_margin),
+        newton_steps: args.candidate_newton_steps.unwrap_or(defaults.newton_steps),
         ..defaults
     };
     let relocation = match (checkpoint, args.policy) {

@@ -28,6 +28,20 @@ const CHOICES: [(Objective, Option<f64>); 3] = [
     (Objective::Margin, None),
     (Objective::Reward, Some(0.0)),
 ];
+/// Searches with Newton steps where no candidate passes, each the first passing of
+/// (K, spread, Newton steps).
+const NEWTON_SEARCHES: [(usize, f32, usize); 6] = [
+    (1, 1.0, 1),
+    (1, 1.0, 2),
+    (1, 1.0, 4),
+    (4, 1.0, 2),
+    (4, 4.0, 2),
+    (8, 4.0, 2),
+];
+/// The latency rule a default must meet on every world, microseconds: the p50 over the replans
+/// that ask the policy, and the p99 over all replans.
+const RULE_ASKED_P50_US: f64 = 100.0;
+const RULE_P99_US: f64 = 100.0;
 /// The four worlds, (ρ, seed).
 const WORLDS: [(f64, u64); 4] = [(0.1, 1), (0.1, 2000), (0.05, 1), (0.05, 2000)];
 
@@ -103,6 +117,17 @@ fn sweep(episodes: u64) -> Result<Vec<Point>, ResultsError> {
                 }
             }
         }
+        for (k, spread, newton_steps) in NEWTON_SEARCHES {
+            let settings = SearchSettings {
+                candidates: k,
+                spread,
+                stop_margin: Some(0.0),
+                newton_steps,
+                ..SearchSettings::default()
+            };
+            let relocation = Relocation::shipped(Preset::Default, settings)?;
+            fly(label(&settings), relocation, Some(settings))?;
+        }
         for oracle in [ReplannerPolicy::Oracle, ReplannerPolicy::MarginOracle] {
             fly(
                 oracle.name().to_string(),
@@ -123,7 +148,14 @@ fn label(s: &SearchSettings) -> String {
         Some(m) => format!("{}, stop at margin {m}", s.ranking.name()),
         None => s.ranking.name().to_string(),
     };
-    format!("K = {}, {choice}, spread {}", s.candidates, s.spread)
+    let newton = match s.newton_steps {
+        0 => String::new(),
+        n => format!(", {n} Newton steps"),
+    };
+    format!(
+        "K = {}, {choice}, spread {}{newton}",
+        s.candidates, s.spread
+    )
 }
 
 fn document(provenance: &Provenance, episodes: u64, points: &[Point]) -> String {
@@ -177,7 +209,45 @@ fn document(provenance: &Provenance, episodes: u64, points: &[Point]) -> String 
     );
     out.push_str(&markdown(&headers, &rows));
     let _ = write!(out, "\n{}", gap_closed(points));
+    let _ = write!(out, "\n{}", rule(points));
     out
+}
+
+/// The setting with the highest success summed over the worlds among those whose p50 over the
+/// replans that ask the policy and whose p99 over all replans are within the rule on every
+/// world.
+fn rule(points: &[Point]) -> String {
+    let mut best: Option<(&str, f64)> = None;
+    let mut within = Vec::new();
+    for p in points.iter().filter(|p| p.settings.is_some()) {
+        if within.contains(&p.who.as_str()) {
+            continue;
+        }
+        let rows: Vec<&Point> = points.iter().filter(|q| q.who == p.who).collect();
+        let meets = rows.iter().all(|q| {
+            q.summary.latency_relocator_us.p50 <= RULE_ASKED_P50_US
+                && q.summary.latency_us.p99 <= RULE_P99_US
+        });
+        if !meets {
+            continue;
+        }
+        within.push(p.who.as_str());
+        let total: f64 = rows.iter().map(|q| q.summary.success_rate).sum();
+        if best.is_none_or(|(_, b)| total > b) {
+            best = Some((p.who.as_str(), total));
+        }
+    }
+    format!(
+        "The latency rule (on every world, p50 over the replans that ask the policy ≤ \
+         {RULE_ASKED_P50_US} µs and p99 over all replans ≤ {RULE_P99_US} µs) holds for: {}. \
+         Among them the highest success summed over the worlds: **{}**.\n",
+        if within.is_empty() {
+            "none".to_string()
+        } else {
+            within.join("; ")
+        },
+        best.map_or("none", |(who, _)| who)
+    )
 }
 
 /// For each search setting, Σ(setting − K = 1) / Σ(reward oracle − K = 1) over the worlds.

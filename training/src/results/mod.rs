@@ -36,13 +36,70 @@ const PRESETS: [Preset; 2] = [Preset::Default, Preset::Thesis];
 const DENSITIES: [f64; 2] = [0.1, 0.05];
 const SEEDS: [u64; 2] = [1, 2000];
 
-/// Who relocates, by table name, and the `--policy` that flies it (none: the shipped policy).
-const RELOCATORS: [(&str, Option<ReplannerPolicy>); 5] = [
-    ("shipped policy", None),
-    ("smooth push", Some(ReplannerPolicy::SmoothHeuristic)),
-    ("push-away", Some(ReplannerPolicy::Heuristic)),
-    ("oracle", Some(ReplannerPolicy::Oracle)),
-    ("margin oracle", Some(ReplannerPolicy::MarginOracle)),
+/// Who relocates in a report row.
+#[derive(Debug, Clone, Copy)]
+enum Who {
+    /// The shipped policy of the preset, searching K candidates per replan (`None`: the
+    /// default K).
+    Shipped(Option<usize>),
+    Baseline(ReplannerPolicy),
+}
+
+impl Who {
+    /// What `eval replanner` is given to fly it.
+    fn option(self) -> String {
+        match self {
+            Who::Shipped(None) => "(none)".to_string(),
+            Who::Shipped(Some(k)) => format!("`--candidates {k}`"),
+            Who::Baseline(b) => format!("`--policy {}`", b.name()),
+        }
+    }
+
+    fn relocation(self, preset: Preset) -> Result<Relocation, ResultsError> {
+        Ok(match self {
+            Who::Shipped(k) => {
+                let defaults = SearchSettings::default();
+                let settings = defaults.with_candidates(k.unwrap_or(defaults.candidates));
+                Relocation::shipped(preset, settings)?
+            }
+            Who::Baseline(b) => Relocation::Baseline(b),
+        })
+    }
+
+    /// The JSON file's name part.
+    fn file_name(self) -> String {
+        match self {
+            Who::Shipped(None) => "shipped".to_string(),
+            Who::Shipped(Some(k)) => format!("shipped-k{k}"),
+            Who::Baseline(b) => b.name().to_string(),
+        }
+    }
+}
+
+/// Who relocates, by table name.
+const RELOCATORS: [(&str, Who); 6] = [
+    ("shipped policy", Who::Shipped(None)),
+    ("policy alone", Who::Shipped(Some(1))),
+    (
+        "smooth push",
+        Who::Baseline(ReplannerPolicy::SmoothHeuristic),
+    ),
+    ("push-away", Who::Baseline(ReplannerPolicy::Heuristic)),
+    ("oracle", Who::Baseline(ReplannerPolicy::Oracle)),
+    (
+        "margin oracle",
+        Who::Baseline(ReplannerPolicy::MarginOracle),
+    ),
+];
+
+/// The `default` preset's policy-guided search table: the shipped policy with K candidates.
+const CANDIDATE_ROWS: [(&str, usize); 6] = [
+    ("K = 1", 1),
+    ("K = 2", 2),
+    ("K = 4", 4),
+    ("K = 8", 8),
+    ("K = 16", 16),
+    ("K = 32", 32),
 ];
 
 /// The tracker controllers every report evaluates on both presets, in table order.
@@ -149,9 +206,9 @@ pub fn run(args: ReportArgs) -> Result<(), ResultsError> {
     write_file(&out, &document)?;
     println!("eval report: wrote {}", out.display());
     if let (Some(path), Some(text)) = (&readme, &readme_text) {
-        let policies: Vec<(&str, Option<&str>)> = RELOCATORS
+        let policies: Vec<(&str, String)> = RELOCATORS
             .iter()
-            .map(|(name, policy)| (*name, policy.map(ReplannerPolicy::name)))
+            .map(|(name, who)| (*name, who.option()))
             .collect();
         let block = format!(
             "{}\nGenerated at commit `{}` ({}) by `cargo run --release --bin eval -- report`. Both presets, both densities, seed 2000 and every baseline: [docs/results.md](docs/results.md).\n",
@@ -218,14 +275,15 @@ fn evaluate_replanner(
             let cfg =
                 crate::replanner::world(preset, Some(density)).map_err(ReplannerEvalError::from)?;
             for seed in SEEDS {
-                for (relocator, baseline) in RELOCATORS {
-                    let relocation = match baseline {
-                        Some(b) => Relocation::Baseline(b),
-                        None => Relocation::shipped(preset, SearchSettings::default())?,
-                    };
+                let searches = CANDIDATE_ROWS
+                    .iter()
+                    .filter(|_| preset == Preset::Default)
+                    .map(|&(name, k)| (name, Who::Shipped(Some(k))));
+                for (relocator, who) in RELOCATORS.into_iter().chain(searches) {
+                    let relocation = who.relocation(preset)?;
                     let (_, summary) = fly_forests(&cfg, &relocation, episodes, seed)?;
                     if let Some(dir) = json_dir {
-                        let name = baseline.map_or("shipped", |b| b.name());
+                        let name = who.file_name();
                         let file =
                             format!("replanner-{}-{density}-s{seed}-{name}.json", preset.name());
                         write_json(&dir.join(file), &summary)?;
@@ -308,6 +366,7 @@ fn results_document(
         provenance.commit, provenance.date, provenance.cores
     );
     let names: Vec<&str> = RELOCATORS.iter().map(|(name, _)| *name).collect();
+    let searches: Vec<&str> = CANDIDATE_ROWS.iter().map(|(name, _)| *name).collect();
     let _ = write!(
         doc,
         "## Replanner: the shipped policies and every baseline\n\n\
@@ -316,7 +375,10 @@ fn results_document(
          violation. A cell is `cargo run --release --bin eval -- replanner --preset <preset> \
          --density <ρ> --seed <seed> --episodes {episodes}`, with `--policy smooth-heuristic`, \
          `heuristic` (the push-away), `oracle` or `margin-oracle` for the baselines and no \
-         `--policy` for the shipped policy.\n\n"
+         `--policy` for the shipped policy, which searches {} candidates per replan \
+         (docs/replanner.md, \"Policy-guided search\"); `--candidates 1` flies the policy \
+         alone.\n\n",
+        SearchSettings::default().candidates
     );
     for preset in PRESETS {
         let _ = write!(
@@ -326,6 +388,27 @@ fn results_document(
             tables::replanner_success(replanner, preset.name(), &names)
         );
     }
+    let defaults = SearchSettings::default();
+    let _ = write!(
+        doc,
+        "## Replanner: policy-guided search\n\n\
+         The shipped `default` policy proposing its mean action and K − 1 samples of its \
+         Gaussian (σ × {}), the first that passes the exact check flown{} (docs/replanner.md, \
+         \"Policy-guided search\"): `cargo run --release --bin eval -- replanner --density <ρ> \
+         --seed <seed> --episodes {episodes} --candidates K`. The latencies of each K, with one \
+         thread, and the other rankings are the recorded table \"Replanner: policy-guided \
+         search, success against latency\" below.\n\n{}\n",
+        defaults.spread,
+        match defaults.stop_margin {
+            Some(m) if m <= 0.0 => String::new(),
+            Some(m) => format!(
+                " (or the best by {} after the first with margin {m})",
+                defaults.ranking.name()
+            ),
+            None => format!(" (the best by {})", defaults.ranking.name()),
+        },
+        tables::candidate_success(replanner, "default", &searches)
+    );
     let _ = write!(
         doc,
         "### Every replanner evaluation\n\n{}\n",

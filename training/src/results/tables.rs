@@ -108,6 +108,57 @@ pub fn replanner_success(rows: &[ReplannerRow], preset: &str, relocators: &[&str
     out
 }
 
+/// Success per world for one preset with each K of the policy-guided search (`searches`, K = 1
+/// first) and the oracles, and the share of the reward oracle's gap over K = 1 that each K
+/// closes, summed over the worlds.
+pub fn candidate_success(rows: &[ReplannerRow], preset: &str, searches: &[&str]) -> String {
+    let mut columns = searches.to_vec();
+    columns.extend(["oracle", "margin oracle"]);
+    let mut headers = vec!["ρ", "seed"];
+    headers.extend_from_slice(&columns);
+    let worlds = worlds(rows, preset);
+    let get = |(density, seed): (f64, u64), name: &str| success(rows, preset, density, seed, name);
+    let mut table: Vec<Vec<String>> = worlds
+        .iter()
+        .map(|&world| {
+            let mut row = vec![world.0.to_string(), world.1.to_string()];
+            row.extend(
+                columns
+                    .iter()
+                    .map(|name| get(world, name).map_or("–".into(), percent)),
+            );
+            row
+        })
+        .collect();
+    let mut closed = vec!["gap closed".to_string(), String::new()];
+    for name in &columns {
+        let (mut gained, mut gap) = (0.0, 0.0);
+        for &world in &worlds {
+            if let (Some(s), Some(base), Some(oracle)) = (
+                get(world, name),
+                get(world, searches[0]),
+                get(world, "oracle"),
+            ) {
+                gained += s - base;
+                gap += oracle - base;
+            }
+        }
+        closed.push(if gap > 0.0 {
+            format!("{:.0} %", 100.0 * gained / gap)
+        } else {
+            "–".to_string()
+        });
+    }
+    table.push(closed);
+    let mut out = markdown(&headers, &table);
+    let _ = writeln!(
+        out,
+        "\n\"gap closed\": Σ(column − {}) / Σ(oracle − {}) over the worlds.",
+        searches[0], searches[0]
+    );
+    out
+}
+
 /// Every replanner evaluation with its failure reasons, forest metres per failure and agility.
 pub fn replanner_details(rows: &[ReplannerRow]) -> String {
     let headers = [
@@ -187,7 +238,7 @@ const THESIS_TRACKER: [&str; 4] = [
 /// baselines.
 pub fn headline(
     replanner: &[ReplannerRow],
-    relocators: &[(&str, Option<&str>)],
+    relocators: &[(&str, String)],
     tracker: &[TrackerRows],
     episodes: u64,
 ) -> String {
@@ -196,7 +247,7 @@ pub fn headline(
         let _ = write!(
             out,
             "Replanner, `default` preset, {density} obstacles/m², {episodes} forest crossings, seed {seed}. \
-             Command: `cargo run --release --bin eval -- replanner --episodes {episodes} --seed {seed} [--policy P]`.\n\n"
+             Command: `cargo run --release --bin eval -- replanner --episodes {episodes} --seed {seed} [option]`.\n\n"
         );
         let rows: Vec<Vec<String>> = relocators
             .iter()
@@ -209,14 +260,14 @@ pub fn headline(
                 })?;
                 Some(vec![
                     name.to_string(),
-                    policy.map_or("(none)".to_string(), |p| format!("`{p}`")),
+                    policy.clone(),
                     percent(row.summary.success_rate),
                     metres_per_failure(&row.summary),
                 ])
             })
             .collect();
         out.push_str(&markdown(
-            &["relocator", "`--policy`", "success", "forest m per failure"],
+            &["relocator", "option", "success", "forest m per failure"],
             &rows,
         ));
     }

@@ -4,7 +4,10 @@
 
 use super::spans::{GAUSS_LEGENDRE_5, ModifiedSpan, MovedBasis, real_time_scale};
 use super::{Decision, DecisionError, Evaluation};
-use crate::bspline::{MAX_DEGREE, Point, SpanCurve, Trajectory, bounding_box, taylor_derivatives};
+use crate::bspline::{
+    BSpline, MAX_DEGREE, Point, SpanCurve, Trajectory, bounding_box, taylor_derivatives,
+};
+use crate::forest::Obstacle;
 use crate::replanner::score::{Scorer, obstacles_near};
 
 /// Precomputed values at one constraint sample or quadrature node.
@@ -99,16 +102,7 @@ impl Decision {
         }
         let t = plan.duration();
         let scale = real_time_scale(t);
-        // Every span lies in the box of the modified interval's control points: when that box
-        // is inside the one `nearby` was taken for (any relocation within the action bound),
-        // `nearby` holds every obstacle a span can come near.
-        let p = spline.degree();
-        let hull = &spline.control_points()
-            [self.spans[0].span - p..=self.spans[self.spans.len() - 1].span];
-        let (lo, hi) = bounding_box(hull);
-        let (near_lo, near_hi) = self.nearby_box;
-        let inside = (0..2).all(|c| lo[c] >= near_lo[c] && hi[c] <= near_hi[c]);
-        let candidates = if inside { &self.nearby } else { &self.sensed };
+        let candidates = self.obstacles_for(spline);
         let mut scorer = Scorer::new(&self.limits, &self.weights, self.yaw);
         let mut near = Vec::new();
         let last = self.spans.len() - 1;
@@ -154,6 +148,20 @@ impl Decision {
             }
         }
         Ok(scorer.finish())
+    }
+
+    /// The sensed obstacles a relocation of the inserted plan to `spline` can come near. Every
+    /// span lies in the box of the modified interval's control points: when that box is inside
+    /// the one `nearby` was taken for (any relocation within the action bound), `nearby` holds
+    /// every obstacle a span can come near; otherwise every sensed one.
+    pub(super) fn obstacles_for(&self, spline: &BSpline) -> &[Obstacle] {
+        let p = spline.degree();
+        let hull = &spline.control_points()
+            [self.spans[0].span - p..=self.spans[self.spans.len() - 1].span];
+        let (lo, hi) = bounding_box(hull);
+        let (near_lo, near_hi) = self.nearby_box;
+        let inside = (0..2).all(|c| lo[c] >= near_lo[c] && hi[c] <= near_hi[c]);
+        if inside { &self.nearby } else { &self.sensed }
     }
 
     /// The samples [`Decision::evaluate`] scores: per knot span of the modified interval its

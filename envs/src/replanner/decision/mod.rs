@@ -17,11 +17,13 @@
 
 mod action;
 mod evaluate;
+mod newton;
 mod sensitivities;
 mod setup;
 mod spans;
 
 pub use action::PUSH_AWAY_MARGIN;
+pub use newton::NEWTON_OVERSHOOT;
 pub use setup::{choose_moved, closest_parameter};
 
 use super::Limits;

@@ -1,0 +1,94 @@
+//! Newton steps toward the feasible set (beyond the thesis; docs/replanner.md, "Policy-guided
+//! search"): from a relocation that breaks the constraints, step the displacements along the
+//! gradient of the summed constraint excess v ([`Decision::sensitivities`], (3.29)) until the
+//! scoring accepts them.
+
+use super::sensitivities::pull_back;
+use super::spans::{ModifiedSpan, real_time_scale};
+use super::{Decision, DecisionError, Verdict};
+use crate::bspline::Point;
+use crate::replanner::score::{Scorer, obstacles_near};
+
+/// How far past the Newton step on v each step goes. v is zero on the whole feasible set, so
+/// the plain step (κ = 1) aims at its border and a broken sample elsewhere keeps it out; κ = 2
+/// aims as far inside. Measured on the shipped policy's rejected means (`default`, ρ = 0.1,
+/// seed 1, 500 crossings, 4 steps): κ 1.2 / 1.5 / 2 / 3 fly 80.2 / 82.0 / 83.0 / 82.2 %.
+pub const NEWTON_OVERSHOOT: f64 = 2.0;
+
+impl Decision {
+    /// Up to `steps` Newton steps on the summed constraint excess v from the displacements
+    /// `start` (world frame, one per moved point): each moves them by −κ v ∇v / |∇v|²
+    /// ([`NEWTON_OVERSHOOT`]), with v and ∇v on the constraint samples of the spans that the
+    /// check cannot prove feasible from their hulls. Stops early where the scoring accepts the
+    /// displacements or v stops moving with them; returns the last. The result is a proposal:
+    /// only [`Decision::score_plan`] of its plan decides.
+    pub fn newton_repair(
+        &self,
+        start: &[Point],
+        steps: usize,
+    ) -> Result<Vec<Point>, DecisionError> {
+        let mut displacements = start.to_vec();
+        for _ in 0..steps {
+            let (verdict, excess, gradient) = self.excess_with_gradient(&displacements)?;
+            let norm2: f64 = gradient.iter().map(|g| g.norm_squared()).sum();
+            if verdict == Verdict::Accepted || !excess.is_finite() || norm2 <= 0.0 {
+                break;
+            }
+            let scale = NEWTON_OVERSHOOT * excess / norm2;
+            for (d, g) in displacements.iter_mut().zip(&gradient) {
+                *d -= g * scale;
+            }
+        }
+        Ok(displacements)
+    }
+
+    /// The verdict and the summed constraint excess of the displacements, with the excess's
+    /// gradient by each displacement, from the relocated spline itself as
+    /// [`Decision::score_plan`] checks it: a knot span its Bézier hulls prove feasible adds no
+    /// excess; on the others every constraint sample that breaks a constraint adds its
+    /// excess's gradient by the state, pulled back through the moved basis functions'
+    /// derivatives (3.29).
+    fn excess_with_gradient(
+        &self,
+        displacements: &[Point],
+    ) -> Result<(Verdict, f64, Vec<Point>), DecisionError> {
+        let plan = self.apply(displacements)?;
+        let (spline, t) = (&plan.spline, plan.duration());
+        let scale = real_time_scale(t);
+        let obstacles = self.obstacles_for(spline);
+        let mut scorer = Scorer::new(&self.limits, &self.weights, self.yaw);
+        let mut gradient = vec![Point::zeros(); self.moved.len()];
+        let mut near = Vec::new();
+        let last = self.spans.len() - 1;
+        for (n, span) in self.spans.iter().enumerate() {
+            let curve = spline.span_curve(span.span)?;
+            let bounds = scorer.span_bounds(&curve, t);
+            obstacles_near(
+                obstacles,
+                self.limits.clearance,
+                (bounds.lo, bounds.hi),
+                &mut near,
+            );
+            let clear = scorer.certify_clearance(&bounds, &near);
+            if scorer.certify_dynamics(&bounds) && clear {
+                continue;
+            }
+            let mut basis = None;
+            for u in span.samples(n == last) {
+                let state = ModifiedSpan::state(&curve, u, &scale);
+                let before = scorer.violation();
+                scorer.constrain(&state, &near);
+                if scorer.violation() > before {
+                    let by_state = scorer.excess_gradient(&state, &near);
+                    let moved = match basis {
+                        Some(b) => b,
+                        None => *basis.insert(self.moved_basis(spline, span.span)?),
+                    };
+                    pull_back(&moved, &curve, u, &scale, &by_state, &mut gradient);
+                }
+            }
+        }
+        let e = scorer.finish();
+        Ok((e.verdict, e.violation, gradient))
+    }
+}
