@@ -110,7 +110,8 @@ fn sweep(episodes: u64) -> Result<Vec<Point>, ResultsError> {
                         ranking,
                         spread,
                         stop_margin,
-                        ..SearchSettings::default()
+                        newton_steps: 0,
+                        seed: 0,
                     };
                     let relocation = Relocation::shipped(Preset::Default, settings)?;
                     fly(label(&settings), relocation, Some(settings))?;
@@ -121,9 +122,10 @@ fn sweep(episodes: u64) -> Result<Vec<Point>, ResultsError> {
             let settings = SearchSettings {
                 candidates: k,
                 spread,
+                ranking: Objective::Reward,
                 stop_margin: Some(0.0),
                 newton_steps,
-                ..SearchSettings::default()
+                seed: 0,
             };
             let relocation = Relocation::shipped(Preset::Default, settings)?;
             fly(label(&settings), relocation, Some(settings))?;
@@ -140,7 +142,7 @@ fn sweep(episodes: u64) -> Result<Vec<Point>, ResultsError> {
 }
 
 fn label(s: &SearchSettings) -> String {
-    if s.candidates == 1 {
+    if s.candidates == 1 && s.newton_steps == 0 {
         return "K = 1 (the policy alone)".to_string();
     }
     let choice = match s.stop_margin {

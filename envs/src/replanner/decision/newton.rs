@@ -7,6 +7,7 @@ use super::sensitivities::pull_back;
 use super::spans::{ModifiedSpan, real_time_scale};
 use super::{Decision, DecisionError, Verdict};
 use crate::bspline::Point;
+use crate::forest::Obstacle;
 use crate::replanner::score::{Scorer, obstacles_near};
 
 /// How far past the Newton step on v each step goes. v is zero on the whole feasible set, so
@@ -70,16 +71,26 @@ impl Decision {
                 &mut near,
             );
             let clear = scorer.certify_clearance(&bounds, &near);
-            if scorer.certify_dynamics(&bounds) && clear {
+            let dynamic = scorer.certify_dynamics(&bounds);
+            if clear && dynamic {
                 continue;
             }
+            // A kind the hulls prove adds no excess: only the other one is scored.
+            let near: &[Obstacle] = if clear { &[] } else { &near };
             let mut basis = None;
             for u in span.samples(n == last) {
-                let state = ModifiedSpan::state(&curve, u, &scale);
                 let before = scorer.violation();
-                scorer.constrain(&state, &near);
+                let state = if dynamic {
+                    scorer.clearance(curve.point(u), near);
+                    None
+                } else {
+                    let state = ModifiedSpan::state(&curve, u, &scale);
+                    scorer.constrain(&state, near);
+                    Some(state)
+                };
                 if scorer.violation() > before {
-                    let by_state = scorer.excess_gradient(&state, &near);
+                    let state = state.unwrap_or_else(|| ModifiedSpan::state(&curve, u, &scale));
+                    let by_state = scorer.excess_gradient(&state, near);
                     let moved = match basis {
                         Some(b) => b,
                         None => *basis.insert(self.moved_basis(spline, span.span)?),
