@@ -3,12 +3,11 @@
 //! gradient of the summed constraint excess v ([`Decision::sensitivities`], (3.29)) until the
 //! scoring accepts them.
 
-use super::sensitivities::pull_back;
-use super::spans::{ModifiedSpan, real_time_scale};
+use super::spans::{ModifiedSpan, MovedBasis, real_time_scale};
 use super::{Decision, DecisionError, Verdict};
-use crate::bspline::Point;
+use crate::bspline::{MAX_DEGREE, Point};
 use crate::forest::Obstacle;
-use crate::replanner::score::{Scorer, obstacles_near};
+use crate::replanner::score::{Scorer, StateGradient, obstacles_near};
 
 /// How far past the Newton step on v each step goes. v is zero on the whole feasible set, so
 /// the plain step (κ = 1) aims at its border and a broken sample elsewhere keeps it out; κ = 2
@@ -29,8 +28,11 @@ impl Decision {
         steps: usize,
     ) -> Result<Vec<Point>, DecisionError> {
         let mut displacements = start.to_vec();
+        // The moved basis functions on a span depend on the knots alone: once per span.
+        let mut bases = vec![None; self.spans.len()];
         for _ in 0..steps {
-            let (verdict, excess, gradient) = self.excess_with_gradient(&displacements)?;
+            let (verdict, excess, gradient) =
+                self.excess_with_gradient(&displacements, &mut bases)?;
             let norm2: f64 = gradient.iter().map(|g| g.norm_squared()).sum();
             if verdict == Verdict::Accepted || !excess.is_finite() || norm2 <= 0.0 {
                 break;
@@ -48,10 +50,11 @@ impl Decision {
     /// [`Decision::score_plan`] checks it: a knot span its Bézier hulls prove feasible adds no
     /// excess; on the others every constraint sample that breaks a constraint adds its
     /// excess's gradient by the state, pulled back through the moved basis functions'
-    /// derivatives (3.29).
+    /// derivatives (3.29). `bases` keeps each span's moved basis functions between calls.
     fn excess_with_gradient(
         &self,
         displacements: &[Point],
+        bases: &mut [Option<[MovedBasis; MAX_DEGREE + 1]>],
     ) -> Result<(Verdict, f64, Vec<Point>), DecisionError> {
         let plan = self.apply(displacements)?;
         let (spline, t) = (&plan.spline, plan.duration());
@@ -77,7 +80,7 @@ impl Decision {
             }
             // A kind the hulls prove adds no excess: only the other one is scored.
             let near: &[Obstacle] = if clear { &[] } else { &near };
-            let mut basis = None;
+            let mut moments = Moments::default();
             for u in span.samples(n == last) {
                 let before = scorer.violation();
                 let state = if dynamic {
@@ -91,15 +94,60 @@ impl Decision {
                 if scorer.violation() > before {
                     let state = state.unwrap_or_else(|| ModifiedSpan::state(&curve, u, &scale));
                     let by_state = scorer.excess_gradient(&state, near);
-                    let moved = match basis {
-                        Some(b) => b,
-                        None => *basis.insert(self.moved_basis(spline, span.span)?),
-                    };
-                    pull_back(&moved, &curve, u, &scale, &by_state, &mut gradient);
+                    moments.add(u - curve.start, &by_state, &scale);
                 }
+            }
+            if moments.any {
+                let basis = match bases[n] {
+                    Some(b) => b,
+                    None => *bases[n].insert(self.moved_basis(spline, span.span)?),
+                };
+                moments.pull_back(&basis, &mut gradient);
             }
         }
         let e = scorer.finish();
         Ok((e.verdict, e.violation, gradient))
+    }
+}
+
+/// One knot span's share of a gradient by the moved displacements, gathered as moments of the
+/// span's polynomial basis. A moved basis function is Σ_c b_c x^c on the span (x = u − u_span),
+/// so its k-th derivative is Σ_c b_c c!/(c − k)! x^(c − k), and the pull-back Σ_samples Σ_k
+/// g_k(u) s_k B⁽ᵏ⁾(u) (3.29; s_k the real-time scale) equals Σ_c b_c M_c with
+/// M_c = Σ_samples Σ_k g_k s_k c!/(c − k)! x^(c − k): the samples add to M alone, and the basis
+/// functions are met once per span.
+#[derive(Default)]
+struct Moments {
+    m: [Point; MAX_DEGREE + 1],
+    any: bool,
+}
+
+impl Moments {
+    /// Adds one sample at x = u − u_span whose score's gradient by the state is `by_state`.
+    fn add(&mut self, x: f64, by_state: &StateGradient, scale: &[f64; 4]) {
+        let h: [Point; 4] = std::array::from_fn(|k| by_state[k] * scale[k]);
+        let mut power = [1.0; MAX_DEGREE + 1];
+        for c in 1..=MAX_DEGREE {
+            power[c] = power[c - 1] * x;
+        }
+        for (c, m) in self.m.iter_mut().enumerate() {
+            // c!/(c − k)!, the k-th derivative's factor on x^c.
+            let mut falling = 1.0;
+            for (k, hk) in h.iter().enumerate().take(c.min(3) + 1) {
+                *m += hk * (falling * power[c - k]);
+                falling *= (c - k) as f64;
+            }
+        }
+        self.any = true;
+    }
+
+    /// Adds the moments' gradient by each moved displacement to `out`, through the moved basis
+    /// functions' coefficients on the span (lane j: the j-th moved point).
+    fn pull_back(&self, basis: &[MovedBasis; MAX_DEGREE + 1], out: &mut [Point]) {
+        for (j, o) in out.iter_mut().enumerate() {
+            for (m, b) in self.m.iter().zip(basis) {
+                *o += m * b[j];
+            }
+        }
     }
 }

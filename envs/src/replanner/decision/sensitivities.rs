@@ -109,7 +109,7 @@ impl Decision {
 /// state at u of `curve`'s span is `gradient`: Σₖ Bⱼ⁽ᵏ⁾(u) times the k-th derivative's part
 /// (3.29), with `basis` the moved basis functions on the span ([`Decision::moved_basis`]) and
 /// `scale` from [`real_time_scale`].
-pub(super) fn pull_back(
+fn pull_back(
     basis: &[MovedBasis; MAX_DEGREE + 1],
     curve: &SpanCurve,
     u: f64,
