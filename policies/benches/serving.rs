@@ -29,7 +29,7 @@ use knotfly_envs::replanner::{
 use knotfly_envs::tracker::{TrackerEnv, TrackerPreset};
 use knotfly_envs::{Env, seeding::derive};
 use knotfly_policies::tracker::Mpc;
-use knotfly_policies::{FastPolicy, Replanner, Tracker, pretrained};
+use knotfly_policies::{FastPolicy, Replanner, SearchSettings, Tracker, pretrained};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use std::hint::black_box;
@@ -270,18 +270,19 @@ criterion_group!(benches, inference, replan, tracker);
 
 /// `KNOTFLY_REPLAN_ROUNDS=N cargo bench --bench serving` replans every scenario N times and
 /// exits: a fixed amount of work, for `perf stat` (cycles and instructions are steadier than
-/// wall time on a shared machine) and `perf record`. `KNOTFLY_REPLAN_CANDIDATES=K` sets the
-/// policy-guided search's K (default: the embedding API's).
+/// wall time on a shared machine) and `perf record`. `KNOTFLY_REPLAN_CANDIDATES=K` and
+/// `KNOTFLY_REPLAN_NEWTON_STEPS=N` set the policy-guided search's K and Newton steps (default:
+/// the embedding API's).
 fn replan_rounds(rounds: usize) {
     let scenarios = scenarios(&Preset::Default.config(), 200);
-    let candidates = std::env::var("KNOTFLY_REPLAN_CANDIDATES")
-        .ok()
-        .and_then(|k| k.parse().ok());
-    let replanner = Replanner::default_policy();
-    let Ok(mut replanner) = (match candidates {
-        Some(k) => replanner.and_then(|r| r.with_candidates(k)),
-        None => replanner,
-    }) else {
+    let setting = |name: &str| std::env::var(name).ok().and_then(|k| k.parse().ok());
+    let defaults = SearchSettings::default();
+    let search = SearchSettings {
+        candidates: setting("KNOTFLY_REPLAN_CANDIDATES").unwrap_or(defaults.candidates),
+        newton_steps: setting("KNOTFLY_REPLAN_NEWTON_STEPS").unwrap_or(defaults.newton_steps),
+        ..defaults
+    };
+    let Ok(mut replanner) = Replanner::default_policy().and_then(|r| r.with_search(search)) else {
         return;
     };
     eprintln!("{} scenarios × {rounds} rounds", scenarios.len());
