@@ -29,12 +29,14 @@ fn points(v: &Value) -> Vec<Point> {
         .collect()
 }
 
-/// The shipped `default` policy searching `k` candidates ranked by `ranking`.
-fn shipped_search(k: usize, ranking: Objective) -> PolicySearch {
+/// The shipped `default` policy searching `k` candidates ranked by `ranking`, with
+/// `newton_steps` where none passes.
+fn shipped_search(k: usize, ranking: Objective, newton_steps: usize) -> PolicySearch {
     let checkpoint = pretrained::replanner(Preset::Default).checkpoint().unwrap();
     let settings = SearchSettings {
         candidates: k,
         ranking,
+        newton_steps,
         ..SearchSettings::default()
     };
     PolicySearch::new(FastPolicy::new(&checkpoint), settings).unwrap()
@@ -47,8 +49,8 @@ fn trace_lines_recheck_from_their_own_numbers() {
 
 #[test]
 fn traces_of_policy_guided_search_recheck_too() {
-    for ranking in [Objective::Reward, Objective::Margin] {
-        let search = shipped_search(16, ranking);
+    for (ranking, newton_steps) in [(Objective::Reward, 0), (Objective::Margin, 4)] {
+        let search = shipped_search(16, ranking, newton_steps);
         recheck_traces(ReplannerAgent::Trained(&search), 40);
     }
 }
@@ -250,7 +252,7 @@ fn evaluation_does_not_depend_on_the_thread_count() {
 #[test]
 fn policy_guided_search_is_deterministic_whatever_the_thread_count() {
     let cfg = Preset::Default.config();
-    let search = shipped_search(8, Objective::Reward);
+    let search = shipped_search(8, Objective::Reward, 2);
     let run = |threads| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -259,7 +261,7 @@ fn policy_guided_search_is_deterministic_whatever_the_thread_count() {
         pool.install(|| evaluate_replanner(&cfg, ReplannerAgent::Trained(&search), 60, 5).unwrap())
     };
     let (one, two, again) = (run(1), run(2), run(2));
-    let mut searched = 0;
+    let (mut searched, mut repaired) = (0, 0);
     for ((a, b), c) in one.iter().zip(&two).zip(&again) {
         assert_eq!(a.report.outcome, b.report.outcome);
         assert_eq!(a.report.flown, b.report.flown);
@@ -272,17 +274,27 @@ fn policy_guided_search_is_deterministic_whatever_the_thread_count() {
             .report
             .replans
             .iter()
-            .filter(|r| r.candidates_checked == 8)
+            .filter(|r| r.candidates_checked >= 8)
+            .count();
+        repaired += a
+            .report
+            .replans
+            .iter()
+            .filter(|r| r.candidates_checked == 9 && r.verdict == "accepted")
             .count();
     }
     assert!(searched > 0, "60 crossings ask the policy somewhere");
+    assert!(
+        repaired > 0,
+        "Newton steps repair some decision of 60 crossings"
+    );
 }
 
 #[test]
 fn one_candidate_flies_exactly_as_the_policy_alone() {
     let cfg = Preset::Default.config();
     let checkpoint = pretrained::replanner(Preset::Default).checkpoint().unwrap();
-    let search = shipped_search(1, Objective::Reward);
+    let search = shipped_search(1, Objective::Reward, 0);
     let flights = evaluate_replanner(&cfg, ReplannerAgent::Trained(&search), 40, 1).unwrap();
     let mut asked = 0;
     for f in &flights {

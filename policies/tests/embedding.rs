@@ -330,12 +330,14 @@ proptest! {
             0 => Replanner::heuristic(Preset::Default),
             1 => Replanner::heuristic(Preset::Thesis),
             2 => Replanner::default_policy().unwrap(),
-            // Policy-guided search with the most candidates, ranked by margin.
+            // Policy-guided search with the most candidates, ranked by margin, and Newton steps
+            // where none passes.
             _ => Replanner::default_policy()
                 .unwrap()
                 .with_search(SearchSettings {
                     candidates: 64,
                     ranking: knotfly_envs::replanner::Objective::Margin,
+                    newton_steps: 8,
                     ..SearchSettings::default()
                 })
                 .unwrap(),

@@ -141,15 +141,16 @@ pub struct ReplannerArgs {
     /// alone; default: knotfly_policies::replanner::DEFAULT_CANDIDATES).
     #[arg(long, value_name = "K")]
     pub candidates: Option<usize>,
-    /// Which passing candidate flies: the highest reward (least agility cost) or the largest
-    /// safety margin (default: reward).
+    /// Check all K and fly the passing candidate with the highest reward (least agility cost)
+    /// or the largest safety margin (default: the first that passes flies).
     #[arg(long, value_enum)]
     pub candidate_ranking: Option<CandidateRanking>,
     /// The candidates' standard deviation in units of the policy's own σ (default: 1).
     #[arg(long, value_name = "S")]
     pub candidate_spread: Option<f32>,
     /// Stop checking candidates at the first that passes with at least this safety margin (1:
-    /// 10 cm from every inflated obstacle and 10 % from every limit; default: check all K).
+    /// 10 cm from every inflated obstacle and 10 % from every limit; 0: the first that passes,
+    /// the default; with --candidate-ranking and no stop margin, all K are checked).
     #[arg(long, value_name = "M", allow_negative_numbers = true)]
     pub candidate_stop_margin: Option<f64>,
     /// Where no candidate passes: up to N Newton steps toward the feasible set from the policy's

@@ -90,6 +90,17 @@ fn candidate_counts_outside_the_search_are_refused() {
         ],
         &["stop margin = NaN: it must be finite"],
     );
+    refused(
+        EVAL,
+        &[
+            "replanner",
+            "--episodes",
+            "1",
+            "--candidate-newton-steps",
+            "33",
+        ],
+        &["newton steps = 33: a replan takes 0..=32"],
+    );
     // A baseline proposes one relocation: asking it for candidates is a mistake, not a no-op.
     refused(
         EVAL,

@@ -26,8 +26,8 @@ pub const MAX_CANDIDATES: usize = 64;
 pub const MAX_NEWTON_STEPS: usize = 32;
 
 /// Candidates per replan that `eval replanner` and [`crate::Replanner`] use unless told
-/// otherwise (docs/replanner.md, "Policy-guided search": the highest success within the
-/// latency rule).
+/// otherwise, the first that passes flown (docs/replanner.md, "Policy-guided search": the
+/// highest success within the latency rule).
 pub const DEFAULT_CANDIDATES: usize = 8;
 
 /// How a trained policy's candidates are drawn and chosen.
@@ -55,7 +55,8 @@ impl Default for SearchSettings {
         Self {
             candidates: DEFAULT_CANDIDATES,
             ranking: Objective::Reward,
-            stop_margin: None,
+            // The first candidate that passes flies.
+            stop_margin: Some(0.0),
             spread: 1.0,
             newton_steps: 0,
             seed: 0,

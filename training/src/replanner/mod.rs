@@ -114,7 +114,11 @@ pub fn fly_forests(
     let mut summary = ReplannerSummary::new(cfg, &name, seed, &flights);
     if let Relocation::Trained(search, _) = relocation {
         summary.candidates = Some(search.settings().candidates);
-        summary.candidate_ranking = Some(search.settings().ranking.name());
+        let s = search.settings();
+        summary.candidate_ranking = Some(match s.stop_margin {
+            Some(m) if m <= 0.0 => "first",
+            _ => s.ranking.name(),
+        });
     }
     Ok((flights, summary))
 }
@@ -152,7 +156,12 @@ pub fn run(args: ReplannerArgs) -> Result<(), ReplannerEvalError> {
         candidates: args.candidates.unwrap_or(defaults.candidates),
         ranking: args.candidate_ranking.map_or(defaults.ranking, Into::into),
         spread: args.candidate_spread.unwrap_or(defaults.spread),
-        stop_margin: args.candidate_stop_margin.or(defaults.stop_margin),
+        // A ranking asked for ranks all K, unless a stop margin is given too.
+        stop_margin: match (args.candidate_stop_margin, args.candidate_ranking) {
+            (Some(m), _) => Some(m),
+            (None, Some(_)) => None,
+            (None, None) => defaults.stop_margin,
+        },
         newton_steps: args.candidate_newton_steps.unwrap_or(defaults.newton_steps),
         ..defaults
     };

@@ -61,7 +61,8 @@ pub struct ReplannerSummary {
     pub latency_relocator_us: Latency,
     /// K, the candidates a trained policy proposes per replan (`null` for a baseline).
     pub candidates: Option<usize>,
-    /// How the passing candidate is chosen, `reward` or `margin` (`null` for a baseline).
+    /// How the passing candidate is chosen: `first` (the first that passes), `reward` or
+    /// `margin` (the best of those checked; `null` for a baseline).
     pub candidate_ranking: Option<&'static str>,
     /// Mean agility cost (3.39) of the accepted modifications; 0 when there were none.
     pub mean_agility_cost: f64,
@@ -146,7 +147,7 @@ impl ReplannerSummary {
             self.policy, self.preset, self.density, self.episodes, self.seed
         );
         if let (Some(k), Some(ranking)) = (self.candidates, self.candidate_ranking) {
-            let _ = writeln!(s, "  candidates per replan K = {k}, ranked by {ranking}");
+            let _ = writeln!(s, "  candidates per replan K = {k}, chosen by {ranking}");
         }
         let rows = [
             (

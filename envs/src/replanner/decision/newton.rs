@@ -3,11 +3,12 @@
 //! gradient of the summed constraint excess v ([`Decision::sensitivities`], (3.29)) until the
 //! scoring accepts them.
 
+use super::evaluate::prove_span;
 use super::spans::{ModifiedSpan, MovedBasis, real_time_scale};
 use super::{Decision, DecisionError, Verdict};
 use crate::bspline::{MAX_DEGREE, Point};
 use crate::forest::Obstacle;
-use crate::replanner::score::{Scorer, StateGradient, obstacles_near};
+use crate::replanner::score::{Scorer, StateGradient};
 
 /// How far past the Newton step on v each step goes. v is zero on the whole feasible set, so
 /// the plain step (κ = 1) aims at its border and a broken sample elsewhere keeps it out; κ = 2
@@ -65,16 +66,15 @@ impl Decision {
         let mut near = Vec::new();
         let last = self.spans.len() - 1;
         for (n, span) in self.spans.iter().enumerate() {
-            let curve = spline.span_curve(span.span)?;
-            let bounds = scorer.span_bounds(&curve, t);
-            obstacles_near(
+            let (curve, clear, dynamic) = prove_span(
+                spline,
+                span.span,
+                t,
                 obstacles,
                 self.limits.clearance,
-                (bounds.lo, bounds.hi),
+                &mut scorer,
                 &mut near,
-            );
-            let clear = scorer.certify_clearance(&bounds, &near);
-            let dynamic = scorer.certify_dynamics(&bounds);
+            )?;
             if clear && dynamic {
                 continue;
             }
