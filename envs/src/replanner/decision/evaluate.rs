@@ -4,7 +4,6 @@
 
 use super::spans::{GAUSS_LEGENDRE_5, ModifiedSpan, MovedBasis, real_time_scale};
 use super::{Decision, DecisionError, Evaluation};
-use crate::bspline::SplineError;
 use crate::bspline::{
     BSpline, MAX_DEGREE, Point, SpanCurve, Trajectory, bounding_box, taylor_derivatives,
 };
@@ -110,15 +109,18 @@ impl Decision {
         for (n, span) in self.spans.iter().enumerate() {
             // Only what the bounds cannot prove is sampled. Both in one pass, so that the first
             // constraint broken is the first in sample order, as `evaluate` finds it.
-            let (curve, clear, dynamic) = prove_span(
-                spline,
-                span.span,
-                t,
+            // The same as `newton::prove_span`, written out: as a call, even inlined, the check
+            // cost about 2 k more instructions per replan.
+            let curve = spline.span_curve(span.span)?;
+            let bounds = scorer.span_bounds(&curve, t);
+            obstacles_near(
                 candidates,
                 self.limits.clearance,
-                &mut scorer,
+                (bounds.lo, bounds.hi),
                 &mut near,
-            )?;
+            );
+            let clear = scorer.certify_clearance(&bounds, &near);
+            let dynamic = scorer.certify_dynamics(&bounds);
             // Each sampled kind in its own loop, which stops at the first broken sample: a
             // rejected plan is rejected there, and the rest cannot change that.
             let mut samples = span.samples(n == last);
@@ -204,25 +206,4 @@ impl Decision {
         }
         [samples, nodes]
     }
-}
-
-/// Knot span `k` of `spline` (a plan lasting `t` s): its polynomial, the `obstacles` whose disc
-/// inflated by `clearance` can come near it (into `near`), and whether its Bézier hulls prove the clearance and the dynamic
-/// limits on it ([`Scorer::certify_clearance`], [`Scorer::certify_dynamics`], which take the
-/// proved bounds into the scorer's margins).
-pub(super) fn prove_span(
-    spline: &BSpline,
-    k: usize,
-    t: f64,
-    obstacles: &[Obstacle],
-    clearance: f64,
-    scorer: &mut Scorer,
-    near: &mut Vec<Obstacle>,
-) -> Result<(SpanCurve, bool, bool), SplineError> {
-    let curve = spline.span_curve(k)?;
-    let bounds = scorer.span_bounds(&curve, t);
-    obstacles_near(obstacles, clearance, (bounds.lo, bounds.hi), near);
-    let clear = scorer.certify_clearance(&bounds, near);
-    let dynamic = scorer.certify_dynamics(&bounds);
-    Ok((curve, clear, dynamic))
 }

@@ -3,12 +3,11 @@
 //! gradient of the summed constraint excess v ([`Decision::sensitivities`], (3.29)) until the
 //! scoring accepts them.
 
-use super::evaluate::prove_span;
 use super::spans::{ModifiedSpan, MovedBasis, real_time_scale};
 use super::{Decision, DecisionError, Verdict};
-use crate::bspline::{MAX_DEGREE, Point};
+use crate::bspline::{BSpline, MAX_DEGREE, Point, SpanCurve, SplineError};
 use crate::forest::Obstacle;
-use crate::replanner::score::{Scorer, StateGradient};
+use crate::replanner::score::{Scorer, StateGradient, obstacles_near};
 
 /// How far past the Newton step on v each step goes. v is zero on the whole feasible set, so
 /// the plain step (κ = 1) aims at its border and a broken sample elsewhere keeps it out; κ = 2
@@ -150,4 +149,25 @@ impl Moments {
             }
         }
     }
+}
+
+/// Knot span `k` of `spline` (a plan lasting `t` s): its polynomial, the `obstacles` whose disc
+/// inflated by `clearance` can come near it (into `near`), and whether its Bézier hulls prove the clearance and the dynamic
+/// limits on it ([`Scorer::certify_clearance`], [`Scorer::certify_dynamics`], which take the
+/// proved bounds into the scorer's margins). [`Decision::score_plan`] writes the same out.
+fn prove_span(
+    spline: &BSpline,
+    k: usize,
+    t: f64,
+    obstacles: &[Obstacle],
+    clearance: f64,
+    scorer: &mut Scorer,
+    near: &mut Vec<Obstacle>,
+) -> Result<(SpanCurve, bool, bool), SplineError> {
+    let curve = spline.span_curve(k)?;
+    let bounds = scorer.span_bounds(&curve, t);
+    obstacles_near(obstacles, clearance, (bounds.lo, bounds.hi), near);
+    let clear = scorer.certify_clearance(&bounds, near);
+    let dynamic = scorer.certify_dynamics(&bounds);
+    Ok((curve, clear, dynamic))
 }
