@@ -78,14 +78,14 @@ pub struct Replanner {
 
 /// Who relocates: a trained policy with its search, or anything else.
 enum Relocating {
-    Policy(PolicySearch),
+    Policy(Box<PolicySearch>),
     Other(Box<dyn Relocator + Send>),
 }
 
 impl Relocating {
     fn as_dyn(&mut self) -> &mut dyn Relocator {
         match self {
-            Relocating::Policy(search) => search,
+            Relocating::Policy(search) => search.as_mut(),
             Relocating::Other(relocator) => relocator.as_mut(),
         }
     }
@@ -169,7 +169,7 @@ impl Replanner {
         let search = PolicySearch::new(policy, SearchSettings::default())?;
         Ok(Self::with_relocating(
             config,
-            Relocating::Policy(search),
+            Relocating::Policy(Box::new(search)),
             &dir.display().to_string(),
         ))
     }
@@ -181,7 +181,7 @@ impl Replanner {
             return Err(ReplannerError::SearchNeedsPolicy { name: self.name });
         };
         let policy = search.policy().clone();
-        self.relocator = Relocating::Policy(PolicySearch::new(policy, settings)?);
+        self.relocator = Relocating::Policy(Box::new(PolicySearch::new(policy, settings)?));
         Ok(self)
     }
 
