@@ -29,13 +29,14 @@ fn points(v: &Value) -> Vec<Point> {
         .collect()
 }
 
-/// The shipped `default` policy searching `k` candidates ranked by `ranking`, with
-/// `newton_steps` where none passes.
+/// The shipped `default` policy checking all `k` candidates and flying the best by `ranking`,
+/// with `newton_steps` where none passes.
 fn shipped_search(k: usize, ranking: Objective, newton_steps: usize) -> PolicySearch {
     let checkpoint = pretrained::replanner(Preset::Default).checkpoint().unwrap();
     let settings = SearchSettings {
         candidates: k,
         ranking,
+        stop_margin: None,
         newton_steps,
         ..SearchSettings::default()
     };

@@ -337,6 +337,7 @@ proptest! {
                 .with_search(SearchSettings {
                     candidates: 64,
                     ranking: knotfly_envs::replanner::Objective::Margin,
+                    stop_margin: None,
                     newton_steps: 8,
                     ..SearchSettings::default()
                 })
