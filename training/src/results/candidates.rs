@@ -192,6 +192,7 @@ fn label(s: &SearchSettings) -> String {
     };
     let newton = match s.newton_steps {
         0 => String::new(),
+        1 => ", 1 Newton step".to_string(),
         n => format!(", {n} Newton steps"),
     };
     format!(
@@ -245,7 +246,8 @@ fn document(provenance: &Provenance, episodes: u64, points: &[Point]) -> String 
          {LATENCY_RUNS} runs, each figure on its own, since the machine moves between fast and slow \
          phases. The shipped policy proposes its mean and \
          K − 1 samples of its Gaussian (σ times the spread); the replan flies the best that \
-         passes the exact check. A latency is one replan's, detection to checked plan; \"asking \
+         passes the exact check (\"first passing\": the first that passes; \"Newton steps\": where \
+         none passes, that many Newton steps from the mean, checked as one more). A latency is one replan's, detection to checked plan; \"asking \
          the policy\" counts the replans where the smooth push failed its check (an oracle is \
          asked on every replan). docs/replanner.md, \"Policy-guided search\", says which \
          setting is the default and why. Plot: docs/img/replanner-candidates.svg.\n\n",
