@@ -255,11 +255,15 @@ fn check_candidates(
     let first = first.ok_or(DecisionError::NoCandidates)?;
     if candidates.newton_steps > 0 {
         let start = decision.displacements(&first.0);
-        let repaired = decision.newton_repair(&start, candidates.newton_steps)?;
-        checked += 1;
-        let candidate = check(decision.action_for(&repaired))?;
-        if candidate.2.is_feasible() {
-            return Ok((candidate.0, candidate.1, candidate.2, checked));
+        // The repair is a proposal and its action is clipped to the bound like any other; a
+        // repair that cannot be built or scored proposes nothing.
+        let repaired = decision.newton_repair(&start, candidates.newton_steps);
+        if let Ok(repaired) = repaired {
+            checked += 1;
+            let candidate = check(decision.action_for(&repaired))?;
+            if candidate.2.is_feasible() {
+                return Ok((candidate.0, candidate.1, candidate.2, checked));
+            }
         }
     }
     Ok((first.0, first.1, first.2, checked))

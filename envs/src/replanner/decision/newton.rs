@@ -1,7 +1,7 @@
 //! Newton steps toward the feasible set (beyond the thesis; docs/replanner.md, "Policy-guided
 //! search"): from a relocation that breaks the constraints, step the displacements along the
-//! gradient of the summed constraint excess v ([`Decision::sensitivities`], (3.29)) until the
-//! scoring accepts them.
+//! gradient of the summed constraint excess v (through the moved basis functions, (3.29)) until
+//! the scoring accepts them.
 
 use super::spans::{ModifiedSpan, MovedBasis, real_time_scale};
 use super::{Decision, DecisionError, Verdict};
@@ -38,9 +38,16 @@ impl Decision {
                 break;
             }
             let scale = NEWTON_OVERSHOOT * excess / norm2;
-            for (d, g) in displacements.iter_mut().zip(&gradient) {
-                *d -= g * scale;
+            let next: Vec<Point> = displacements
+                .iter()
+                .zip(&gradient)
+                .map(|(d, g)| d - g * scale)
+                .collect();
+            // A step too large to represent ends the search where it is.
+            if next.iter().any(|d| !(d.x.is_finite() && d.y.is_finite())) {
+                break;
             }
+            displacements = next;
         }
         Ok(displacements)
     }
