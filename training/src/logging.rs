@@ -3,12 +3,29 @@
 //! SPS, mean return), and `evaluations.csv` (the learning curve: steps, wall seconds, score,
 //! and the seconds spent training, rollouts and updates, without the evaluations).
 
-use crate::trainer::Evaluation;
 use indicatif::{ProgressBar, ProgressStyle};
 use knotfly_agents::UpdateReport;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use tensorboard_rs::summary_writer::SummaryWriter;
+
+/// One held-out evaluation: what the run records, and what
+/// [`crate::trainer::Callbacks::after_evaluation`] sees.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Evaluation {
+    /// The run's global step.
+    pub step: u64,
+    /// This process's wall seconds so far, evaluations included.
+    pub seconds: f64,
+    /// The run's seconds in rollouts and PPO updates so far, evaluations excluded (a resumed
+    /// run counts those before the resume too).
+    pub training_seconds: f64,
+    pub score: f64,
+    /// The best score of the run so far (this one included).
+    pub best: f64,
+    /// Whether this score is the new best (`checkpoints/best` was just written).
+    pub improved: bool,
+}
 
 /// The run's loggers.
 pub struct RunLog {

@@ -100,22 +100,7 @@ pub enum Flow {
     Stop,
 }
 
-/// One held-out evaluation, as [`Callbacks::after_evaluation`] sees it.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Evaluation {
-    /// The run's global step.
-    pub step: u64,
-    /// This process's wall seconds so far, evaluations included.
-    pub seconds: f64,
-    /// The run's seconds in rollouts and PPO updates so far, evaluations excluded (a resumed
-    /// run counts those before the resume too).
-    pub training_seconds: f64,
-    pub score: f64,
-    /// The best score of the run so far (this one included).
-    pub best: f64,
-    /// Whether this score is the new best (`checkpoints/best` was just written).
-    pub improved: bool,
-}
+pub use crate::logging::Evaluation;
 
 /// What a run calls back. Both default to [`Flow::Continue`]; `()` is the run without
 /// callbacks.

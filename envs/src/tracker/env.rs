@@ -5,7 +5,7 @@
 //!
 //! **Observation** of the `thesis` preset (4.20)–(4.21), 9 numbers in SI units (the PPO engine's
 //! running normalisation scales them for the network); the `default` preset's is in
-//! [`super::observation`] ([`TrackerConfig::observation_dim`] gives the length):
+//! [`super::observation`], which builds both ([`TrackerConfig::observation_dim`] gives the length):
 //! `[Pₓ−x, P_y−y, Ṗₓ−ẋ, Ṗ_y−ẏ, Δφ_cmd, Δθ_cmd, x, y, z]` — position errors (m), world-frame
 //! velocity errors (m/s; the thesis writes the body velocities u, v, which at yaw 0 and small tilt
 //! are the same), the difference of the last two actions A(t−1) − A(t−2) (rad), and the position.
@@ -30,69 +30,16 @@ use rand::rngs::StdRng;
 
 use super::dynamics::{RigidBodyState, rk4_step};
 use super::firmware::{Firmware, Setpoint, TICK_HZ};
-use super::observation::write_observation;
+use super::observation::{TrackerSnapshot, write_observation};
 use super::trajectories::{
-    FlightEnvelope, Reference, TrackerTrajectory, feasible_duration, random_trajectory,
+    FlightEnvelope, TrackerTrajectory, feasible_duration, random_trajectory,
 };
 use super::{TrackerConfig, TrackerConfigError};
 use crate::bspline::{BSpline, Point, Trajectory};
 use crate::env::{Env, EnvError, EnvSpec, Step, check_len};
 
-/// Length of the `thesis` preset's observation vector (4.21).
-pub const OBSERVATION_DIM: usize = 9;
 /// Length of the action vector.
 pub const ACTION_DIM: usize = 2;
-
-/// The full state of the simulation at an agent step, for classical controllers and reports.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TrackerSnapshot {
-    /// Time since the start of the episode, s.
-    pub time: f64,
-    pub body: RigidBodyState,
-    /// World-frame velocity, m/s.
-    pub velocity: Vector3<f64>,
-    /// The reference at `time`.
-    pub reference: Reference,
-    /// The last applied (clipped) action A(t−1), rad.
-    pub last_action: [f64; 2],
-}
-
-impl TrackerSnapshot {
-    /// The four tracked errors (Pₓ−x, P_y−y, Ṗₓ−ẋ, Ṗ_y−ẏ) of (4.20).
-    pub fn errors(&self) -> [f64; 4] {
-        [
-            self.reference.position.x - self.body.position.x,
-            self.reference.position.y - self.body.position.y,
-            self.reference.velocity.x - self.velocity.x,
-            self.reference.velocity.y - self.velocity.y,
-        ]
-    }
-}
-
-/// The observation (4.21) of a state (module docs): `snapshot.last_action` is A(t−1),
-/// `action_before_last` is A(t−2). Non-finite values (a diverged state, which terminates the
-/// episode) are written as 0 so a network never sees NaN. The environment and the embedding
-/// API (`knotfly_policies::Tracker`) both build their observations here.
-pub fn observation(
-    snapshot: &TrackerSnapshot,
-    action_before_last: [f64; 2],
-) -> [f32; OBSERVATION_DIM] {
-    let [ex, ey, evx, evy] = snapshot.errors();
-    let a = snapshot.last_action;
-    let p = snapshot.body.position;
-    let values = [
-        ex,
-        ey,
-        evx,
-        evy,
-        a[0] - action_before_last[0],
-        a[1] - action_before_last[1],
-        p.x,
-        p.y,
-        p.z,
-    ];
-    values.map(|v| if v.is_finite() { v as f32 } else { 0.0 })
-}
 
 /// The action the vehicle receives for a commanded one: each component clipped to ±`limit`,
 /// a non-finite component replaced by 0 (level).

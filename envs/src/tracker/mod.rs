@@ -13,9 +13,12 @@ pub mod presets;
 pub mod trajectories;
 
 pub use dynamics::{RigidBodyState, VehicleParams};
-pub use env::{OBSERVATION_DIM, TrackerEnv, TrackerSnapshot, applied_action, observation};
+pub use env::{TrackerEnv, applied_action};
 pub use firmware::{Firmware, FirmwareGains, Setpoint};
-pub use observation::{DEFAULT_OBSERVATION_DIM, PREVIEW_HORIZONS, write_observation};
+pub use observation::{
+    DEFAULT_OBSERVATION_DIM, OBSERVATION_DIM, PREVIEW_HORIZONS, TrackerSnapshot, observation,
+    write_observation,
+};
 pub use presets::{DEFAULT_MARGIN, DEFAULT_WALL_CLEARANCE, TrackerPreset, UnknownTrackerPreset};
 pub use trajectories::{FlightEnvelope, Reference, TrackerTrajectory, TrajectoryConfig};
 

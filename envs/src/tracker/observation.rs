@@ -1,6 +1,6 @@
 //! The observations of the tracker's presets (docs/tracker.md, "Presets").
 //!
-//! **`thesis`**: (4.20)–(4.21) in SI units, as [`super::env::observation`] builds it.
+//! **`thesis`**: (4.20)–(4.21) in SI units, as [`observation`] builds it.
 //!
 //! **`default`**, [`DEFAULT_OBSERVATION_DIM`] = 21 numbers, each divided by a fixed scale
 //! ([`scale`]) so that its typical magnitude is O(1):
@@ -24,9 +24,65 @@
 //! velocity by up to ≈ 1.5 m/s in 0.3 s.
 
 use super::TrackerPreset;
-use super::env::{TrackerSnapshot, observation};
+use super::dynamics::RigidBodyState;
+use super::trajectories::Reference;
 use super::trajectories::TrackerTrajectory;
 use crate::bspline::SplineError;
+use nalgebra::Vector3;
+
+/// Length of the `thesis` preset's observation vector (4.21).
+pub const OBSERVATION_DIM: usize = 9;
+
+/// The full state of the simulation at an agent step, for classical controllers and reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackerSnapshot {
+    /// Time since the start of the episode, s.
+    pub time: f64,
+    pub body: RigidBodyState,
+    /// World-frame velocity, m/s.
+    pub velocity: Vector3<f64>,
+    /// The reference at `time`.
+    pub reference: Reference,
+    /// The last applied (clipped) action A(t−1), rad.
+    pub last_action: [f64; 2],
+}
+
+impl TrackerSnapshot {
+    /// The four tracked errors (Pₓ−x, P_y−y, Ṗₓ−ẋ, Ṗ_y−ẏ) of (4.20).
+    pub fn errors(&self) -> [f64; 4] {
+        [
+            self.reference.position.x - self.body.position.x,
+            self.reference.position.y - self.body.position.y,
+            self.reference.velocity.x - self.velocity.x,
+            self.reference.velocity.y - self.velocity.y,
+        ]
+    }
+}
+
+/// The observation (4.21) of a state (module docs): `snapshot.last_action` is A(t−1),
+/// `action_before_last` is A(t−2). Non-finite values (a diverged state, which terminates the
+/// episode) are written as 0 so a network never sees NaN. The environment and the embedding
+/// API (`knotfly_policies::Tracker`) both build their observations here.
+pub fn observation(
+    snapshot: &TrackerSnapshot,
+    action_before_last: [f64; 2],
+) -> [f32; OBSERVATION_DIM] {
+    let [ex, ey, evx, evy] = snapshot.errors();
+    let a = snapshot.last_action;
+    let p = snapshot.body.position;
+    let values = [
+        ex,
+        ey,
+        evx,
+        evy,
+        a[0] - action_before_last[0],
+        a[1] - action_before_last[1],
+        p.x,
+        p.y,
+        p.z,
+    ];
+    values.map(|v| if v.is_finite() { v as f32 } else { 0.0 })
+}
 
 /// Length of the `default` observation.
 pub const DEFAULT_OBSERVATION_DIM: usize = 9 + 4 * PREVIEW_HORIZONS.len();

@@ -4,7 +4,7 @@
 //! anywhere in the box.
 //!
 //! * **`thesis`**: trajectories up to the full drag-limited envelope a_max(v) of (4.15), the
-//!   observation (4.21) ([`super::env::observation`], 9 numbers in SI units).
+//!   observation (4.21) ([`super::observation::observation`], 9 numbers in SI units).
 //! * **`default`**: trajectories within κ · min(a_max(v), g·tan(bound) − c₂v²), κ =
 //!   [`DEFAULT_MARGIN`] = 0.9 and the bound the command bound (30°), so the reference never asks
 //!   for more tilt than the commands allow, with a margin left for control (the thesis's example
@@ -17,8 +17,8 @@
 //!   control points' convex hull, so the `default` references keep 0.25 m from every wall.
 
 use super::TrackerConfig;
-use super::env::OBSERVATION_DIM;
 use super::observation::DEFAULT_OBSERVATION_DIM;
+use super::observation::OBSERVATION_DIM;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
