@@ -17,9 +17,9 @@ use serde::Serialize;
 /// A sanity task: a Gymnasium environment PPO must solve on its shipped defaults.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SanityTask {
-    /// Pendulum-v1: the bar is a mean return of at least −200.
+    /// Pendulum-v1: the target is a mean return of at least −200.
     Pendulum,
-    /// CartPole-v1: the bar is a mean return of at least 475 (of 500).
+    /// CartPole-v1: the target is a mean return of at least 475 (of 500).
     CartPole,
 }
 
@@ -41,7 +41,7 @@ impl SanityTask {
     }
 
     /// The mean return over 100 deterministic episodes a trained policy must reach.
-    pub fn bar(self) -> f64 {
+    pub fn target_return(self) -> f64 {
         match self {
             Self::Pendulum => -200.0,
             Self::CartPole => 475.0,

@@ -19,7 +19,7 @@ pub enum ReplannerAgent<'a> {
     Heuristic,
     /// The smooth-push heuristic (beyond the thesis; docs/replanner.md, "Baselines").
     SmoothHeuristic,
-    /// The search that maximises the reward (3.39): the bar a policy is judged against.
+    /// The search that maximises the reward (3.39): what a policy is judged against.
     Oracle,
     /// The same search maximising the smallest constraint margin instead
     /// ([`OracleObjective::Margin`]): the relocation farthest inside the feasible set.

@@ -146,7 +146,7 @@ fn sanity_training(
         "## {}: training on the shipped defaults\n\n\
          Recorded at commit `{}` ({}), {}-core machine: `cargo run --release --bin eval -- report --rerun {}` \
          (the same as `cargo run --release --bin train -- {name} --seed 1`, then `eval {name} --checkpoint <run>/checkpoints/best --episodes 100`)\n\n\
-         {kind}; the bar is a mean return of at least {}.\n\n\
+         {kind}; the target is a mean return of at least {}.\n\n\
          {table}\n\
          Learning curve (steps → mean return on 100 held-out episodes): {}.\n",
         sanity.gymnasium_id(),
@@ -154,12 +154,12 @@ fn sanity_training(
         provenance.date,
         provenance.cores,
         rerun.name(),
-        bar(sanity.bar()),
+        return_text(sanity.target_return()),
         points.join(" · ")
     ))
 }
 
-/// A bar as the recorded tables write it (a true minus sign).
-fn bar(value: f64) -> String {
+/// A return as the recorded tables write it (a true minus sign).
+fn return_text(value: f64) -> String {
     format!("{value}").replace('-', "−")
 }
