@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand, ValueEnum};
 use knotfly_envs::replanner::Preset;
 use knotfly_envs::tracker::TrackerPreset;
+use knotfly_policies::replanner::{Ceiling, Horizon};
 use std::path::PathBuf;
 
 /// Evaluate knotfly policies and baselines.
@@ -84,6 +85,12 @@ pub enum ReplannerPolicy {
     Oracle,
     /// The same search for the feasible relocation with the largest constraint margin.
     MarginOracle,
+    /// Optimise every control point of the sensed horizon (beyond the thesis; docs/replanner.md,
+    /// "Horizon optimizer").
+    Horizon,
+    /// Plan the whole crossing knowing every obstacle from the start, with no sensor: the
+    /// whole-forest ceiling (docs/replanner.md, "Whole-forest ceiling").
+    Ceiling,
 }
 
 impl ReplannerPolicy {
@@ -99,6 +106,12 @@ impl ReplannerPolicy {
             }
             ReplannerPolicy::Oracle => crate::replanner::eval::ReplannerAgent::Oracle,
             ReplannerPolicy::MarginOracle => crate::replanner::eval::ReplannerAgent::MarginOracle,
+            ReplannerPolicy::Horizon => {
+                crate::replanner::eval::ReplannerAgent::Horizon(Horizon::default())
+            }
+            ReplannerPolicy::Ceiling => {
+                crate::replanner::eval::ReplannerAgent::Ceiling(Ceiling::default())
+            }
         }
     }
 }
@@ -157,6 +170,14 @@ pub struct ReplannerArgs {
     /// mean, checked as one more candidate (0..=32; 0: none).
     #[arg(long, value_name = "N")]
     pub candidate_newton_steps: Option<usize>,
+    /// `--policy horizon|ceiling`: L-BFGS iterations per solve (1..=10000; default: the
+    /// planner's, 60 for horizon, 200 for ceiling).
+    #[arg(long, value_name = "N")]
+    pub plan_iterations: Option<usize>,
+    /// `--policy horizon|ceiling`: solves per replan, each from one choice of sides of the
+    /// conflict groups (1..=4096; default: the planner's, 6 for horizon, 48 for ceiling).
+    #[arg(long, value_name = "N")]
+    pub plan_solves: Option<usize>,
 }
 
 /// `--candidate-ranking`.

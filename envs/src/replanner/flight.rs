@@ -19,6 +19,7 @@ pub use super::relocator::Relocator;
 
 use super::conflict::{conflict_group, conflicts};
 use super::constraints::{Tolerance, first_violation, plan_yaw};
+use super::planner::{PlanOutcome, Planner, replan_with};
 use super::replan::{Relocation, ReplanError, ReplanOutcome, replan};
 use super::{ReplannerConfig, Verdict};
 use crate::bspline::{BSpline, Point, SplineError, SplineEvaluator, Trajectory};
@@ -78,10 +79,13 @@ pub struct ReplanRecord {
     pub moved: Vec<usize>,
     /// The relocator's action (vehicle frame, before clipping).
     pub action: Vec<f32>,
-    /// How many candidate actions the replan checked ([`Relocation::candidates_checked`]): 0
-    /// when it asked no relocator (the action origin of a repair relocator passed, or no control
-    /// point could move).
+    /// How many candidate actions (or plans) the replan checked
+    /// ([`Relocation::candidates_checked`]): 0 when it asked no relocator (the action origin of a
+    /// repair relocator passed, or no control point could move).
     pub candidates_checked: usize,
+    /// For a plan-level replan ([`fly_planner`]), the knots the new plan inserted (`u_bar` is
+    /// then NaN and `action` empty); `None` for a knot decision.
+    pub plan_level_knots: Option<Vec<f64>>,
     /// Obstacles known when deciding.
     pub sensed: Vec<Obstacle>,
     /// "accepted", or why not.
@@ -163,14 +167,32 @@ pub enum Event {
     Goal,
 }
 
+/// What a flight knows of the forest.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Knowledge {
+    /// What its sensor has seen so far (every replanner of the thesis).
+    Sensed,
+    /// Every obstacle from the start, with no sensor: the whole-forest ceiling's world.
+    WholeForest,
+}
+
 impl Flight {
     pub fn new(cfg: &ReplannerConfig, forest: &Forest) -> Result<Self, SplineError> {
+        Self::with_knowledge(cfg, forest, Knowledge::Sensed)
+    }
+
+    /// A flight that knows `knowledge` of the forest.
+    pub fn with_knowledge(
+        cfg: &ReplannerConfig,
+        forest: &Forest,
+        knowledge: Knowledge,
+    ) -> Result<Self, SplineError> {
         Ok(Self {
             cfg: cfg.clone(),
             obstacles: forest.obstacles.clone(),
             plan: initial_plan(cfg, forest)?,
             u: 0.0,
-            known: vec![false; forest.obstacles.len()],
+            known: vec![knowledge == Knowledge::WholeForest; forest.obstacles.len()],
             dirty: true,
         })
     }
@@ -243,10 +265,37 @@ pub fn fly(
     forest: &Forest,
     relocator: &mut dyn Relocator,
 ) -> Result<FlightReport, SplineError> {
-    let mut flight = Flight::new(cfg, forest)?;
+    let mut obs = Vec::new();
+    let flight = Flight::new(cfg, forest)?;
+    fly_replanning(cfg, forest, flight, |flight, sensed, detected_at| {
+        replan_recorded(cfg, flight, sensed, detected_at, relocator, &mut obs)
+    })
+}
+
+/// Flies one forest with a plan-level `planner` ([`super::planner`]), knowing `knowledge` of
+/// it, returning the outcome and every replan. The flight is judged as [`fly`]'s is.
+pub fn fly_planner(
+    cfg: &ReplannerConfig,
+    forest: &Forest,
+    planner: &mut dyn Planner,
+    knowledge: Knowledge,
+) -> Result<FlightReport, SplineError> {
+    let flight = Flight::with_knowledge(cfg, forest, knowledge)?;
+    fly_replanning(cfg, forest, flight, |flight, known, detected_at| {
+        plan_recorded(cfg, flight, known, detected_at, planner)
+    })
+}
+
+/// The closed-loop flight shared by [`fly`] and [`fly_planner`]: `replan` handles each conflict
+/// and returns its record.
+fn fly_replanning(
+    cfg: &ReplannerConfig,
+    forest: &Forest,
+    mut flight: Flight,
+    mut replan: impl FnMut(&Flight, Vec<Obstacle>, Instant) -> Result<ReplanRecord, SplineError>,
+) -> Result<FlightReport, SplineError> {
     let initial = flight.plan.clone();
     let mut replans = Vec::new();
-    let mut obs = Vec::new();
     let failure = loop {
         match flight.next_event()? {
             Event::Goal => break None,
@@ -258,8 +307,7 @@ pub fn fly(
                 if replans.len() >= cfg.max_replans_per_flight {
                     break Some(FailureReason::Timeout);
                 }
-                let record =
-                    replan_recorded(cfg, &flight, sensed, detected_at, relocator, &mut obs)?;
+                let record = replan(&flight, sensed, detected_at)?;
                 let accepted = record.after.clone();
                 replans.push(record);
                 match accepted {
@@ -296,20 +344,7 @@ fn replan_recorded(
     obs: &mut Vec<f32>,
 ) -> Result<ReplanRecord, SplineError> {
     let outcome = replan(cfg, &flight.plan, flight.u, &sensed, relocator, obs);
-    let latency_us = detected_at.elapsed().as_secs_f64() * 1e6;
-    let mut record = ReplanRecord {
-        u0: flight.u,
-        u_bar: f64::NAN,
-        before: flight.plan.clone(),
-        after: None,
-        moved: Vec::new(),
-        action: Vec::new(),
-        candidates_checked: 0,
-        sensed: Vec::new(),
-        verdict: String::new(),
-        latency_us,
-        agility_cost: None,
-    };
+    let mut record = ReplanRecord::unanswered(flight, detected_at);
     let describe = |r: Relocation, record: &mut ReplanRecord| {
         record.u_bar = r.inserted_knot;
         record.moved = r.moved;
@@ -340,6 +375,64 @@ fn replan_recorded(
     }
     record.sensed = sensed;
     Ok(record)
+}
+
+/// One plan-level replan ([`replan_with`]), recorded.
+fn plan_recorded(
+    cfg: &ReplannerConfig,
+    flight: &Flight,
+    known: Vec<Obstacle>,
+    detected_at: Instant,
+    planner: &mut dyn Planner,
+) -> Result<ReplanRecord, SplineError> {
+    let outcome = replan_with(cfg, &flight.plan, flight.u, &known, planner);
+    let mut record = ReplanRecord::unanswered(flight, detected_at);
+    record.plan_level_knots = Some(Vec::new());
+    let describe = |r: super::planner::PlanReplan, record: &mut ReplanRecord| {
+        record.plan_level_knots = Some(r.inserted_knots);
+        record.moved = r.moved;
+        record.candidates_checked = r.candidates_checked;
+    };
+    match outcome {
+        Err(ReplanError::Spline(e)) => return Err(e),
+        Err(other) => record.verdict = other.to_string(),
+        Ok(PlanOutcome::Clear) => record.verdict = "clear".into(),
+        Ok(PlanOutcome::Replanned { plan, replan }) => {
+            record.verdict = Verdict::Accepted.name().into();
+            record.agility_cost = Some(replan.evaluation.agility_cost);
+            record.after = Some(plan);
+            describe(replan, &mut record);
+        }
+        Ok(PlanOutcome::NoFeasiblePlan { rejection, replan }) => {
+            record.verdict = rejection.map_or("no_candidate", |r| r.name()).into();
+            if let Some(r) = replan {
+                describe(r, &mut record);
+            }
+        }
+    }
+    record.sensed = known;
+    Ok(record)
+}
+
+impl ReplanRecord {
+    /// The record of a replan at the flight's present, before its answer is known; the
+    /// latency runs from `detected_at` to now.
+    fn unanswered(flight: &Flight, detected_at: Instant) -> Self {
+        Self {
+            u0: flight.u,
+            u_bar: f64::NAN,
+            before: flight.plan.clone(),
+            after: None,
+            moved: Vec::new(),
+            action: Vec::new(),
+            candidates_checked: 0,
+            plan_level_knots: None,
+            sensed: Vec::new(),
+            verdict: String::new(),
+            latency_us: detected_at.elapsed().as_secs_f64() * 1e6,
+            agility_cost: None,
+        }
+    }
 }
 
 /// Checks the flown path against every obstacle and every dynamic limit, densely (four times

@@ -1,7 +1,8 @@
 //! The replanner task (thesis ch. 3, docs/replanner.md): the world's numbers ([`presets`]), conflict
 //! detection ([`conflict`]), one replanning decision ([`decision`]), the policy's view of it
 //! ([`observation`]), the scoring of a relocation ([`score`]), what chooses a relocation
-//! ([`relocator`]), one replan as a flight stack runs it ([`mod@replan`]), the one-decision
+//! ([`relocator`]), one replan as a flight stack runs it ([`mod@replan`]), plan-level replanning
+//! ([`planner`]), the one-decision
 //! training environment ([`mod@env`]) and the closed-loop forest flight ([`flight`]).
 
 pub mod conflict;
@@ -10,6 +11,7 @@ pub mod decision;
 pub mod env;
 pub mod flight;
 pub mod observation;
+pub mod planner;
 pub mod presets;
 pub mod relocator;
 pub mod replan;
@@ -19,7 +21,8 @@ pub use decision::{
     Decision, DecisionError, Evaluation, MAX_RELOCATED, Sensitivities, VehicleFrame, Verdict,
 };
 pub use env::{EpisodeKind, ReplannerEnv};
-pub use flight::{FailureReason, FlightReport, Outcome, ReplanRecord, fly};
+pub use flight::{FailureReason, FlightReport, Knowledge, Outcome, ReplanRecord, fly, fly_planner};
+pub use planner::{PlanOutcome, PlanReplan, PlanRequest, Planner, replan_with};
 pub use presets::{
     ActionOrigin, AgilityWeights, ConfigError, Preset, ReplannerConfig, UnknownPreset,
 };

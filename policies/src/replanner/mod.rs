@@ -25,9 +25,13 @@
 //! (the smooth push) when the check accepts it and asks the policy only when it does not.
 
 pub mod baselines;
+pub mod ceiling;
+pub mod horizon;
 pub mod search;
 
 pub use baselines::{Heuristic, Oracle, OracleConfig, OracleObjective, SmoothHeuristic};
+pub use ceiling::Ceiling;
+pub use horizon::{Horizon, HorizonError, HorizonSettings};
 pub use search::{DEFAULT_CANDIDATES, MAX_CANDIDATES, PolicySearch, SearchError, SearchSettings};
 
 use crate::checkpoint::CheckpointError;

@@ -5,9 +5,9 @@
 
 use knotfly_envs::bspline::SplineError;
 use knotfly_envs::forest::Forest;
-use knotfly_envs::replanner::{FlightReport, ReplannerConfig, fly};
+use knotfly_envs::replanner::{FlightReport, Knowledge, ReplannerConfig, fly, fly_planner};
 use knotfly_envs::seeding::derive;
-use knotfly_policies::PolicySearch;
+use knotfly_policies::replanner::{Ceiling, Horizon, PolicySearch};
 use knotfly_policies::{Heuristic, Oracle, OracleConfig, OracleObjective, SmoothHeuristic};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -28,6 +28,10 @@ pub enum ReplannerAgent<'a> {
     /// candidates its search settings say (K = 1: the policy alone). Each flight's samples are
     /// seeded from (run seed, episode); the settings' own seed is not used.
     Trained(&'a PolicySearch),
+    /// The horizon optimizer.
+    Horizon(Horizon),
+    /// The whole-forest ceiling: it knows every obstacle.
+    Ceiling(Ceiling),
 }
 
 impl ReplannerAgent<'_> {
@@ -39,6 +43,8 @@ impl ReplannerAgent<'_> {
             ReplannerAgent::Oracle => "oracle",
             ReplannerAgent::MarginOracle => "margin-oracle",
             ReplannerAgent::Trained(..) => "checkpoint",
+            ReplannerAgent::Horizon(..) => "horizon",
+            ReplannerAgent::Ceiling(..) => "ceiling",
         }
     }
 }
@@ -86,6 +92,12 @@ pub fn evaluate_replanner(
                 ReplannerAgent::Oracle => fly(cfg, &forest, &mut oracle(OracleObjective::Reward)),
                 ReplannerAgent::MarginOracle => {
                     fly(cfg, &forest, &mut oracle(OracleObjective::Margin))
+                }
+                ReplannerAgent::Horizon(mut horizon) => {
+                    fly_planner(cfg, &forest, &mut horizon, Knowledge::Sensed)
+                }
+                ReplannerAgent::Ceiling(mut ceiling) => {
+                    fly_planner(cfg, &forest, &mut ceiling, Knowledge::WholeForest)
                 }
             }?;
             Ok(EvaluatedFlight {

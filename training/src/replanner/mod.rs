@@ -12,7 +12,10 @@ use crate::output::{OutputError, plot_error, print_report, write_file};
 use eval::{EvaluatedFlight, ReplannerAgent, evaluate_replanner};
 use knotfly_envs::SplineError;
 use knotfly_envs::replanner::{ConfigError, EpisodeKind, Preset, ReplannerConfig, ReplannerEnv};
-use knotfly_policies::replanner::{PolicySearch, SearchError, SearchSettings};
+use knotfly_policies::replanner::{
+    Ceiling, Horizon, HorizonError, HorizonSettings, PolicySearch, SearchError, SearchSettings,
+    ceiling,
+};
 use knotfly_policies::{CheckpointError, FastPolicy, pretrained};
 use report::{ReplannerSummary, trace_lines};
 
@@ -33,6 +36,10 @@ pub enum ReplannerEvalError {
     Search(#[from] SearchError),
     #[error("the --candidate… options apply to a trained policy, not to --policy {0}")]
     SearchNeedsPolicy(&'static str),
+    #[error("the --plan-… options apply to --policy horizon or --policy ceiling only")]
+    PlanOptionsNeedPlanner,
+    #[error("{0}")]
+    Planner(#[from] HorizonError),
     #[error("the checkpoint was trained on preset `{trained}`, not `{asked}`")]
     PresetMismatch {
         trained: &'static str,
@@ -53,6 +60,8 @@ impl ReplannerEvalError {
 /// What flies the forests.
 pub enum Relocation {
     Baseline(ReplannerPolicy),
+    /// A plan-level planner (`horizon`, `ceiling`) with its settings.
+    Plans(ReplannerAgent<'static>),
     /// A trained policy with its candidate search, and the name reports give it.
     Trained(Box<PolicySearch>, String),
 }
@@ -96,6 +105,7 @@ pub fn fly_forests(
 ) -> Result<(Vec<EvaluatedFlight>, ReplannerSummary), ReplannerEvalError> {
     let (agent, name) = match relocation {
         Relocation::Baseline(baseline) => (baseline.agent(), baseline.name().to_string()),
+        Relocation::Plans(agent) => (*agent, agent.name().to_string()),
         Relocation::Trained(search, name) => {
             let policy = search.policy();
             let episodes = if policy.meta().repair {
@@ -121,6 +131,23 @@ pub fn fly_forests(
         });
     }
     Ok((flights, summary))
+}
+
+/// `--policy horizon` or `ceiling` with the `--plan-…` options applied, validated.
+fn planner(
+    policy: ReplannerPolicy,
+    args: &ReplannerArgs,
+) -> Result<ReplannerAgent<'static>, ReplannerEvalError> {
+    let mut settings = match policy {
+        ReplannerPolicy::Ceiling => ceiling::default_settings(),
+        _ => HorizonSettings::default(),
+    };
+    settings.iterations = args.plan_iterations.unwrap_or(settings.iterations);
+    settings.solves = args.plan_solves.unwrap_or(settings.solves);
+    Ok(match policy {
+        ReplannerPolicy::Ceiling => ReplannerAgent::Ceiling(Ceiling::new(settings)?),
+        _ => ReplannerAgent::Horizon(Horizon::new(settings)?),
+    })
 }
 
 /// `eval replanner`: flies the forests, prints the summary, writes `--json`, `--trace` and
@@ -169,6 +196,12 @@ pub fn run(args: ReplannerArgs) -> Result<(), ReplannerEvalError> {
         (Some(policy), _) => Relocation::trained(policy, settings, "checkpoint")?,
         (None, Some(baseline)) if asked_search => {
             return Err(ReplannerEvalError::SearchNeedsPolicy(baseline.name()));
+        }
+        (None, Some(baseline @ (ReplannerPolicy::Horizon | ReplannerPolicy::Ceiling))) => {
+            Relocation::Plans(planner(baseline, &args)?)
+        }
+        (None, Some(_)) if args.plan_iterations.is_some() || args.plan_solves.is_some() => {
+            return Err(ReplannerEvalError::PlanOptionsNeedPlanner);
         }
         (None, Some(baseline)) => Relocation::Baseline(baseline),
         // Neither --checkpoint nor --policy: the shipped default policy of the preset.

@@ -224,7 +224,12 @@ pub fn trace_lines(cfg: &ReplannerConfig, flights: &[EvaluatedFlight]) -> Vec<St
                 "knots_after": knots_after,
                 "control_points_after": points_after,
                 "u0": r.u0,
-                "u_bar": if r.u_bar.is_finite() { json!(r.u_bar) } else { Value::Null },
+                // A plan-level replan writes every knot it inserted.
+                "u_bar": match &r.plan_level_knots {
+                    Some(knots) => json!(knots),
+                    None if r.u_bar.is_finite() => json!(r.u_bar),
+                    None => Value::Null,
+                },
                 "moved": r.moved,
                 "action": r.action,
                 "candidates_checked": r.candidates_checked,
