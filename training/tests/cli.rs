@@ -22,6 +22,16 @@ fn help_and_bad_input() {
         vec!["replanner", "--density", "nan"],
         vec!["replanner", "--policy", "psychic"],
         vec!["flyer"],
+        vec!["replanner", "--policy", "horizon", "--plan-iterations", "0"],
+        vec!["replanner", "--policy", "ceiling", "--plan-solves", "0"],
+        vec![
+            "replanner",
+            "--policy",
+            "horizon",
+            "--plan-iterations",
+            "10001",
+        ],
+        vec!["replanner", "--policy", "oracle", "--plan-iterations", "5"],
         vec![
             "replanner",
             "--episodes",
@@ -39,6 +49,17 @@ fn help_and_bad_input() {
         );
         assert!(!out.stderr.is_empty());
     }
+}
+
+#[test]
+fn a_zero_iteration_budget_is_refused_by_name() {
+    let out = eval(&["replanner", "--policy", "horizon", "--plan-iterations", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("iterations = 0: must be in 1..=10000"),
+        "{stderr}"
+    );
 }
 
 #[test]

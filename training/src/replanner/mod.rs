@@ -38,7 +38,7 @@ pub enum ReplannerEvalError {
     SearchNeedsPolicy(&'static str),
     #[error("the --plan-… options apply to --policy horizon or --policy ceiling only")]
     PlanOptionsNeedPlanner,
-    #[error("{0}")]
+    #[error("planner settings: {0}")]
     Planner(#[from] HorizonError),
     #[error("the checkpoint was trained on preset `{trained}`, not `{asked}`")]
     PresetMismatch {

@@ -50,13 +50,15 @@ pub fn minimize(f: &mut dyn Objective, x0: Vec<f64>, iterations: usize, toleranc
         }
         let direction = two_loop(&g, &history);
         let slope: f64 = direction.iter().zip(&g).map(|(d, gi)| d * gi).sum();
-        // Not a descent direction (rounding in the estimate): restart from steepest descent.
-        let (direction, slope) = if slope < 0.0 {
+        // Without curvature pairs, or where the estimate gives no descent (rounding), steepest
+        // descent scaled so that its first trial moves no variable by more than one unit.
+        let (direction, slope) = if slope < 0.0 && !history.is_empty() {
             (direction, slope)
         } else {
             history.clear();
-            let d: Vec<f64> = g.iter().map(|v| -v).collect();
-            let s = -g.iter().map(|v| v * v).sum::<f64>();
+            let largest = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let d: Vec<f64> = g.iter().map(|v| -v / largest).collect();
+            let s = d.iter().zip(&g).map(|(di, gi)| di * gi).sum::<f64>();
             (d, s)
         };
         let mut step = 1.0;

@@ -10,7 +10,7 @@ pub mod problem;
 
 use knotfly_envs::bspline::{BSpline, Point, SplineError, SplineEvaluator, Trajectory};
 use knotfly_envs::forest::Obstacle;
-use knotfly_envs::replanner::conflict::{CONFLICT_GROUP_RADIUS, conflicts, first_conflict_group};
+use knotfly_envs::replanner::conflict::conflicts;
 use knotfly_envs::replanner::decision::closest_parameter;
 use knotfly_envs::replanner::planner::check_plan_level;
 use knotfly_envs::replanner::{PlanRequest, Planner, ReplannerConfig};
@@ -182,7 +182,7 @@ pub fn free_points(spline: &BSpline, earliest: f64, horizon: f64) -> Vec<usize> 
 
 /// A lateral shift of the initial guess at one conflict group: the free points near the base
 /// plan's closest parameter to the group move by `shift` along the plan's left normal there,
-/// tapering to nothing [`TAPER_M`] metres before and after.
+/// tapering to nothing over [`taper_m`] metres before and after.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Bump {
     at: f64,
@@ -190,6 +190,8 @@ struct Bump {
     shift: f64,
     /// Half the group's extent along the plan, metres.
     half_width: f64,
+    /// The first obstacle of the cluster it passes.
+    cluster: usize,
 }
 
 /// Solves that still break a constraint are continued this many times, each with the penalty
@@ -197,8 +199,12 @@ struct Bump {
 const CONTINUATIONS: usize = 2;
 const STIFFENING: f64 = 10.0;
 
-/// Length over which a [`Bump`] tapers to nothing, metres.
-const TAPER_M: f64 = 6.0;
+/// Length over which a [`Bump`] of `shift` metres tapers to nothing: that of a smooth lateral
+/// step of `shift` at the cruise speed with about half the acceleration limit, 10 √|shift|
+/// metres, and at least 4.
+fn taper_m(shift: f64) -> f64 {
+    (10.0 * shift.abs().sqrt()).max(4.0)
+}
 /// How far a bump clears a group's inflated discs, metres.
 const BUMP_CLEARANCE_M: f64 = 0.2;
 
@@ -232,6 +238,7 @@ fn bumps_around(
         normal,
         shift,
         half_width,
+        cluster: group[0],
     };
     Ok([bump(left), bump(right)])
 }
@@ -246,18 +253,47 @@ fn initial_guess(
 ) -> Vec<f64> {
     let mut x = problem.variables();
     let metres_per_u = speed * base.duration();
+    // The ramp before a bump ends at the first free point: no step where the free points start.
+    let first = free
+        .first()
+        .and_then(|&i| base.spline.greville(i).ok())
+        .unwrap_or(0.0);
     for (s, &i) in free.iter().enumerate() {
         let Ok(g) = base.spline.greville(i) else {
             continue;
         };
         for b in bumps {
             let along = ((g - b.at) * metres_per_u).abs();
-            let w = (1.0 - (along - b.half_width).max(0.0) / TAPER_M).max(0.0);
+            let room = ((b.at - first) * metres_per_u - b.half_width).max(1.0);
+            let taper = match g < b.at {
+                true => taper_m(b.shift).min(room),
+                false => taper_m(b.shift),
+            };
+            let w = (1.0 - (along - b.half_width).max(0.0) / taper).max(0.0);
             x[2 * s] += b.normal.x * b.shift * w;
             x[2 * s + 1] += b.normal.y * b.shift * w;
         }
     }
     x
+}
+
+/// The cluster of obstacle `first` among `obstacles`: every obstacle linked to it by a chain of
+/// obstacles whose discs, each grown by `reach`, overlap: no vehicle passes between two linked
+/// obstacles, so a plan passes a whole cluster on one side.
+pub fn cluster_of(obstacles: &[Obstacle], first: usize, reach: f64) -> Vec<usize> {
+    let mut cluster = vec![first];
+    let mut next = 0;
+    while next < cluster.len() {
+        let o = obstacles[cluster[next]];
+        next += 1;
+        for (j, other) in obstacles.iter().enumerate() {
+            let linked = (other.center - o.center).norm() < o.radius + other.radius + 2.0 * reach;
+            if linked && !cluster.contains(&j) {
+                cluster.push(j);
+            }
+        }
+    }
+    cluster
 }
 
 /// A choice of sides waiting to be solved.
@@ -354,10 +390,16 @@ pub fn search_sides(
             found.push(plan);
             break;
         }
-        // Branch on the first group the solved plan still enters (with the inflation).
+        // Branch on the cluster of the first obstacle the solved plan still enters (with the
+        // inflation).
         let hits = conflicts(&plan, earliest, request.known, reach, cfg.samples_per_span)?;
-        let group = first_conflict_group(&hits, request.known, CONFLICT_GROUP_RADIUS);
-        if !group.is_empty() && bumps.len() < 16 {
+        let group = match hits.first() {
+            Some(&(first, _)) => cluster_of(request.known, first, reach),
+            None => Vec::new(),
+        };
+        // A cluster already given a side is not branched on again.
+        let sided = bumps.iter().any(|b| group.contains(&b.cluster));
+        if !group.is_empty() && !sided {
             for side in bumps_around(&base, request.known, &group, reach, earliest)? {
                 let mut child = bumps.clone();
                 child.push(side);
