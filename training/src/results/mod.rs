@@ -17,12 +17,15 @@ pub use rerun::Rerun;
 
 use crate::cli::{ReplannerPolicy, ReportArgs};
 use crate::output::{OutputError, write_file, write_json};
+use crate::replanner::eval::ReplannerAgent;
 use crate::replanner::{Relocation, ReplannerEvalError, fly_forests};
 use crate::tracker::eval::{TrackerControllerKind, TrackerEvalError};
 use crate::tracker::{compare, controllers, shipped_policy};
+use knotfly_envs::replanner::Outcome;
 use knotfly_envs::replanner::Preset;
 use knotfly_envs::tracker::TrackerPreset;
 use knotfly_policies::SearchSettings;
+use knotfly_policies::replanner::{Ceiling, ceiling};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use tables::{ReplannerRow, TrackerRows};
@@ -43,6 +46,16 @@ enum Who {
     /// default K).
     Shipped(Option<usize>),
     Baseline(ReplannerPolicy),
+    /// The whole-forest ceiling with twice its budget (iterations and solves).
+    DoubledCeiling,
+}
+
+/// The whole-forest ceiling's settings with twice its budget.
+fn doubled_ceiling() -> knotfly_policies::HorizonSettings {
+    let mut settings = ceiling::default_settings();
+    settings.iterations *= 2;
+    settings.solves *= 2;
+    settings
 }
 
 impl Who {
@@ -52,6 +65,13 @@ impl Who {
             Who::Shipped(None) => "(none)".to_string(),
             Who::Shipped(Some(k)) => format!("`--candidates {k}`"),
             Who::Baseline(b) => format!("`--policy {}`", b.name()),
+            Who::DoubledCeiling => {
+                let s = doubled_ceiling();
+                format!(
+                    "`--policy ceiling --plan-iterations {} --plan-solves {}`",
+                    s.iterations, s.solves
+                )
+            }
         }
     }
 
@@ -63,6 +83,9 @@ impl Who {
                 Relocation::shipped(preset, settings)?
             }
             Who::Baseline(b) => Relocation::Baseline(b),
+            Who::DoubledCeiling => Relocation::Plans(ReplannerAgent::Ceiling(
+                Ceiling::new(doubled_ceiling()).map_err(ReplannerEvalError::from)?,
+            )),
         })
     }
 
@@ -72,12 +95,13 @@ impl Who {
             Who::Shipped(None) => "shipped".to_string(),
             Who::Shipped(Some(k)) => format!("shipped-k{k}"),
             Who::Baseline(b) => b.name().to_string(),
+            Who::DoubledCeiling => "ceiling-x2".to_string(),
         }
     }
 }
 
 /// Who relocates, by table name.
-const RELOCATORS: [(&str, Who); 6] = [
+const RELOCATORS: [(&str, Who); 8] = [
     ("shipped policy", Who::Shipped(None)),
     ("policy alone", Who::Shipped(Some(1))),
     (
@@ -90,7 +114,12 @@ const RELOCATORS: [(&str, Who); 6] = [
         "margin oracle",
         Who::Baseline(ReplannerPolicy::MarginOracle),
     ),
+    ("horizon", Who::Baseline(ReplannerPolicy::Horizon)),
+    ("ceiling", Who::Baseline(ReplannerPolicy::Ceiling)),
 ];
+
+/// Evaluated on every world beside [`RELOCATORS`], for the ceiling's completeness.
+const CEILING_DOUBLED: (&str, Who) = ("ceiling, budget × 2", Who::DoubledCeiling);
 
 /// The `default` preset's policy-guided search table: the shipped policy with K candidates.
 const CANDIDATE_ROWS: [(&str, usize); 6] = [
@@ -279,9 +308,17 @@ fn evaluate_replanner(
                     .iter()
                     .filter(|_| preset == Preset::Default)
                     .map(|&(name, k)| (name, Who::Shipped(Some(k))));
-                for (relocator, who) in RELOCATORS.into_iter().chain(searches) {
+                let everyone = RELOCATORS
+                    .into_iter()
+                    .chain(searches)
+                    .chain(std::iter::once(CEILING_DOUBLED));
+                for (relocator, who) in everyone {
                     let relocation = who.relocation(preset)?;
-                    let (_, summary) = fly_forests(&cfg, &relocation, episodes, seed)?;
+                    let (flights, summary) = fly_forests(&cfg, &relocation, episodes, seed)?;
+                    let flown = flights
+                        .iter()
+                        .map(|f| f.report.outcome == Outcome::Success)
+                        .collect();
                     if let Some(dir) = json_dir {
                         let name = who.file_name();
                         let file =
@@ -299,6 +336,7 @@ fn evaluate_replanner(
                         seed,
                         relocator,
                         summary,
+                        flown,
                     });
                 }
             }
@@ -386,6 +424,35 @@ fn results_document(
             "### `{}` preset\n\n{}\n",
             preset.name(),
             tables::replanner_success(replanner, preset.name(), &names)
+        );
+    }
+    let others: Vec<&str> = names.iter().copied().filter(|n| *n != "ceiling").collect();
+    let _ = write!(
+        doc,
+        "## Replanner: past the knot decision's cap\n\n\
+         The thesis's decision inserts one knot and moves a few adjacent control points; `horizon` \
+         optimises every control point of the sensed horizon, and `ceiling` plans the whole crossing \
+         knowing every obstacle from the start, with no sensor (docs/replanner.md, \"Horizon \
+         optimizer\" and \"Whole-forest ceiling\"): `cargo run --release --bin eval -- replanner \
+         --preset <preset> --density <ρ> --seed <seed> --episodes {episodes} --policy horizon` (or \
+         `ceiling`, or `ceiling` with {}). The ceiling's completeness counts the forests that any \
+         other relocator of the table above flies ({}) and how many of them the ceiling flies too. \
+         Latencies, with one thread, are the recorded table \"Replanner: the planners side by \
+         side\" below.\n\n",
+        Who::DoubledCeiling.option(),
+        others.join(", ")
+    );
+    for preset in PRESETS {
+        let _ = write!(
+            doc,
+            "### `{}` preset\n\n{}\n",
+            preset.name(),
+            tables::beyond_the_cap(
+                replanner,
+                preset.name(),
+                ["margin oracle", "horizon", "ceiling", CEILING_DOUBLED.0],
+                &others
+            )
         );
     }
     let defaults = SearchSettings::default();

@@ -14,6 +14,8 @@ pub struct ReplannerRow {
     /// The relocator's name in the tables (`shipped policy`, `smooth push`, ...).
     pub relocator: &'static str,
     pub summary: ReplannerSummary,
+    /// Per flight, in episode order: whether it succeeded.
+    pub flown: Vec<bool>,
 }
 
 /// One tracker evaluation: a preset, a seed and each controller's summary on its trajectories.
@@ -157,6 +159,94 @@ pub fn candidate_success(rows: &[ReplannerRow], preset: &str, searches: &[&str])
         searches[0], searches[0]
     );
     out
+}
+
+/// The row of `relocator` at (preset, density, seed), if evaluated.
+fn row<'a>(
+    rows: &'a [ReplannerRow],
+    preset: &str,
+    (density, seed): (f64, u64),
+    relocator: &str,
+) -> Option<&'a ReplannerRow> {
+    rows.iter().find(|r| {
+        r.preset == preset && r.density == density && r.seed == seed && r.relocator == relocator
+    })
+}
+
+/// Past the knot decision's cap, per world of `preset`: the margin oracle, `horizon` and
+/// `ceiling` (named by `margin`, `horizon`, `ceiling`), the share of the margin oracle's gap to the
+/// ceiling that `horizon` closes, the ceiling's completeness (the forests flown by any of
+/// `others` that it flies too, and how many verdicts `doubled`, the ceiling with twice the
+/// budget, changes), and the collisions and constraint violations of both planners.
+pub fn beyond_the_cap(
+    rows: &[ReplannerRow],
+    preset: &str,
+    [margin, horizon, ceiling, doubled]: [&str; 4],
+    others: &[&str],
+) -> String {
+    let headers = [
+        "ρ",
+        "seed",
+        margin,
+        horizon,
+        ceiling,
+        "gap closed (horizon − margin oracle) / (ceiling − margin oracle)",
+        "forests flown by another relocator that the ceiling flies",
+        "verdicts changed by twice the ceiling's budget",
+        "collisions + constraint violations (horizon, ceiling)",
+    ];
+    let mut table = Vec::new();
+    for world in worlds(rows, preset) {
+        let get = |name| row(rows, preset, world, name);
+        let (Some(m), Some(h), Some(c)) = (get(margin), get(horizon), get(ceiling)) else {
+            continue;
+        };
+        let (ms, hs, cs) = (
+            m.summary.success_rate,
+            h.summary.success_rate,
+            c.summary.success_rate,
+        );
+        let gap = if cs > ms {
+            format!("{:.0} %", 100.0 * (hs - ms) / (cs - ms))
+        } else {
+            "no gap".to_string()
+        };
+        let flown_by_others: Vec<usize> = (0..c.flown.len())
+            .filter(|&i| {
+                others
+                    .iter()
+                    .filter_map(|name| get(name))
+                    .any(|r| r.flown.get(i) == Some(&true))
+            })
+            .collect();
+        let also = flown_by_others.iter().filter(|&&i| c.flown[i]).count();
+        let completeness = match flown_by_others.len() {
+            0 => "none flown".to_string(),
+            n => format!("{also} of {n} ({:.1} %)", 100.0 * also as f64 / n as f64),
+        };
+        let changed = match get(doubled) {
+            Some(d) => {
+                let n = d.flown.iter().zip(&c.flown).filter(|(a, b)| a != b).count();
+                format!("{n} of {}", c.flown.len())
+            }
+            None => "–".to_string(),
+        };
+        let broken = |r: &ReplannerRow| {
+            r.summary.failures.collision + r.summary.failures.constraint_violation
+        };
+        table.push(vec![
+            world.0.to_string(),
+            world.1.to_string(),
+            percent(ms),
+            percent(hs),
+            percent(cs),
+            gap,
+            completeness,
+            changed,
+            format!("{}, {}", broken(h), broken(c)),
+        ]);
+    }
+    markdown(&headers, &table)
 }
 
 /// Every replanner evaluation with its failure reasons, forest metres per failure and agility.
