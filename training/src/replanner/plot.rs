@@ -5,7 +5,7 @@
 
 use super::eval::EvaluatedFlight;
 use knotfly_envs::bspline::Trajectory;
-use knotfly_envs::replanner::{Outcome, ReplannerConfig};
+use knotfly_envs::replanner::{FlightReport, Outcome, ReplannerConfig};
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -13,6 +13,18 @@ use std::path::Path;
 pub fn plot_flight(
     cfg: &ReplannerConfig,
     flight: &EvaluatedFlight,
+    path: &Path,
+) -> Result<(), Box<dyn std::error::Error>> {
+    plot_flights(cfg, flight, "flown", None, path)
+}
+
+/// Draws `flight` to `path` (SVG), its flown plan labelled `label`, and beside it the flown plan
+/// of `other` (a label and another flight of the same forest), where it stopped marked.
+pub fn plot_flights(
+    cfg: &ReplannerConfig,
+    flight: &EvaluatedFlight,
+    label: &str,
+    other: Option<(&str, &FlightReport)>,
     path: &Path,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let forest = &flight.forest;
@@ -116,8 +128,33 @@ pub fn plot_flight(
             curve(&flight.report.flown, 0.0, flight.report.u_end.max(1e-9)),
             RED.stroke_width(2),
         ))?
-        .label("flown")
+        .label(label)
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], RED.stroke_width(2)));
+    if let Some((name, report)) = other {
+        let purple = RGBColor(130, 40, 170);
+        chart
+            .draw_series(LineSeries::new(
+                curve(&report.flown, 0.0, report.u_end.max(1e-9)),
+                purple.stroke_width(2),
+            ))?
+            .label(name)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 16, y)], purple.stroke_width(2))
+            });
+        if let Outcome::Failure(reason) = report.outcome
+            && let Ok(p) = report.flown.spline.point(report.u_end)
+        {
+            chart.draw_series([
+                Cross::new((p.x, p.y), 9, purple.stroke_width(3)).into_dyn(),
+                Text::new(
+                    format!("{name} stopped: {}", reason.name()),
+                    (p.x, p.y),
+                    ("sans-serif", 16).into_font().color(&purple),
+                )
+                .into_dyn(),
+            ])?;
+        }
+    }
     let marks: Vec<(f64, f64)> = flight
         .report
         .replans
@@ -136,14 +173,18 @@ pub fn plot_flight(
         .report
         .replans
         .iter()
-        .filter_map(|r| {
-            let t = r.after.as_ref()?;
-            t.spline.point(r.u_bar).ok().map(|p| (p.x, p.y))
+        .filter_map(|r| Some((r.after.as_ref()?, r)))
+        .flat_map(|(t, r)| {
+            // A plan-level replan may insert several knots, a knot decision inserts ū.
+            let inserted = r.plan_level_knots.clone().unwrap_or_else(|| vec![r.u_bar]);
+            inserted
+                .into_iter()
+                .filter_map(|u| t.spline.point(u).ok().map(|p| (p.x, p.y)))
         })
         .collect();
     chart
         .draw_series(knots.iter().map(|&p| Circle::new(p, 4, GREEN.filled())))?
-        .label("inserted knot p(ū)")
+        .label("inserted knots")
         .legend(|(x, y)| Circle::new((x + 8, y), 4, GREEN.filled()));
     if let Outcome::Failure(reason) = flight.report.outcome
         && let Ok(p) = flight.report.flown.spline.point(flight.report.u_end)

@@ -8,6 +8,7 @@
 //! are. `--rerun` re-runs those this command can produce itself and rewrites their files.
 
 mod candidates;
+mod planners;
 mod provenance;
 mod rerun;
 pub mod tables;

@@ -22,6 +22,10 @@ pub enum Rerun {
     /// Policy-guided search on the four `default` worlds, K = 1 … 32, with both oracles, one
     /// thread: success and latency (docs/recorded/replanner-candidates.md and its plot).
     ReplannerCandidates,
+    /// The knot decision's relocators, `horizon` and `ceiling` on the four `default` worlds and
+    /// `thesis` at ρ 0.1, one thread: success, failures and latency
+    /// (docs/recorded/replanner-planners.md and its picture).
+    ReplannerPlanners,
 }
 
 impl Rerun {
@@ -31,6 +35,7 @@ impl Rerun {
             Self::PendulumTraining => "pendulum-training",
             Self::CartpoleTraining => "cartpole-training",
             Self::ReplannerCandidates => "replanner-candidates",
+            Self::ReplannerPlanners => "replanner-planners",
         }
     }
 
@@ -40,6 +45,7 @@ impl Rerun {
             Self::PendulumTraining => "pendulum-training.md",
             Self::CartpoleTraining => "cartpole-training.md",
             Self::ReplannerCandidates => "replanner-candidates.md",
+            Self::ReplannerPlanners => "replanner-planners.md",
         }
     }
 
@@ -48,7 +54,7 @@ impl Rerun {
         match self {
             Self::PendulumTraining => Some(Task::Pendulum),
             Self::CartpoleTraining => Some(Task::Cartpole),
-            Self::ReplannerCandidates => None,
+            Self::ReplannerCandidates | Self::ReplannerPlanners => None,
         }
     }
 
@@ -65,6 +71,9 @@ impl Rerun {
                 let text = sanity_training(self, task, provenance)?;
                 write_file(&recorded.join(self.file_name()), &text)?;
                 Ok(())
+            }
+            None if self == Self::ReplannerPlanners => {
+                super::planners::record(provenance, recorded, episodes)
             }
             None => super::candidates::record(provenance, recorded, episodes),
         }
