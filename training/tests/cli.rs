@@ -32,6 +32,7 @@ fn help_and_bad_input() {
             "10001",
         ],
         vec!["replanner", "--policy", "oracle", "--plan-iterations", "5"],
+        vec!["replanner", "--plan-solves", "5"],
         vec![
             "replanner",
             "--episodes",

@@ -315,3 +315,100 @@ fn changed_interval(spline: &BSpline, changed: &[usize]) -> (f64, f64) {
         _ => (1.0, 0.0),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bspline::Point;
+    use crate::replanner::Preset;
+
+    /// Proposes fixed plans.
+    struct Fixed(Vec<Trajectory>);
+    impl Planner for Fixed {
+        fn plans(&mut self, _: &PlanRequest<'_>) -> Vec<Trajectory> {
+            self.0.clone()
+        }
+    }
+
+    /// A straight 30 m plan, an obstacle on it 15 m ahead, and u0 = 0.1.
+    fn scene() -> (ReplannerConfig, Trajectory, Vec<Obstacle>, f64) {
+        let cfg = Preset::Default.config();
+        let spline = BSpline::straight_line(
+            cfg.degree,
+            cfg.control_point_count(30.0),
+            Point::new(0.0, 0.0),
+            Point::new(30.0, 0.0),
+        )
+        .unwrap();
+        let plan = Trajectory::new(spline, 30.0 / cfg.v_cruise).unwrap();
+        (cfg, plan, vec![Obstacle::new(15.0, 0.1, 0.3)], 0.1)
+    }
+
+    #[test]
+    fn a_plan_that_changes_before_u0_plus_delta_is_refused() {
+        let (cfg, plan, obstacles, u0) = scene();
+        // Every point moves 1 m aside except the start and the goal: the curve moves at u0 too.
+        let mut moved = plan.spline.clone();
+        for i in 1..moved.len() - 1 {
+            moved.relocate(i, Point::new(0.0, 1.0)).unwrap();
+        }
+        let moved = Trajectory::new(moved, plan.duration()).unwrap();
+        let outcome = replan_with(&cfg, &plan, u0, &obstacles, &mut Fixed(vec![moved])).unwrap();
+        let PlanOutcome::NoFeasiblePlan { rejection, replan } = outcome else {
+            panic!("accepted a plan that changes the next δ: {outcome:?}");
+        };
+        assert_eq!(rejection, Some(Rejection::SafetyRule));
+        assert_eq!(replan.map(|r| r.candidates_checked), Some(1));
+    }
+
+    #[test]
+    fn the_unchanged_plan_is_refused_for_its_collision_and_nothing_proposed_is_reported() {
+        let (cfg, plan, obstacles, u0) = scene();
+        let outcome = replan_with(&cfg, &plan, u0, &obstacles, &mut Fixed(vec![plan.clone()]));
+        assert!(matches!(
+            outcome.unwrap(),
+            PlanOutcome::NoFeasiblePlan {
+                rejection: Some(Rejection::Constraint(Verdict::Collision)),
+                ..
+            }
+        ));
+        let none = replan_with(&cfg, &plan, u0, &obstacles, &mut Fixed(Vec::new())).unwrap();
+        assert_eq!(
+            none,
+            PlanOutcome::NoFeasiblePlan {
+                rejection: None,
+                replan: None
+            }
+        );
+        let clear = replan_with(&cfg, &plan, u0, &[], &mut Fixed(Vec::new())).unwrap();
+        assert_eq!(clear, PlanOutcome::Clear);
+    }
+
+    #[test]
+    fn inserted_knots_and_changed_points_name_what_a_refinement_changed() {
+        let (_, plan, _, _) = scene();
+        let refined = plan
+            .spline
+            .insert_knot(0.37)
+            .unwrap()
+            .insert_knot(0.61)
+            .unwrap();
+        assert_eq!(inserted_knots(&plan.spline, &refined), vec![0.37, 0.61]);
+        assert!(changed_points(&plan.spline, &refined).unwrap().is_empty());
+        assert!(same_curve_on(&plan.spline, &refined, (0.0, 1.0)).unwrap());
+        let mut moved = refined.clone();
+        moved.relocate(9, Point::new(0.0, 0.5)).unwrap();
+        assert_eq!(changed_points(&plan.spline, &moved).unwrap(), vec![9]);
+        let (from, to) = moved.support(9).unwrap();
+        assert!(same_curve_on(&plan.spline, &moved, (0.0, from)).unwrap());
+        assert!(!same_curve_on(&plan.spline, &moved, (from, to)).unwrap());
+        // A knot of the old plan missing from the new: nothing to call inserted, all changed.
+        let other = BSpline::straight_line(6, 20, Point::new(0.0, 0.0), Point::new(30.0, 0.0));
+        let other = other.unwrap();
+        assert!(inserted_knots(&plan.spline, &other).is_empty());
+        assert_eq!(
+            changed_points(&plan.spline, &other).unwrap().len(),
+            other.len()
+        );
+    }
+}

@@ -192,6 +192,13 @@ pub fn run(args: ReplannerArgs) -> Result<(), ReplannerEvalError> {
         newton_steps: args.candidate_newton_steps.unwrap_or(defaults.newton_steps),
         ..defaults
     };
+    let planner_asked = matches!(
+        args.policy,
+        Some(ReplannerPolicy::Horizon | ReplannerPolicy::Ceiling)
+    );
+    if (args.plan_iterations.is_some() || args.plan_solves.is_some()) && !planner_asked {
+        return Err(ReplannerEvalError::PlanOptionsNeedPlanner);
+    }
     let relocation = match (checkpoint, args.policy) {
         (Some(policy), _) => Relocation::trained(policy, settings, "checkpoint")?,
         (None, Some(baseline)) if asked_search => {
@@ -199,9 +206,6 @@ pub fn run(args: ReplannerArgs) -> Result<(), ReplannerEvalError> {
         }
         (None, Some(baseline @ (ReplannerPolicy::Horizon | ReplannerPolicy::Ceiling))) => {
             Relocation::Plans(planner(baseline, &args)?)
-        }
-        (None, Some(_)) if args.plan_iterations.is_some() || args.plan_solves.is_some() => {
-            return Err(ReplannerEvalError::PlanOptionsNeedPlanner);
         }
         (None, Some(baseline)) => Relocation::Baseline(baseline),
         // Neither --checkpoint nor --policy: the shipped default policy of the preset.
