@@ -2,33 +2,20 @@
 //! optimizer" and "Whole-forest ceiling"): every trace line re-checked from its own numbers with
 //! an implementation other than the one that made it, a wall with one gap, and determinism.
 
-use knotfly::envs::bspline::{BSpline, Point};
+use knotfly::envs::bspline::Point;
 use knotfly::envs::flatness::GRAVITY;
 use knotfly::envs::forest::{Forest, Obstacle};
 use knotfly::envs::replanner::flight::initial_plan;
 use knotfly::envs::replanner::{
-    FailureReason, Limits, Outcome, PlanOutcome, Preset, ReplanOutcome, replan, replan_with,
+    FailureReason, Outcome, PlanOutcome, Preset, ReplanOutcome, replan, replan_with,
 };
 use knotfly::policies::replanner::{Ceiling, Horizon, Oracle};
 use knotfly_training::replanner::eval::{ReplannerAgent, evaluate_replanner};
 use knotfly_training::replanner::report::trace_lines;
 use serde_json::Value;
 
-fn numbers(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
-
-fn points(v: &Value) -> Vec<Point> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|p| Point::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
-        .collect()
-}
+mod common;
+use common::{limits, numbers, obstacles, spline};
 
 /// The re-check docs/cli.md "Traces" describes, from `knots_before`, `control_points_before`,
 /// `knots_after`, `control_points_after`, `duration_s`, `u0`, `obstacles` and `limits` alone, by
@@ -37,35 +24,11 @@ fn points(v: &Value) -> Vec<Point> {
 /// there to its end every 2 ms sample keeps the clearance (within 1 mm) and the speed band,
 /// ‖a‖, ‖j‖ and the total tilt atan(‖a‖/g), which bounds the roll and the pitch (within 1 %).
 fn recheck_line(v: &Value) {
-    let degree = v["degree"].as_u64().unwrap() as usize;
     let duration = v["duration_s"].as_f64().unwrap();
-    let spline =
-        |knots: &str, cps: &str| BSpline::new(degree, numbers(&v[knots]), points(&v[cps])).unwrap();
-    let before = spline("knots_before", "control_points_before");
-    let after = spline("knots_after", "control_points_after");
-    let l = &v["limits"];
-    let get = |k: &str| l[k].as_f64().unwrap();
-    let limits = Limits {
-        v_min: get("v_min"),
-        v_max: get("v_max"),
-        a_max: get("a_max"),
-        j_max: get("j_max"),
-        tilt_max: get("tilt_max_deg").to_radians(),
-        clearance: get("clearance"),
-        latency_budget_s: get("latency_budget_s"),
-    };
-    let obstacles: Vec<Obstacle> = v["obstacles"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|o| {
-            Obstacle::new(
-                o[0].as_f64().unwrap(),
-                o[1].as_f64().unwrap(),
-                o[2].as_f64().unwrap(),
-            )
-        })
-        .collect();
+    let before = spline(v, "knots_before", "control_points_before");
+    let after = spline(v, "knots_after", "control_points_after");
+    let limits = limits(v);
+    let obstacles = obstacles(v);
     let u0 = v["u0"].as_f64().unwrap();
     let safe = (u0 + limits.latency_budget_s / duration).min(1.0);
     for k in 0..=200 {

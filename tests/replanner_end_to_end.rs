@@ -3,31 +3,17 @@
 //! library would): the knot vectors, the moved control points, local support, and the
 //! constraints of accepted replans.
 
-use knotfly::envs::bspline::{BSpline, Point, Trajectory};
-use knotfly::envs::forest::Obstacle;
+use knotfly::envs::bspline::{BSpline, Trajectory};
 use knotfly::envs::replanner::constraints::{Tolerance, check_plan, plan_yaw};
-use knotfly::envs::replanner::{Limits, Outcome, Preset, Verdict};
 use knotfly::envs::replanner::{Objective, fly};
+use knotfly::envs::replanner::{Outcome, Preset, Verdict};
 use knotfly::policies::{FastPolicy, PolicySearch, SearchSettings, pretrained};
 use knotfly_training::replanner::eval::{ReplannerAgent, episode_forest, evaluate_replanner};
 use knotfly_training::replanner::report::{ReplannerSummary, trace_lines};
 use serde_json::Value;
 
-fn numbers(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
-
-fn points(v: &Value) -> Vec<Point> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|p| Point::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
-        .collect()
-}
+mod common;
+use common::{limits, numbers, obstacles, points, spline};
 
 /// The shipped `default` policy checking all `k` candidates and flying the best by `ranking`,
 /// with `newton_steps` where none passes.
@@ -71,22 +57,8 @@ fn recheck_traces(agent: ReplannerAgent<'_>, episodes: u64) {
         let v: Value = serde_json::from_str(line).unwrap();
         let degree = v["degree"].as_u64().unwrap() as usize;
         let duration = v["duration_s"].as_f64().unwrap();
-        let before = BSpline::new(
-            degree,
-            numbers(&v["knots_before"]),
-            points(&v["control_points_before"]),
-        )
-        .unwrap();
-        let l = &v["limits"];
-        let limits = Limits {
-            v_min: l["v_min"].as_f64().unwrap(),
-            v_max: l["v_max"].as_f64().unwrap(),
-            a_max: l["a_max"].as_f64().unwrap(),
-            j_max: l["j_max"].as_f64().unwrap(),
-            tilt_max: l["tilt_max_deg"].as_f64().unwrap().to_radians(),
-            clearance: l["clearance"].as_f64().unwrap(),
-            latency_budget_s: l["latency_budget_s"].as_f64().unwrap(),
-        };
+        let before = spline(&v, "knots_before", "control_points_before");
+        let limits = limits(&v);
         if v["verdict"] != "accepted" {
             assert!(v["knots_after"].is_null());
             continue;
@@ -126,18 +98,7 @@ fn recheck_traces(agent: ReplannerAgent<'_>, episodes: u64) {
             }
         }
         // The accepted modification meets every constraint (3.40)–(3.45).
-        let obstacles: Vec<Obstacle> = v["obstacles"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|o| {
-                Obstacle::new(
-                    o[0].as_f64().unwrap(),
-                    o[1].as_f64().unwrap(),
-                    o[2].as_f64().unwrap(),
-                )
-            })
-            .collect();
+        let obstacles = obstacles(&v);
         let plan = Trajectory::new(after, duration).unwrap();
         let verdict = check_plan(
             &plan,

@@ -12,7 +12,7 @@
 
 use super::conflict::{CONFLICT_GROUP_RADIUS, conflict_group, span_samples};
 use super::constraints::plan_yaw;
-use super::replan::{MAX_PLAN_DURATION_S, Rejection, ReplanError};
+use super::replan::{Rejection, ReplanError, check_request};
 use super::score::{Scorer, obstacles_near};
 use super::{Evaluation, ReplannerConfig, Verdict};
 use crate::bspline::{BSpline, SplineError, SplineEvaluator, Trajectory, bounding_box};
@@ -95,22 +95,7 @@ pub fn replan_with(
     known: &[Obstacle],
     planner: &mut dyn Planner,
 ) -> Result<PlanOutcome, ReplanError> {
-    if !(0.0..=1.0).contains(&u0) {
-        return Err(ReplanError::TimeOutOfRange { u: u0 });
-    }
-    if let Some((index, o)) = known.iter().enumerate().find(|(_, o)| !o.is_valid()) {
-        return Err(ReplanError::Obstacle {
-            index,
-            x: o.center.x,
-            y: o.center.y,
-            radius: o.radius,
-        });
-    }
-    if plan.duration() > MAX_PLAN_DURATION_S {
-        return Err(ReplanError::PlanTooLong {
-            duration: plan.duration(),
-        });
-    }
+    check_request(plan, u0, known)?;
     let group = conflict_group(
         plan,
         u0,

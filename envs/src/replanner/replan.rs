@@ -133,22 +133,7 @@ pub fn replan(
     relocator: &mut dyn Relocator,
     observation: &mut Vec<f32>,
 ) -> Result<ReplanOutcome, ReplanError> {
-    if !(0.0..=1.0).contains(&u0) {
-        return Err(ReplanError::TimeOutOfRange { u: u0 });
-    }
-    if let Some((index, o)) = sensed.iter().enumerate().find(|(_, o)| !o.is_valid()) {
-        return Err(ReplanError::Obstacle {
-            index,
-            x: o.center.x,
-            y: o.center.y,
-            radius: o.radius,
-        });
-    }
-    if plan.duration() > MAX_PLAN_DURATION_S {
-        return Err(ReplanError::PlanTooLong {
-            duration: plan.duration(),
-        });
-    }
+    check_request(plan, u0, sensed)?;
     // Detection and the decision's set-up share the plan's span polynomials.
     let mut curve = SplineEvaluator::new(&plan.spline);
     let group = conflict_group_on(
@@ -209,6 +194,32 @@ pub fn replan(
         plan: new_plan,
         relocation,
     })
+}
+
+/// Refuses what no replan can work on: a time outside [0, 1], an obstacle that is not a finite
+/// disc, a plan longer than [`MAX_PLAN_DURATION_S`].
+pub(crate) fn check_request(
+    plan: &Trajectory,
+    u0: f64,
+    sensed: &[Obstacle],
+) -> Result<(), ReplanError> {
+    if !(0.0..=1.0).contains(&u0) {
+        return Err(ReplanError::TimeOutOfRange { u: u0 });
+    }
+    if let Some((index, o)) = sensed.iter().enumerate().find(|(_, o)| !o.is_valid()) {
+        return Err(ReplanError::Obstacle {
+            index,
+            x: o.center.x,
+            y: o.center.y,
+            radius: o.radius,
+        });
+    }
+    if plan.duration() > MAX_PLAN_DURATION_S {
+        return Err(ReplanError::PlanTooLong {
+            duration: plan.duration(),
+        });
+    }
+    Ok(())
 }
 
 /// Checks `candidates` in order with the exact check ([`Decision::score_plan`]) and returns the

@@ -6,7 +6,7 @@
 //! latencies (docs/recorded/replanner-planners.md), with the picture of one crossing the margin
 //! oracle fails and `horizon` flies (docs/img/replanner-horizon-vs-margin-oracle.svg).
 
-use super::tables::markdown;
+use super::tables::{FAILURE_HEADERS, failure_cells, markdown, metres_per_failure};
 use super::{Provenance, ResultsError};
 use crate::cli::ReplannerPolicy;
 use crate::output::write_file;
@@ -153,10 +153,10 @@ fn document(
         "relocator",
         "success",
         "forest m per failure",
-        "collision",
-        "no feasible action",
-        "constraint violation",
-        "timeout",
+        FAILURE_HEADERS[0],
+        FAILURE_HEADERS[1],
+        FAILURE_HEADERS[2],
+        FAILURE_HEADERS[3],
         "replan latency p50 / p99 [µs]",
         "evaluation wall time [s]",
         "longest crossing's replanning [s]",
@@ -164,23 +164,22 @@ fn document(
     let rows: Vec<Vec<String>> = cells
         .iter()
         .map(|c| {
-            let (s, f) = (&c.summary, &c.summary.failures);
-            vec![
+            let s = &c.summary;
+            let mut row = vec![
                 c.preset.name().to_string(),
                 c.density.to_string(),
                 c.seed.to_string(),
                 c.who.to_string(),
                 format!("{:.1} %", 100.0 * s.success_rate),
-                s.forest_m_per_failure
-                    .map_or("no failure".to_string(), |m| format!("{m:.0}")),
-                f.collision.to_string(),
-                f.no_feasible_action.to_string(),
-                f.constraint_violation.to_string(),
-                f.timeout.to_string(),
+                metres_per_failure(s),
+            ];
+            row.extend(failure_cells(s));
+            row.extend([
                 format!("{:.0} / {:.0}", s.latency_us.p50, s.latency_us.p99),
                 format!("{:.1}", c.seconds),
                 format!("{:.3}", c.longest_crossing_s),
-            ]
+            ]);
+            row
         })
         .collect();
     let mut doc = String::new();

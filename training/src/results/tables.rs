@@ -41,7 +41,27 @@ fn percent(rate: f64) -> String {
     format!("{:.1} %", 100.0 * rate)
 }
 
-fn metres_per_failure(summary: &ReplannerSummary) -> String {
+/// The failure columns' headers, in [`failure_cells`]' order.
+pub const FAILURE_HEADERS: [&str; 4] = [
+    "collision",
+    "no feasible action",
+    "constraint violation",
+    "timeout",
+];
+
+/// A summary's failure counts by reason, in [`FAILURE_HEADERS`]' order.
+pub fn failure_cells(summary: &ReplannerSummary) -> [String; 4] {
+    let f = &summary.failures;
+    [
+        f.collision,
+        f.no_feasible_action,
+        f.constraint_violation,
+        f.timeout,
+    ]
+    .map(|n| n.to_string())
+}
+
+pub fn metres_per_failure(summary: &ReplannerSummary) -> String {
     match summary.forest_m_per_failure {
         Some(m) => format!("{m:.0}"),
         None => "no failure".to_string(),
@@ -257,10 +277,10 @@ pub fn replanner_details(rows: &[ReplannerRow]) -> String {
         "seed",
         "relocator",
         "success",
-        "collision",
-        "no feasible action",
-        "constraint violation",
-        "timeout",
+        FAILURE_HEADERS[0],
+        FAILURE_HEADERS[1],
+        FAILURE_HEADERS[2],
+        FAILURE_HEADERS[3],
         "forest m flown",
         "forest m per failure",
         "mean agility cost",
@@ -268,21 +288,21 @@ pub fn replanner_details(rows: &[ReplannerRow]) -> String {
     let table: Vec<Vec<String>> = rows
         .iter()
         .map(|r| {
-            let (s, f) = (&r.summary, &r.summary.failures);
-            vec![
+            let s = &r.summary;
+            let mut row = vec![
                 r.preset.to_string(),
                 r.density.to_string(),
                 r.seed.to_string(),
                 r.relocator.to_string(),
                 percent(s.success_rate),
-                f.collision.to_string(),
-                f.no_feasible_action.to_string(),
-                f.constraint_violation.to_string(),
-                f.timeout.to_string(),
+            ];
+            row.extend(failure_cells(s));
+            row.extend([
                 format!("{:.0}", s.forest_m),
                 metres_per_failure(s),
                 format!("{:.4}", s.mean_agility_cost),
-            ]
+            ]);
+            row
         })
         .collect();
     markdown(&headers, &table)
