@@ -94,37 +94,57 @@ fn recheck_line(v: &Value) {
 #[test]
 fn horizon_and_ceiling_traces_recheck_from_their_own_numbers() {
     let cfg = Preset::Default.config();
-    for (agent, episodes) in [
-        (ReplannerAgent::Horizon(Horizon::default()), 30),
-        (ReplannerAgent::Ceiling(Ceiling::default()), 8),
-    ] {
-        let flights = evaluate_replanner(&cfg, agent, episodes, 3).unwrap();
-        let mut accepted = 0;
-        for line in trace_lines(&cfg, &flights) {
-            let v: Value = serde_json::from_str(&line).unwrap();
-            assert!(
-                v["u_bar"].is_array(),
-                "a plan-level line writes u_bar as an array"
-            );
-            if v["verdict"] == "accepted" {
-                recheck_line(&v);
-                accepted += 1;
-            } else {
-                assert!(v["knots_after"].is_null());
-            }
-        }
+    recheck_traces(&cfg, ReplannerAgent::Horizon(Horizon::default()), 30, 3);
+    recheck_traces(&cfg, ReplannerAgent::Ceiling(Ceiling::default()), 8, 3);
+}
+
+/// Every accepted replan of `horizon` in the first world of the recorded evaluations (`default`,
+/// ρ 0.1, seed 1, 500 crossings) re-checks from its trace line.
+#[test]
+fn every_horizon_replan_of_a_recorded_evaluation_rechecks() {
+    let cfg = Preset::Default.config();
+    let accepted = recheck_traces(&cfg, ReplannerAgent::Horizon(Horizon::default()), 500, 1);
+    assert!(
+        accepted > 500,
+        "{accepted} accepted replans in 500 crossings"
+    );
+}
+
+/// Flies `episodes` crossings of run `seed` with `agent`, re-checks every accepted trace line
+/// ([`recheck_line`]) and returns how many there were; no flight collides or breaks a limit.
+fn recheck_traces(
+    cfg: &knotfly::envs::replanner::ReplannerConfig,
+    agent: ReplannerAgent<'_>,
+    episodes: u64,
+    seed: u64,
+) -> u64 {
+    let flights = evaluate_replanner(cfg, agent, episodes, seed).unwrap();
+    let mut accepted = 0;
+    for line in trace_lines(cfg, &flights) {
+        let v: Value = serde_json::from_str(&line).unwrap();
         assert!(
-            accepted >= episodes / 2,
-            "{}: {accepted} accepted replans",
-            agent.name()
+            v["u_bar"].is_array(),
+            "a plan-level line writes u_bar as an array"
         );
-        for f in &flights {
-            assert!(!matches!(
-                f.report.outcome,
-                Outcome::Failure(FailureReason::Collision | FailureReason::ConstraintViolation)
-            ));
+        if v["verdict"] == "accepted" {
+            recheck_line(&v);
+            accepted += 1;
+        } else {
+            assert!(v["knots_after"].is_null());
         }
     }
+    assert!(
+        accepted >= episodes / 2,
+        "{}: {accepted} accepted replans",
+        agent.name()
+    );
+    for f in &flights {
+        assert!(!matches!(
+            f.report.outcome,
+            Outcome::Failure(FailureReason::Collision | FailureReason::ConstraintViolation)
+        ));
+    }
+    accepted
 }
 
 /// A wall of obstacles across the whole square, 8 m into it, with one gap 3.4 m to the left of
