@@ -137,6 +137,15 @@ impl PpoConfig {
             );
             return err("num_minibatches", message);
         }
+        if !self.batch_size().is_multiple_of(self.num_minibatches) {
+            let message = format!(
+                "{} does not divide the batch size {} (num_envs × num_steps): {} samples of every update would be dropped",
+                self.num_minibatches,
+                self.batch_size(),
+                self.batch_size() % self.num_minibatches
+            );
+            return err("num_minibatches", message);
+        }
         let in_range = [
             ("learning_rate", self.learning_rate, 0.0, 1.0, false),
             ("gamma", self.gamma, 0.0, 1.0, true),

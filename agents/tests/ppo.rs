@@ -374,6 +374,10 @@ fn validate_rejects_bad_fields_by_name() {
         ("num_minibatches", |c| {
             c.num_minibatches = c.batch_size() + 1
         }),
+        // 2048 samples in 7 minibatches would drop 4 of every update.
+        ("num_minibatches", |c| {
+            (c.num_envs, c.num_steps, c.num_minibatches) = (1, 2048, 7)
+        }),
         ("update_epochs", |c| c.update_epochs = 0),
         ("learning_rate", |c| c.learning_rate = 0.0),
         ("learning_rate", |c| c.learning_rate = -1e-3),

@@ -174,6 +174,11 @@ pub enum TrainError {
     Env(#[from] knotfly_envs::EnvError),
     #[error("cannot start the thread pool: {0}")]
     Pool(#[from] rayon::ThreadPoolBuildError),
+    #[error(
+        "{}: the run has trained {trained} steps already; give --steps above {trained} to train more",
+        checkpoint.display()
+    )]
+    NothingToTrain { checkpoint: PathBuf, trained: u64 },
 }
 
 /// The training loop's own state, saved in every checkpoint for a resume.
@@ -235,6 +240,13 @@ fn train_in_pool<T: TrainTask, C: Callbacks + ?Sized>(
             let saved = TrainerState::load(dir).map_err(PpoError::from)?;
             let envs = fresh_envs(saved.config.num_envs)?;
             let (mut ppo, run_state) = Ppo::resume_on(device, envs, dir, name)?;
+            // A total the checkpoint has reached leaves nothing to train.
+            if options.ppo.total_steps <= ppo.global_step() {
+                return Err(TrainError::NothingToTrain {
+                    checkpoint: dir.clone(),
+                    trained: ppo.global_step(),
+                });
+            }
             ppo.set_total_steps(options.ppo.total_steps);
             let state = serde_json::from_value(run_state).map_err(|e| TrainError::Io {
                 path: dir.join(TRAINER_FILE),

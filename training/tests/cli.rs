@@ -36,6 +36,15 @@ fn help_and_bad_input() {
         vec![
             "replanner",
             "--episodes",
+            "2",
+            "--plot",
+            "/tmp/knotfly-never-written.svg",
+            "--plot-episode",
+            "99",
+        ],
+        vec![
+            "replanner",
+            "--episodes",
             "1",
             "--json",
             "/nonexistent-dir/out.json",

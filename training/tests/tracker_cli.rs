@@ -115,6 +115,17 @@ fn bad_input_exits_with_2() {
         vec![
             "tracker",
             "--episodes",
+            "2",
+            "--controller",
+            "lqr",
+            "--plot",
+            "/tmp/knotfly-never-written.svg",
+            "--plot-episode",
+            "5",
+        ],
+        vec![
+            "tracker",
+            "--episodes",
             "1",
             "--json",
             "/nonexistent-dir/out.json",

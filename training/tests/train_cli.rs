@@ -15,6 +15,12 @@ fn bad_input_exits_with_2() {
     let bad_toml = scratch("bad.toml");
     std::fs::write(&bad_toml, "[ppo]\nlearning_rate = 0.1\nnot_a_field = 1\n").unwrap();
     let bad_toml = bad_toml.to_string_lossy().into_owned();
+    let dropping = scratch("dropping.toml");
+    std::fs::write(&dropping, "[ppo]\nnum_minibatches = 7\n").unwrap();
+    let dropping = dropping.to_string_lossy().into_owned();
+    let a_file = scratch("a-file");
+    std::fs::write(&a_file, "not a directory").unwrap();
+    let a_file = a_file.to_string_lossy().into_owned();
     for args in [
         vec!["flyer"],
         vec!["pendulum", "--steps", "0"],
@@ -23,6 +29,8 @@ fn bad_input_exits_with_2() {
         vec!["pendulum", "--config", "/nonexistent/config.toml"],
         vec!["pendulum", "--config", bad_toml.as_str()],
         vec!["pendulum", "--resume", "/nonexistent/checkpoint"],
+        vec!["pendulum", "--config", dropping.as_str()],
+        vec!["pendulum", "--out", a_file.as_str()],
     ] {
         let out = Command::new(env!("CARGO_BIN_EXE_train"))
             .args(&args)
@@ -44,6 +52,43 @@ fn bad_input_exits_with_2() {
         stderr.contains("line 3") && stderr.contains("not_a_field"),
         "{stderr}"
     );
+    for (args, says) in [
+        (
+            vec!["pendulum", "--config", dropping.as_str()],
+            "7 does not divide the batch size 2048",
+        ),
+        (
+            vec!["pendulum", "--out", a_file.as_str()],
+            "it exists and is not a directory",
+        ),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_train"))
+            .args(&args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(says), "{args:?}: {stderr}");
+    }
+}
+
+/// `--steps` below one update trains one whole update, and says so.
+#[test]
+fn the_steps_trained_are_the_steps_announced() {
+    let out = scratch("one-step");
+    let run = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["pendulum", "--steps", "1", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(run.status.success());
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        stdout.contains("for 2048 steps (1 asked, in whole updates of 2048)"),
+        "{stdout}"
+    );
+    let last = knotfly_policies::Checkpoint::load(&out.join("checkpoints/last")).unwrap();
+    assert_eq!(last.meta.steps, 2048);
+    let _ = std::fs::remove_dir_all(&out);
 }
 
 /// `--device` takes `cpu`, `wgpu` or `cuda`; another name, or a GPU device whose cargo feature
@@ -112,5 +157,19 @@ fn sigint_writes_a_checkpoint_and_exits_130() {
     );
     let after = knotfly_policies::Checkpoint::load(&last).unwrap();
     assert!(after.meta.steps > checkpoint.meta.steps);
+    // A total the checkpoint has reached leaves nothing to train: refused, nothing written.
+    let reached = after.meta.steps.to_string();
+    let again = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["pendulum", "--steps", reached.as_str(), "--resume"])
+        .arg(&last)
+        .output()
+        .unwrap();
+    assert_eq!(again.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        stderr.contains(&format!("the run has trained {reached} steps already")),
+        "{stderr}"
+    );
+    assert_eq!(knotfly_policies::Checkpoint::load(&last).unwrap(), after);
     let _ = std::fs::remove_dir_all(&out);
 }

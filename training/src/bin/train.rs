@@ -20,12 +20,20 @@ enum Error {
     Train(#[from] TrainError),
     #[error("cannot install the Ctrl-C handler: {0}")]
     Signal(#[from] ctrlc::Error),
+    #[error("--out {path}: {source}")]
+    Out {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
 }
 
 impl Error {
     fn exit_code(&self) -> u8 {
         match self {
-            Error::ConfigFile(_) | Error::Config(_) => 2,
+            Error::ConfigFile(_)
+            | Error::Config(_)
+            | Error::Out { .. }
+            | Error::Train(TrainError::NothingToTrain { .. }) => 2,
             Error::Train(TrainError::Ppo(knotfly_agents::PpoError::Config(_))) => 2,
             Error::Train(
                 TrainError::World(_) | TrainError::TrackerWorld(_) | TrainError::Config(_),
@@ -109,6 +117,15 @@ fn run(cli: TrainCli) -> Result<bool, Error> {
             .unwrap_or_default(),
         (None, None) => default_out_dir(cli.task),
     };
+    // An --out that cannot be a directory is bad input, refused before any work.
+    let made = match out.exists() && !out.is_dir() {
+        true => Err(std::io::Error::other("it exists and is not a directory")),
+        false => std::fs::create_dir_all(&out),
+    };
+    made.map_err(|source| Error::Out {
+        path: out.clone(),
+        source,
+    })?;
     let run = TrainRun {
         task: cli.task,
         preset,
@@ -118,10 +135,20 @@ fn run(cli: TrainCli) -> Result<bool, Error> {
         device: cli.device,
         interrupt: Some(interrupt.clone()),
     };
+    // Training runs whole updates of num_envs × num_steps samples.
+    let ppo = &run.config.ppo;
+    let planned = ppo.num_updates() * ppo.batch_size() as u64;
+    let rounded = match planned == ppo.total_steps {
+        true => String::new(),
+        false => format!(
+            " ({} asked, in whole updates of {})",
+            ppo.total_steps,
+            ppo.batch_size()
+        ),
+    };
     println!(
-        "training {} for {} steps ({} envs, seed {}) into {}",
+        "training {} for {planned} steps{rounded} ({} envs, seed {}) into {}",
         run.task.name(),
-        run.config.ppo.total_steps,
         run.config.ppo.num_envs,
         run.config.ppo.seed,
         run.out.display()

@@ -36,6 +36,8 @@ pub enum ReplannerEvalError {
     Search(#[from] SearchError),
     #[error("the --candidate… options apply to a trained policy, not to --policy {0}")]
     SearchNeedsPolicy(&'static str),
+    #[error("--plot-episode {episode} is not among the {episodes} episodes flown (0..{episodes})")]
+    PlotEpisode { episode: u64, episodes: u64 },
     #[error("the --plan-… options apply to --policy horizon or --policy ceiling only")]
     PlanOptionsNeedPlanner,
     #[error("planner settings: {0}")]
@@ -192,6 +194,12 @@ pub fn run(args: ReplannerArgs) -> Result<(), ReplannerEvalError> {
         newton_steps: args.candidate_newton_steps.unwrap_or(defaults.newton_steps),
         ..defaults
     };
+    if args.plot.is_some() && args.plot_episode >= args.episodes {
+        return Err(ReplannerEvalError::PlotEpisode {
+            episode: args.plot_episode,
+            episodes: args.episodes,
+        });
+    }
     let planner_asked = matches!(
         args.policy,
         Some(ReplannerPolicy::Horizon | ReplannerPolicy::Ceiling)
@@ -219,14 +227,10 @@ pub fn run(args: ReplannerArgs) -> Result<(), ReplannerEvalError> {
         text.push('\n');
         write_file(path, &text)?;
     }
-    if let Some(path) = &args.plot {
-        let flight = flights
-            .iter()
-            .find(|f| f.episode == args.plot_episode)
-            .or(flights.first());
-        if let Some(flight) = flight {
-            plot::plot_flight(&cfg, flight, path).map_err(|e| plot_error(path, e))?;
-        }
+    if let Some(path) = &args.plot
+        && let Some(flight) = flights.iter().find(|f| f.episode == args.plot_episode)
+    {
+        plot::plot_flight(&cfg, flight, path).map_err(|e| plot_error(path, e))?;
     }
     Ok(())
 }

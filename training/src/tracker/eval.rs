@@ -85,6 +85,8 @@ pub enum TrackerEvalError {
     Controller(#[from] ControllerError),
     #[error("environment: {0}")]
     Env(#[from] EnvError),
+    #[error("--plot-episode {episode} is not among the {episodes} episodes flown (0..{episodes})")]
+    PlotEpisode { episode: u64, episodes: u64 },
     #[error("the checkpoint was trained on tracker preset `{trained}`, not `{asked}`")]
     PresetMismatch {
         trained: &'static str,

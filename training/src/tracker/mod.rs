@@ -154,6 +154,12 @@ pub fn run(args: TrackerArgs) -> Result<(), TrackerEvalError> {
     let preset = choose_preset(args.preset, checkpoint.as_ref().map(|(_, p)| *p))?;
     let cfg = world(preset, args.limit_fraction, args.action_limit_deg)?;
     let started = std::time::Instant::now();
+    if args.plot.is_some() && args.plot_episode >= args.episodes {
+        return Err(TrackerEvalError::PlotEpisode {
+            episode: args.plot_episode,
+            episodes: args.episodes,
+        });
+    }
     let record = args.plot.as_ref().map(|_| args.plot_episode);
     let kinds = if args.controller.is_empty() {
         DEFAULT_CONTROLLERS.to_vec()
