@@ -343,6 +343,10 @@ pub struct TrainCli {
     /// TOML file overriding the task's default hyper-parameters.
     #[arg(long, conflicts_with = "resume")]
     pub config: Option<PathBuf>,
+    /// Train into an --out that already holds a run: that run is moved aside to
+    /// `<out>.previous-<n>` first (without it, such an --out is refused).
+    #[arg(long, conflicts_with = "resume")]
+    pub overwrite: bool,
     /// Continue the run saved in this checkpoint directory (e.g. runs/X/checkpoints/last), with
     /// its saved configuration; --steps may raise the total (the learning-rate schedule then
     /// follows the new total).

@@ -15,6 +15,7 @@ pub mod logging;
 pub mod output;
 pub mod replanner;
 pub mod results;
+pub mod run_dir;
 pub mod sanity;
 pub mod tasks;
 pub mod tracker;

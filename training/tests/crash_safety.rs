@@ -182,6 +182,12 @@ fn sigkill_at_any_moment_leaves_a_resumable_checkpoint() {
             "{context}: resume failed: {}",
             String::from_utf8_lossy(&done.stderr)
         );
+        // The killed run's lock ended with it; the resumed run takes it over and says so.
+        assert!(
+            String::from_utf8_lossy(&done.stderr).contains("took over the lock"),
+            "{context}: {}",
+            String::from_utf8_lossy(&done.stderr)
+        );
         assert_eq!(check_loadable(&last, &context), target, "{context}");
         assert_eq!(leftovers(&checkpoints), Vec::<String>::new(), "{context}");
         check_loadable(&checkpoints.join("best"), &context);

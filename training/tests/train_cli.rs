@@ -173,3 +173,68 @@ fn sigint_writes_a_checkpoint_and_exits_130() {
     assert_eq!(knotfly_policies::Checkpoint::load(&last).unwrap(), after);
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// One run owns its `--out`: a second run there is refused while the first trains (naming its
+/// process), and the first finishes untouched; a finished run's directory is refused to a new
+/// run, and `--overwrite` moves it aside instead of losing it.
+#[test]
+fn one_run_owns_its_directory() {
+    let out = scratch("owned");
+    let mut first = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["pendulum", "--steps", "40960", "--out"])
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let lock = out.join("run.lock");
+    let pid = first.id().to_string();
+    let started = Instant::now();
+    while std::fs::read_to_string(&lock).unwrap_or_default() != pid {
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "no lock written"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let second = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["pendulum", "--steps", "2048", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(second.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&second.stderr);
+    assert!(
+        stderr.contains(&format!("in use by another run (process {pid})")),
+        "{stderr}"
+    );
+    assert!(first.wait().unwrap().success());
+    let last = knotfly_policies::Checkpoint::load(&out.join("checkpoints/last")).unwrap();
+    assert_eq!(last.meta.steps, 40960);
+    let log = std::fs::read_to_string(out.join("evaluations.csv")).unwrap();
+    let headers = log.lines().filter(|l| l.starts_with("steps")).count();
+    assert_eq!(headers, 1, "one run's log: {log}");
+    // Finished: the lock is free and empty, and a new run there is refused.
+    assert_eq!(std::fs::read_to_string(&lock).unwrap(), "");
+    let again = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["pendulum", "--steps", "2048", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(again.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("already holds a run"));
+    let overwritten = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["pendulum", "--steps", "2048", "--overwrite", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(overwritten.status.success());
+    let aside = out.with_file_name(format!(
+        "{}.previous-1",
+        out.file_name().unwrap().to_string_lossy()
+    ));
+    let kept = knotfly_policies::Checkpoint::load(&aside.join("checkpoints/last")).unwrap();
+    assert_eq!(kept, last, "the overwritten run is moved aside whole");
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&aside);
+}

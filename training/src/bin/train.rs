@@ -3,6 +3,7 @@
 use clap::Parser;
 use knotfly_envs::replanner::Preset;
 use knotfly_training::cli::TrainCli;
+use knotfly_training::run_dir::{Existing, RunDirError, RunDirectory};
 use knotfly_training::tasks::{ConfigFileError, Task, TrainConfig};
 use knotfly_training::train::{TrainError, TrainRun, default_out_dir, train};
 use std::process::ExitCode;
@@ -20,11 +21,8 @@ enum Error {
     Train(#[from] TrainError),
     #[error("cannot install the Ctrl-C handler: {0}")]
     Signal(#[from] ctrlc::Error),
-    #[error("--out {path}: {source}")]
-    Out {
-        path: std::path::PathBuf,
-        source: std::io::Error,
-    },
+    #[error("{0}")]
+    RunDir(#[from] RunDirError),
 }
 
 impl Error {
@@ -32,7 +30,7 @@ impl Error {
         match self {
             Error::ConfigFile(_)
             | Error::Config(_)
-            | Error::Out { .. }
+            | Error::RunDir(_)
             | Error::Train(TrainError::NothingToTrain { .. }) => 2,
             Error::Train(TrainError::Ppo(knotfly_agents::PpoError::Config(_))) => 2,
             Error::Train(
@@ -117,15 +115,27 @@ fn run(cli: TrainCli) -> Result<bool, Error> {
             .unwrap_or_default(),
         (None, None) => default_out_dir(cli.task),
     };
-    // An --out that cannot be a directory is bad input, refused before any work.
-    let made = match out.exists() && !out.is_dir() {
-        true => Err(std::io::Error::other("it exists and is not a directory")),
-        false => std::fs::create_dir_all(&out),
+    // One run owns its directory: refused while another trains there, or when it holds a run
+    // that is neither resumed nor overwritten (docs/cli.md).
+    let existing = match (&cli.resume, cli.overwrite) {
+        (Some(_), _) => Existing::Resume,
+        (None, true) => Existing::MoveAside,
+        (None, false) => Existing::Refuse,
     };
-    made.map_err(|source| Error::Out {
-        path: out.clone(),
-        source,
-    })?;
+    let claimed = RunDirectory::claim(&out, existing)?;
+    if let Some(aside) = &claimed.moved_aside {
+        eprintln!(
+            "train: moved the run in {} aside to {}",
+            out.display(),
+            aside.display()
+        );
+    }
+    if let Some(owner) = &claimed.stale_owner {
+        eprintln!(
+            "train: warning: took over the lock of {}, left by process {owner}, which ended without finishing",
+            out.display()
+        );
+    }
     let run = TrainRun {
         task: cli.task,
         preset,
