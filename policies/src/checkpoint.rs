@@ -21,6 +21,7 @@
 //! (`knotfly_agents::network::ActorCritic::from_checkpoint`) and back
 //! (`ActorCritic::named_tensors`).
 
+use crate::checksum::{self, Checksums, Mismatch};
 use crate::network::{ActionDistribution, NetworkConfig};
 use crate::normalization::RunningMeanStd;
 use knotfly_envs::env::{ActionSpace, EnvSpec, EnvSpecFile};
@@ -66,6 +67,11 @@ pub struct CheckpointMeta {
     /// that relocates every decision.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub repair: bool,
+    /// Checksums of `policy.safetensors` and of this file ([`crate::checksum`]), written by every
+    /// save and verified at load (a loaded checkpoint holds `None`). Absent in checkpoints
+    /// written before they were recorded: those load with a warning.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checksums: Option<Checksums>,
 }
 
 /// The controller a residual policy corrects: the command is base + `bound` × action.
@@ -129,6 +135,7 @@ impl CheckpointMeta {
             git_commit: None,
             residual: None,
             repair: false,
+            checksums: None,
         }
     }
 
@@ -212,6 +219,14 @@ pub enum CheckpointError {
         name: String,
         found: String,
     },
+    #[error(
+        "{path}: damaged: its checksum is {computed}, the checkpoint records {recorded} (policy.json, field `checksums`)"
+    )]
+    Checksum {
+        path: PathBuf,
+        recorded: String,
+        computed: String,
+    },
     #[error("{path}: tensor `{name}` element {index} is not finite")]
     NonFinite {
         path: PathBuf,
@@ -243,6 +258,49 @@ pub fn expected_tensors(cfg: &NetworkConfig) -> Vec<(String, Vec<usize>)> {
     out
 }
 
+/// Inputs of the load-time probe ([`probe_actor`]), in units of the clip bound: the normalised
+/// observation at 0 and at either bound, in every component.
+const PROBE_INPUTS: [f32; 3] = [0.0, 1.0, -1.0];
+
+/// Runs the actor (tanh hidden layers, a linear output; f32, as served) on the probe inputs and
+/// names the first output that is not finite: weights that are finite each but overflow
+/// together, which would fail at serving instead.
+fn probe_actor(tensors: &[NamedTensor], meta: &CheckpointMeta) -> Option<String> {
+    let sizes = meta.network.layer_sizes(false);
+    // Normalised observations lie within ±clip; an unclipped normaliser is probed at ±10.
+    let clip = (meta.observation_normalization.clip as f32).min(10.0);
+    let layer = |i: usize, part: &str| {
+        tensors
+            .iter()
+            .find(|t| t.name == format!("actor.{i}.{part}"))
+            .map(|t| t.values.as_slice())
+    };
+    for scale in PROBE_INPUTS {
+        let mut x = vec![scale * clip; sizes[0]];
+        for (i, w) in sizes.windows(2).enumerate() {
+            let (weight, bias) = (layer(i, "weight")?, layer(i, "bias")?);
+            let mut y = bias.to_vec();
+            for (r, xr) in x.iter().enumerate() {
+                for (c, yc) in y.iter_mut().enumerate() {
+                    *yc += xr * weight[r * w[1] + c];
+                }
+            }
+            if i + 2 < sizes.len() {
+                y.iter_mut().for_each(|v| *v = v.tanh());
+            }
+            x = y;
+        }
+        if let Some(k) = x.iter().position(|v| !v.is_finite()) {
+            return Some(format!(
+                "the actor's output {k} is {} on the normalised observation {} in every component: the weights overflow",
+                x[k],
+                scale * clip
+            ));
+        }
+    }
+    None
+}
+
 impl Checkpoint {
     /// The parameter named `name` (`actor.0.weight`, …, `log_std`).
     pub fn tensor(&self, name: &str) -> Option<&NamedTensor> {
@@ -256,15 +314,20 @@ impl Checkpoint {
 
     /// Writes the checkpoint plus `extra` files (e.g. training state) to `dir` atomically.
     pub fn save_with(&self, dir: &Path, extra: &[(&str, &[u8])]) -> Result<(), CheckpointError> {
-        let json = serde_json::to_string_pretty(&self.meta).map_err(|e| CheckpointError::Json {
-            path: dir.join(META_FILE),
-            message: e.to_string(),
-        })?;
         let weights =
             serialize_tensors(&self.tensors).map_err(|message| CheckpointError::Safetensors {
                 path: dir.join(WEIGHTS_FILE),
                 message,
             })?;
+        let meta = CheckpointMeta {
+            checksums: Some(Checksums::unsealed(&weights)),
+            ..self.meta.clone()
+        };
+        let json = serde_json::to_string_pretty(&meta).map_err(|e| CheckpointError::Json {
+            path: dir.join(META_FILE),
+            message: e.to_string(),
+        })?;
+        let json = checksum::seal(&json);
         let mut files = vec![
             (WEIGHTS_FILE, weights.as_slice()),
             (META_FILE, json.as_bytes()),
@@ -296,9 +359,32 @@ impl Checkpoint {
         meta_text: &str,
         weights: &[u8],
     ) -> Result<Self, CheckpointError> {
-        let meta = parse_meta(&dir.join(META_FILE), meta_text)?;
+        let mut meta = parse_meta(&dir.join(META_FILE), meta_text)?;
         let mut values = validate_tensors(&dir.join(WEIGHTS_FILE), weights, &meta.network)?;
-        let tensors = expected_tensors(&meta.network)
+        // What the checks above name is named; what they pass, the checksums still catch.
+        // Verified, the checksums are dropped: they belong to the files, not to the policy
+        // (saving computes them anew).
+        match meta.checksums.take() {
+            None => eprintln!(
+                "warning: {} records no checksums (written before they were), so damage to it would go unseen; save it again",
+                dir.join(META_FILE).display()
+            ),
+            Some(sums) => {
+                checksum::verify(&sums, meta_text, weights).map_err(|m| match m {
+                    Mismatch::Meta { recorded, computed } => CheckpointError::Checksum {
+                        path: dir.join(META_FILE),
+                        recorded,
+                        computed,
+                    },
+                    Mismatch::Weights { recorded, computed } => CheckpointError::Checksum {
+                        path: dir.join(WEIGHTS_FILE),
+                        recorded,
+                        computed,
+                    },
+                })?;
+            }
+        }
+        let tensors: Vec<NamedTensor> = expected_tensors(&meta.network)
             .into_iter()
             .map(|(name, shape)| NamedTensor {
                 values: values.remove(&name).unwrap_or_default(),
@@ -314,13 +400,21 @@ impl Checkpoint {
         Self::load(dir)?.for_task(dir, task)
     }
 
-    /// This checkpoint if it holds a policy for `task` (`dir` names it in the error).
+    /// This checkpoint if it holds a policy for `task` that can act: its actor gives finite
+    /// outputs on the probe inputs ([`probe_actor`]). `dir` names it in the errors.
     pub fn for_task(self, dir: &Path, task: &str) -> Result<Self, CheckpointError> {
         if self.meta.task != task {
             return Err(CheckpointError::WrongTask {
                 path: dir.join(META_FILE),
                 expected: task.into(),
                 found: self.meta.task,
+            });
+        }
+        if let Some(message) = probe_actor(&self.tensors, &self.meta) {
+            return Err(CheckpointError::Invalid {
+                path: dir.join(WEIGHTS_FILE),
+                field: "actor".to_string(),
+                message,
             });
         }
         Ok(self)

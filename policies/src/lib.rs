@@ -21,6 +21,7 @@
 //!   discretisation, DARE and CARE by structure-preserving doubling).
 
 pub mod checkpoint;
+pub mod checksum;
 pub mod fast_mlp;
 pub mod network;
 pub mod normalization;

@@ -107,6 +107,7 @@ fn meta(task: &str) -> CheckpointMeta {
         git_commit: Some("0123456789abcdef".into()),
         residual: None,
         repair: false,
+        checksums: None,
     }
 }
 
@@ -494,7 +495,13 @@ fn wrong_format_version() {
 #[test]
 fn wrong_task() {
     let tmp = TempDir::new("task");
-    let dir = saved(&tmp);
+    // Weights that act (the awkward ones of `checkpoint` overflow the probe).
+    let mut c = checkpoint(1);
+    for t in &mut c.tensors {
+        t.values.iter_mut().for_each(|v| *v = 0.01);
+    }
+    let dir = tmp.path().join("ckpt");
+    c.save(&dir).unwrap();
     assert!(Checkpoint::load_for_task(&dir, "pendulum").is_ok());
     let e = Checkpoint::load_for_task(&dir, "replanner").unwrap_err();
     assert!(
@@ -638,4 +645,69 @@ fn env_and_network_dimensions_must_agree() {
         "{e}"
     );
     names_file(&e, &dir.join(META_FILE));
+}
+
+/// Any single changed byte of a shipped policy's `policy.safetensors` or `policy.json` is
+/// refused at load: 1,000 positions, half in each file, each byte XORed with a value of 1–255.
+#[test]
+fn every_flipped_byte_of_a_shipped_policy_is_refused() {
+    let tmp = TempDir::new("flipped");
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("pretrained/replanner-default");
+    let files = ["policy.json", "policy.safetensors"];
+    let originals: Vec<Vec<u8>> = files
+        .iter()
+        .map(|f| std::fs::read(shipped.join(f)).unwrap())
+        .collect();
+    let dir = tmp.path().join("flipped");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut h = 7u64;
+    for trial in 0..1000 {
+        h = knotfly_envs::seeding::mix(h);
+        let file = trial % 2;
+        let position = (h as usize >> 8) % originals[file].len();
+        let flip = (h as u8).max(1);
+        for (f, bytes) in files.iter().zip(&originals) {
+            std::fs::write(dir.join(f), bytes).unwrap();
+        }
+        let mut damaged = originals[file].clone();
+        damaged[position] ^= flip;
+        std::fs::write(dir.join(files[file]), &damaged).unwrap();
+        assert!(
+            Checkpoint::load(&dir).is_err(),
+            "{} byte {position} ^ {flip:#x} loaded",
+            files[file]
+        );
+    }
+    // The undamaged files load.
+    for (f, bytes) in files.iter().zip(&originals) {
+        std::fs::write(dir.join(f), bytes).unwrap();
+    }
+    assert!(Checkpoint::load(&dir).is_ok());
+}
+
+/// Weights that are each finite but overflow together (±3e38) are refused at load, naming the
+/// actor, instead of failing at serving.
+#[test]
+fn weights_that_overflow_on_the_probe_are_refused_at_load() {
+    let tmp = TempDir::new("overflow");
+    let mut c = checkpoint(3);
+    for t in c
+        .tensors
+        .iter_mut()
+        .filter(|t| t.name.starts_with("actor."))
+    {
+        for (k, v) in t.values.iter_mut().enumerate() {
+            *v = if k % 2 == 0 { 3e38 } else { -3e38 };
+        }
+    }
+    let dir = tmp.path().join("c");
+    c.save(&dir).unwrap();
+    // The file is sound; the policy cannot act.
+    assert!(Checkpoint::load(&dir).is_ok());
+    let e = Checkpoint::load_for_task(&dir, &c.meta.task).unwrap_err();
+    let text = e.to_string();
+    assert!(
+        text.contains("policy.safetensors: field `actor`") && text.contains("the weights overflow"),
+        "{text}"
+    );
 }

@@ -321,6 +321,28 @@ fn damaged_checkpoints_exit_2_naming_the_file() {
             Box::new(|d| edit_json(d, |m| drop(m.insert("colour".into(), "red".into())))),
             "policy.json: invalid JSON: unknown field `colour`",
         ),
+        (
+            // The lowest byte of the last weight: still a finite number, only the checksum sees it.
+            "flipped-weight",
+            Box::new(|d| {
+                let p = d.join("policy.safetensors");
+                let mut b = std::fs::read(&p).unwrap();
+                let at = b.len() - 4;
+                b[at] ^= 0x01;
+                std::fs::write(&p, b).unwrap();
+            }),
+            "policy.safetensors: damaged: its checksum is",
+        ),
+        (
+            // Another valid seed: only the checksum sees it.
+            "edited-json",
+            Box::new(|d| {
+                let p = d.join("policy.json");
+                let text = std::fs::read_to_string(&p).unwrap();
+                std::fs::write(&p, text.replacen("\"seed\": ", "\"seed\": 1", 1)).unwrap();
+            }),
+            "policy.json: damaged: its checksum is",
+        ),
     ];
     for (name, damage, needle) in &cases {
         let d = copy(name);

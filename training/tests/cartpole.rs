@@ -138,7 +138,12 @@ fn bad_checkpoints_exit_with_2() {
             dir.join("policy.safetensors"),
         )
         .unwrap();
-        std::fs::write(dir.join("policy.json"), meta.replace(from, to)).unwrap();
+        // Without its checksums, as a checkpoint written before they were: the checks of what
+        // the edit broke are reached (with them, the edit is refused as damage).
+        let mut edited: serde_json::Value = serde_json::from_str(&meta.replace(from, to)).unwrap();
+        edited.as_object_mut().unwrap().remove("checksums");
+        let edited = serde_json::to_string_pretty(&edited).unwrap();
+        std::fs::write(dir.join("policy.json"), edited).unwrap();
         dir.to_str().unwrap().to_string()
     };
     let zero = damaged("zero-choices", "\"n\": 2", "\"n\": 0");
