@@ -96,6 +96,22 @@ pub struct ConfigError {
     pub message: String,
 }
 
+/// The largest values a configuration may hold, the same from the command line and from a
+/// config file (docs/cli.md, "Bad input"): past them a run is refused, naming the field and its
+/// maximum, before any work. The memory they bound stays within a few GiB: a rollout of
+/// [`MAX_BATCH`] samples of a 100-number observation takes about 0.5 GiB, and
+/// [`MAX_HIDDEN_PARAMETERS`] weights with their gradients and Adam's moments about 0.3 GiB.
+pub const MAX_ENVS: usize = 4096;
+pub const MAX_ROLLOUT_STEPS: usize = 1 << 20;
+/// Samples per update, num_envs × num_steps.
+pub const MAX_BATCH: usize = 1 << 20;
+pub const MAX_TOTAL_STEPS: u64 = 1_000_000_000_000;
+pub const MAX_UPDATE_EPOCHS: usize = 1000;
+pub const MAX_HIDDEN_LAYERS: usize = 16;
+pub const MAX_HIDDEN_WIDTH: usize = 4096;
+/// Σ wᵢ·wᵢ₊₁ over consecutive hidden layers.
+pub const MAX_HIDDEN_PARAMETERS: usize = 1 << 24;
+
 impl PpoConfig {
     /// Samples per update.
     pub fn batch_size(&self) -> usize {
@@ -128,6 +144,44 @@ impl PpoConfig {
         }
         if self.total_steps == 0 {
             return err("total_steps", "must be at least 1".into());
+        }
+        let maxima = [
+            ("num_envs", self.num_envs as u64, MAX_ENVS as u64),
+            ("num_steps", self.num_steps as u64, MAX_ROLLOUT_STEPS as u64),
+            (
+                "update_epochs",
+                self.update_epochs as u64,
+                MAX_UPDATE_EPOCHS as u64,
+            ),
+            ("total_steps", self.total_steps, MAX_TOTAL_STEPS),
+            ("hidden", self.hidden.len() as u64, MAX_HIDDEN_LAYERS as u64),
+        ];
+        for (field, value, max) in maxima {
+            if value > max {
+                return err(field, format!("{value} is above the maximum {max}"));
+            }
+        }
+        if self.num_envs.saturating_mul(self.num_steps) > MAX_BATCH {
+            let message = format!(
+                "num_envs × num_steps = {} is above the maximum batch of {MAX_BATCH} samples",
+                self.num_envs.saturating_mul(self.num_steps)
+            );
+            return err("num_steps", message);
+        }
+        if let Some(&w) = self.hidden.iter().find(|&&w| w > MAX_HIDDEN_WIDTH) {
+            return err(
+                "hidden",
+                format!("a layer of width {w} is above the maximum {MAX_HIDDEN_WIDTH}"),
+            );
+        }
+        let weights: usize = self.hidden.windows(2).map(|w| w[0] * w[1]).sum();
+        if weights > MAX_HIDDEN_PARAMETERS {
+            return err(
+                "hidden",
+                format!(
+                    "{weights} weights between hidden layers are above the maximum {MAX_HIDDEN_PARAMETERS}"
+                ),
+            );
         }
         if self.num_minibatches > self.batch_size() {
             let message = format!(

@@ -59,6 +59,11 @@ pub struct ForestConfig {
     pub run_out: f64,
 }
 
+/// The largest forest side, metres, and the most obstacles a forest may expect (ρ · side²):
+/// past them a configuration is refused, before any forest is drawn.
+pub const MAX_SIDE_M: f64 = 1000.0;
+pub const MAX_EXPECTED_OBSTACLES: f64 = 100_000.0;
+
 /// One scenario: the obstacles and the crossing.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Forest {
@@ -91,18 +96,25 @@ impl ForestConfig {
     /// Checks every field; names the first bad one.
     pub fn validate(&self) -> Result<(), ForestConfigError> {
         let (r_min, r_max) = self.radius_range;
+        let expected = self.density * self.side * self.side;
         let checks = [
             (
                 "side",
                 self.side,
-                self.side.is_finite() && self.side > 0.0,
-                "must be finite and positive",
+                self.side.is_finite() && self.side > 0.0 && self.side <= MAX_SIDE_M,
+                "must be finite, positive and at most 1000 m (MAX_SIDE_M)",
             ),
             (
                 "density",
                 self.density,
                 self.density.is_finite() && self.density >= 0.0,
                 "must be finite and non-negative",
+            ),
+            (
+                "density",
+                self.density,
+                expected <= MAX_EXPECTED_OBSTACLES,
+                "with the side, expects more than 100000 obstacles (MAX_EXPECTED_OBSTACLES)",
             ),
             (
                 "radius_range.0",

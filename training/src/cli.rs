@@ -47,7 +47,7 @@ pub struct SanityArgs {
     #[arg(long)]
     pub checkpoint: PathBuf,
     /// Number of episodes.
-    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=crate::tasks::MAX_EPISODES))]
     pub episodes: u64,
     /// Run seed: episode i starts from the state drawn with seed (seed, i).
     #[arg(long, default_value_t = 1)]
@@ -132,7 +132,7 @@ pub struct ReplannerArgs {
     #[arg(long, value_parser = parse_density)]
     pub density: Option<f64>,
     /// Number of flights (one random forest each).
-    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=crate::tasks::MAX_EPISODES))]
     pub episodes: u64,
     /// Run seed: flight i uses a forest drawn from (seed, i).
     #[arg(long, default_value_t = 1)]
@@ -214,7 +214,7 @@ pub struct TrackerArgs {
     #[arg(long, value_parser = parse_tracker_preset)]
     pub preset: Option<TrackerPreset>,
     /// Number of random trajectories.
-    #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u64).range(1..=crate::tasks::MAX_EPISODES))]
     pub episodes: u64,
     /// Run seed: trajectory i is drawn from (seed, i).
     #[arg(long, default_value_t = 1)]
@@ -246,7 +246,7 @@ pub struct TrackerFloorArgs {
     #[arg(long, value_parser = parse_tracker_preset, default_value = "default")]
     pub preset: TrackerPreset,
     /// Number of trajectories: the first N that `eval tracker --seed S` flies.
-    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=crate::tasks::MAX_EPISODES))]
     pub episodes: u64,
     /// Run seed: trajectory i is drawn from (seed, i).
     #[arg(long, default_value_t = 1)]
@@ -271,7 +271,7 @@ pub struct ReportArgs {
     #[arg(long)]
     pub quick: bool,
     /// Episodes per evaluation (default: 500, or 4 with --quick).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=crate::tasks::MAX_EPISODES))]
     pub episodes: Option<u64>,
     /// Where the results document goes (default: docs/results.md, or
     /// target/results-quick/results.md with --quick).
@@ -329,10 +329,10 @@ pub struct TrainCli {
     #[arg(long, value_parser = parse_preset)]
     pub preset: Option<Preset>,
     /// Environment steps to train for (overrides the config).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=knotfly_agents::config::MAX_TOTAL_STEPS))]
     pub steps: Option<u64>,
     /// Parallel environments (overrides the config).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=4096))]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=knotfly_agents::config::MAX_ENVS as u64))]
     pub envs: Option<u64>,
     /// Run seed (overrides the config).
     #[arg(long)]

@@ -21,6 +21,10 @@ use knotfly_policies::checkpoint::RESIDUAL_BASES;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// Most episodes one evaluation flies, in training (`[evaluation] episodes`) and in every `eval`
+/// command (`--episodes`).
+pub const MAX_EPISODES: u64 = 1_000_000;
+
 /// A trainable task.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Task {
@@ -322,6 +326,23 @@ impl TrainConfig {
         }
         if self.evaluation.episodes == 0 {
             return bad("evaluation.episodes", "must be at least 1".into());
+        }
+        let maxima = [
+            (
+                "evaluation.episodes",
+                self.evaluation.episodes,
+                MAX_EPISODES,
+            ),
+            (
+                "evaluation.every_steps",
+                self.evaluation.every_steps,
+                knotfly_agents::config::MAX_TOTAL_STEPS,
+            ),
+        ];
+        for (field, value, max) in maxima {
+            if value > max {
+                return bad(field, format!("{value} is above the maximum {max}"));
+            }
         }
         let bound = self.env.tracker_residual_bound;
         if !(bound.is_finite() && (0.0..=1.0).contains(&bound)) {
