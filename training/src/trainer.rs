@@ -301,7 +301,16 @@ fn train_in_pool<T: TrainTask, C: Callbacks + ?Sized>(
         log.update(&report, sps);
         stopped |= callbacks.after_update(&report) == Flow::Stop;
         let stopping = stopped || interrupted();
-        if report.global_step >= state.next_eval || ppo.finished() || stopping {
+        let scheduled = report.global_step >= state.next_eval || ppo.finished();
+        if stopping && !scheduled {
+            // Stopped between evaluations: `last` is written with the loop state as it is, and
+            // no evaluation is made, so that a resumed run evaluates on the steps the
+            // uninterrupted run does and ends with the same `best`.
+            let checkpoint = labelled(&ppo);
+            let saved = serde_json::to_value(state).unwrap_or_default();
+            ppo.save(&checkpoints.join("last"), &checkpoint, saved)?;
+        }
+        if scheduled {
             state.next_eval += options.evaluation.every_steps;
             let checkpoint = labelled(&ppo);
             let eval = &options.evaluation;

@@ -115,6 +115,49 @@ fn assert_resume_is_exact(name: &str, make: impl Fn(PathBuf) -> TrainRun + Send 
     });
 }
 
+/// Stopped between two evaluations (at 1024 of 2560 steps, evaluated every 1280) and resumed,
+/// a run evaluates on the same steps as the uninterrupted one: the same `best` and `last`, and
+/// the same rows of `evaluations.csv` but for the timing columns.
+#[test]
+fn a_run_stopped_between_evaluations_keeps_their_schedule() {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    pool.install(|| {
+        let straight = scratch("schedule-straight");
+        train(&small_run(straight.clone()), &mut ()).unwrap();
+        let split = scratch("schedule-split");
+        let summary = train(&small_run(split.clone()), &mut StopAt(1024)).unwrap();
+        assert_eq!(summary.steps, 1024);
+        let mut second = small_run(split.clone());
+        second.resume = Some(split.join("checkpoints/last"));
+        train(&second, &mut ()).unwrap();
+        for dir in ["checkpoints/last", "checkpoints/best"] {
+            let (a, b) = (files(&straight.join(dir)), files(&split.join(dir)));
+            for ((name, x), (_, y)) in a.iter().zip(&b) {
+                if name != "trainer.json" {
+                    assert!(x == y, "{dir}/{name} differs after resume");
+                }
+            }
+        }
+        // steps, seconds, score, training_seconds: the steps and the score.
+        let rows = |dir: &Path| -> Vec<String> {
+            std::fs::read_to_string(dir.join("evaluations.csv"))
+                .unwrap()
+                .lines()
+                .map(|l| {
+                    let f: Vec<&str> = l.split(',').collect();
+                    format!("{},{}", f[0], f[2])
+                })
+                .collect()
+        };
+        assert_eq!(rows(&straight), rows(&split));
+        let _ = std::fs::remove_dir_all(&straight);
+        let _ = std::fs::remove_dir_all(&split);
+    });
+}
+
 #[test]
 fn stop_and_resume_equals_one_run() {
     assert_resume_is_exact("pendulum", small_run, 1280);
