@@ -1,8 +1,24 @@
 //! `eval act`: a checkpoint's deterministic action for one raw observation (for a discrete
 //! policy, the index of its choice).
 
-use crate::cli::ActArgs;
 use knotfly_policies::{Checkpoint, CheckpointError, FastPolicy, PolicyError};
+use std::path::PathBuf;
+
+#[derive(Debug, clap::Args)]
+pub struct ActArgs {
+    /// A checkpoint directory.
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// The raw (unnormalised) observation, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        // `--obs -1,2,3`: "-1,2,3" is no number, so allow_negative_numbers alone refuses it.
+        allow_hyphen_values = true,
+        required = true
+    )]
+    pub obs: Vec<f32>,
+}
 
 /// What can go wrong in `eval act` (all of it bad input: exit code 2).
 #[derive(Debug, thiserror::Error)]

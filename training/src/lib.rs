@@ -21,3 +21,4 @@ pub mod tasks;
 pub mod tracker;
 pub mod train;
 pub mod trainer;
+pub mod values;

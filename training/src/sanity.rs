@@ -5,7 +5,6 @@
 //! episode i reset with seed derive(seed, i): results do not depend on the thread count.
 
 use crate::checks::{DimensionMismatch, check_dims};
-use crate::cli::SanityArgs;
 use crate::output::{OutputError, print_report};
 use knotfly_agents::Policy;
 use knotfly_envs::seeding::derive;
@@ -13,6 +12,24 @@ use knotfly_envs::{CartPole, Env, EnvError, Pendulum, cartpole, pendulum};
 use knotfly_policies::CheckpointError;
 use rayon::prelude::*;
 use serde::Serialize;
+use std::path::PathBuf;
+
+/// `eval pendulum` and `eval cartpole` options.
+#[derive(Debug, clap::Args)]
+pub struct SanityArgs {
+    /// A checkpoint directory written by `train pendulum` (`train cartpole`).
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// Number of episodes.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=crate::values::MAX_EPISODES))]
+    pub episodes: u64,
+    /// Run seed: episode i starts from the state drawn with seed (seed, i).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Write the summary object (docs/cli.md, "JSON summaries") to this file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
 
 /// A sanity task: a Gymnasium environment PPO must solve on its shipped defaults.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

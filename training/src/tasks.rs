@@ -21,9 +21,7 @@ use knotfly_policies::checkpoint::RESIDUAL_BASES;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-/// Most episodes one evaluation flies, in training (`[evaluation] episodes`) and in every `eval`
-/// command (`--episodes`).
-pub const MAX_EPISODES: u64 = 1_000_000;
+pub use crate::values::MAX_EPISODES;
 
 /// A trainable task.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

@@ -117,13 +117,15 @@ pub fn replan_with(
     let candidates = planner.plans(&request);
     let mut first: Option<(Rejection, PlanReplan)> = None;
     for (checked, candidate) in candidates.into_iter().enumerate() {
-        let (rejection, evaluation) = match check_plan_level(cfg, plan, &candidate, u0, known)? {
+        let moved = changed_points(&plan.spline, &candidate.spline)?;
+        let (rejection, evaluation) = match check_changed(cfg, plan, &candidate, u0, known, &moved)?
+        {
             Ok(evaluation) => (None, evaluation),
             Err((rejection, evaluation)) => (Some(rejection), evaluation),
         };
         let replan = PlanReplan {
             inserted_knots: inserted_knots(&plan.spline, &candidate.spline),
-            moved: changed_points(&plan.spline, &candidate.spline)?,
+            moved,
             evaluation,
             candidates_checked: checked + 1,
         };
@@ -164,6 +166,21 @@ pub fn check_plan_level(
     u0: f64,
     known: &[Obstacle],
 ) -> Result<Result<Evaluation, (Rejection, Evaluation)>, SplineError> {
+    let changed = changed_points(&before.spline, &after.spline)?;
+    check_changed(cfg, before, after, u0, known, &changed)
+}
+
+/// [`check_plan_level`] with the control points that changed already found
+/// ([`changed_points`]).
+#[allow(clippy::type_complexity)]
+fn check_changed(
+    cfg: &ReplannerConfig,
+    before: &Trajectory,
+    after: &Trajectory,
+    u0: f64,
+    known: &[Obstacle],
+    changed: &[usize],
+) -> Result<Result<Evaluation, (Rejection, Evaluation)>, SplineError> {
     let limits = cfg.limits();
     let mut scorer = Scorer::new(&limits, &cfg.agility, plan_yaw(after)?);
     let earliest = (u0 + cfg.latency_budget_s / before.duration()).min(1.0);
@@ -173,8 +190,7 @@ pub fn check_plan_level(
     {
         return Ok(Err((Rejection::SafetyRule, scorer.finish())));
     }
-    let changed = changed_points(&before.spline, &after.spline)?;
-    let (cost_from, cost_to) = changed_interval(&after.spline, &changed);
+    let (cost_from, cost_to) = changed_interval(&after.spline, changed);
     let t = after.duration();
     let scale = [1.0, 1.0 / t, 1.0 / (t * t), 1.0 / (t * t * t)];
     let mut curve = SplineEvaluator::new(&after.spline);

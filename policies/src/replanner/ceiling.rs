@@ -11,7 +11,7 @@
 //!    obstacles before that point, and keeps the first plan that clears them; the next stage
 //!    starts from it.
 
-use super::horizon::{HorizonError, HorizonSettings, horizon_end, search_sides};
+use super::horizon::{HorizonError, HorizonSettings, Searched, horizon_end, search_sides};
 use knotfly_envs::bspline::{SplineError, Trajectory};
 use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::conflict::conflicts;
@@ -91,9 +91,11 @@ impl Ceiling {
                 group: &[],
                 ..*request
             };
-            let found = search_sides(&stage, reach, &self.settings, self.settings.solves)?;
-            match found.into_iter().next() {
-                Some(next) if Self::passes(&stage, &next)? => plan = next,
+            match search_sides(&stage, reach, &self.settings, self.settings.solves)? {
+                Some(Searched {
+                    plan: next,
+                    feasible: true,
+                }) => plan = next,
                 _ => return Ok(None),
             }
         }
@@ -112,15 +114,17 @@ impl Default for Ceiling {
 impl Planner for Ceiling {
     fn plans(&mut self, request: &PlanRequest<'_>) -> Vec<Trajectory> {
         let whole = search_sides(request, 1.0, &self.settings, self.settings.solves);
-        let whole = whole.unwrap_or_default();
-        if let Some(plan) = whole.first()
-            && Self::passes(request, plan).unwrap_or(false)
+        let whole = whole.ok().flatten();
+        if let Some(Searched {
+            plan,
+            feasible: true,
+        }) = whole
         {
-            return whole;
+            return vec![plan];
         }
         match self.staged(request) {
             Ok(Some(plan)) => vec![plan],
-            _ => whole,
+            _ => whole.map(|s| s.plan).into_iter().collect(),
         }
     }
 }

@@ -2,13 +2,14 @@
 //! policy or a baseline ([`eval`]), the summary and the per-replan trace ([`report`]), and the
 //! picture of one flight ([`plot`]).
 
+pub mod args;
 pub mod eval;
 pub mod plot;
 pub mod report;
 
 use crate::checks::{DimensionMismatch, check_dims};
-use crate::cli::{ReplannerArgs, ReplannerPolicy};
 use crate::output::{OutputError, plot_error, print_report, write_file};
+use args::{ReplannerArgs, ReplannerPolicy};
 use eval::{EvaluatedFlight, ReplannerAgent, evaluate_replanner};
 use knotfly_envs::SplineError;
 use knotfly_envs::replanner::{ConfigError, EpisodeKind, Preset, ReplannerConfig, ReplannerEnv};

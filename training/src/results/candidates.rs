@@ -7,8 +7,8 @@
 
 use super::tables::markdown;
 use super::{Provenance, ResultsError};
-use crate::cli::ReplannerPolicy;
 use crate::output::write_file;
+use crate::replanner::args::ReplannerPolicy;
 use crate::replanner::report::{Latency, ReplannerSummary};
 use crate::replanner::{Relocation, fly_forests, world};
 use knotfly_envs::replanner::{Objective, Preset};

@@ -7,6 +7,7 @@
 //! the Markdown files of docs/recorded/ (each with its commit and command), included as they
 //! are. `--rerun` re-runs those this command can produce itself and rewrites their files.
 
+pub mod args;
 mod candidates;
 mod planners;
 mod provenance;
@@ -16,12 +17,13 @@ pub mod tables;
 pub use provenance::{Provenance, civil_date};
 pub use rerun::Rerun;
 
-use crate::cli::{ReplannerPolicy, ReportArgs};
 use crate::output::{OutputError, write_file, write_json};
+use crate::replanner::args::ReplannerPolicy;
 use crate::replanner::eval::ReplannerAgent;
 use crate::replanner::{Relocation, ReplannerEvalError, fly_forests};
 use crate::tracker::eval::{TrackerControllerKind, TrackerEvalError};
 use crate::tracker::{compare, controllers, shipped_policy};
+use args::ReportArgs;
 use knotfly_envs::replanner::Outcome;
 use knotfly_envs::replanner::Preset;
 use knotfly_envs::tracker::TrackerPreset;

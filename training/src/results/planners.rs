@@ -8,8 +8,8 @@
 
 use super::tables::{FAILURE_HEADERS, failure_cells, markdown, metres_per_failure};
 use super::{Provenance, ResultsError};
-use crate::cli::ReplannerPolicy;
 use crate::output::write_file;
+use crate::replanner::args::ReplannerPolicy;
 use crate::replanner::eval::EvaluatedFlight;
 use crate::replanner::plot::plot_flights;
 use crate::replanner::report::ReplannerSummary;

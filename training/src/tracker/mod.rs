@@ -2,13 +2,14 @@
 //! trajectories by one or more controllers ([`eval`]), the Table 4.3 summary ([`report`]) and
 //! the picture of one trajectory ([`plot`]).
 
+pub mod args;
 pub mod eval;
 pub mod floor;
 pub mod plot;
 pub mod report;
 
-use crate::cli::TrackerArgs;
 use crate::output::{plot_error, write_file};
+use args::TrackerArgs;
 use eval::{EpisodeResult, Factory, TrackerControllerKind, TrackerEvalError, evaluate_tracker};
 use knotfly_envs::tracker::{TrackerConfig, TrackerPreset};
 use knotfly_policies::FastPolicy;

@@ -2,7 +2,7 @@
 //! optimizer"): [`Horizon`], in the manner of EGO-Planner and Fast-Planner, over the sensed
 //! obstacles; and the machinery it shares with the whole-forest ceiling ([`super::ceiling`]): the
 //! plan refined to short knot spans, the free control points, and a search over the sides of the
-//! conflict groups ([`search_sides`]), each side solved by L-BFGS ([`lbfgs`]) on the penalty
+//! obstacle clusters ([`search_sides`]), each side solved by L-BFGS ([`lbfgs`]) on the penalty
 //! problem of [`problem`] and judged by the exact plan-level check.
 
 pub mod lbfgs;
@@ -121,7 +121,13 @@ impl Horizon {
 impl Planner for Horizon {
     fn plans(&mut self, request: &PlanRequest<'_>) -> Vec<Trajectory> {
         let horizon = horizon_end(request.plan, request.u0, request.cfg.sensor.range);
-        search_sides(request, horizon, &self.settings, self.settings.solves).unwrap_or_default()
+        let searched = search_sides(request, horizon, &self.settings, self.settings.solves);
+        searched
+            .ok()
+            .flatten()
+            .map(|s| s.plan)
+            .into_iter()
+            .collect()
     }
 }
 
@@ -316,13 +322,22 @@ impl Node {
     }
 }
 
-/// Searches the sides of the conflict groups for a feasible plan, best first, for at most
-/// `solves` solves, each L-BFGS from an initial guess that passes every group chosen so far on
-/// its side. The first solve starts from the plan itself; a solve whose plan still enters an
-/// inflated disc branches on the first group it enters: one child passes it on the left, one on
-/// the right. Children are solved in the order of their parent's final cost (the first of
-/// equals first). Returns the feasible plans found, in the order found (the first feasible ends
-/// the search); when none, the solved plan of least cost, so that the replan reports why.
+/// What [`search_sides`] found: the first plan that passed the plan-level check, or, where none
+/// did, the solved plan of least cost (so that the replan reports why).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Searched {
+    pub plan: Trajectory,
+    /// Whether `plan` passed the plan-level check of the request.
+    pub feasible: bool,
+}
+
+/// Searches the sides of the obstacle clusters ([`cluster_of`]) for a feasible plan, for at most
+/// `solves` solves, each L-BFGS from an initial guess that passes every cluster chosen so far on
+/// its side. The first solve starts from the plan itself; a solved plan that still enters an
+/// inflated disc branches on the cluster of the first obstacle it enters, once per branch: one
+/// child passes it on the left, one on the right. The search goes depth first, the child whose
+/// initial guess costs less first; the first plan that passes the plan-level
+/// check ends it. `None` when no control point is free.
 ///
 /// The free points are those of [`free_points`] up to normalised time `horizon` on the request's
 /// plan refined by [`refine`]; every known obstacle near them counts.
@@ -331,16 +346,16 @@ pub fn search_sides(
     horizon: f64,
     settings: &HorizonSettings,
     solves: usize,
-) -> Result<Vec<Trajectory>, SplineError> {
+) -> Result<Option<Searched>, SplineError> {
     let cfg: &ReplannerConfig = request.cfg;
     let limits = cfg.limits();
     let earliest = request.earliest_change();
     let base = refine(request.plan, (earliest, horizon), settings.max_span_m)?;
     let free = free_points(&base.spline, earliest, horizon);
     if free.is_empty() {
-        return Ok(Vec::new());
+        return Ok(None);
     }
-    let problem = SplineProblem::new(
+    let mut problem = SplineProblem::new(
         &base,
         free.clone(),
         request.known.to_vec(),
@@ -359,7 +374,6 @@ pub fn search_sides(
     }];
     let mut pushed = 1;
     let mut best: Option<(f64, Trajectory)> = None;
-    let mut found = Vec::new();
     let mut scratch = vec![0.0; 2 * free.len()];
     for _ in 0..solves {
         let Some(next) = (0..frontier.len()).min_by(|&a, &b| frontier[a].before(&frontier[b]))
@@ -387,8 +401,10 @@ pub fn search_sides(
             feasible = passes(&plan)?;
         }
         if feasible {
-            found.push(plan);
-            break;
+            return Ok(Some(Searched {
+                plan,
+                feasible: true,
+            }));
         }
         // Branch on the cluster of the first obstacle the solved plan still enters (with the
         // inflation).
@@ -406,7 +422,7 @@ pub fn search_sides(
                 let guess = initial_guess(&problem, &base, &free, &child, cfg.v_cruise);
                 frontier.push(Node {
                     depth: child.len(),
-                    guess: problem.clone().value_and_gradient(&guess, &mut scratch),
+                    guess: problem.value_and_gradient(&guess, &mut scratch),
                     order: pushed,
                     bumps: child,
                 });
@@ -417,8 +433,8 @@ pub fn search_sides(
             best = Some((minimum.value, plan));
         }
     }
-    if found.is_empty() {
-        found.extend(best.map(|(_, plan)| plan));
-    }
-    Ok(found)
+    Ok(best.map(|(_, plan)| Searched {
+        plan,
+        feasible: false,
+    }))
 }

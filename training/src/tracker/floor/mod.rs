@@ -19,8 +19,8 @@ pub mod simulator;
 
 use super::eval::{EpisodeResult, TrackerEvalError};
 use super::report::{Column, TrackerSummary, cells, layout};
-use crate::cli::TrackerFloorArgs;
 use crate::output::{OutputError, print_report};
+use crate::tracker::args::TrackerFloorArgs;
 use knotfly_envs::bspline::SplineError;
 use knotfly_envs::env::EnvError;
 use knotfly_envs::tracker::{TrackerConfig, TrackerConfigError, TrackerPreset};

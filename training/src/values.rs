@@ -1,0 +1,32 @@
+//! Command-line values that several commands' arguments share: the parsers of presets,
+//! densities and devices, each refusing a bad value with a message naming it, and the episode
+//! maximum.
+
+use knotfly_envs::replanner::Preset;
+use knotfly_envs::tracker::TrackerPreset;
+
+/// Most episodes one evaluation flies, in training (`[evaluation] episodes`) and in every `eval`
+/// command (`--episodes`).
+pub const MAX_EPISODES: u64 = 1_000_000;
+
+pub fn parse_preset(s: &str) -> Result<Preset, String> {
+    s.parse::<Preset>().map_err(|e| e.to_string())
+}
+
+pub fn parse_device(s: &str) -> Result<knotfly_agents::ComputeDevice, String> {
+    s.parse()
+        .map_err(|e: knotfly_agents::DeviceError| e.to_string())
+}
+
+pub fn parse_tracker_preset(s: &str) -> Result<TrackerPreset, String> {
+    s.parse::<TrackerPreset>().map_err(|e| e.to_string())
+}
+
+pub fn parse_density(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if v.is_finite() && (0.0..=2.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("density {v} must be in [0, 2] obstacles/m²"))
+    }
+}
