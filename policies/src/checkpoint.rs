@@ -67,6 +67,10 @@ pub struct CheckpointMeta {
     /// that relocates every decision.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub repair: bool,
+    /// For a replanner policy, the decision it acts in (`knot` or `horizon`,
+    /// `knotfly_envs::replanner::DecisionKind`). Absent: the knot decision.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub decision: Option<String>,
     /// Checksums of `policy.safetensors` and of this file ([`crate::checksum`]), written by every
     /// save and verified at load (a loaded checkpoint holds `None`). Absent in checkpoints
     /// written before they were recorded: those load with a warning.
@@ -135,6 +139,7 @@ impl CheckpointMeta {
             git_commit: None,
             residual: None,
             repair: false,
+            decision: None,
             checksums: None,
         }
     }

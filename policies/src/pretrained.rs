@@ -35,6 +35,9 @@ macro_rules! shipped {
 pub const REPLANNER_DEFAULT: Shipped = shipped!("replanner-default", "replanner");
 /// The replanner for the `thesis` preset.
 pub const REPLANNER_THESIS: Shipped = shipped!("replanner-thesis", "replanner");
+/// The horizon-decision replanner for the `default` preset (docs/replanner.md, "The horizon
+/// decision"); `thesis` keeps the knot decision.
+pub const REPLANNER_HORIZON: Shipped = shipped!("replanner-horizon", "replanner");
 /// The tracker for the `default` preset.
 pub const TRACKER_DEFAULT: Shipped = shipped!("tracker-default", "tracker");
 /// The tracker for the `thesis` preset.
@@ -45,6 +48,14 @@ pub fn replanner(preset: Preset) -> Shipped {
     match preset {
         Preset::Default => REPLANNER_DEFAULT,
         Preset::Thesis => REPLANNER_THESIS,
+    }
+}
+
+/// The shipped horizon-decision replanner for a preset, where it has one (`default`).
+pub fn replanner_horizon(preset: Preset) -> Option<Shipped> {
+    match preset {
+        Preset::Default => Some(REPLANNER_HORIZON),
+        Preset::Thesis => None,
     }
 }
 

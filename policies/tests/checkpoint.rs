@@ -107,6 +107,7 @@ fn meta(task: &str) -> CheckpointMeta {
         git_commit: Some("0123456789abcdef".into()),
         residual: None,
         repair: false,
+        decision: None,
         checksums: None,
     }
 }

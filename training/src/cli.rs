@@ -5,7 +5,7 @@ use crate::replanner::args::ReplannerArgs;
 use crate::results::args::ReportArgs;
 use crate::sanity::SanityArgs;
 use crate::tracker::args::{TrackerArgs, TrackerFloorArgs};
-use crate::values::{parse_device, parse_preset};
+use crate::values::{parse_decision, parse_device, parse_preset};
 use clap::{Parser, Subcommand};
 use knotfly_envs::replanner::Preset;
 use std::path::PathBuf;
@@ -57,6 +57,10 @@ pub struct TrainCli {
     /// resumed checkpoint's).
     #[arg(long, value_parser = parse_preset)]
     pub preset: Option<Preset>,
+    /// The replanner's decision, `knot` or `horizon` (default: the preset's, or the resumed
+    /// checkpoint's; docs/replanner.md, "The horizon decision").
+    #[arg(long, value_parser = parse_decision)]
+    pub decision: Option<knotfly_envs::replanner::DecisionKind>,
     /// Environment steps to train for (overrides the config).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=knotfly_agents::config::MAX_TOTAL_STEPS))]
     pub steps: Option<u64>,

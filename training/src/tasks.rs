@@ -16,7 +16,7 @@
 use clap::ValueEnum;
 use knotfly_agents::PpoConfig;
 use knotfly_envs::forest::ForestConfig;
-use knotfly_envs::replanner::{EpisodeKind, Preset};
+use knotfly_envs::replanner::{DecisionKind, EpisodeKind, Preset};
 use knotfly_policies::checkpoint::RESIDUAL_BASES;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -235,6 +235,10 @@ pub struct EnvOptions {
     /// Replanner: the forest crossing's lengths for training, each replacing the preset's
     /// (`[env.replanner_forest]`; docs/replanner.md, "World"). `eval` flies the preset's world.
     pub replanner_forest: ForestOverrides,
+    /// Replanner: the decision trained (`knot` or `horizon`; docs/replanner.md, "The horizon
+    /// decision"), replacing the preset's; `--decision` sets it too.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replanner_decision: Option<DecisionKind>,
 }
 
 /// Forest-crossing lengths that replace the preset's (metres); a field left out keeps it.
@@ -280,6 +284,7 @@ impl Default for EnvOptions {
             tracker_residual_bound: 0.0,
             tracker_residual_base: knotfly_policies::checkpoint::ATTITUDE_LQR_BASE.into(),
             replanner_forest: ForestOverrides::default(),
+            replanner_decision: None,
         }
     }
 }

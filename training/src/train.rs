@@ -10,13 +10,16 @@ use crate::tracker::report::TrackerSummary;
 pub use crate::trainer::{Callbacks, TrainError, TrainSummary};
 use crate::trainer::{RunOptions, TrainTask, train_task};
 use knotfly_agents::{ComputeDevice, Policy, PpoError};
-use knotfly_envs::replanner::{EpisodeKind, Outcome, Preset, ReplannerConfig, ReplannerEnv};
+use knotfly_envs::replanner::horizon::HorizonEnv;
+use knotfly_envs::replanner::{
+    DecisionKind, EpisodeKind, Outcome, Preset, ReplannerConfig, ReplannerEnv,
+};
 use knotfly_envs::tracker::{TrackerConfig, TrackerEnv, TrackerPreset};
 use knotfly_envs::{CartPole, Env, Pendulum};
 use knotfly_policies::tracker::residual::base_controller;
 use knotfly_policies::tracker::{ResidualTrackerEnv, TrainedTracker};
 use knotfly_policies::{
-    Checkpoint, FastPolicy, PolicyRole, PolicySearch, ResidualBase, SearchSettings,
+    Checkpoint, FastPolicy, HorizonPolicy, PolicyRole, PolicySearch, ResidualBase, SearchSettings,
 };
 use knotfly_policies::{ControllerError, TrackerController};
 use std::path::{Path, PathBuf};
@@ -58,6 +61,9 @@ impl TrainRun {
 fn replanner_world(preset: Preset, env: &EnvOptions) -> Result<ReplannerConfig, TrainError> {
     let mut cfg = preset.config();
     env.replanner_forest.apply(&mut cfg.forest);
+    if let Some(decision) = env.replanner_decision {
+        cfg.decision = decision;
+    }
     cfg.validate()?;
     Ok(cfg)
 }
@@ -87,11 +93,16 @@ pub fn train<C: Callbacks + Send + ?Sized>(
             train_task(&task, &options, callbacks)
         }
         Task::Replanner => {
-            let task = ReplannerTraining {
-                world: replanner_world(run.preset, &run.config.env)?,
-                episodes: run.config.env.replanner_episodes,
-            };
-            train_task(&task, &options, callbacks)
+            let world = replanner_world(run.preset, &run.config.env)?;
+            let episodes = run.config.env.replanner_episodes;
+            match world.decision {
+                DecisionKind::Knot => {
+                    train_task(&ReplannerTraining { world, episodes }, &options, callbacks)
+                }
+                DecisionKind::Horizon => {
+                    train_task(&HorizonTraining { world, episodes }, &options, callbacks)
+                }
+            }
         }
         Task::Tracker => {
             let world = tracker_preset(run.preset).config();
@@ -217,6 +228,66 @@ impl TrainTask for ReplannerTraining {
             EpisodeKind::Repair => PolicyRole::Repair,
             _ => PolicyRole::Direct,
         }
+    }
+}
+
+/// `train replanner --decision horizon`: the horizon decision, scored as the knot decision is.
+struct HorizonTraining {
+    world: ReplannerConfig,
+    episodes: EpisodeKind,
+}
+
+impl TrainTask for HorizonTraining {
+    type Env = HorizonEnv;
+
+    fn name(&self) -> &str {
+        Task::Replanner.name()
+    }
+
+    fn preset(&self) -> Option<&str> {
+        Some(self.world.preset.name())
+    }
+
+    fn make_env(&self) -> Result<HorizonEnv, TrainError> {
+        Ok(HorizonEnv::new(self.world.clone(), self.episodes, 0))
+    }
+
+    fn score(&self, checkpoint: &Checkpoint, episodes: u64, seed: u64) -> Result<f64, TrainError> {
+        let mut meta = checkpoint.meta.clone().with_role(self.role());
+        meta.decision = self.decision().map(str::to_string);
+        let labelled = Checkpoint {
+            meta,
+            ..checkpoint.clone()
+        };
+        let planner = HorizonPolicy::new(FastPolicy::new(&labelled))
+            .map_err(|e| TrainError::Evaluation(e.to_string()))?;
+        let flights = evaluate_replanner(
+            &self.world,
+            ReplannerAgent::Learned(&planner),
+            episodes,
+            seed,
+        )
+        .map_err(|e| TrainError::Evaluation(e.to_string()))?;
+        let successes = flights
+            .iter()
+            .filter(|f| f.report.outcome == Outcome::Success)
+            .count();
+        Ok(successes as f64 / flights.len().max(1) as f64)
+    }
+
+    fn score_name(&self) -> &str {
+        "success_rate"
+    }
+
+    fn role(&self) -> PolicyRole {
+        match self.episodes {
+            EpisodeKind::Repair => PolicyRole::Repair,
+            _ => PolicyRole::Direct,
+        }
+    }
+
+    fn decision(&self) -> Option<&str> {
+        Some(DecisionKind::Horizon.name())
     }
 }
 

@@ -58,6 +58,12 @@ pub trait TrainTask {
     fn role(&self) -> PolicyRole {
         PolicyRole::Direct
     }
+
+    /// The replanner decision the policy acts in, written into every checkpoint (`None`: the
+    /// task has no decisions, or the knot decision).
+    fn decision(&self) -> Option<&str> {
+        None
+    }
 }
 
 /// How and where a run trains: everything but the task.
@@ -261,10 +267,9 @@ fn train_in_pool<T: TrainTask, C: Callbacks + ?Sized>(
     };
     let labelled = |ppo: &Ppo<T::Env>| {
         let checkpoint = ppo.checkpoint(name, preset);
-        Checkpoint {
-            meta: checkpoint.meta.with_role(role.clone()),
-            ..checkpoint
-        }
+        let mut meta = checkpoint.meta.with_role(role.clone());
+        meta.decision = task.decision().map(str::to_string);
+        Checkpoint { meta, ..checkpoint }
     };
     let cfg = ppo.config().clone();
     let checkpoints = options.out.join("checkpoints");

@@ -13,6 +13,18 @@ pub fn parse_preset(s: &str) -> Result<Preset, String> {
     s.parse::<Preset>().map_err(|e| e.to_string())
 }
 
+/// A replanner decision by name (`knot` or `horizon`).
+pub fn parse_decision(s: &str) -> Result<knotfly_envs::replanner::DecisionKind, String> {
+    use knotfly_envs::replanner::DecisionKind;
+    DecisionKind::from_name(s).ok_or_else(|| {
+        let names: Vec<&str> = DecisionKind::ALL.iter().map(|d| d.name()).collect();
+        format!(
+            "unknown decision `{s}`: expected one of {}",
+            names.join(", ")
+        )
+    })
+}
+
 pub fn parse_device(s: &str) -> Result<knotfly_agents::ComputeDevice, String> {
     s.parse()
         .map_err(|e: knotfly_agents::DeviceError| e.to_string())

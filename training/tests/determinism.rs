@@ -153,6 +153,23 @@ episodes = 4
 }
 
 #[test]
+fn horizon_decision_is_bit_identical_with_1_and_2_threads() {
+    let config = "\
+[ppo]
+num_envs = 8
+num_steps = 16
+num_minibatches = 2
+update_epochs = 2
+[evaluation]
+every_steps = 256
+episodes = 4
+[env]
+replanner_decision = \"horizon\"
+";
+    check("replanner", config, 1024);
+}
+
+#[test]
 fn tracker_is_bit_identical_with_1_and_2_threads() {
     let config = "\
 [ppo]

@@ -142,22 +142,28 @@ impl ReplannerEnv {
             }
         }
         loop {
-            let mut forest = self.cfg.sample_forest(&mut self.rng);
-            forest.obstacles.clear();
-            let dir = (forest.goal - forest.start).normalize();
-            // Inside the square, 1–5 m past the entry: first sensed at the sensor's range.
-            let ahead = 1.0 + 4.0 * self.rng.random::<f64>();
-            let radius = self.cfg.forest.radius_range.0
-                + (self.cfg.forest.radius_range.1 - self.cfg.forest.radius_range.0)
-                    * self.rng.random::<f64>();
-            let offset = (self.rng.random::<f64>() - 0.5) * 2.0 * (radius + self.cfg.clearance());
-            let c = forest.entry + dir * ahead + crate::Point::new(-dir.y, dir.x) * offset;
-            forest.obstacles.push(Obstacle { center: c, radius });
+            let forest = lone_obstacle_forest(&self.cfg, &mut self.rng);
             if let Some(d) = first_decision(&self.cfg, &forest) {
                 return d;
             }
         }
     }
+}
+
+/// A forest of the configuration with one obstacle on the straight plan, inside the square 1–5 m
+/// past the entry (so first sensed at the sensor's range): a decision for worlds whose forests
+/// give none (density 0).
+pub(crate) fn lone_obstacle_forest(cfg: &ReplannerConfig, rng: &mut StdRng) -> Forest {
+    let mut forest = cfg.sample_forest(rng);
+    forest.obstacles.clear();
+    let dir = (forest.goal - forest.start).normalize();
+    let ahead = 1.0 + 4.0 * rng.random::<f64>();
+    let radius = cfg.forest.radius_range.0
+        + (cfg.forest.radius_range.1 - cfg.forest.radius_range.0) * rng.random::<f64>();
+    let offset = (rng.random::<f64>() - 0.5) * 2.0 * (radius + cfg.clearance());
+    let c = forest.entry + dir * ahead + crate::Point::new(-dir.y, dir.x) * offset;
+    forest.obstacles.push(Obstacle { center: c, radius });
+    forest
 }
 
 /// The first decision a flight through `forest` meets, if it can be set up, with the flight

@@ -10,6 +10,7 @@ pub mod constraints;
 pub mod decision;
 pub mod env;
 pub mod flight;
+pub mod horizon;
 pub mod observation;
 pub mod planner;
 pub mod presets;
@@ -24,7 +25,7 @@ pub use env::{EpisodeKind, ReplannerEnv};
 pub use flight::{FailureReason, FlightReport, Knowledge, Outcome, ReplanRecord, fly, fly_planner};
 pub use planner::{PlanOutcome, PlanReplan, PlanRequest, Planner, replan_with};
 pub use presets::{
-    ActionOrigin, AgilityWeights, ConfigError, Preset, ReplannerConfig, UnknownPreset,
+    ActionOrigin, AgilityWeights, ConfigError, DecisionKind, Preset, ReplannerConfig, UnknownPreset,
 };
 pub use relocator::{Candidates, Objective, Relocator};
 pub use replan::{MAX_PLAN_DURATION_S, Rejection, Relocation, ReplanError, ReplanOutcome, replan};

@@ -92,10 +92,42 @@ pub enum ActionOrigin {
     SmoothPush,
 }
 
+/// What one replanning decision may change (docs/replanner.md, "The horizon decision").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DecisionKind {
+    /// One inserted knot and `relocated_points` adjacent control points (Alg. 4, §3.3.2).
+    #[default]
+    Knot,
+    /// A knot per conflict group and every control point of the sensed horizon that (3.33) lets
+    /// move ([`super::horizon::HorizonDecision`]; SPEC §13).
+    Horizon,
+}
+
+impl DecisionKind {
+    pub const ALL: [DecisionKind; 2] = [DecisionKind::Knot, DecisionKind::Horizon];
+
+    /// The name configs, flags and checkpoints use.
+    pub fn name(self) -> &'static str {
+        match self {
+            DecisionKind::Knot => "knot",
+            DecisionKind::Horizon => "horizon",
+        }
+    }
+
+    /// The decision of that name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|d| d.name() == name)
+    }
+}
+
 /// Everything that defines a replanning problem (docs/replanner.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReplannerConfig {
     pub preset: Preset,
+    /// What a replan's decision may change (the knot decision where a config does not say).
+    #[serde(default)]
+    pub decision: DecisionKind,
     /// Spline degree p (6: C⁴ and jerk continuity, §3.3.1).
     pub degree: usize,
     /// Knot spans per metre of the initial straight plan: a flight of L metres starts as a
@@ -147,6 +179,7 @@ impl ReplannerConfig {
     pub fn thesis() -> Self {
         Self {
             preset: Preset::Thesis,
+            decision: DecisionKind::Knot,
             degree: 6,
             control_points_per_metre: 0.5,
             relocated_points: 1,
@@ -236,12 +269,19 @@ impl ReplannerConfig {
 
     /// Observation length: see [`super::observation`].
     pub fn observation_dim(&self) -> usize {
-        super::observation::dimension(self)
+        match self.decision {
+            DecisionKind::Knot => super::observation::dimension(self),
+            DecisionKind::Horizon => super::horizon::decision::observation_dim(),
+        }
     }
 
-    /// Action length: a 2-D displacement per relocated control point.
+    /// Action length: for the knot decision a 2-D displacement per relocated control point; for
+    /// the horizon decision one lateral offset per station.
     pub fn action_dim(&self) -> usize {
-        2 * self.relocated_points
+        match self.decision {
+            DecisionKind::Knot => 2 * self.relocated_points,
+            DecisionKind::Horizon => super::horizon::decision::STATIONS,
+        }
     }
 
     /// Checks the numbers a user may have edited; names the first bad field.

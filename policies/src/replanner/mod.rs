@@ -33,11 +33,13 @@
 pub mod baselines;
 pub mod ceiling;
 pub mod horizon;
+pub mod learned_horizon;
 pub mod search;
 
 pub use baselines::{Heuristic, Oracle, OracleConfig, OracleObjective, SmoothHeuristic};
 pub use ceiling::Ceiling;
 pub use horizon::{Horizon, HorizonError, HorizonSettings};
+pub use learned_horizon::{HorizonPolicy, HorizonPolicyError, checkpoint_decision};
 pub use search::{DEFAULT_CANDIDATES, MAX_CANDIDATES, PolicySearch, SearchError, SearchSettings};
 
 use crate::checkpoint::CheckpointError;

@@ -23,6 +23,8 @@ enum Error {
     Signal(#[from] ctrlc::Error),
     #[error("{0}")]
     RunDir(#[from] RunDirError),
+    #[error("--decision is the replanner's; `{0}` has no decisions")]
+    DecisionWithoutReplanner(&'static str),
 }
 
 impl Error {
@@ -31,6 +33,7 @@ impl Error {
             Error::ConfigFile(_)
             | Error::Config(_)
             | Error::RunDir(_)
+            | Error::DecisionWithoutReplanner(_)
             | Error::Train(TrainError::NothingToTrain { .. }) => 2,
             Error::Train(TrainError::Ppo(knotfly_agents::PpoError::Config(_))) => 2,
             Error::Train(
@@ -94,6 +97,12 @@ fn run(cli: TrainCli) -> Result<bool, Error> {
     if let Some(seed) = cli.seed {
         config.ppo.seed = seed;
     }
+    if let Some(decision) = cli.decision {
+        if cli.task != Task::Replanner {
+            return Err(Error::DecisionWithoutReplanner(cli.task.name()));
+        }
+        config.env.replanner_decision = Some(decision);
+    }
     config.ppo.validate()?;
     config.validate().map_err(TrainError::from)?;
     if let Some(dir) = &cli.resume {
@@ -101,6 +110,15 @@ fn run(cli: TrainCli) -> Result<bool, Error> {
         let saved = knotfly_agents::resume::TrainerState::load(dir)
             .map_err(|e| TrainError::Ppo(knotfly_agents::PpoError::Resume(e)))?;
         config.ppo = saved.config;
+        // The decision is the checkpoint's.
+        if cli.task == Task::Replanner {
+            let checkpoint = knotfly_policies::Checkpoint::load(dir)
+                .map_err(|e| TrainError::Ppo(knotfly_agents::PpoError::Checkpoint(e)))?;
+            config.env.replanner_decision = match checkpoint.meta.decision.as_deref() {
+                Some(name) => knotfly_envs::replanner::DecisionKind::from_name(name),
+                None => Some(knotfly_envs::replanner::DecisionKind::Knot),
+            };
+        }
         if let Some(steps) = cli.steps {
             config.ppo.total_steps = steps;
         }

@@ -1,9 +1,9 @@
 //! `eval replanner`'s arguments (docs/cli.md): the baselines and planners `--policy` names, and
 //! the options of the flights, the policy-guided search and the planners.
 
-use crate::values::{parse_density, parse_preset};
+use crate::values::{parse_decision, parse_density, parse_preset};
 use clap::ValueEnum;
-use knotfly_envs::replanner::Preset;
+use knotfly_envs::replanner::{DecisionKind, Preset};
 use knotfly_policies::replanner::{Ceiling, Horizon};
 use std::path::PathBuf;
 
@@ -62,6 +62,11 @@ pub struct ReplannerArgs {
     /// World preset (default: the checkpoint's, else `default`; also picks the shipped policy).
     #[arg(long, value_parser = parse_preset)]
     pub preset: Option<Preset>,
+    /// The decision the policy flies, `knot` or `horizon` (default: the checkpoint's; with no
+    /// checkpoint, the shipped policy of that decision; docs/replanner.md, "The horizon
+    /// decision"). A checkpoint trained for the other decision is refused.
+    #[arg(long, value_parser = parse_decision)]
+    pub decision: Option<DecisionKind>,
     /// Obstacle density ρ, obstacles/m² (default: the preset's, 0.1).
     #[arg(long, value_parser = parse_density)]
     pub density: Option<f64>,

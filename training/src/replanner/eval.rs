@@ -7,7 +7,7 @@ use knotfly_envs::bspline::SplineError;
 use knotfly_envs::forest::Forest;
 use knotfly_envs::replanner::{FlightReport, Knowledge, ReplannerConfig, fly, fly_planner};
 use knotfly_envs::seeding::derive;
-use knotfly_policies::replanner::{Ceiling, Horizon, PolicySearch};
+use knotfly_policies::replanner::{Ceiling, Horizon, HorizonPolicy, PolicySearch};
 use knotfly_policies::{Heuristic, Oracle, OracleConfig, OracleObjective, SmoothHeuristic};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -28,6 +28,8 @@ pub enum ReplannerAgent<'a> {
     /// candidates its search settings say (K = 1: the policy alone). Each flight's samples are
     /// seeded from (run seed, episode); the settings' own seed is not used.
     Trained(&'a PolicySearch),
+    /// A trained horizon-decision policy.
+    Learned(&'a HorizonPolicy),
     /// The horizon optimizer.
     Horizon(Horizon),
     /// The whole-forest ceiling: it knows every obstacle.
@@ -42,7 +44,7 @@ impl ReplannerAgent<'_> {
             ReplannerAgent::SmoothHeuristic => "smooth-heuristic",
             ReplannerAgent::Oracle => "oracle",
             ReplannerAgent::MarginOracle => "margin-oracle",
-            ReplannerAgent::Trained(..) => "checkpoint",
+            ReplannerAgent::Trained(..) | ReplannerAgent::Learned(..) => "checkpoint",
             ReplannerAgent::Horizon(..) => "horizon",
             ReplannerAgent::Ceiling(..) => "ceiling",
         }
@@ -92,6 +94,9 @@ pub fn evaluate_replanner(
                 ReplannerAgent::Oracle => fly(cfg, &forest, &mut oracle(OracleObjective::Reward)),
                 ReplannerAgent::MarginOracle => {
                     fly(cfg, &forest, &mut oracle(OracleObjective::Margin))
+                }
+                ReplannerAgent::Learned(planner) => {
+                    fly_planner(cfg, &forest, &mut planner.clone(), Knowledge::Sensed)
                 }
                 ReplannerAgent::Horizon(mut horizon) => {
                     fly_planner(cfg, &forest, &mut horizon, Knowledge::Sensed)

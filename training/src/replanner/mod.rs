@@ -12,10 +12,12 @@ use crate::output::{OutputError, plot_error, print_report, write_file};
 use args::{ReplannerArgs, ReplannerPolicy};
 use eval::{EvaluatedFlight, ReplannerAgent, evaluate_replanner};
 use knotfly_envs::SplineError;
-use knotfly_envs::replanner::{ConfigError, EpisodeKind, Preset, ReplannerConfig, ReplannerEnv};
+use knotfly_envs::replanner::{
+    ConfigError, DecisionKind, EpisodeKind, Preset, ReplannerConfig, ReplannerEnv,
+};
 use knotfly_policies::replanner::{
-    Ceiling, Horizon, HorizonError, HorizonSettings, PolicySearch, SearchError, SearchSettings,
-    ceiling,
+    Ceiling, Horizon, HorizonError, HorizonPolicy, HorizonPolicyError, HorizonSettings,
+    PolicySearch, SearchError, SearchSettings, ceiling, checkpoint_decision,
 };
 use knotfly_policies::{CheckpointError, FastPolicy, pretrained};
 use report::{ReplannerSummary, trace_lines};
@@ -43,6 +45,25 @@ pub enum ReplannerEvalError {
     PlanOptionsNeedPlanner,
     #[error("planner settings: {0}")]
     Planner(#[from] HorizonError),
+    #[error(
+        "the checkpoint acts in the {trained} decision, not the {asked} decision asked by --decision"
+    )]
+    DecisionMismatch {
+        trained: &'static str,
+        asked: &'static str,
+    },
+    #[error("the checkpoint names an unknown decision `{0}` (policy.json, field `decision`)")]
+    UnknownDecision(String),
+    #[error("{0}")]
+    HorizonPolicy(#[from] HorizonPolicyError),
+    #[error("no horizon-decision policy is shipped for preset `{0}` (it keeps the knot decision)")]
+    NoShippedHorizon(&'static str),
+    #[error("--decision applies to trained policies, not to --policy {0}")]
+    DecisionNeedsPolicy(&'static str),
+    #[error(
+        "the horizon decision's policy flies alone: --candidate… options (other than --candidates 1) apply to the knot decision"
+    )]
+    SearchNeedsKnotDecision,
     #[error("the checkpoint was trained on preset `{trained}`, not `{asked}`")]
     PresetMismatch {
         trained: &'static str,
@@ -67,6 +88,8 @@ pub enum Relocation {
     Plans(ReplannerAgent<'static>),
     /// A trained policy with its candidate search, and the name reports give it.
     Trained(Box<PolicySearch>, String),
+    /// A trained horizon-decision policy, and the name reports give it.
+    Learned(Box<HorizonPolicy>, String),
 }
 
 impl Relocation {
@@ -86,6 +109,15 @@ impl Relocation {
         let shipped = pretrained::replanner(preset);
         let name = format!("default ({})", shipped.name);
         Self::trained(FastPolicy::new(&shipped.checkpoint()?), settings, &name)
+    }
+
+    /// The shipped horizon-decision policy of `preset` (policies/pretrained/).
+    pub fn shipped_horizon(preset: Preset) -> Result<Self, ReplannerEvalError> {
+        let shipped = pretrained::replanner_horizon(preset)
+            .ok_or(ReplannerEvalError::NoShippedHorizon(preset.name()))?;
+        let name = format!("horizon decision ({})", shipped.name);
+        let planner = HorizonPolicy::new(FastPolicy::new(&shipped.checkpoint()?))?;
+        Ok(Self::Learned(Box::new(planner), name))
     }
 }
 
@@ -109,6 +141,7 @@ pub fn fly_forests(
     let (agent, name) = match relocation {
         Relocation::Baseline(baseline) => (baseline.agent(), baseline.name().to_string()),
         Relocation::Plans(agent) => (*agent, agent.name().to_string()),
+        Relocation::Learned(planner, name) => (ReplannerAgent::Learned(planner), name.clone()),
         Relocation::Trained(search, name) => {
             let policy = search.policy();
             let episodes = if policy.meta().repair {
@@ -175,7 +208,25 @@ pub fn run(args: ReplannerArgs) -> Result<(), ReplannerEvalError> {
         (None, Some(trained)) => trained,
         (None, None) => Preset::Default,
     };
-    let cfg = world(preset, args.density)?;
+    let mut cfg = world(preset, args.density)?;
+    let trained_decision = match &checkpoint {
+        Some(p) => {
+            Some(checkpoint_decision(p.meta()).map_err(ReplannerEvalError::UnknownDecision)?)
+        }
+        None => None,
+    };
+    if let (Some(asked), Some(trained)) = (args.decision, trained_decision)
+        && asked != trained
+    {
+        return Err(ReplannerEvalError::DecisionMismatch {
+            trained: trained.name(),
+            asked: asked.name(),
+        });
+    }
+    if let (Some(_), Some(baseline)) = (args.decision, args.policy) {
+        return Err(ReplannerEvalError::DecisionNeedsPolicy(baseline.name()));
+    }
+    cfg.decision = trained_decision.or(args.decision).unwrap_or(cfg.decision);
     let asked_search = args.candidates.is_some()
         || args.candidate_ranking.is_some()
         || args.candidate_spread.is_some()
@@ -208,7 +259,14 @@ pub fn run(args: ReplannerArgs) -> Result<(), ReplannerEvalError> {
     if (args.plan_iterations.is_some() || args.plan_solves.is_some()) && !planner_asked {
         return Err(ReplannerEvalError::PlanOptionsNeedPlanner);
     }
+    let horizon = cfg.decision == DecisionKind::Horizon;
+    if horizon && asked_search && (settings.candidates != 1 || args.candidates.is_none()) {
+        return Err(ReplannerEvalError::SearchNeedsKnotDecision);
+    }
     let relocation = match (checkpoint, args.policy) {
+        (Some(policy), _) if horizon => {
+            Relocation::Learned(Box::new(HorizonPolicy::new(policy)?), "checkpoint".into())
+        }
         (Some(policy), _) => Relocation::trained(policy, settings, "checkpoint")?,
         (None, Some(baseline)) if asked_search => {
             return Err(ReplannerEvalError::SearchNeedsPolicy(baseline.name()));
@@ -218,6 +276,7 @@ pub fn run(args: ReplannerArgs) -> Result<(), ReplannerEvalError> {
         }
         (None, Some(baseline)) => Relocation::Baseline(baseline),
         // Neither --checkpoint nor --policy: the shipped default policy of the preset.
+        (None, None) if horizon => Relocation::shipped_horizon(preset)?,
         (None, None) => Relocation::shipped(preset, settings)?,
     };
     let started = std::time::Instant::now();

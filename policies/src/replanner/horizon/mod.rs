@@ -8,10 +8,11 @@
 pub mod lbfgs;
 pub mod problem;
 
-use knotfly_envs::bspline::{BSpline, Point, SplineError, SplineEvaluator, Trajectory};
-use knotfly_envs::forest::Obstacle;
+use knotfly_envs::bspline::{Point, SplineError, Trajectory};
 use knotfly_envs::replanner::conflict::conflicts;
-use knotfly_envs::replanner::decision::closest_parameter;
+pub use knotfly_envs::replanner::horizon::{
+    Bump, add_bumps, bumps_around, cluster_of, free_points, horizon_end, refine,
+};
 use knotfly_envs::replanner::planner::check_plan_level;
 use knotfly_envs::replanner::{PlanRequest, Planner, ReplannerConfig};
 use lbfgs::Objective;
@@ -131,123 +132,10 @@ impl Planner for Horizon {
     }
 }
 
-/// The normalised time at which the plan has flown `range` metres past u0 (1 when it ends
-/// sooner), from a polyline of 200 steps to the plan's end.
-pub fn horizon_end(plan: &Trajectory, u0: f64, range: f64) -> f64 {
-    let mut curve = SplineEvaluator::new(&plan.spline);
-    let steps = 200;
-    let h = (1.0 - u0) / steps as f64;
-    let Ok(mut previous) = curve.point(u0) else {
-        return 1.0;
-    };
-    let mut flown = 0.0;
-    for s in 1..=steps {
-        let u = (u0 + h * s as f64).min(1.0);
-        let Ok(point) = curve.point(u) else {
-            return 1.0;
-        };
-        flown += (point - previous).norm();
-        if flown >= range {
-            return u;
-        }
-        previous = point;
-    }
-    1.0
-}
-
-/// `plan` with every knot span that overlaps [from, to] and is longer than `max_span_m` halved,
-/// repeatedly: the same curve, with more control points there.
-pub fn refine(
-    plan: &Trajectory,
-    (from, to): (f64, f64),
-    max_span_m: f64,
-) -> Result<Trajectory, SplineError> {
-    let mut spline = plan.spline.clone();
-    loop {
-        let long = spline.spans().find(|&(_, a, b)| {
-            b > from
-                && a < to
-                && matches!((spline.point(a), spline.point(b)), (Ok(pa), Ok(pb)) if (pb - pa).norm() > max_span_m)
-        });
-        let Some((_, a, b)) = long else { break };
-        spline = spline.insert_knot(0.5 * (a + b))?;
-    }
-    Trajectory::new(spline, plan.duration())
-}
-
-/// The control points a plan-level replan may move: support starting in [`earliest`,
-/// `horizon`], and never the last (the goal). A point whose support starts inside the horizon
-/// reaches p + 1 knot spans past it, which gives a plan room to come back after passing an
-/// obstacle sensed at the horizon's edge.
-pub fn free_points(spline: &BSpline, earliest: f64, horizon: f64) -> Vec<usize> {
-    let knots = spline.knots();
-    (1..spline.len() - 1)
-        .filter(|&i| knots[i] >= earliest && knots[i] <= horizon)
-        .collect()
-}
-
-/// A lateral shift of the initial guess at one conflict group: the free points near the base
-/// plan's closest parameter to the group move by `shift` along the plan's left normal there,
-/// tapering to nothing over [`taper_m`] metres before and after.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Bump {
-    at: f64,
-    normal: Point,
-    shift: f64,
-    /// Half the group's extent along the plan, metres.
-    half_width: f64,
-    /// The first obstacle of the cluster it passes.
-    cluster: usize,
-}
-
 /// Solves that still break a constraint are continued this many times, each with the penalty
 /// weights multiplied by [`STIFFENING`].
 const CONTINUATIONS: usize = 2;
 const STIFFENING: f64 = 10.0;
-
-/// Length over which a [`Bump`] of `shift` metres tapers to nothing: that of a smooth lateral
-/// step of `shift` at the cruise speed with about half the acceleration limit, 10 √|shift|
-/// metres, and at least 4.
-fn taper_m(shift: f64) -> f64 {
-    (10.0 * shift.abs().sqrt()).max(4.0)
-}
-/// How far a bump clears a group's inflated discs, metres.
-const BUMP_CLEARANCE_M: f64 = 0.2;
-
-/// The two bumps (left, right) that carry the base plan past `group` of `obstacles`.
-fn bumps_around(
-    base: &Trajectory,
-    obstacles: &[Obstacle],
-    group: &[usize],
-    reach_extra: f64,
-    from: f64,
-) -> Result<[Bump; 2], SplineError> {
-    let centre = group.iter().map(|&i| obstacles[i].center).sum::<Point>() / group.len() as f64;
-    let at = closest_parameter(&base.spline, centre, from)?;
-    let mut state = [Point::zeros(); 2];
-    base.state_at(at, &mut state)?;
-    let tangent = state[1]
-        .try_normalize(0.0)
-        .unwrap_or_else(|| Point::new(1.0, 0.0));
-    let normal = Point::new(-tangent.y, tangent.x);
-    let (mut left, mut right, mut half_width) = (0.0f64, 0.0f64, 0.0f64);
-    for &i in group {
-        let o = obstacles[i];
-        let rel = o.center - state[0];
-        let reach = o.radius + reach_extra + BUMP_CLEARANCE_M;
-        left = left.max(rel.dot(&normal) + reach);
-        right = right.min(rel.dot(&normal) - reach);
-        half_width = half_width.max(rel.dot(&tangent).abs() + reach);
-    }
-    let bump = |shift| Bump {
-        at,
-        normal,
-        shift,
-        half_width,
-        cluster: group[0],
-    };
-    Ok([bump(left), bump(right)])
-}
 
 /// The initial guess: the base plan's free points moved by every bump.
 fn initial_guess(
@@ -258,48 +146,13 @@ fn initial_guess(
     speed: f64,
 ) -> Vec<f64> {
     let mut x = problem.variables();
-    let metres_per_u = speed * base.duration();
-    // The ramp before a bump ends at the first free point: no step where the free points start.
-    let first = free
-        .first()
-        .and_then(|&i| base.spline.greville(i).ok())
-        .unwrap_or(0.0);
-    for (s, &i) in free.iter().enumerate() {
-        let Ok(g) = base.spline.greville(i) else {
-            continue;
-        };
-        for b in bumps {
-            let along = ((g - b.at) * metres_per_u).abs();
-            let room = ((b.at - first) * metres_per_u - b.half_width).max(1.0);
-            let taper = match g < b.at {
-                true => taper_m(b.shift).min(room),
-                false => taper_m(b.shift),
-            };
-            let w = (1.0 - (along - b.half_width).max(0.0) / taper).max(0.0);
-            x[2 * s] += b.normal.x * b.shift * w;
-            x[2 * s + 1] += b.normal.y * b.shift * w;
-        }
+    let mut points: Vec<Point> = x.chunks_exact(2).map(|c| Point::new(c[0], c[1])).collect();
+    add_bumps(base, free, bumps, speed, &mut points);
+    for (s, v) in points.iter().enumerate() {
+        x[2 * s] = v.x;
+        x[2 * s + 1] = v.y;
     }
     x
-}
-
-/// The cluster of obstacle `first` among `obstacles`: every obstacle linked to it by a chain of
-/// obstacles whose discs, each grown by `reach`, overlap: no vehicle passes between two linked
-/// obstacles, so a plan passes a whole cluster on one side.
-pub fn cluster_of(obstacles: &[Obstacle], first: usize, reach: f64) -> Vec<usize> {
-    let mut cluster = vec![first];
-    let mut next = 0;
-    while next < cluster.len() {
-        let o = obstacles[cluster[next]];
-        next += 1;
-        for (j, other) in obstacles.iter().enumerate() {
-            let linked = (other.center - o.center).norm() < o.radius + other.radius + 2.0 * reach;
-            if linked && !cluster.contains(&j) {
-                cluster.push(j);
-            }
-        }
-    }
-    cluster
 }
 
 /// A choice of sides waiting to be solved.

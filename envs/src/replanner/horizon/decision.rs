@@ -1,0 +1,310 @@
+//! The learned horizon decision (SPEC §13, docs/replanner.md "The horizon decision"): one
+//! decision that may change the plan across the whole sensed horizon, so that it can pass left
+//! or right of a whole cluster.
+//!
+//! * **Knots.** One knot is inserted per conflict group that the remaining plan meets within the
+//!   sensed horizon (at the plan's closest point to the group's mean centre, as the knot
+//!   decision's ū), then every knot span of [u0 + δ/T, horizon] longer than
+//!   [`MAX_SPAN_M`] is halved ([`super::refine`]). Neither changes the curve.
+//! * **Free points.** Every control point whose support starts in [u0 + δ/T, horizon]
+//!   ([`super::free_points`]): the safety rule (3.33) holds by construction.
+//! * **Origin** (what a zero action flies). Greedy sides: the first cluster the plan still
+//!   enters gets the [`super::Bump`] of smaller shift, up to [`MAX_ORIGIN_CLUSTERS`] times.
+//! * **Action.** [`STATIONS`] lateral offsets in [−1, 1] × [`ACTION_BOUND_M`], at stations evenly
+//!   spaced over the sensor's range ahead; each free point moves along the vehicle frame's left
+//!   by the offset interpolated linearly at its Greville abscissa's distance ahead (zero at the
+//!   vehicle, the last station's beyond it), on top of its origin displacement.
+//! * **Observation** ([`HorizonDecision::observe`], [`observation_dim`]): the state, the plan and
+//!   the origin at the stations, and the known obstacles ahead.
+
+use super::{Bump, add_bumps, bumps_around, cluster_of, free_points, horizon_end, refine};
+use crate::bspline::{Point, SplineError, Trajectory};
+use crate::forest::Obstacle;
+use crate::replanner::conflict::conflicts;
+use crate::replanner::decision::{VehicleFrame, closest_parameter};
+use crate::replanner::planner::check_plan_level;
+use crate::replanner::{Evaluation, PlanRequest, ReplannerConfig};
+
+/// Lateral offsets the action sets, evenly spaced over the sensor's range ahead.
+pub const STATIONS: usize = 8;
+/// Known obstacles ahead in the observation (padded and masked), nearest along the plan first.
+pub const OBSTACLE_SLOTS: usize = 16;
+/// Lateral distances in the observation are divided by this, metres.
+pub const LATERAL_SCALE_M: f64 = 4.0;
+/// Obstacles farther to either side than this are left out of the observation, metres.
+pub const LATERAL_REACH_M: f64 = 8.0;
+/// Clusters the origin gives a side, at most.
+pub const MAX_ORIGIN_CLUSTERS: usize = 4;
+/// Knot spans of the free interval longer than this are halved, metres (the horizon
+/// optimizer's `max_span_m`).
+pub const MAX_SPAN_M: f64 = 1.0;
+/// The origin's bumps clear each cluster's discs inflated by this beyond the clearance, metres
+/// (the horizon optimizer's inflation).
+pub const ORIGIN_INFLATION_M: f64 = 0.08;
+
+/// The action's bound: each station's offset is in [−2, 2] metres around the origin's.
+pub const ACTION_BOUND_M: f64 = 2.0;
+
+/// Slots before the stations: speed, then the acceleration in the vehicle frame.
+const HEAD: usize = 3;
+
+/// The observation's length.
+pub fn observation_dim() -> usize {
+    HEAD + 2 * STATIONS + 4 * OBSTACLE_SLOTS
+}
+
+/// Why a horizon decision could not be set up.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum HorizonDecisionError {
+    #[error("no control point may move inside the sensed horizon")]
+    NothingFree,
+    #[error(transparent)]
+    Spline(#[from] SplineError),
+}
+
+/// One horizon decision, ready to turn actions into plans and check them.
+#[derive(Debug, Clone)]
+pub struct HorizonDecision {
+    /// The current plan.
+    pub before: Trajectory,
+    /// The current plan with the decision's knots inserted: the same curve.
+    pub base: Trajectory,
+    pub u0: f64,
+    /// u0 + δ/T: nothing before it changes.
+    pub earliest: f64,
+    /// The normalised time at which the plan has flown the sensor's range past u0.
+    pub horizon: f64,
+    /// Indices (in `base`) of the control points that may move.
+    pub free: Vec<usize>,
+    pub frame: VehicleFrame,
+    /// p′ and p″ at u0 (world, per second).
+    pub velocity: Point,
+    pub acceleration: Point,
+    /// Each free point's Greville abscissa's distance ahead of the vehicle, metres.
+    ahead: Vec<f64>,
+    /// The origin's displacement of each free point (world).
+    pub origin: Vec<Point>,
+    /// The known obstacles.
+    known: Vec<Obstacle>,
+    cfg: ReplannerConfig,
+}
+
+impl HorizonDecision {
+    /// Sets up the decision for `request` (module docs).
+    pub fn new(request: &PlanRequest<'_>) -> Result<Self, HorizonDecisionError> {
+        let cfg = request.cfg;
+        let (plan, u0, known) = (request.plan, request.u0, request.known);
+        let earliest = request.earliest_change();
+        let horizon = horizon_end(plan, u0, cfg.sensor.range);
+        let reach = cfg.clearance() + ORIGIN_INFLATION_M;
+        // One knot per conflict group met inside the horizon.
+        let mut spline = plan.spline.clone();
+        let mut grouped: Vec<usize> = Vec::new();
+        for (first, at) in conflicts(plan, earliest, known, cfg.clearance(), cfg.samples_per_span)?
+        {
+            if at > horizon || grouped.contains(&first) {
+                continue;
+            }
+            let group = cluster_of(known, first, reach);
+            let centre = group.iter().map(|&i| known[i].center).sum::<Point>() / group.len() as f64;
+            let u_bar = closest_parameter(&plan.spline, centre, earliest)?;
+            grouped.extend(group);
+            if u_bar > earliest && u_bar < 1.0 && !spline.knots().contains(&u_bar) {
+                spline = spline.insert_knot(u_bar)?;
+            }
+        }
+        let base = refine(
+            &Trajectory::new(spline, plan.duration())?,
+            (earliest, horizon),
+            MAX_SPAN_M,
+        )?;
+        let free = free_points(&base.spline, earliest, horizon);
+        if free.is_empty() {
+            return Err(HorizonDecisionError::NothingFree);
+        }
+        let mut state = [Point::zeros(); 3];
+        base.state_at(u0, &mut state)?;
+        let (velocity, acceleration) = (state[1], state[2]);
+        let forward = velocity
+            .try_normalize(0.0)
+            .unwrap_or_else(|| Point::new(1.0, 0.0));
+        let frame = VehicleFrame {
+            origin: state[0],
+            forward,
+        };
+        let metres_per_u = velocity.norm() * base.duration();
+        let ahead = free
+            .iter()
+            .map(|&i| Ok((base.spline.greville(i)? - u0) * metres_per_u))
+            .collect::<Result<Vec<f64>, SplineError>>()?;
+        let mut decision = Self {
+            before: plan.clone(),
+            base,
+            u0,
+            earliest,
+            horizon,
+            free,
+            frame,
+            velocity,
+            acceleration,
+            ahead,
+            origin: Vec::new(),
+            known: known.to_vec(),
+            cfg: cfg.clone(),
+        };
+        decision.origin = decision.greedy_sides()?;
+        Ok(decision)
+    }
+
+    /// The origin (module docs): bumps added one cluster at a time, each on the side that needs
+    /// the smaller shift, while the plan still enters a cluster not yet given a side.
+    fn greedy_sides(&self) -> Result<Vec<Point>, SplineError> {
+        let reach = self.cfg.clearance() + ORIGIN_INFLATION_M;
+        let mut bumps: Vec<Bump> = Vec::new();
+        let mut moved = vec![Point::zeros(); self.free.len()];
+        for _ in 0..MAX_ORIGIN_CLUSTERS {
+            let plan = self.displaced(&moved)?;
+            let hits = conflicts(
+                &plan,
+                self.earliest,
+                &self.known,
+                reach,
+                self.cfg.samples_per_span,
+            )?;
+            let Some(&(first, _)) = hits.iter().find(|&&(_, u)| u <= self.horizon) else {
+                break;
+            };
+            let cluster = cluster_of(&self.known, first, reach);
+            if bumps.iter().any(|b| cluster.contains(&b.cluster)) {
+                break;
+            }
+            let [left, right] =
+                bumps_around(&self.base, &self.known, &cluster, reach, self.earliest)?;
+            bumps.push(if left.shift.abs() <= right.shift.abs() {
+                left
+            } else {
+                right
+            });
+            moved.fill(Point::zeros());
+            add_bumps(
+                &self.base,
+                &self.free,
+                &bumps,
+                self.cfg.v_cruise,
+                &mut moved,
+            );
+        }
+        Ok(moved)
+    }
+
+    /// `base` with each free point moved by `moved`.
+    fn displaced(&self, moved: &[Point]) -> Result<Trajectory, SplineError> {
+        let mut spline = self.base.spline.clone();
+        for (&i, &v) in self.free.iter().zip(moved) {
+            spline.relocate(i, v)?;
+        }
+        Trajectory::new(spline, self.base.duration())
+    }
+
+    /// The stations' distances ahead, metres.
+    fn station(&self, j: usize) -> f64 {
+        self.cfg.sensor.range * (j + 1) as f64 / STATIONS as f64
+    }
+
+    /// The lateral offset that station values `offsets` give at `ahead` metres: linear between
+    /// zero at the vehicle and the stations, the last station's beyond it.
+    fn interpolate(&self, offsets: &[f64], ahead: f64) -> f64 {
+        let mut previous = (0.0, 0.0);
+        for (j, &value) in offsets.iter().enumerate() {
+            let s = self.station(j);
+            if ahead <= s {
+                let w = ((ahead - previous.0) / (s - previous.0)).clamp(0.0, 1.0);
+                return previous.1 + w * (value - previous.1);
+            }
+            previous = (s, value);
+        }
+        previous.1
+    }
+
+    /// The plan that `action` (length [`STATIONS`], clipped to [−1, 1]) flies.
+    pub fn plan(&self, action: &[f32]) -> Result<Trajectory, SplineError> {
+        let offsets: Vec<f64> = (0..STATIONS)
+            .map(|j| {
+                let a = action.get(j).copied().unwrap_or(0.0);
+                let a = if a.is_finite() {
+                    a.clamp(-1.0, 1.0)
+                } else {
+                    0.0
+                };
+                f64::from(a) * ACTION_BOUND_M
+            })
+            .collect();
+        let left = self.frame.left();
+        let moved: Vec<Point> = self
+            .origin
+            .iter()
+            .zip(&self.ahead)
+            .map(|(&o, &ahead)| o + left * self.interpolate(&offsets, ahead))
+            .collect();
+        self.displaced(&moved)
+    }
+
+    /// The exact plan-level check of `plan` ([`check_plan_level`]): accepted or not, the
+    /// evaluation (agility cost over the changed points' supports, margins, excess).
+    pub fn evaluate(&self, plan: &Trajectory) -> Result<Evaluation, SplineError> {
+        Ok(
+            match check_plan_level(&self.cfg, &self.before, plan, self.u0, &self.known)? {
+                Ok(e) | Err((_, e)) => e,
+            },
+        )
+    }
+
+    /// Writes the observation into `out` (length [`observation_dim`]), in the vehicle frame:
+    ///
+    /// | slots | content | scale |
+    /// |---|---|---|
+    /// | 0 | speed | / v_max |
+    /// | 1–2 | acceleration | / a_max |
+    /// | 3 + 2j, 4 + 2j | per station j: the plan's lateral position there, the origin's lateral offset there | / [`LATERAL_SCALE_M`] |
+    /// | then 4 per slot | known obstacles ahead (x ≥ −1 m, \|y\| ≤ [`LATERAL_REACH_M`]), nearest along x first: x, y, radius + clearance, mask (1 = present) | / range, / [`LATERAL_SCALE_M`], / 1 m |
+    pub fn observe(&self, out: &mut [f32]) -> Result<(), SplineError> {
+        out.fill(0.0);
+        let f = &self.frame;
+        let acc = f.vector_to_local(self.acceleration);
+        out[0] = (self.velocity.norm() / self.cfg.v_max) as f32;
+        out[1] = (acc.x / self.cfg.a_max) as f32;
+        out[2] = (acc.y / self.cfg.a_max) as f32;
+        let metres_per_u = self.velocity.norm() * self.base.duration();
+        let origin: Vec<f64> = self.origin.iter().map(|o| o.dot(&f.left())).collect();
+        for j in 0..STATIONS {
+            let s = self.station(j);
+            let u = (self.u0 + s / metres_per_u.max(1e-9)).min(1.0);
+            let lateral = f.to_local(self.base.spline.point(u)?).y;
+            // The origin's lateral offset at the station: that of the free point nearest it.
+            let nearest = (0..self.ahead.len()).min_by(|&a, &b| {
+                (self.ahead[a] - s)
+                    .abs()
+                    .total_cmp(&(self.ahead[b] - s).abs())
+            });
+            let offset = nearest.map_or(0.0, |k| origin[k]);
+            out[HEAD + 2 * j] = (lateral / LATERAL_SCALE_M) as f32;
+            out[HEAD + 2 * j + 1] = (offset / LATERAL_SCALE_M) as f32;
+        }
+        let range = self.cfg.sensor.range;
+        let mut ahead: Vec<(Point, f64)> = self
+            .known
+            .iter()
+            .map(|o| (f.to_local(o.center), o.radius))
+            .filter(|(c, _)| c.x >= -1.0 && c.x <= range + 1.0 && c.y.abs() <= LATERAL_REACH_M)
+            .collect();
+        ahead.sort_by(|a, b| a.0.x.total_cmp(&b.0.x));
+        let slots = &mut out[HEAD + 2 * STATIONS..];
+        for ((c, r), slot) in ahead.iter().zip(slots.chunks_exact_mut(4)) {
+            slot[0] = (c.x / range) as f32;
+            slot[1] = (c.y / LATERAL_SCALE_M) as f32;
+            slot[2] = (r + self.cfg.clearance()) as f32;
+            slot[3] = 1.0;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,110 @@
+//! A trained horizon-decision policy served in flight ([`HorizonPolicy`]): at each conflict it
+//! sets up the horizon decision (`knotfly_envs::replanner::horizon::HorizonDecision`), observes
+//! it, and proposes the plan of its action on the fast inference path. A *repair* policy
+//! (trained on repair episodes) proposes the decision's origin first and its own plan second:
+//! the replan flies the first that passes the exact check, so the policy acts only where the
+//! origin fails, as it was trained.
+
+use crate::{CheckpointMeta, FastPolicy};
+use knotfly_envs::bspline::Trajectory;
+use knotfly_envs::replanner::horizon::HorizonDecision;
+use knotfly_envs::replanner::horizon::decision::{STATIONS, observation_dim};
+use knotfly_envs::replanner::{DecisionKind, PlanRequest, Planner};
+
+/// Why a checkpoint cannot serve the horizon decision.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum HorizonPolicyError {
+    #[error(
+        "the checkpoint acts in the {found} decision, not the horizon decision (train it with `--decision horizon`)"
+    )]
+    WrongDecision { found: String },
+    #[error("the checkpoint's {what} has {found} components; the horizon decision has {expected}")]
+    Dimension {
+        what: &'static str,
+        expected: usize,
+        found: usize,
+    },
+}
+
+/// The decision a checkpoint was trained for (the knot decision where it does not say).
+pub fn checkpoint_decision(meta: &CheckpointMeta) -> Result<DecisionKind, String> {
+    match meta.decision.as_deref() {
+        None => Ok(DecisionKind::Knot),
+        Some(name) => DecisionKind::from_name(name).ok_or_else(|| name.to_string()),
+    }
+}
+
+/// A horizon-decision policy as a [`Planner`] (module docs).
+#[derive(Debug, Clone)]
+pub struct HorizonPolicy {
+    policy: FastPolicy,
+    observation: Vec<f32>,
+    action: Vec<f32>,
+}
+
+impl HorizonPolicy {
+    /// Serves `policy`, which must have been trained in the horizon decision.
+    pub fn new(policy: FastPolicy) -> Result<Self, HorizonPolicyError> {
+        let meta = policy.meta();
+        if meta.decision.as_deref() != Some(DecisionKind::Horizon.name()) {
+            return Err(HorizonPolicyError::WrongDecision {
+                found: meta
+                    .decision
+                    .clone()
+                    .unwrap_or_else(|| DecisionKind::Knot.name().into()),
+            });
+        }
+        let dims = [
+            ("observation", observation_dim(), policy.observation_dim()),
+            ("action", STATIONS, policy.action_dim()),
+        ];
+        for (what, expected, found) in dims {
+            if expected != found {
+                return Err(HorizonPolicyError::Dimension {
+                    what,
+                    expected,
+                    found,
+                });
+            }
+        }
+        Ok(Self {
+            policy,
+            observation: vec![0.0; observation_dim()],
+            action: vec![0.0; STATIONS],
+        })
+    }
+
+    pub fn policy(&self) -> &FastPolicy {
+        &self.policy
+    }
+
+    /// Whether the policy acts only where the decision's origin fails.
+    pub fn repairs(&self) -> bool {
+        self.policy.meta().repair
+    }
+
+    /// The policy's plan for `decision` (its mean action).
+    fn propose(&mut self, decision: &HorizonDecision) -> Option<Trajectory> {
+        decision.observe(&mut self.observation).ok()?;
+        self.policy
+            .act_into(&self.observation, &mut self.action)
+            .ok()?;
+        decision.plan(&self.action).ok()
+    }
+}
+
+impl Planner for HorizonPolicy {
+    fn plans(&mut self, request: &PlanRequest<'_>) -> Vec<Trajectory> {
+        let Ok(decision) = HorizonDecision::new(request) else {
+            return Vec::new();
+        };
+        let mut plans = Vec::with_capacity(2);
+        if self.repairs()
+            && let Ok(origin) = decision.plan(&[0.0; STATIONS])
+        {
+            plans.push(origin);
+        }
+        plans.extend(self.propose(&decision));
+        plans
+    }
+}
