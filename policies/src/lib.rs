@@ -36,9 +36,9 @@ pub use normalization::RunningMeanStd;
 
 pub use fast_mlp::{FastPolicy, PolicyError};
 pub use replanner::{
-    Ceiling, Heuristic, Horizon, HorizonError, HorizonPolicy, HorizonPolicyError, HorizonSettings,
-    Oracle, OracleConfig, OracleObjective, PolicySearch, Replanner, ReplannerError, SearchSettings,
-    SmoothHeuristic,
+    Ceiling, Heuristic, Horizon, HorizonError, HorizonPolicy, HorizonPolicyError, HorizonReplanner,
+    HorizonReplannerError, HorizonSettings, Oracle, OracleConfig, OracleObjective, PolicySearch,
+    Replanner, ReplannerError, SearchSettings, SmoothHeuristic,
 };
 pub use tracker::{
     ControllerError, ControllerInput, FlatnessConfig, FlatnessController, Tracker,

@@ -102,8 +102,9 @@ fn assert_identical(a: &Path, b: &Path, what: &str) {
     assert_eq!(curve, self::curve(b), "{what}: held-out scores differ");
 }
 
-fn check(task: &str, config: &str, steps: u64) {
-    let root = scratch(task);
+/// `label` names the scratch directory: tests of one task run side by side.
+fn check(label: &str, task: &str, config: &str, steps: u64) {
+    let root = scratch(label);
     let one = run(&root, task, config, steps, 3, 1);
     let two = run(&root, task, config, steps, 3, 2);
     assert_identical(&one, &two, task);
@@ -123,7 +124,7 @@ episodes = 4
 
 #[test]
 fn pendulum_is_bit_identical_with_1_and_2_threads() {
-    check("pendulum", PENDULUM, 4096);
+    check("pendulum", "pendulum", PENDULUM, 4096);
 }
 
 #[test]
@@ -149,7 +150,7 @@ update_epochs = 2
 every_steps = 256
 episodes = 4
 ";
-    check("replanner", config, 1024);
+    check("replanner", "replanner", config, 1024);
 }
 
 #[test]
@@ -166,7 +167,7 @@ episodes = 4
 [env]
 replanner_decision = \"horizon\"
 ";
-    check("replanner", config, 1024);
+    check("horizon-decision", "replanner", config, 1024);
 }
 
 #[test]
@@ -181,7 +182,7 @@ update_epochs = 2
 every_steps = 1024
 episodes = 4
 ";
-    check("tracker", config, 4096);
+    check("tracker", "tracker", config, 4096);
 }
 
 #[test]
@@ -196,5 +197,5 @@ update_epochs = 4
 every_steps = 512
 episodes = 4
 ";
-    check("cartpole", config, 2048);
+    check("cartpole", "cartpole", config, 2048);
 }

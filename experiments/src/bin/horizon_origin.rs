@@ -35,6 +35,9 @@ fn main() {
     if std::env::args().nth(1).as_deref() == Some("violations") {
         return violations();
     }
+    if std::env::args().nth(1).as_deref() == Some("reach") {
+        return reach();
+    }
     let arg = |i: usize, d: &str| std::env::args().nth(i).unwrap_or_else(|| d.to_string());
     let density: f64 = arg(1, "0.1").parse().unwrap_or(0.1);
     let seed: u64 = arg(2, "1").parse().unwrap_or(1);
@@ -120,5 +123,82 @@ fn violations() {
         q(0.1),
         q(0.5),
         q(0.9)
+    );
+}
+
+/// How far (laterally, at the stations) the horizon optimizer's plan lies from the origin's on
+/// repair episodes, where it finds one (`horizon_origin reach`).
+fn reach() {
+    use knotfly_envs::Env;
+    use knotfly_envs::replanner::EpisodeKind;
+    use knotfly_envs::replanner::horizon::HorizonEnv;
+    use knotfly_envs::replanner::planner::check_plan_level;
+    use knotfly_policies::replanner::Horizon;
+    let cfg = Preset::Default.config();
+    let mut env = HorizonEnv::new(cfg.clone(), EpisodeKind::Repair, 7);
+    let mut obs = vec![0.0; knotfly_envs::replanner::horizon::decision::observation_dim()];
+    let (mut solved, mut total, mut projected) = (0, 0, 0);
+    let mut why = std::collections::BTreeMap::new();
+    let mut reach = Vec::new();
+    for _ in 0..300 {
+        if env.reset(None, &mut obs).is_err() {
+            continue;
+        }
+        let d = env.decision().unwrap().clone();
+        total += 1;
+        let request = PlanRequest {
+            cfg: &cfg,
+            plan: &d.before,
+            u0: d.u0,
+            known: d.known(),
+            group: &[],
+        };
+        let Some(plan) = Horizon::default().plans(&request).into_iter().next() else {
+            continue;
+        };
+        let passes = matches!(
+            check_plan_level(&cfg, &d.before, &plan, d.u0, d.known()),
+            Ok(Ok(_))
+        );
+        if !passes {
+            continue;
+        }
+        solved += 1;
+        let origin = d.plan(&[0.0; STATIONS]).unwrap();
+        let metres_per_u = d.velocity.norm() * d.before.duration();
+        let left = d.frame.left();
+        let diff: Vec<f64> = (0..STATIONS)
+            .map(|j| {
+                let u = (d.u0 + d.station(j) / metres_per_u).min(1.0);
+                let a = plan.spline.point(u).unwrap();
+                let b = origin.spline.point(u).unwrap();
+                (a - b).dot(&left)
+            })
+            .collect();
+        let far = diff.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        reach.push(far);
+        let action: Vec<f32> = diff.iter().map(|v| (v / 2.0) as f32).collect();
+        if let Ok(p) = d.plan(&action)
+            && let Ok(e) = d.evaluate(&p)
+        {
+            *why.entry(e.verdict.name()).or_insert(0) += 1;
+            if e.is_feasible() {
+                projected += 1;
+            }
+        }
+    }
+    reach.sort_by(f64::total_cmp);
+    let q = |p: f64| reach[((reach.len() - 1) as f64 * p) as usize];
+    let over = |m: f64| reach.iter().filter(|&&r| r > m).count();
+    println!(
+        "its plan projected on the stations passes the check in {projected} of {solved}: {why:?}"
+    );
+    println!(
+        "horizon solves {solved} of {total} repair episodes; its largest lateral distance from the origin at a station: p50 {:.2} p90 {:.2} max {:.2} m; over 2 m: {}, over 4 m: {}",
+        q(0.5),
+        q(0.9),
+        q(1.0),
+        over(2.0),
+        over(4.0)
     );
 }

@@ -5,11 +5,17 @@
 //! the replan flies the first that passes the exact check, so the policy acts only where the
 //! origin fails, as it was trained.
 
-use crate::{CheckpointMeta, FastPolicy};
+use crate::checkpoint::CheckpointError;
+use crate::{CheckpointMeta, FastPolicy, pretrained};
 use knotfly_envs::bspline::Trajectory;
+use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::horizon::HorizonDecision;
 use knotfly_envs::replanner::horizon::decision::{STATIONS, observation_dim};
-use knotfly_envs::replanner::{DecisionKind, PlanRequest, Planner};
+use knotfly_envs::replanner::{
+    ConfigError, DecisionKind, PlanOutcome, PlanRequest, Planner, Preset, ReplanError,
+    ReplannerConfig, UnknownPreset, replan_with,
+};
+use std::path::{Path, PathBuf};
 
 /// Why a checkpoint cannot serve the horizon decision.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -106,5 +112,102 @@ impl Planner for HorizonPolicy {
         }
         plans.extend(self.propose(&decision));
         plans
+    }
+}
+
+/// A horizon-decision policy with the preset it was trained on, ready to replan: the embedding
+/// API of the horizon decision, as [`super::Replanner`] is the knot decision's.
+#[derive(Debug, Clone)]
+pub struct HorizonReplanner {
+    config: ReplannerConfig,
+    planner: HorizonPolicy,
+    name: String,
+}
+
+/// Why a horizon replanner could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum HorizonReplannerError {
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    #[error("{path}: field `preset`: {source}")]
+    Preset {
+        path: PathBuf,
+        source: UnknownPreset,
+    },
+    #[error("{path}: {source}")]
+    Policy {
+        path: PathBuf,
+        source: HorizonPolicyError,
+    },
+    #[error("no horizon-decision policy is shipped for preset `{0}` (it keeps the knot decision)")]
+    NotShipped(&'static str),
+    #[error("invalid replanner config: {0}")]
+    Config(#[from] ConfigError),
+}
+
+impl HorizonReplanner {
+    /// A trained horizon-decision policy on the fast inference path, with its preset's world
+    /// (the horizon decision). `dir` names the checkpoint in errors and reports.
+    pub fn from_policy(policy: FastPolicy, dir: &Path) -> Result<Self, HorizonReplannerError> {
+        let path = dir.join("policy.json");
+        let preset: Preset = policy
+            .meta()
+            .preset
+            .clone()
+            .unwrap_or_default()
+            .parse()
+            .map_err(|source| HorizonReplannerError::Preset {
+                path: path.clone(),
+                source,
+            })?;
+        let config = ReplannerConfig {
+            decision: DecisionKind::Horizon,
+            ..preset.config()
+        };
+        config.validate()?;
+        let planner = HorizonPolicy::new(policy)
+            .map_err(|source| HorizonReplannerError::Policy { path, source })?;
+        Ok(Self {
+            config,
+            planner,
+            name: dir.display().to_string(),
+        })
+    }
+
+    /// Loads the trained horizon-decision policy in checkpoint directory `dir`.
+    pub fn load(dir: &Path) -> Result<Self, HorizonReplannerError> {
+        Self::from_policy(FastPolicy::load(dir, "replanner")?, dir)
+    }
+
+    /// The shipped horizon-decision policy (`policies/pretrained/replanner-horizon`, `default`
+    /// preset).
+    pub fn default_policy() -> Result<Self, HorizonReplannerError> {
+        let shipped = pretrained::replanner_horizon(Preset::Default)
+            .ok_or(HorizonReplannerError::NotShipped(Preset::Default.name()))?;
+        let mut replanner =
+            Self::from_policy(FastPolicy::new(&shipped.checkpoint()?), &shipped.dir())?;
+        replanner.name = format!("horizon decision ({})", shipped.name);
+        Ok(replanner)
+    }
+
+    pub fn config(&self) -> &ReplannerConfig {
+        &self.config
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// One replan of `plan` at normalised time `u_now` against the obstacles sensed so far
+    /// ([`replan_with`]): [`PlanOutcome::Clear`], a new plan that passed the plan-level check,
+    /// or the unchanged plan with the reason. Invalid input is a typed [`ReplanError`]; nothing
+    /// panics.
+    pub fn replan(
+        &mut self,
+        plan: &Trajectory,
+        u_now: f64,
+        sensed: &[Obstacle],
+    ) -> Result<PlanOutcome, ReplanError> {
+        replan_with(&self.config, plan, u_now, sensed, &mut self.planner)
     }
 }

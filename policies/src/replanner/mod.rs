@@ -39,7 +39,9 @@ pub mod search;
 pub use baselines::{Heuristic, Oracle, OracleConfig, OracleObjective, SmoothHeuristic};
 pub use ceiling::Ceiling;
 pub use horizon::{Horizon, HorizonError, HorizonSettings};
-pub use learned_horizon::{HorizonPolicy, HorizonPolicyError, checkpoint_decision};
+pub use learned_horizon::{
+    HorizonPolicy, HorizonPolicyError, HorizonReplanner, HorizonReplannerError, checkpoint_decision,
+};
 pub use search::{DEFAULT_CANDIDATES, MAX_CANDIDATES, PolicySearch, SearchError, SearchSettings};
 
 use crate::checkpoint::CheckpointError;
@@ -48,8 +50,8 @@ use crate::pretrained;
 use knotfly_envs::bspline::Trajectory;
 use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::{
-    ConfigError, Preset, Relocator, ReplanError, ReplanOutcome, ReplannerConfig, UnknownPreset,
-    observation, replan,
+    ConfigError, DecisionKind, Preset, Relocator, ReplanError, ReplanOutcome, ReplannerConfig,
+    UnknownPreset, observation, replan,
 };
 use std::path::{Path, PathBuf};
 
@@ -78,6 +80,8 @@ pub enum ReplannerError {
     Search(#[from] SearchError),
     #[error("`{name}` is no trained policy: only a policy proposes candidates to search")]
     SearchNeedsPolicy { name: String },
+    #[error("{path}: the policy acts in the horizon decision: load it with `HorizonReplanner`")]
+    HorizonDecision { path: PathBuf },
 }
 
 /// A preset and a relocator, ready to replan.
@@ -153,6 +157,11 @@ impl Replanner {
     /// A trained policy on the fast inference path, with the preset it was trained on, searching
     /// [`DEFAULT_CANDIDATES`] candidates per replan ([`Replanner::with_search`]).
     pub fn from_policy(policy: FastPolicy, dir: &Path) -> Result<Self, ReplannerError> {
+        if policy.meta().decision.as_deref() == Some(DecisionKind::Horizon.name()) {
+            return Err(ReplannerError::HorizonDecision {
+                path: dir.join("policy.json"),
+            });
+        }
         let preset_name = policy.meta().preset.clone().unwrap_or_default();
         let preset: Preset = preset_name
             .parse()

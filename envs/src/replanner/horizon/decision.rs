@@ -206,8 +206,13 @@ impl HorizonDecision {
         Trajectory::new(spline, self.base.duration())
     }
 
+    /// The known obstacles the decision was set up with.
+    pub fn known(&self) -> &[Obstacle] {
+        &self.known
+    }
+
     /// The stations' distances ahead, metres.
-    fn station(&self, j: usize) -> f64 {
+    pub fn station(&self, j: usize) -> f64 {
         self.cfg.sensor.range * (j + 1) as f64 / STATIONS as f64
     }
 
