@@ -110,6 +110,22 @@ fn every_horizon_replan_of_a_recorded_evaluation_rechecks() {
     );
 }
 
+/// Every accepted replan of the shipped horizon-decision policy on `default`, ρ 0.1, seed 1 (500
+/// crossings, as its evaluation flies them) re-checks from its trace line.
+#[test]
+fn every_learned_horizon_replan_of_an_evaluation_rechecks() {
+    let cfg = knotfly::envs::replanner::ReplannerConfig {
+        decision: knotfly::envs::replanner::DecisionKind::Horizon,
+        ..Preset::Default.config()
+    };
+    let replanner = knotfly::policies::HorizonReplanner::default_policy().unwrap();
+    let accepted = recheck_traces(&cfg, ReplannerAgent::Learned(replanner.planner()), 500, 1);
+    assert!(
+        accepted > 500,
+        "{accepted} accepted replans in 500 crossings"
+    );
+}
+
 /// Flies `episodes` crossings of run `seed` with `agent`, re-checks every accepted trace line
 /// ([`recheck_line`]) and returns how many there were; no flight collides or breaks a limit.
 fn recheck_traces(

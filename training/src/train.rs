@@ -178,6 +178,31 @@ impl<E: Env> TrainTask for SanityTraining<E> {
     }
 }
 
+/// The share of `episodes` held-out crossings of run `seed` that `agent` flies to the goal: the
+/// replanner's training score, for either decision.
+fn success_rate(
+    world: &ReplannerConfig,
+    agent: ReplannerAgent<'_>,
+    episodes: u64,
+    seed: u64,
+) -> Result<f64, TrainError> {
+    let flights = evaluate_replanner(world, agent, episodes, seed)
+        .map_err(|e| TrainError::Evaluation(e.to_string()))?;
+    let successes = flights
+        .iter()
+        .filter(|f| f.report.outcome == Outcome::Success)
+        .count();
+    Ok(successes as f64 / flights.len().max(1) as f64)
+}
+
+/// Repair episodes train a repair policy, asked only where the action origin fails.
+fn replanner_role(episodes: EpisodeKind) -> PolicyRole {
+    match episodes {
+        EpisodeKind::Repair => PolicyRole::Repair,
+        _ => PolicyRole::Direct,
+    }
+}
+
 /// `train replanner`: scored by the share of held-out forest crossings flown to the goal.
 struct ReplannerTraining {
     world: ReplannerConfig,
@@ -208,26 +233,20 @@ impl TrainTask for ReplannerTraining {
         let policy = FastPolicy::new(checkpoint);
         let search = PolicySearch::new(policy, SearchSettings::default().with_candidates(1))
             .map_err(|e| TrainError::Evaluation(e.to_string()))?;
-        let agent = ReplannerAgent::Trained(&search);
-        let flights = evaluate_replanner(&self.world, agent, episodes, seed)
-            .map_err(|e| TrainError::Evaluation(e.to_string()))?;
-        let successes = flights
-            .iter()
-            .filter(|f| f.report.outcome == Outcome::Success)
-            .count();
-        Ok(successes as f64 / flights.len().max(1) as f64)
+        success_rate(
+            &self.world,
+            ReplannerAgent::Trained(&search),
+            episodes,
+            seed,
+        )
     }
 
     fn score_name(&self) -> &str {
         "success_rate"
     }
 
-    /// Repair episodes train a repair policy, asked only where the action origin fails.
     fn role(&self) -> PolicyRole {
-        match self.episodes {
-            EpisodeKind::Repair => PolicyRole::Repair,
-            _ => PolicyRole::Direct,
-        }
+        replanner_role(self.episodes)
     }
 }
 
@@ -261,18 +280,12 @@ impl TrainTask for HorizonTraining {
         };
         let planner = HorizonPolicy::new(FastPolicy::new(&labelled))
             .map_err(|e| TrainError::Evaluation(e.to_string()))?;
-        let flights = evaluate_replanner(
+        success_rate(
             &self.world,
             ReplannerAgent::Learned(&planner),
             episodes,
             seed,
         )
-        .map_err(|e| TrainError::Evaluation(e.to_string()))?;
-        let successes = flights
-            .iter()
-            .filter(|f| f.report.outcome == Outcome::Success)
-            .count();
-        Ok(successes as f64 / flights.len().max(1) as f64)
     }
 
     fn score_name(&self) -> &str {
@@ -280,10 +293,7 @@ impl TrainTask for HorizonTraining {
     }
 
     fn role(&self) -> PolicyRole {
-        match self.episodes {
-            EpisodeKind::Repair => PolicyRole::Repair,
-            _ => PolicyRole::Direct,
-        }
+        replanner_role(self.episodes)
     }
 
     fn decision(&self) -> Option<&str> {

@@ -203,6 +203,15 @@ fn check_changed(
         let h = (b - a) / count as f64;
         let hull = bounding_box(&after.spline.control_points()[k - p..=k]);
         obstacles_near(known, limits.clearance, hull, &mut nearby);
+        // What the span's bounds prove (for the whole span, so for every sample of it) is not
+        // sampled: the verdict and the excess are those of sampling it, and a straight,
+        // unchanged span far from every obstacle costs one proof.
+        let bounds = scorer.span_bounds(curve.span(k)?, t);
+        let clear = scorer.certify_clearance(&bounds, &nearby);
+        let dynamic = scorer.certify_dynamics(&bounds);
+        if clear && dynamic && (b <= cost_from || a > cost_to) {
+            continue;
+        }
         // The last span's end is a sample too.
         let last = if i + 1 == spans.len() {
             count
@@ -211,14 +220,23 @@ fn check_changed(
         };
         for s in 0..=last {
             let u = if s == count { b } else { a + h * s as f64 };
+            // The agility cost (3.39) over the changed interval: each sample weighted by its
+            // step (the plan's last sample ends it and weighs nothing).
+            let costed = u >= cost_from && u <= cost_to && s < count;
+            if clear && dynamic && !costed {
+                continue;
+            }
             let mut d = curve.derivatives(u)?;
             for (dk, sk) in d.iter_mut().zip(scale) {
                 *dk *= sk;
             }
-            scorer.constrain(&d, &nearby);
-            // The agility cost (3.39) over the changed interval: each sample weighted by its
-            // step (the plan's last sample ends it and weighs nothing).
-            if u >= cost_from && u <= cost_to && s < count {
+            match (clear, dynamic) {
+                (true, true) => {}
+                (true, false) => scorer.dynamics(d[1], d[2], d[3]),
+                (false, true) => scorer.clearance(d[0], &nearby),
+                (false, false) => scorer.constrain(&d, &nearby),
+            }
+            if costed {
                 scorer.integrate(h * t, d[2], d[3]);
             }
         }

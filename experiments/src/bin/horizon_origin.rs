@@ -137,7 +137,12 @@ fn reach() {
     let cfg = Preset::Default.config();
     let mut env = HorizonEnv::new(cfg.clone(), EpisodeKind::Repair, 7);
     let mut obs = vec![0.0; knotfly_envs::replanner::horizon::decision::observation_dim()];
-    let (mut solved, mut total, mut projected) = (0, 0, 0);
+    let (mut solved, mut total, mut projected, mut learned) = (0, 0, 0, 0);
+    let mut policy = knotfly_policies::FastPolicy::new(
+        &knotfly_policies::pretrained::REPLANNER_HORIZON
+            .checkpoint()
+            .unwrap(),
+    );
     let mut why = std::collections::BTreeMap::new();
     let mut reach = Vec::new();
     for _ in 0..300 {
@@ -178,6 +183,16 @@ fn reach() {
         let far = diff.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         reach.push(far);
         let action: Vec<f32> = diff.iter().map(|v| (v / 2.0) as f32).collect();
+        let mut o = vec![0.0; knotfly_envs::replanner::horizon::decision::observation_dim()];
+        d.observe(&mut o).unwrap();
+        let mean = policy.act(&o).unwrap();
+        if d.plan(&mean)
+            .ok()
+            .and_then(|p| d.evaluate(&p).ok())
+            .is_some_and(|e| e.is_feasible())
+        {
+            learned += 1;
+        }
         if let Ok(p) = d.plan(&action)
             && let Ok(e) = d.evaluate(&p)
         {
@@ -191,7 +206,7 @@ fn reach() {
     let q = |p: f64| reach[((reach.len() - 1) as f64 * p) as usize];
     let over = |m: f64| reach.iter().filter(|&&r| r > m).count();
     println!(
-        "its plan projected on the stations passes the check in {projected} of {solved}: {why:?}"
+        "its plan projected on the stations passes the check in {projected} of {solved}: {why:?}; the shipped policy's mean action passes in {learned}"
     );
     println!(
         "horizon solves {solved} of {total} repair episodes; its largest lateral distance from the origin at a station: p50 {:.2} p90 {:.2} max {:.2} m; over 2 m: {}, over 4 m: {}",

@@ -198,6 +198,11 @@ impl HorizonReplanner {
         &self.name
     }
 
+    /// The policy as a plan-level planner.
+    pub fn planner(&self) -> &HorizonPolicy {
+        &self.planner
+    }
+
     /// One replan of `plan` at normalised time `u_now` against the obstacles sensed so far
     /// ([`replan_with`]): [`PlanOutcome::Clear`], a new plan that passed the plan-level check,
     /// or the unchanged plan with the reason. Invalid input is a typed [`ReplanError`]; nothing
