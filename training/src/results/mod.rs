@@ -51,6 +51,8 @@ enum Who {
     Baseline(ReplannerPolicy),
     /// The whole-forest ceiling with twice its budget (iterations and solves).
     DoubledCeiling,
+    /// The shipped horizon-decision policy (`default` only), alone.
+    HorizonDecision,
 }
 
 /// The whole-forest ceiling's settings with twice its budget.
@@ -68,6 +70,7 @@ impl Who {
             Who::Shipped(None) => "(none)".to_string(),
             Who::Shipped(Some(k)) => format!("`--candidates {k}`"),
             Who::Baseline(b) => format!("`--policy {}`", b.name()),
+            Who::HorizonDecision => "`--decision horizon --candidates 1`".to_string(),
             Who::DoubledCeiling => {
                 let s = doubled_ceiling();
                 format!(
@@ -86,6 +89,7 @@ impl Who {
                 Relocation::shipped(preset, settings)?
             }
             Who::Baseline(b) => Relocation::Baseline(b),
+            Who::HorizonDecision => Relocation::shipped_horizon(preset)?,
             Who::DoubledCeiling => Relocation::Plans(ReplannerAgent::Ceiling(
                 Ceiling::new(doubled_ceiling()).map_err(ReplannerEvalError::from)?,
             )),
@@ -99,6 +103,7 @@ impl Who {
             Who::Shipped(Some(k)) => format!("shipped-k{k}"),
             Who::Baseline(b) => b.name().to_string(),
             Who::DoubledCeiling => "ceiling-x2".to_string(),
+            Who::HorizonDecision => "horizon-decision".to_string(),
         }
     }
 }
@@ -120,6 +125,9 @@ const RELOCATORS: [(&str, Who); 8] = [
     ("horizon", Who::Baseline(ReplannerPolicy::Horizon)),
     ("ceiling", Who::Baseline(ReplannerPolicy::Ceiling)),
 ];
+
+/// The shipped horizon-decision policy, evaluated on the `default` preset's worlds.
+const HORIZON_DECISION: (&str, Who) = ("horizon decision", Who::HorizonDecision);
 
 /// Evaluated on every world beside [`RELOCATORS`], for the ceiling's completeness.
 const CEILING_DOUBLED: (&str, Who) = ("ceiling, budget × 2", Who::DoubledCeiling);
@@ -311,9 +319,12 @@ fn evaluate_replanner(
                     .iter()
                     .filter(|_| preset == Preset::Default)
                     .map(|&(name, k)| (name, Who::Shipped(Some(k))));
+                let learned =
+                    std::iter::once(HORIZON_DECISION).filter(|_| preset == Preset::Default);
                 let everyone = RELOCATORS
                     .into_iter()
                     .chain(searches)
+                    .chain(learned)
                     .chain(std::iter::once(CEILING_DOUBLED));
                 for (relocator, who) in everyone {
                     let relocation = who.relocation(preset)?;
@@ -458,6 +469,25 @@ fn results_document(
             )
         );
     }
+    let _ = write!(
+        doc,
+        "### The learned horizon decision (`default` preset)\n\n\
+         The shipped horizon-decision policy (`policies/pretrained/replanner-horizon`, alone: \
+         `cargo run --release --bin eval -- replanner --density <ρ> --seed <seed> --episodes \
+         {episodes} --decision horizon --candidates 1`; docs/replanner.md, \"The horizon \
+         decision\") in place of `horizon`.\n\n{}\n",
+        tables::beyond_the_cap(
+            replanner,
+            Preset::Default.name(),
+            [
+                "margin oracle",
+                HORIZON_DECISION.0,
+                "ceiling",
+                CEILING_DOUBLED.0
+            ],
+            &others
+        )
+    );
     let defaults = SearchSettings::default();
     let _ = write!(
         doc,

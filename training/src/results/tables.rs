@@ -193,9 +193,9 @@ fn row<'a>(
     })
 }
 
-/// Past the knot decision's cap, per world of `preset`: the margin oracle, `horizon` and
-/// `ceiling` (named by `margin`, `horizon`, `ceiling`), the share of the margin oracle's gap to the
-/// ceiling that `horizon` closes, the ceiling's completeness (the forests flown by any of
+/// Past the knot decision's cap, per world of `preset`: the margin oracle, a horizon planner
+/// (`horizon` or the horizon decision's policy) and `ceiling` (named by `margin`, `horizon`,
+/// `ceiling`), the share of the margin oracle's gap to the ceiling that the planner closes, the ceiling's completeness (the forests flown by any of
 /// `others` that it flies too, and how many verdicts `doubled`, the ceiling with twice the
 /// budget, changes), and the collisions and constraint violations of both planners.
 pub fn beyond_the_cap(
@@ -204,16 +204,18 @@ pub fn beyond_the_cap(
     [margin, horizon, ceiling, doubled]: [&str; 4],
     others: &[&str],
 ) -> String {
+    let gap_header = format!("gap closed ({horizon} − {margin}) / ({ceiling} − {margin})");
+    let broken_header = format!("collisions + constraint violations ({horizon}, {ceiling})");
     let headers = [
         "ρ",
         "seed",
         margin,
         horizon,
         ceiling,
-        "gap closed (horizon − margin oracle) / (ceiling − margin oracle)",
+        &gap_header,
         "forests flown by another relocator that the ceiling flies",
         "verdicts changed by twice the ceiling's budget",
-        "collisions + constraint violations (horizon, ceiling)",
+        &broken_header,
     ];
     let mut table = Vec::new();
     for world in worlds(rows, preset) {
