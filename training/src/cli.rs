@@ -73,8 +73,9 @@ pub struct TrainCli {
     /// Run directory (default: `runs/<task>-<unix time>`).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// TOML file overriding the task's default hyper-parameters.
-    #[arg(long, conflicts_with = "resume")]
+    /// TOML file overriding the task's default hyper-parameters. With --resume it must give the
+    /// saved run's configuration, and may change only the total steps.
+    #[arg(long)]
     pub config: Option<PathBuf>,
     /// Train into an --out that already holds a run: that run is moved aside to
     /// `<out>.previous-<n>` first (without it, such an --out is refused).

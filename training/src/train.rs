@@ -53,6 +53,12 @@ impl TrainRun {
             resume: self.resume.clone(),
             device: self.device,
             interrupt: self.interrupt.clone(),
+            // The PPO configuration is saved beside it (`trainer.json` → `config`, with the
+            // current total), so the run state holds the rest.
+            config: serde_json::json!({
+                "evaluation": self.config.evaluation,
+                "env": self.config.env,
+            }),
         }
     }
 }

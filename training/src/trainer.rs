@@ -81,6 +81,10 @@ pub struct RunOptions {
     /// Set from outside (a Ctrl-C handler) to stop after the current update, writing
     /// `checkpoints/last` first.
     pub interrupt: Option<Arc<AtomicBool>>,
+    /// The whole training configuration as the caller resolved it (for `train`: PPO,
+    /// evaluation and env options), saved in every checkpoint's run state (`trainer.json` →
+    /// `run.config`) so that a resume rebuilds it; `Null` when the caller has none.
+    pub config: serde_json::Value,
 }
 
 impl RunOptions {
@@ -93,6 +97,7 @@ impl RunOptions {
             resume: None,
             device: ComputeDevice::Cpu,
             interrupt: None,
+            config: serde_json::Value::Null,
         }
     }
 }
@@ -194,6 +199,15 @@ struct LoopState {
     next_eval: u64,
     rollout_seconds: f64,
     update_seconds: f64,
+}
+
+/// The run state a checkpoint saves: the loop's state and the training configuration.
+fn run_state(state: &LoopState, config: &serde_json::Value) -> serde_json::Value {
+    let mut saved = serde_json::to_value(state).unwrap_or_default();
+    if let Some(fields) = saved.as_object_mut() {
+        fields.insert("config".into(), config.clone());
+    }
+    saved
 }
 
 /// Trains `task` as `options` say, calling `callbacks` after each update and evaluation.
@@ -312,7 +326,7 @@ fn train_in_pool<T: TrainTask, C: Callbacks + ?Sized>(
             // no evaluation is made, so that a resumed run evaluates on the steps the
             // uninterrupted run does and ends with the same `best`.
             let checkpoint = labelled(&ppo);
-            let saved = serde_json::to_value(state).unwrap_or_default();
+            let saved = run_state(&state, &options.config);
             ppo.save(&checkpoints.join("last"), &checkpoint, saved)?;
         }
         if scheduled {
@@ -324,7 +338,7 @@ fn train_in_pool<T: TrainTask, C: Callbacks + ?Sized>(
             if improved {
                 state.best = Some(last_score);
             }
-            let saved = serde_json::to_value(state).unwrap_or_default();
+            let saved = run_state(&state, &options.config);
             // `best` before `last`: the loop state in `last` must never claim a best score whose
             // checkpoint was not written (a kill between the two saves). Killed after `best`,
             // the resumed run repeats this update exactly, scores the same, and writes both.

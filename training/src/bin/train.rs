@@ -23,6 +23,19 @@ enum Error {
     Signal(#[from] ctrlc::Error),
     #[error("{0}")]
     RunDir(#[from] RunDirError),
+    #[error("{path}: field `run.config`: {message}")]
+    SavedConfig {
+        path: std::path::PathBuf,
+        message: String,
+    },
+    #[error(
+        "--config changes `{field}` of the run saved in {}: a resume keeps its configuration, and only the total steps may change",
+        checkpoint.display()
+    )]
+    ResumeChangesConfig {
+        field: String,
+        checkpoint: std::path::PathBuf,
+    },
     #[error("--decision is the replanner's; `{0}` has no decisions")]
     DecisionWithoutReplanner(&'static str),
 }
@@ -34,6 +47,8 @@ impl Error {
             | Error::Config(_)
             | Error::RunDir(_)
             | Error::DecisionWithoutReplanner(_)
+            | Error::SavedConfig { .. }
+            | Error::ResumeChangesConfig { .. }
             | Error::Train(TrainError::NothingToTrain { .. }) => 2,
             Error::Train(TrainError::Ppo(knotfly_agents::PpoError::Config(_))) => 2,
             Error::Train(
@@ -68,6 +83,92 @@ fn saved_preset(dir: &std::path::Path, task: Task) -> Result<Option<Preset>, Err
         None if task == Task::Tracker => Some(Preset::Thesis),
         None => None,
     })
+}
+
+/// The configuration a resume of checkpoint `dir` trains with: the saved run's, whole (PPO from
+/// `trainer.json` → `config`, evaluation and env options from `run.config`). With `--config`
+/// (`given`), `asked` (that file over the defaults, with the flags) must equal it in everything
+/// but the total steps, which it may raise. A checkpoint saved before the run state held the
+/// configuration resumes with the task's evaluation and env options, as it did then.
+fn resumed_config(
+    dir: &std::path::Path,
+    task: Task,
+    asked: &TrainConfig,
+    given: bool,
+) -> Result<TrainConfig, Error> {
+    let saved = knotfly_agents::resume::TrainerState::load(dir)
+        .map_err(|e| TrainError::Ppo(knotfly_agents::PpoError::Resume(e)))?;
+    let trainer = dir.join(knotfly_agents::resume::TRAINER_FILE);
+    let mut config = match saved.run.get("config") {
+        Some(rest) if !rest.is_null() => serde_json::from_value::<TrainConfig>(rest.clone())
+            .map_err(|e| Error::SavedConfig {
+                path: trainer.clone(),
+                message: e.to_string(),
+            })?,
+        _ => {
+            eprintln!(
+                "train: warning: {} holds no evaluation or env options (saved before they were recorded): the task's defaults (or --config's) are used",
+                trainer.display()
+            );
+            let mut old = asked.clone();
+            // The decision is the checkpoint's.
+            if task == Task::Replanner {
+                let checkpoint = knotfly_policies::Checkpoint::load(dir)
+                    .map_err(|e| TrainError::Ppo(knotfly_agents::PpoError::Checkpoint(e)))?;
+                old.env.replanner_decision = match checkpoint.meta.decision.as_deref() {
+                    Some(name) => knotfly_envs::replanner::DecisionKind::from_name(name),
+                    None => Some(knotfly_envs::replanner::DecisionKind::Knot),
+                };
+            }
+            old
+        }
+    };
+    config.ppo = saved.config;
+    if given {
+        let mut wanted = asked.clone();
+        wanted.ppo.total_steps = config.ppo.total_steps;
+        let (a, b) = (
+            serde_json::to_value(&wanted).unwrap_or_default(),
+            serde_json::to_value(&config).unwrap_or_default(),
+        );
+        if let Some(field) = first_difference(&a, &b, String::new()) {
+            return Err(Error::ResumeChangesConfig {
+                field,
+                checkpoint: dir.to_path_buf(),
+            });
+        }
+        config.ppo.total_steps = asked.ppo.total_steps;
+    }
+    Ok(config)
+}
+
+/// The dotted path of the first field where `a` and `b` differ (`None` when equal).
+fn first_difference(a: &serde_json::Value, b: &serde_json::Value, path: String) -> Option<String> {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            keys.into_iter().find_map(|k| {
+                let field = if path.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{path}.{k}")
+                };
+                match (x.get(k), y.get(k)) {
+                    (Some(p), Some(q)) => first_difference(p, q, field),
+                    _ => Some(field),
+                }
+            })
+        }
+        _ if a == b => None,
+        _ => Some(if path.is_empty() {
+            "(the whole config)".into()
+        } else {
+            path
+        }),
+    }
 }
 
 fn run(cli: TrainCli) -> Result<bool, Error> {
@@ -106,19 +207,7 @@ fn run(cli: TrainCli) -> Result<bool, Error> {
     config.ppo.validate()?;
     config.validate().map_err(TrainError::from)?;
     if let Some(dir) = &cli.resume {
-        // The saved configuration wins; only --steps may change (it raises the total).
-        let saved = knotfly_agents::resume::TrainerState::load(dir)
-            .map_err(|e| TrainError::Ppo(knotfly_agents::PpoError::Resume(e)))?;
-        config.ppo = saved.config;
-        // The decision is the checkpoint's.
-        if cli.task == Task::Replanner {
-            let checkpoint = knotfly_policies::Checkpoint::load(dir)
-                .map_err(|e| TrainError::Ppo(knotfly_agents::PpoError::Checkpoint(e)))?;
-            config.env.replanner_decision = match checkpoint.meta.decision.as_deref() {
-                Some(name) => knotfly_envs::replanner::DecisionKind::from_name(name),
-                None => Some(knotfly_envs::replanner::DecisionKind::Knot),
-            };
-        }
+        config = resumed_config(dir, cli.task, &config, cli.config.is_some())?;
         if let Some(steps) = cli.steps {
             config.ppo.total_steps = steps;
         }
