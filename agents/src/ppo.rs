@@ -25,7 +25,8 @@ use crate::grad_clip::clip_global_norm;
 use crate::network::ActorCritic;
 use crate::normalize::RewardScaler;
 use crate::resume::{
-    OPTIMIZER_FILE, ResumeError, TRAINER_FILE, TRAINER_FORMAT_VERSION, TrainerState,
+    OPTIMIZER_FILE, ResumeChecksums, ResumeError, TRAINER_FILE, TRAINER_FORMAT_VERSION,
+    TrainerState,
 };
 use crate::rollout::{Rollout, explained_variance, gae};
 use crate::sampling::{Sampler, Scored};
@@ -33,6 +34,7 @@ use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use knotfly_envs::{Env, EnvError, EpisodeStats, VecEnv};
+use knotfly_policies::checksum::{Checksums, seal};
 use knotfly_policies::network::{NetworkConfig, NetworkError};
 use knotfly_policies::{Checkpoint, CheckpointMeta, RunningMeanStd};
 use rand::SeedableRng;
@@ -247,19 +249,6 @@ impl<E: Env> Ppo<E> {
         checkpoint: &Checkpoint,
         run: serde_json::Value,
     ) -> Result<(), PpoError> {
-        let state = TrainerState {
-            format_version: TRAINER_FORMAT_VERSION,
-            config: self.config.clone(),
-            global_step: self.global_step,
-            updates: self.updates,
-            envs: self.envs.counters().to_vec(),
-            reward_scaler: self.reward_scaler.clone(),
-            run,
-        };
-        let trainer = serde_json::to_vec_pretty(&state).map_err(|e| ResumeError::Json {
-            path: dir.join(TRAINER_FILE),
-            message: e.to_string(),
-        })?;
         let optimizer =
             self.optimizer
                 .to_record()
@@ -268,6 +257,25 @@ impl<E: Env> Ppo<E> {
                     path: dir.join(OPTIMIZER_FILE),
                     message: format!("{e:?}"),
                 })?;
+        let sums = Checksums::unsealed(&optimizer);
+        let state = TrainerState {
+            format_version: TRAINER_FORMAT_VERSION,
+            config: self.config.clone(),
+            global_step: self.global_step,
+            updates: self.updates,
+            envs: self.envs.counters().to_vec(),
+            reward_scaler: self.reward_scaler.clone(),
+            run,
+            checksums: Some(ResumeChecksums {
+                optimizer: sums.weights,
+                trainer: sums.meta,
+            }),
+        };
+        let trainer = serde_json::to_string_pretty(&state).map_err(|e| ResumeError::Json {
+            path: dir.join(TRAINER_FILE),
+            message: e.to_string(),
+        })?;
+        let trainer = seal(&trainer).into_bytes();
         let files: [(&str, &[u8]); 2] = [(TRAINER_FILE, &trainer), (OPTIMIZER_FILE, &optimizer)];
         checkpoint.save_with(dir, &files)?;
         Ok(())

@@ -8,6 +8,7 @@
 use crate::config::PpoConfig;
 use crate::normalize::RewardScaler;
 use knotfly_envs::vec_env::EnvCounters;
+use knotfly_policies::checksum::{self, Checksums, Mismatch};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -30,6 +31,21 @@ pub struct TrainerState {
     pub reward_scaler: Option<RewardScaler>,
     /// The caller's own state (the training loop's best score, next evaluation, …).
     pub run: serde_json::Value,
+    /// Checksums of `optimizer.bpk` and of this file (as `policy.json` records its own,
+    /// `knotfly_policies::checksum`), written by every save and verified at load. Absent in
+    /// trainer states written before they were recorded: those load with a warning.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checksums: Option<ResumeChecksums>,
+}
+
+/// The checksums `trainer.json` records.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResumeChecksums {
+    /// Of `optimizer.bpk`.
+    pub optimizer: String,
+    /// Of `trainer.json` itself, its own 16 digits read as zeros.
+    pub trainer: String,
 }
 
 /// A checkpoint that cannot be resumed from.
@@ -54,6 +70,40 @@ pub enum ResumeError {
     Optimizer { path: PathBuf, message: String },
     #[error("{path}: {message}")]
     Mismatch { path: PathBuf, message: String },
+    #[error(
+        "{path}: checksum {recorded} recorded in trainer.json, {computed} computed: the file was changed or damaged"
+    )]
+    Damaged {
+        path: PathBuf,
+        recorded: String,
+        computed: String,
+    },
+}
+
+/// Verifies `sums`, read from the `trainer.json` text `text` of checkpoint `dir`, against that
+/// text and `optimizer.bpk`.
+fn verify(dir: &Path, sums: &ResumeChecksums, text: &str) -> Result<(), ResumeError> {
+    let optimizer = dir.join(OPTIMIZER_FILE);
+    let bytes = std::fs::read(&optimizer).map_err(|source| ResumeError::Io {
+        path: optimizer.clone(),
+        source,
+    })?;
+    let recorded = Checksums {
+        weights: sums.optimizer.clone(),
+        meta: sums.trainer.clone(),
+    };
+    checksum::verify(&recorded, text, &bytes).map_err(|mismatch| match mismatch {
+        Mismatch::Meta { recorded, computed } => ResumeError::Damaged {
+            path: dir.join(TRAINER_FILE),
+            recorded,
+            computed,
+        },
+        Mismatch::Weights { recorded, computed } => ResumeError::Damaged {
+            path: optimizer,
+            recorded,
+            computed,
+        },
+    })
 }
 
 impl TrainerState {
@@ -74,6 +124,13 @@ impl TrainerState {
                 found: state.format_version,
                 expected: TRAINER_FORMAT_VERSION,
             });
+        }
+        match &state.checksums {
+            Some(sums) => verify(dir, sums, &text)?,
+            None => eprintln!(
+                "warning: {}: no checksums (written before they were recorded): damage to it or to {OPTIMIZER_FILE} cannot be detected",
+                path.display()
+            ),
         }
         Ok(state)
     }

@@ -380,6 +380,30 @@ fn damaged_checkpoints_exit_2_naming_the_file() {
         &["pendulum", "--resume", d],
         &["trainer.json: No such file or directory"],
     );
+    // The resume files check themselves: a flipped byte of the optimizer state, an edited
+    // counter of the trainer state.
+    let d = copy("flipped-optimizer");
+    let p = d.join("optimizer.bpk");
+    let mut b = std::fs::read(&p).unwrap();
+    let at = b.len() - 4;
+    b[at] ^= 0x01;
+    std::fs::write(&p, b).unwrap();
+    let d = d.to_str().unwrap();
+    refused(
+        TRAIN,
+        &["pendulum", "--resume", d, "--steps", "1000000"],
+        &["optimizer.bpk: checksum", "the file was changed or damaged"],
+    );
+    let d = copy("edited-trainer");
+    let p = d.join("trainer.json");
+    let text = std::fs::read_to_string(&p).unwrap();
+    std::fs::write(&p, text.replacen("\"updates\": ", "\"updates\": 1", 1)).unwrap();
+    let d = d.to_str().unwrap();
+    refused(
+        TRAIN,
+        &["pendulum", "--resume", d, "--steps", "1000000"],
+        &["trainer.json: checksum", "the file was changed or damaged"],
+    );
     // Bad observations for `eval act`; negative numbers are observations, not flags.
     refused(
         EVAL,

@@ -5,7 +5,8 @@
 //!
 //! Compared byte for byte: `policy.safetensors` and `policy.json` of `checkpoints/last` and
 //! `checkpoints/best` (policy.json has no wall-clock field), and `trainer.json` except
-//! `run.rollout_seconds` and `run.update_seconds` — the only fields that are wall-clock time by
+//! `run.rollout_seconds`, `run.update_seconds` (and `checksums`, which cover them and
+//! `optimizer.bpk`) — the only fields that are wall-clock time by
 //! nature. `evaluations.csv` is compared without its wall-clock columns (`seconds`,
 //! `training_seconds`) — the held-out scores must agree too. `optimizer.bpk` is not compared
 //! byte for byte: Burn writes its parameter states in hash-map order, which differs between
@@ -55,6 +56,8 @@ fn read(path: &Path) -> Vec<u8> {
 fn trainer_state(dir: &Path) -> serde_json::Value {
     let mut v: serde_json::Value =
         serde_json::from_slice(&read(&dir.join("trainer.json"))).unwrap();
+    // Its checksums cover the wall-clock fields and `optimizer.bpk` (see above).
+    v.as_object_mut().unwrap().remove("checksums");
     for field in ["rollout_seconds", "update_seconds"] {
         let run = v["run"].as_object_mut().unwrap();
         assert!(

@@ -103,6 +103,8 @@ fn assert_resume_is_exact(name: &str, make: impl Fn(PathBuf) -> TrainRun + Send 
                     let mut v: serde_json::Value = serde_json::from_slice(bytes).unwrap();
                     v["run"]["rollout_seconds"] = 0.into();
                     v["run"]["update_seconds"] = 0.into();
+                    // They cover the timings and `optimizer.bpk`.
+                    v["checksums"] = serde_json::Value::Null;
                     v
                 };
                 assert_eq!(strip(x), strip(y), "{name} differs");
