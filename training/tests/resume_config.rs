@@ -150,3 +150,64 @@ fn a_config_with_a_resume_may_change_the_steps_only() {
     ]));
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// The target's own probe: a replanner run with its own `[env.replanner_forest]` and
+/// `[evaluation]`, interrupted with Ctrl-C (SIGINT) and resumed with no `--config`, ends with
+/// `best` and `last` byte-identical to the uninterrupted run's, and the same held-out scores.
+#[test]
+fn a_replanner_run_interrupted_with_ctrl_c_resumes_to_the_uninterrupted_run() {
+    let root = scratch("sigint");
+    let config = root.join("run.toml");
+    // The learning rate anneals here: an interrupt does not change the total.
+    std::fs::write(&config, CONFIG.replace("anneal_lr = false\n", "")).unwrap();
+    let config = config.to_str().unwrap();
+    let steps = "4096";
+    let (whole, split) = (root.join("whole"), root.join("split"));
+    ok(train(&[
+        "--config",
+        config,
+        "--steps",
+        steps,
+        "--out",
+        whole.to_str().unwrap(),
+    ]));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_train"))
+        .args(["replanner", "--config", config, "--steps", steps, "--out"])
+        .arg(&split)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while !split.join("evaluations.csv").exists()
+        && started.elapsed() < std::time::Duration::from_secs(60)
+    {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let killed = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    assert_eq!(
+        child.wait().unwrap().code(),
+        Some(130),
+        "the run ended before the interrupt"
+    );
+    let last = split.join("checkpoints/last");
+    ok(train(&["--resume", last.to_str().unwrap()]));
+    for file in [
+        "last/policy.safetensors",
+        "best/policy.safetensors",
+        "best/policy.json",
+    ] {
+        assert!(
+            read(&whole.join("checkpoints").join(file))
+                == read(&split.join("checkpoints").join(file)),
+            "{file} differs"
+        );
+    }
+    assert_eq!(scores(&whole), scores(&split));
+    let _ = std::fs::remove_dir_all(&root);
+}
