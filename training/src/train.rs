@@ -278,13 +278,8 @@ impl TrainTask for HorizonTraining {
     }
 
     fn score(&self, checkpoint: &Checkpoint, episodes: u64, seed: u64) -> Result<f64, TrainError> {
-        let mut meta = checkpoint.meta.clone().with_role(self.role());
-        meta.decision = self.decision().map(str::to_string);
-        let labelled = Checkpoint {
-            meta,
-            ..checkpoint.clone()
-        };
-        let planner = HorizonPolicy::new(FastPolicy::new(&labelled))
+        // The loop scores checkpoints labelled with the role and decision they are saved with.
+        let planner = HorizonPolicy::new(FastPolicy::new(checkpoint))
             .map_err(|e| TrainError::Evaluation(e.to_string()))?;
         success_rate(
             &self.world,

@@ -115,10 +115,8 @@ fn resumed_config(
             if task == Task::Replanner {
                 let checkpoint = knotfly_policies::Checkpoint::load(dir)
                     .map_err(|e| TrainError::Ppo(knotfly_agents::PpoError::Checkpoint(e)))?;
-                old.env.replanner_decision = match checkpoint.meta.decision.as_deref() {
-                    Some(name) => knotfly_envs::replanner::DecisionKind::from_name(name),
-                    None => Some(knotfly_envs::replanner::DecisionKind::Knot),
-                };
+                old.env.replanner_decision =
+                    knotfly_policies::replanner::checkpoint_decision(&checkpoint.meta).ok();
             }
             old
         }
