@@ -20,7 +20,7 @@ use knotfly_envs::env::check_len;
 use knotfly_envs::seeding::derive;
 use knotfly_envs::{Env, EnvError, EnvSpec, Step};
 use knotfly_policies::{Checkpoint, FastPolicy};
-use knotfly_training::tasks::EvaluationConfig;
+use knotfly_training::config::EvaluationConfig;
 use knotfly_training::trainer::{
     Callbacks, Evaluation, Flow, RunOptions, TrainError, TrainTask, train_task,
 };

@@ -1,42 +1,29 @@
-//! The `eval` command line (docs/cli.md). Every error exits with code 2 and a message on stderr.
+//! The `train` and `eval` command lines (docs/cli.md), built from a [`Registry`]: one
+//! subcommand per task, and `eval`'s tools that are no task. Every error exits with code 2 and a
+//! message on stderr, a failure during a simulation or a training with 1. The binaries are
+//! [`train_main`] and [`eval_main`] on [`Registry::builtin`]; a program of the user's own can run
+//! them on its own registry.
 
 use crate::act::ActArgs;
-use crate::replanner::args::ReplannerArgs;
+use crate::registry::Registry;
 use crate::results::args::ReportArgs;
-use crate::sanity::SanityArgs;
-use crate::tracker::args::{TrackerArgs, TrackerFloorArgs};
-use crate::values::{parse_decision, parse_device, parse_preset};
-use clap::{Parser, Subcommand};
-use knotfly_envs::replanner::Preset;
-use std::path::PathBuf;
+use crate::task::CommandError;
+use crate::tracker::args::TrackerFloorArgs;
+use crate::trainer::{Callbacks, TrainSummary};
+use clap::{ArgMatches, Command, FromArgMatches, Subcommand};
+use std::ffi::OsString;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
-/// Evaluate knotfly policies and baselines.
-#[derive(Debug, Parser)]
-#[command(name = "eval", version, about)]
-pub struct EvalCli {
-    #[command(subcommand)]
-    pub task: EvalTask,
-}
-
+/// `eval`'s commands that are no task.
 #[derive(Debug, Subcommand)]
-pub enum EvalTask {
-    /// Closed-loop forest flights with a replanning policy (thesis §3.5).
-    #[command(allow_negative_numbers = true)]
-    Replanner(ReplannerArgs),
-    /// Monte-Carlo trajectory tracking by LQR/LQI baselines (thesis §4.5, Table 4.3).
-    #[command(allow_negative_numbers = true)]
-    Tracker(TrackerArgs),
+pub enum EvalTool {
     /// The tracker's whole-future floor: the best commands found on the simulator with the
     /// whole reference known, beside the attitude-loop model's bound (docs/tracker.md, "What
     /// limits tracking").
     #[command(allow_negative_numbers = true)]
     TrackerFloor(TrackerFloorArgs),
-    /// Pendulum-v1 episodes under a trained policy's deterministic actions.
-    #[command(allow_negative_numbers = true)]
-    Pendulum(SanityArgs),
-    /// CartPole-v1 episodes under a trained policy's deterministic actions.
-    #[command(allow_negative_numbers = true)]
-    Cartpole(SanityArgs),
     /// Print a checkpoint's deterministic action for one observation (for a discrete policy:
     /// the action's index).
     Act(ActArgs),
@@ -44,50 +31,117 @@ pub enum EvalTask {
     Report(ReportArgs),
 }
 
-/// Train a PPO agent (docs/cli.md).
-#[derive(Debug, Parser)]
-// Negative numbers reach the value parsers (and get "invalid value '-5' for '--steps'"), not
-// clap's "unexpected argument '-5'" with a tip that does not help.
-#[command(name = "train", version, about, allow_negative_numbers = true)]
-pub struct TrainCli {
-    /// What to train.
-    #[arg(value_enum)]
-    pub task: crate::tasks::Task,
-    /// World preset, `thesis` or `default` (replanner and tracker; default `default`, or the
-    /// resumed checkpoint's).
-    #[arg(long, value_parser = parse_preset)]
-    pub preset: Option<Preset>,
-    /// The replanner's decision, `knot` or `horizon` (default: the preset's, or the resumed
-    /// checkpoint's; docs/replanner.md, "The horizon decision").
-    #[arg(long, value_parser = parse_decision)]
-    pub decision: Option<knotfly_envs::replanner::DecisionKind>,
-    /// Environment steps to train for (overrides the config).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=knotfly_agents::config::MAX_TOTAL_STEPS))]
-    pub steps: Option<u64>,
-    /// Parallel environments (overrides the config).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=knotfly_agents::config::MAX_ENVS as u64))]
-    pub envs: Option<u64>,
-    /// Run seed (overrides the config).
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// Run directory (default: `runs/<task>-<unix time>`).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// TOML file overriding the task's default hyper-parameters. With --resume it must give the
-    /// saved run's configuration, and may change only the total steps.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Train into an --out that already holds a run: that run is moved aside to
-    /// `<out>.previous-<n>` first (without it, such an --out is refused).
-    #[arg(long, conflicts_with = "resume")]
-    pub overwrite: bool,
-    /// Continue the run saved in this checkpoint directory (e.g. runs/X/checkpoints/last), with
-    /// its saved configuration; --steps may raise the total (the learning-rate schedule then
-    /// follows the new total).
-    #[arg(long)]
-    pub resume: Option<PathBuf>,
-    /// Where Burn trains: `cpu`, `wgpu` or `cuda` (the GPU ones need the binary built with the
-    /// `wgpu` or `cuda` feature; docs/training.md, "Devices").
-    #[arg(long, value_parser = parse_device, default_value = "cpu")]
-    pub device: knotfly_agents::ComputeDevice,
+/// `train`'s command line: one subcommand per task of `registry`.
+pub fn train_command(registry: &Registry) -> Command {
+    let command = Command::new("train")
+        .version(env!("CARGO_PKG_VERSION"))
+        .about("Train a PPO agent (docs/cli.md).")
+        .subcommand_required(true)
+        .subcommand_value_name("TASK");
+    registry
+        .tasks()
+        .fold(command, |c, task| c.subcommand(task.train_command()))
+}
+
+/// `eval`'s command line: one subcommand per task of `registry`, then the tools.
+pub fn eval_command(registry: &Registry) -> Command {
+    let command = Command::new("eval").subcommand_required(true);
+    let command = registry
+        .tasks()
+        .fold(command, |c, task| c.subcommand(task.eval_command()));
+    // The tools' doc comment would otherwise be the command's description.
+    EvalTool::augment_subcommands(command)
+        .version(env!("CARGO_PKG_VERSION"))
+        .about("Evaluate knotfly policies and baselines.")
+}
+
+/// Runs `train` on a parsed command line.
+pub fn train_matches(
+    registry: &Registry,
+    matches: &ArgMatches,
+    interrupt: Option<Arc<AtomicBool>>,
+    callbacks: &mut (dyn Callbacks + Send),
+) -> Result<TrainSummary, CommandError> {
+    let (name, task_matches) = matches
+        .subcommand()
+        .ok_or_else(|| CommandError::bad_input("no task given"))?;
+    let task = registry
+        .find(name)
+        .ok_or_else(|| CommandError::bad_input(format!("unknown task `{name}`")))?;
+    task.train(task_matches, interrupt, callbacks)
+}
+
+/// Runs `train` on `args` (the first is the program's name), with no Ctrl-C handler and no
+/// callbacks.
+pub fn train<I, T>(registry: &Registry, args: I) -> Result<TrainSummary, CommandError>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let matches = train_command(registry)
+        .try_get_matches_from(args)
+        .map_err(CommandError::bad_input)?;
+    train_matches(registry, &matches, None, &mut ())
+}
+
+/// Runs `eval` on a parsed command line.
+pub fn eval_matches(registry: &Registry, matches: &ArgMatches) -> Result<(), CommandError> {
+    if let Some((name, task_matches)) = matches.subcommand()
+        && let Some(task) = registry.find(name)
+    {
+        return task.eval(task_matches);
+    }
+    match EvalTool::from_arg_matches(matches).map_err(CommandError::bad_input)? {
+        EvalTool::TrackerFloor(args) => {
+            crate::tracker::floor::run(args).map_err(|e| CommandError::new(e.exit_code(), e))
+        }
+        EvalTool::Act(args) => crate::act::run(args).map_err(CommandError::bad_input),
+        EvalTool::Report(args) => {
+            crate::results::run(args, registry).map_err(|e| CommandError::new(e.exit_code(), e))
+        }
+    }
+}
+
+/// Runs `eval` on `args` (the first is the program's name).
+pub fn eval<I, T>(registry: &Registry, args: I) -> Result<(), CommandError>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let matches = eval_command(registry)
+        .try_get_matches_from(args)
+        .map_err(CommandError::bad_input)?;
+    eval_matches(registry, &matches)
+}
+
+/// The `train` binary on `registry`: Ctrl-C finishes the current update, writes
+/// `checkpoints/last`, flushes TensorBoard and exits with 130.
+pub fn train_main(registry: &Registry) -> ExitCode {
+    let matches = train_command(registry).get_matches();
+    let interrupt = Arc::new(AtomicBool::new(false));
+    let flag = interrupt.clone();
+    if let Err(e) = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)) {
+        eprintln!("train: error: cannot install the Ctrl-C handler: {e}");
+        return ExitCode::from(1);
+    }
+    match train_matches(registry, &matches, Some(interrupt), &mut ()) {
+        Ok(summary) if summary.interrupted => ExitCode::from(130),
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("train: error: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
+}
+
+/// The `eval` binary on `registry`.
+pub fn eval_main(registry: &Registry) -> ExitCode {
+    let matches = eval_command(registry).get_matches();
+    match eval_matches(registry, &matches) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("eval: error: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
 }

@@ -1,6 +1,6 @@
-//! PPO on any [`Env`]: the training loop every task runs, the built-in ones
-//! ([`crate::train::train`]) and the user's own (docs/training.md, "Train PPO on your
-//! environment").
+//! PPO on any [`Env`]: the training loop every task runs, the built-in ones (each task's
+//! [`crate::task::Task::train`]) and the user's own (docs/training.md, "Train PPO on your
+//! environment"). It knows no task.
 //!
 //! A task says three things ([`TrainTask`]): how to make one environment, how to score a
 //! checkpoint on held-out episodes, and how its policy's action is used ([`PolicyRole`]). The
@@ -15,12 +15,12 @@
 //! installs one of the default size when called from outside any. Results do not depend on the
 //! pool's size.
 
+use crate::config::EvaluationConfig;
 use crate::logging::RunLog;
-use crate::tasks::EvaluationConfig;
 use knotfly_agents::resume::{TRAINER_FILE, TrainerState};
 use knotfly_agents::{ComputeDevice, Ppo, PpoConfig, PpoError, UpdateReport};
 use knotfly_envs::Env;
-use knotfly_policies::{Checkpoint, CheckpointError, ControllerError, PolicyRole};
+use knotfly_policies::{Checkpoint, CheckpointError, PolicyRole};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -162,14 +162,8 @@ impl TrainSummary {
 pub enum TrainError {
     #[error(transparent)]
     Ppo(#[from] PpoError),
-    #[error("invalid world configuration: {0}")]
-    World(#[from] knotfly_envs::replanner::ConfigError),
-    #[error("invalid tracker configuration: {0}")]
-    TrackerWorld(#[from] knotfly_envs::tracker::TrackerConfigError),
     #[error("checkpoint: {0}")]
     Checkpoint(#[from] CheckpointError),
-    #[error("{0}")]
-    Config(#[from] crate::tasks::TrainConfigError),
     #[error("{path}: {source}")]
     Io {
         path: PathBuf,
@@ -177,12 +171,13 @@ pub enum TrainError {
     },
     #[error("evaluation failed: {0}")]
     Evaluation(String),
-    #[error("residual base controller: {0}")]
-    BaseController(#[from] ControllerError),
     #[error("{0}")]
     Device(#[from] knotfly_agents::DeviceError),
     #[error("environment: {0}")]
     Env(#[from] knotfly_envs::EnvError),
+    /// The task's own error (its world, its base controller, …), as its source.
+    #[error("{0}")]
+    Task(#[source] Box<dyn std::error::Error + Send + Sync>),
     #[error("cannot start the thread pool: {0}")]
     Pool(#[from] rayon::ThreadPoolBuildError),
     #[error(

@@ -134,11 +134,11 @@ fn config_values_train_cannot_use() {
             &["unknown variant `flight`"],
         ),
         (
-            "[env]\ntracker_residual_bound = -0.1\n",
+            "tracker:[env]\ntracker_residual_bound = -0.1\n",
             &["`env.tracker_residual_bound`: -0.1 must be in [0, 1] radians"],
         ),
         (
-            "[env]\ntracker_residual_base = \"pid\"\n",
+            "tracker:[env]\ntracker_residual_base = \"pid\"\n",
             &[
                 "`env.tracker_residual_base`: `pid`: expected one of [\"lqr\", \"lqr-attitude\", \"mpc\"]",
             ],
@@ -186,17 +186,27 @@ fn config_values_train_cannot_use() {
             "[ppo\nnum_envs = 4\n",
             &["line 1, column 5", "unclosed table"],
         ),
+        // Each task reads its own `[env]` table: the tracker's keys are no replanner option.
+        (
+            "[env]\ntracker_residual_bound = 0.1\n",
+            &["line 2, column 1", "unknown field `tracker_residual_bound`"],
+        ),
+        (
+            "pendulum:[env]\nreplanner_episodes = \"repair\"\n",
+            &["unknown field `replanner_episodes`"],
+        ),
     ] {
+        // "task:text" trains that task; a bare text trains the replanner.
+        let (task, toml) = ["tracker", "pendulum"]
+            .into_iter()
+            .find_map(|task| Some((task, toml.strip_prefix(task)?.strip_prefix(':')?)))
+            .unwrap_or(("replanner", toml));
         let file = dir.join("c.toml");
         std::fs::write(&file, toml).unwrap();
         let file = file.to_str().unwrap();
         let out = dir.join("run");
         let out = out.to_str().unwrap();
-        refused(
-            TRAIN,
-            &["replanner", "--config", file, "--out", out],
-            needles,
-        );
+        refused(TRAIN, &[task, "--config", file, "--out", out], needles);
         assert!(
             !Path::new(out).join("checkpoints").exists(),
             "{toml}: trained anyway"

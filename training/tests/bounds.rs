@@ -8,9 +8,11 @@ use knotfly_agents::config::{
     MAX_UPDATE_EPOCHS,
 };
 use knotfly_envs::forest::MAX_SIDE_M;
-use knotfly_envs::replanner::Preset;
 use knotfly_envs::seeding::mix;
-use knotfly_training::tasks::{MAX_EPISODES, Task, TrainConfig};
+use knotfly_training::config::{MAX_EPISODES, TrainConfig};
+use knotfly_training::replanner::ReplannerTask;
+use knotfly_training::sanity::SanityTask;
+use knotfly_training::task::{Task, TrainRun, WorldPreset};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -23,7 +25,7 @@ fn beyond(max: f64, h: &mut u64) -> f64 {
 }
 
 /// One bad case: the TOML text, the field the error must name and the task it trains.
-fn case(h: &mut u64) -> (String, &'static str, Task) {
+fn case(h: &mut u64) -> (String, &'static str, &'static str) {
     *h = mix(*h);
     let pick = *h % 9;
     let big = |max: u64, h: &mut u64| beyond(max as f64, h) as u64;
@@ -31,12 +33,12 @@ fn case(h: &mut u64) -> (String, &'static str, Task) {
         0 => (
             format!("[ppo]\nnum_envs = {}\n", big(MAX_ENVS as u64, h)),
             "num_envs",
-            Task::Pendulum,
+            "pendulum",
         ),
         1 => (
             format!("[ppo]\nnum_steps = {}\n", big(MAX_ROLLOUT_STEPS as u64, h)),
             "num_steps",
-            Task::Pendulum,
+            "pendulum",
         ),
         2 => (
             format!(
@@ -44,12 +46,12 @@ fn case(h: &mut u64) -> (String, &'static str, Task) {
                 big(MAX_UPDATE_EPOCHS as u64, h)
             ),
             "update_epochs",
-            Task::Cartpole,
+            "cartpole",
         ),
         3 => (
             format!("[ppo]\ntotal_steps = {}\n", big(MAX_TOTAL_STEPS, h)),
             "total_steps",
-            Task::Pendulum,
+            "pendulum",
         ),
         4 => (
             format!(
@@ -57,7 +59,7 @@ fn case(h: &mut u64) -> (String, &'static str, Task) {
                 big(MAX_HIDDEN_WIDTH as u64, h)
             ),
             "hidden",
-            Task::Cartpole,
+            "cartpole",
         ),
         5 => {
             let layers = MAX_HIDDEN_LAYERS + 1 + (*h as usize >> 20) % 64;
@@ -65,18 +67,18 @@ fn case(h: &mut u64) -> (String, &'static str, Task) {
             (
                 format!("[ppo]\nhidden = [{widths}]\n"),
                 "hidden",
-                Task::Pendulum,
+                "pendulum",
             )
         }
         6 => (
             format!("[evaluation]\nepisodes = {}\n", big(MAX_EPISODES, h)),
             "evaluation.episodes",
-            Task::Pendulum,
+            "pendulum",
         ),
         7 => (
             format!("[evaluation]\nevery_steps = {}\n", big(MAX_TOTAL_STEPS, h)),
             "evaluation.every_steps",
-            Task::Cartpole,
+            "cartpole",
         ),
         _ => (
             format!(
@@ -84,27 +86,42 @@ fn case(h: &mut u64) -> (String, &'static str, Task) {
                 beyond(MAX_SIDE_M, h)
             ),
             "forest.side",
-            Task::Replanner,
+            "replanner",
         ),
     }
 }
 
-/// The in-process check a `train` run makes before any work, on `text`: the error, if any.
-fn refusal(text: &str, task: Task) -> Option<String> {
-    let defaults = task.default_config(Preset::Default);
-    let cfg = match TrainConfig::from_toml(&defaults, text) {
-        Ok(cfg) => cfg,
+/// The in-process checks a `train` run of `task` makes before any work, on `text`: the error, if
+/// any.
+fn refusal<T: Task>(task: &T, text: &str) -> Option<String> {
+    let preset = T::Preset::all()[0];
+    let defaults = task.defaults(preset);
+    let config = match TrainConfig::from_toml(&defaults, text) {
+        Ok(config) => config,
         Err(e) => return Some(e),
     };
-    if let Err(e) = cfg.ppo.validate() {
+    if let Err(e) = knotfly_training::train_flow::validate(&config) {
         return Some(e.to_string());
     }
-    if let Err(e) = cfg.validate() {
-        return Some(e.to_string());
+    let run = TrainRun {
+        preset,
+        config,
+        out: "never-written".into(),
+        resume: None,
+        device: knotfly_agents::ComputeDevice::Cpu,
+        interrupt: None,
+    };
+    task.check(&run).err().map(|e| e.to_string())
+}
+
+/// [`refusal`] for the task named `name`.
+fn refusal_of(name: &str, text: &str) -> Option<String> {
+    match name {
+        "pendulum" => refusal(&SanityTask::Pendulum, text),
+        "cartpole" => refusal(&SanityTask::CartPole, text),
+        "replanner" => refusal(&ReplannerTask, text),
+        other => panic!("no case trains {other}"),
     }
-    let mut world = Preset::Default.config();
-    cfg.env.replanner_forest.apply(&mut world.forest);
-    world.validate().err().map(|e| e.to_string())
 }
 
 #[test]
@@ -112,7 +129,7 @@ fn ten_thousand_oversized_configs_are_refused_by_name() {
     let mut h = 11;
     for i in 0..10_000 {
         let (text, field, task) = case(&mut h);
-        let Some(error) = refusal(&text, task) else {
+        let Some(error) = refusal_of(task, &text) else {
             panic!("case {i} accepted: {text}");
         };
         assert!(error.contains(field), "case {i}: {text}: {error}");
@@ -167,7 +184,7 @@ fn two_hundred_oversized_runs_exit_with_2() {
             let config = dir.join(format!("case-{i}.toml"));
             std::fs::write(&config, &text).unwrap();
             let args = vec![
-                task.name().to_string(),
+                task.to_string(),
                 "--config".into(),
                 config.to_string_lossy().into_owned(),
                 "--out".into(),

@@ -6,9 +6,11 @@
 //! (CartPole). A resumed residual tracker keeps the
 //! base controller its checkpoint names, whatever the resuming config says.
 
-use knotfly_envs::replanner::Preset;
-use knotfly_training::tasks::{EvaluationConfig, Task, TrainConfig};
-use knotfly_training::train::{TrainRun, train};
+use knotfly_training::config::EvaluationConfig;
+use knotfly_training::replanner::ReplannerTask;
+use knotfly_training::sanity::SanityTask;
+use knotfly_training::task::{RunOf, Task, TrainRun, WorldPreset};
+use knotfly_training::tracker::TrackerTask;
 use knotfly_training::trainer::{Callbacks, Flow};
 use std::path::{Path, PathBuf};
 
@@ -20,8 +22,15 @@ fn scratch(name: &str) -> PathBuf {
 
 /// A short run of `task`: `num_envs` environments × 64 steps, `num_envs` minibatches, `epochs`
 /// epochs, evaluated every `every` steps and ending at the second evaluation.
-fn short_run(task: Task, out: PathBuf, num_envs: usize, epochs: usize, every: u64) -> TrainRun {
-    let mut config: TrainConfig = task.default_config(Preset::Default);
+fn short_run<T: Task>(
+    task: &T,
+    out: PathBuf,
+    num_envs: usize,
+    epochs: usize,
+    every: u64,
+) -> RunOf<T> {
+    let preset = T::Preset::all()[0];
+    let mut config = task.defaults(preset);
     config.ppo.num_envs = num_envs;
     config.ppo.num_steps = 64;
     config.ppo.num_minibatches = num_envs;
@@ -33,8 +42,7 @@ fn short_run(task: Task, out: PathBuf, num_envs: usize, epochs: usize, every: u6
         seed: 7,
     };
     TrainRun {
-        task,
-        preset: Preset::Default,
+        preset,
         config,
         out,
         resume: None,
@@ -43,8 +51,10 @@ fn short_run(task: Task, out: PathBuf, num_envs: usize, epochs: usize, every: u6
     }
 }
 
-fn small_run(out: PathBuf) -> TrainRun {
-    short_run(Task::Pendulum, out, 4, 2, 1280)
+const PENDULUM: SanityTask = SanityTask::Pendulum;
+
+fn small_run(out: PathBuf) -> RunOf<SanityTask> {
+    short_run(&PENDULUM, out, 4, 2, 1280)
 }
 
 /// Stops a run once it has trained `.0` steps, as an interrupt there would.
@@ -69,22 +79,27 @@ fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
 
 /// "Train 2N steps" and "train N, stop, resume to 2N" (`make` builds the 2N-step run) write
 /// the same `checkpoints/last`.
-fn assert_resume_is_exact(name: &str, make: impl Fn(PathBuf) -> TrainRun + Send + Sync, n: u64) {
+fn assert_resume_is_exact<T: Task>(
+    task: &T,
+    name: &str,
+    make: impl Fn(PathBuf) -> RunOf<T> + Send + Sync,
+    n: u64,
+) {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
         .build()
         .unwrap();
     pool.install(|| {
         let straight = scratch(&format!("{name}-straight"));
-        train(&make(straight.clone()), &mut ()).unwrap();
+        task.train(&make(straight.clone()), &mut ()).unwrap();
 
         let split = scratch(&format!("{name}-split"));
-        let summary = train(&make(split.clone()), &mut StopAt(n)).unwrap();
+        let summary = task.train(&make(split.clone()), &mut StopAt(n)).unwrap();
         assert_eq!(summary.steps, n);
         assert!(summary.stopped && !summary.interrupted);
         let mut second = make(split.clone());
         second.resume = Some(split.join("checkpoints/last"));
-        let summary = train(&second, &mut ()).unwrap();
+        let summary = task.train(&second, &mut ()).unwrap();
         assert_eq!(summary.steps, 2 * n);
         // The summary's rate is this process's: the resumed part's steps over its own seconds.
         assert_eq!(summary.steps_this_run, n);
@@ -128,13 +143,17 @@ fn a_run_stopped_between_evaluations_keeps_their_schedule() {
         .unwrap();
     pool.install(|| {
         let straight = scratch("schedule-straight");
-        train(&small_run(straight.clone()), &mut ()).unwrap();
+        PENDULUM
+            .train(&small_run(straight.clone()), &mut ())
+            .unwrap();
         let split = scratch("schedule-split");
-        let summary = train(&small_run(split.clone()), &mut StopAt(1024)).unwrap();
+        let summary = PENDULUM
+            .train(&small_run(split.clone()), &mut StopAt(1024))
+            .unwrap();
         assert_eq!(summary.steps, 1024);
         let mut second = small_run(split.clone());
         second.resume = Some(split.join("checkpoints/last"));
-        train(&second, &mut ()).unwrap();
+        PENDULUM.train(&second, &mut ()).unwrap();
         for dir in ["checkpoints/last", "checkpoints/best"] {
             let (a, b) = (files(&straight.join(dir)), files(&split.join(dir)));
             for ((name, x), (_, y)) in a.iter().zip(&b) {
@@ -162,19 +181,20 @@ fn a_run_stopped_between_evaluations_keeps_their_schedule() {
 
 #[test]
 fn stop_and_resume_equals_one_run() {
-    assert_resume_is_exact("pendulum", small_run, 1280);
+    assert_resume_is_exact(&PENDULUM, "pendulum", small_run, 1280);
 }
 
 /// The same for a categorical policy (CartPole's episodes end and restart within each half).
 #[test]
 fn a_categorical_run_resumes_exactly() {
-    let make = |out| short_run(Task::Cartpole, out, 4, 2, 1280);
-    assert_resume_is_exact("cartpole", make, 1280);
+    let cartpole = SanityTask::CartPole;
+    let make = |out| short_run(&cartpole, out, 4, 2, 1280);
+    assert_resume_is_exact(&cartpole, "cartpole", make, 1280);
 }
 
 /// A short residual tracker run on base controller `base`.
-fn small_tracker_run(out: PathBuf, base: &str) -> TrainRun {
-    let mut run = short_run(Task::Tracker, out, 2, 1, 128);
+fn small_tracker_run(out: PathBuf, base: &str) -> RunOf<TrackerTask> {
+    let mut run = short_run(&TrackerTask, out, 2, 1, 128);
     run.config.env.tracker_residual_base = base.into();
     run
 }
@@ -187,14 +207,16 @@ fn a_resumed_tracker_keeps_its_residual_base() {
         .unwrap();
     pool.install(|| {
         let straight = scratch("tracker-straight");
-        train(&small_tracker_run(straight.clone(), "lqr"), &mut ()).unwrap();
+        TrackerTask
+            .train(&small_tracker_run(straight.clone(), "lqr"), &mut ())
+            .unwrap();
         let split = scratch("tracker-split");
         let first = small_tracker_run(split.clone(), "lqr");
-        train(&first, &mut StopAt(128)).unwrap();
+        TrackerTask.train(&first, &mut StopAt(128)).unwrap();
         // Resumed with the default base in its config (lqr-attitude): the checkpoint's wins.
         let mut second = small_tracker_run(split.clone(), "lqr-attitude");
         second.resume = Some(split.join("checkpoints/last"));
-        train(&second, &mut ()).unwrap();
+        TrackerTask.train(&second, &mut ()).unwrap();
         let weights = |dir: &Path| std::fs::read(dir.join("checkpoints/last/policy.safetensors"));
         assert!(weights(&straight).unwrap() == weights(&split).unwrap());
         let _ = std::fs::remove_dir_all(&straight);
@@ -212,11 +234,13 @@ fn resuming_a_checkpoint_of_another_task_is_a_typed_error() {
         let out = scratch("wrong-task");
         let mut run = small_run(out.clone());
         run.config.ppo.total_steps = 256;
-        train(&run, &mut ()).unwrap();
-        let mut resumed = small_run(out.clone());
-        resumed.task = Task::Replanner;
+        PENDULUM.train(&run, &mut ()).unwrap();
+        let mut resumed = short_run(&ReplannerTask, out.clone(), 4, 2, 1280);
         resumed.resume = Some(out.join("checkpoints/last"));
-        let err = train(&resumed, &mut ()).unwrap_err().to_string();
+        let err = ReplannerTask
+            .train(&resumed, &mut ())
+            .unwrap_err()
+            .to_string();
         assert!(
             err.contains("pendulum") && err.contains("policy.json"),
             "{err}"

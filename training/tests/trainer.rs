@@ -6,7 +6,7 @@
 use knotfly_agents::{PpoConfig, UpdateReport};
 use knotfly_envs::{Env, Pendulum};
 use knotfly_policies::{Checkpoint, FastPolicy, PolicyRole};
-use knotfly_training::tasks::EvaluationConfig;
+use knotfly_training::config::EvaluationConfig;
 use knotfly_training::trainer::{
     Callbacks, Evaluation, Flow, RunOptions, TrainError, TrainTask, train_task,
 };

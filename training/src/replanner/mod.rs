@@ -1,11 +1,15 @@
-//! `eval replanner` (docs/cli.md, thesis §3.5): closed-loop forest crossings flown by a trained
-//! policy or a baseline ([`eval`]), the summary and the per-replan trace ([`report`]), and the
-//! picture of one flight ([`plot`]).
+//! The replanner task (thesis ch. 3): `train replanner` ([`ReplannerTask`]: its defaults, its
+//! `[env]` table, one training per decision) and `eval replanner` (docs/cli.md, thesis §3.5):
+//! closed-loop forest crossings flown by a trained policy or a baseline ([`eval`]), the summary
+//! and the per-replan trace ([`report`]), and the picture of one flight ([`plot`]).
 
 pub mod args;
 pub mod eval;
 pub mod plot;
 pub mod report;
+mod task;
+
+pub use task::{ForestOverrides, ReplannerEnvOptions, ReplannerFlags, ReplannerTask};
 
 use crate::checks::{DimensionMismatch, check_dims};
 use crate::output::{OutputError, plot_error, print_report, write_file};

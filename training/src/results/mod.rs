@@ -18,6 +18,7 @@ pub use provenance::{Provenance, civil_date};
 pub use rerun::Rerun;
 
 use crate::output::{OutputError, write_file, write_json};
+use crate::registry::Registry;
 use crate::replanner::args::ReplannerPolicy;
 use crate::replanner::eval::ReplannerAgent;
 use crate::replanner::{Relocation, ReplannerEvalError, fly_forests};
@@ -199,8 +200,8 @@ fn read(path: &Path) -> Result<String, ResultsError> {
     })
 }
 
-/// `eval report`.
-pub fn run(args: ReportArgs) -> Result<(), ResultsError> {
+/// `eval report`; `--rerun` trains through `registry`'s tasks.
+pub fn run(args: ReportArgs, registry: &Registry) -> Result<(), ResultsError> {
     let episodes = args.episodes.unwrap_or(if args.quick { 4 } else { 500 });
     let out = args.out.clone().unwrap_or_else(|| {
         PathBuf::from(if args.quick {
@@ -224,7 +225,12 @@ pub fn run(args: ReportArgs) -> Result<(), ResultsError> {
     }
     let provenance = Provenance::here();
     for table in &args.rerun {
-        table.run(&provenance, &args.recorded, args.episodes.unwrap_or(500))?;
+        table.run(
+            registry,
+            &provenance,
+            &args.recorded,
+            args.episodes.unwrap_or(500),
+        )?;
     }
     let recorded = recorded_tables(&args.recorded)?;
     if let Some(dir) = &args.json_dir {

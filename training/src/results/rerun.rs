@@ -4,11 +4,9 @@
 use super::tables::markdown;
 use super::{Provenance, ResultsError};
 use crate::output::write_file;
+use crate::registry::Registry;
 use crate::sanity::{SanitySummary, SanityTask};
-use crate::tasks::Task;
-use crate::train::{TrainRun, train};
 use knotfly_agents::Policy;
-use knotfly_envs::replanner::Preset;
 use std::path::{Path, PathBuf};
 
 /// A recorded table that `--rerun` re-runs.
@@ -50,10 +48,10 @@ impl Rerun {
     }
 
     /// The sanity task it trains.
-    fn task(self) -> Option<Task> {
+    fn task(self) -> Option<SanityTask> {
         match self {
-            Self::PendulumTraining => Some(Task::Pendulum),
-            Self::CartpoleTraining => Some(Task::Cartpole),
+            Self::PendulumTraining => Some(SanityTask::Pendulum),
+            Self::CartpoleTraining => Some(SanityTask::CartPole),
             Self::ReplannerCandidates | Self::ReplannerPlanners => None,
         }
     }
@@ -62,13 +60,14 @@ impl Rerun {
     /// file in `recorded`.
     pub fn run(
         self,
+        registry: &Registry,
         provenance: &Provenance,
         recorded: &Path,
         episodes: u64,
     ) -> Result<(), ResultsError> {
         match self.task() {
             Some(task) => {
-                let text = sanity_training(self, task, provenance)?;
+                let text = sanity_training(self, task, registry, provenance)?;
                 write_file(&recorded.join(self.file_name()), &text)?;
                 Ok(())
             }
@@ -80,34 +79,34 @@ impl Rerun {
     }
 }
 
-/// `train <task>` on its defaults, then 100 episodes (seed 1) of the best checkpoint.
+/// `train <task> --seed 1` on its defaults, through `registry`, then 100 episodes (seed 1) of
+/// the best checkpoint.
 fn sanity_training(
     rerun: Rerun,
-    task: Task,
+    sanity: SanityTask,
+    registry: &Registry,
     provenance: &Provenance,
 ) -> Result<String, ResultsError> {
     let rerun_error = |message: String| ResultsError::Rerun {
         table: rerun.name(),
         message,
     };
-    let sanity = task
-        .sanity()
-        .ok_or_else(|| rerun_error(format!("{} is no sanity task", task.name())))?;
-    let out = PathBuf::from("target/results-rerun").join(task.name());
+    let task = registry
+        .find(sanity.name())
+        .ok_or_else(|| rerun_error(format!("no task `{}` is registered", sanity.name())))?;
+    let out = PathBuf::from("target/results-rerun").join(sanity.name());
     if out.exists() {
         std::fs::remove_dir_all(&out).map_err(|e| rerun_error(e.to_string()))?;
     }
-    let run = TrainRun {
-        task,
-        preset: Preset::Default,
-        config: task.default_config(Preset::Default),
-        out: out.clone(),
-        resume: None,
-        device: knotfly_agents::ComputeDevice::Cpu,
-        interrupt: None,
-    };
-    let summary = train(&run, &mut ()).map_err(|e| rerun_error(e.to_string()))?;
-    let policy = Policy::load(&summary.checkpoints.join("best"), task.name())
+    let args = [sanity.name(), "--seed", "1", "--out"].map(std::ffi::OsString::from);
+    let matches = task
+        .train_command()
+        .try_get_matches_from(args.into_iter().chain([out.clone().into_os_string()]))
+        .map_err(|e| rerun_error(e.to_string()))?;
+    let summary = task
+        .train(&matches, None, &mut ())
+        .map_err(|e| rerun_error(e.to_string()))?;
+    let policy = Policy::load(&summary.checkpoints.join("best"), sanity.name())
         .map_err(|e| rerun_error(e.to_string()))?;
     let returns = sanity
         .evaluate(&policy, 100, 1)
@@ -145,7 +144,7 @@ fn sanity_training(
         ],
     );
     let (name, kind) = (
-        task.name(),
+        sanity.name(),
         match sanity {
             SanityTask::Pendulum => "PPO's sanity task",
             SanityTask::CartPole => "PPO's sanity task for discrete actions (a categorical policy)",

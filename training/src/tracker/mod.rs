@@ -1,12 +1,20 @@
-//! `eval tracker` (docs/cli.md, thesis §4.5.3): Monte-Carlo tracking of random feasible
-//! trajectories by one or more controllers ([`eval`]), the Table 4.3 summary ([`report`]) and
-//! the picture of one trajectory ([`plot`]).
+//! The tracker task (thesis ch. 4): `train tracker` ([`TrackerTask`]: its defaults, its `[env]`
+//! table, the direct or residual training) and `eval tracker` (docs/cli.md, thesis §4.5.3):
+//! Monte-Carlo tracking of random feasible trajectories by one or more controllers ([`eval`]),
+//! the Table 4.3 summary ([`report`]) and the picture of one trajectory ([`plot`]); `eval
+//! tracker-floor`, the whole-future floor ([`floor`]).
 
 pub mod args;
 pub mod eval;
 pub mod floor;
 pub mod plot;
 pub mod report;
+mod task;
+
+pub use task::{
+    THESIS_TERMINATION_REWARD, TRACKER_CRASH_COST, TrackerEnvOptions, TrackerTask,
+    tracker_residual_base, tracker_score,
+};
 
 use crate::output::{plot_error, write_file};
 use args::TrackerArgs;

@@ -2,7 +2,10 @@
 //! `eval pendulum`, `eval cartpole` and the held-out evaluation `train` runs on them, one code
 //! path for both ([`SanityTask`]). [`evaluate_episodes`] runs N episodes of any [`Env`] under a
 //! trained policy's deterministic actions, stepped in lock-step so the network runs batched,
-//! episode i reset with seed derive(seed, i): results do not depend on the thread count.
+//! episode i reset with seed derive(seed, i): results do not depend on the thread count. Both
+//! register with `train` and `eval` as one [`crate::task::Task`] each ([`task`]).
+
+mod task;
 
 use crate::checks::{DimensionMismatch, check_dims};
 use crate::output::{OutputError, print_report};
