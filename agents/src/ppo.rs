@@ -120,8 +120,8 @@ pub struct Ppo<E: Env> {
     updates: u64,
 }
 
-/// The CPU training device: the inference device (NdArray, or `flex` with the `flex` feature)
-/// with autodiff ([`crate::device`] for the others).
+/// The CPU training device: the inference device (Burn's `flex` backend, or NdArray with the
+/// `ndarray` feature) with autodiff ([`crate::device`] for the others).
 pub fn training_device() -> Device {
     crate::policy::inference_device().autodiff()
 }
@@ -679,11 +679,11 @@ pub fn normalize_advantages(adv: &mut [f32]) {
 pub fn kl_and_clip_fraction(log_ratio: &[f32], clip_coef: f64) -> (f64, f64, f64) {
     let n = log_ratio.len().max(1) as f64;
     let (mut old_kl, mut kl, mut clipped) = (0.0, 0.0, 0.0);
-    for &lr in log_ratio {
-        let lr = f64::from(lr);
-        let ratio = lr.exp();
-        old_kl -= lr;
-        kl += (ratio - 1.0) - lr;
+    for &log_rho in log_ratio {
+        let log_rho = f64::from(log_rho);
+        let ratio = log_rho.exp();
+        old_kl -= log_rho;
+        kl += (ratio - 1.0) - log_rho;
         if (ratio - 1.0).abs() > clip_coef {
             clipped += 1.0;
         }
