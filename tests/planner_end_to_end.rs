@@ -7,7 +7,7 @@ use knotfly::envs::flatness::GRAVITY;
 use knotfly::envs::forest::{Forest, Obstacle};
 use knotfly::envs::replanner::flight::initial_plan;
 use knotfly::envs::replanner::{
-    FailureReason, Outcome, PlanOutcome, Preset, ReplanOutcome, replan, replan_with,
+    FailureReason, Outcome, PlanOutcome, ReplanOutcome, ReplannerPreset, replan, replan_with,
 };
 use knotfly::policies::replanner::{Ceiling, Horizon, Oracle};
 use knotfly_training::replanner::eval::{ReplannerAgent, evaluate_replanner};
@@ -93,7 +93,7 @@ fn recheck_line(v: &Value) {
 
 #[test]
 fn horizon_and_ceiling_traces_recheck_from_their_own_numbers() {
-    let cfg = Preset::Default.config();
+    let cfg = ReplannerPreset::Default.config();
     recheck_traces(&cfg, ReplannerAgent::Horizon(Horizon::default()), 30, 3);
     recheck_traces(&cfg, ReplannerAgent::Ceiling(Ceiling::default()), 8, 3);
 }
@@ -102,7 +102,7 @@ fn horizon_and_ceiling_traces_recheck_from_their_own_numbers() {
 /// ρ 0.1, seed 1, 500 crossings) re-checks from its trace line.
 #[test]
 fn every_horizon_replan_of_a_recorded_evaluation_rechecks() {
-    let cfg = Preset::Default.config();
+    let cfg = ReplannerPreset::Default.config();
     let accepted = recheck_traces(&cfg, ReplannerAgent::Horizon(Horizon::default()), 500, 1);
     assert!(
         accepted > 500,
@@ -116,7 +116,7 @@ fn every_horizon_replan_of_a_recorded_evaluation_rechecks() {
 fn every_learned_horizon_replan_of_an_evaluation_rechecks() {
     let cfg = knotfly::envs::replanner::ReplannerConfig {
         decision: knotfly::envs::replanner::DecisionKind::Horizon,
-        ..Preset::Default.config()
+        ..ReplannerPreset::Default.config()
     };
     let replanner = knotfly::policies::HorizonReplanner::default_policy().unwrap();
     let accepted = recheck_traces(&cfg, ReplannerAgent::Learned(replanner.planner()), 500, 1);
@@ -183,7 +183,7 @@ fn wall_with_a_gap() -> Forest {
 
 #[test]
 fn horizon_finds_the_gap_in_a_wall_where_the_knot_decision_has_no_feasible_action() {
-    let cfg = Preset::Default.config();
+    let cfg = ReplannerPreset::Default.config();
     let forest = wall_with_a_gap();
     // The whole wall known, 16 m ahead of the vehicle on its straight initial plan.
     let plan = initial_plan(&cfg, &forest).unwrap();
@@ -214,7 +214,7 @@ fn horizon_finds_the_gap_in_a_wall_where_the_knot_decision_has_no_feasible_actio
 
 #[test]
 fn horizon_and_ceiling_are_deterministic_whatever_the_thread_count() {
-    let cfg = Preset::Default.config();
+    let cfg = ReplannerPreset::Default.config();
     for (agent, episodes) in [
         (ReplannerAgent::Horizon(Horizon::default()), 24),
         (ReplannerAgent::Ceiling(Ceiling::default()), 6),

@@ -6,7 +6,7 @@
 use knotfly::envs::bspline::{BSpline, Trajectory};
 use knotfly::envs::replanner::constraints::{Tolerance, check_plan, plan_yaw};
 use knotfly::envs::replanner::{Objective, fly};
-use knotfly::envs::replanner::{Outcome, Preset, Verdict};
+use knotfly::envs::replanner::{Outcome, ReplannerPreset, Verdict};
 use knotfly::policies::{FastPolicy, PolicySearch, SearchSettings, pretrained};
 use knotfly_training::replanner::eval::{ReplannerAgent, episode_forest, evaluate_replanner};
 use knotfly_training::replanner::report::{ReplannerSummary, trace_lines};
@@ -18,7 +18,9 @@ use common::{limits, numbers, obstacles, points, spline};
 /// The shipped `default` policy checking all `k` candidates and flying the best by `ranking`,
 /// with `newton_steps` where none passes.
 fn shipped_search(k: usize, ranking: Objective, newton_steps: usize) -> PolicySearch {
-    let checkpoint = pretrained::replanner(Preset::Default).checkpoint().unwrap();
+    let checkpoint = pretrained::replanner(ReplannerPreset::Default)
+        .checkpoint()
+        .unwrap();
     let settings = SearchSettings {
         candidates: k,
         ranking,
@@ -45,7 +47,7 @@ fn traces_of_policy_guided_search_recheck_too() {
 /// Every trace line of `episodes` `default` crossings (seed 3) flown by `agent` re-checks from
 /// its own numbers.
 fn recheck_traces(agent: ReplannerAgent<'_>, episodes: u64) {
-    let cfg = Preset::Default.config();
+    let cfg = ReplannerPreset::Default.config();
     let flights = evaluate_replanner(&cfg, agent, episodes, 3).unwrap();
     let lines = trace_lines(&cfg, &flights);
     assert!(
@@ -120,7 +122,7 @@ fn recheck_traces(agent: ReplannerAgent<'_>, episodes: u64) {
 
 #[test]
 fn summary_json_has_the_spec_fields_and_adds_up() {
-    let cfg = Preset::Thesis.config();
+    let cfg = ReplannerPreset::Thesis.config();
     let flights = evaluate_replanner(&cfg, ReplannerAgent::Heuristic, 40, 1).unwrap();
     let summary = ReplannerSummary::new(&cfg, "heuristic", 1, &flights);
     let v: Value = serde_json::to_value(&summary).unwrap();
@@ -196,7 +198,7 @@ fn summary_json_has_the_spec_fields_and_adds_up() {
 
 #[test]
 fn evaluation_does_not_depend_on_the_thread_count() {
-    let cfg = Preset::Default.config();
+    let cfg = ReplannerPreset::Default.config();
     let run = |threads| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -213,7 +215,7 @@ fn evaluation_does_not_depend_on_the_thread_count() {
 
 #[test]
 fn policy_guided_search_is_deterministic_whatever_the_thread_count() {
-    let cfg = Preset::Default.config();
+    let cfg = ReplannerPreset::Default.config();
     let search = shipped_search(8, Objective::Reward, 2);
     let run = |threads| {
         let pool = rayon::ThreadPoolBuilder::new()
@@ -254,8 +256,10 @@ fn policy_guided_search_is_deterministic_whatever_the_thread_count() {
 
 #[test]
 fn one_candidate_flies_exactly_as_the_policy_alone() {
-    let cfg = Preset::Default.config();
-    let checkpoint = pretrained::replanner(Preset::Default).checkpoint().unwrap();
+    let cfg = ReplannerPreset::Default.config();
+    let checkpoint = pretrained::replanner(ReplannerPreset::Default)
+        .checkpoint()
+        .unwrap();
     let search = shipped_search(1, Objective::Reward, 0);
     let flights = evaluate_replanner(&cfg, ReplannerAgent::Trained(&search), 40, 1).unwrap();
     let mut asked = 0;

@@ -4,7 +4,7 @@
 
 use knotfly_envs::bspline::{BSpline, Point, SplineError, Trajectory};
 use knotfly_envs::forest::Obstacle;
-use knotfly_envs::replanner::Preset;
+use knotfly_envs::replanner::ReplannerPreset;
 use knotfly_envs::replanner::conflict::conflicts;
 use knotfly_envs::replanner::decision::Decision;
 
@@ -103,7 +103,7 @@ fn out_of_range_times() {
 
 #[test]
 fn non_finite_obstacles() {
-    let cfg = Preset::Default.config();
+    let cfg = ReplannerPreset::Default.config();
     let plan = Trajectory::new(
         BSpline::straight_line(3, 8, Point::new(0.0, 0.0), Point::new(20.0, 0.0)).unwrap(),
         10.0,

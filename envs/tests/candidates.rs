@@ -5,13 +5,13 @@
 use knotfly_envs::bspline::{BSpline, Point, Trajectory};
 use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::{
-    Candidates, Decision, Evaluation, Objective, Preset, Relocator, ReplanOutcome, replan,
+    Candidates, Decision, Evaluation, Objective, Relocator, ReplanOutcome, ReplannerPreset, replan,
 };
 
 /// A straight 40 m plan along x at 9.75 m/s with the `default` preset's knot spacing, and an
 /// obstacle whose inflated disc reaches a little over it 16 m ahead: small dodges pass.
 fn conflict() -> (Trajectory, Vec<Obstacle>) {
-    let count = Preset::Default.config().control_point_count(40.0);
+    let count = ReplannerPreset::Default.config().control_point_count(40.0);
     let spline =
         BSpline::straight_line(6, count, Point::new(0.0, 0.0), Point::new(40.0, 0.0)).unwrap();
     let plan = Trajectory::new(spline, 40.0 / 9.75).unwrap();
@@ -77,7 +77,7 @@ fn actions(dim: usize) -> Vec<Vec<f32>> {
 }
 
 fn run(relocator: &mut Recording) -> ReplanOutcome {
-    let cfg = Preset::Default.config();
+    let cfg = ReplannerPreset::Default.config();
     let (plan, sensed) = conflict();
     let mut observation = Vec::new();
     replan(&cfg, &plan, 0.1, &sensed, relocator, &mut observation).unwrap()
@@ -85,7 +85,7 @@ fn run(relocator: &mut Recording) -> ReplanOutcome {
 
 #[test]
 fn the_best_passing_candidate_flies_by_its_ranking() {
-    let dim = Preset::Default.config().action_dim();
+    let dim = ReplannerPreset::Default.config().action_dim();
     for ranking in [Objective::Reward, Objective::Margin] {
         let mut relocator = Recording::new(actions(dim), ranking, None);
         let ReplanOutcome::Replanned { relocation, .. } = run(&mut relocator) else {
@@ -124,7 +124,7 @@ fn the_best_passing_candidate_flies_by_its_ranking() {
 
 #[test]
 fn checking_stops_at_the_first_candidate_with_the_stop_margin() {
-    let dim = Preset::Default.config().action_dim();
+    let dim = ReplannerPreset::Default.config().action_dim();
     let mut relocator = Recording::new(actions(dim), Objective::Reward, Some(f64::NEG_INFINITY));
     let ReplanOutcome::Replanned { relocation, .. } = run(&mut relocator) else {
         panic!("small dodges pass");
@@ -136,7 +136,7 @@ fn checking_stops_at_the_first_candidate_with_the_stop_margin() {
 
 #[test]
 fn when_no_candidate_passes_the_first_is_reported() {
-    let dim = Preset::Default.config().action_dim();
+    let dim = ReplannerPreset::Default.config().action_dim();
     let far = vec![vec![1.0; dim], vec![-1.0; dim]];
     let mut relocator = Recording::new(far.clone(), Objective::Reward, None);
     match run(&mut relocator) {
@@ -157,7 +157,7 @@ fn when_no_candidate_passes_the_first_is_reported() {
 
 #[test]
 fn newton_steps_repair_a_rejected_candidate() {
-    let dim = Preset::Default.config().action_dim();
+    let dim = ReplannerPreset::Default.config().action_dim();
     // Into the obstacle (collision) and everything far back (too slow).
     for v in [0.2f32, 0.4, 0.6, -1.0] {
         let start = vec![v; dim];

@@ -6,13 +6,13 @@ use knotfly_envs::Env;
 use knotfly_envs::replanner::horizon::decision::{STATIONS, observation_dim};
 use knotfly_envs::replanner::horizon::{HorizonDecision, HorizonEnv};
 use knotfly_envs::replanner::planner::{changed_points, inserted_knots, same_curve_on};
-use knotfly_envs::replanner::{EpisodeKind, Preset};
+use knotfly_envs::replanner::{EpisodeKind, ReplannerPreset};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
 /// Decisions of `default` crossings, first conflicts and repair episodes alike.
 fn decisions(count: usize) -> Vec<HorizonDecision> {
-    let cfg = Preset::Default.config();
+    let cfg = ReplannerPreset::Default.config();
     let mut obs = vec![0.0; observation_dim()];
     let mut out = Vec::new();
     for (seed, kind) in [(1, EpisodeKind::OneDecision), (2, EpisodeKind::Repair)] {
@@ -80,7 +80,7 @@ fn actions_move_only_what_the_safety_rule_lets_move() {
 
 #[test]
 fn the_environment_is_a_function_of_its_seed() {
-    let cfg = Preset::Default.config();
+    let cfg = ReplannerPreset::Default.config();
     let episode = |seed: u64| {
         let mut env = HorizonEnv::new(cfg.clone(), EpisodeKind::Repair, 0);
         let mut obs = vec![0.0; observation_dim()];

@@ -9,8 +9,8 @@ use knotfly_envs::replanner::constraints::{Tolerance, check_plan};
 use knotfly_envs::replanner::decision::choose_moved;
 use knotfly_envs::replanner::flight::{Event, Flight, initial_plan};
 use knotfly_envs::replanner::{
-    ActionOrigin, Decision, DecisionError, EpisodeKind, Evaluation, MAX_RELOCATED, Outcome, Preset,
-    Relocator, ReplannerConfig, ReplannerEnv, Verdict, fly, observation,
+    ActionOrigin, Decision, DecisionError, EpisodeKind, Evaluation, MAX_RELOCATED, Outcome,
+    Relocator, ReplannerConfig, ReplannerEnv, ReplannerPreset, Verdict, fly, observation,
 };
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -592,7 +592,7 @@ fn crossings(cfg: &ReplannerConfig, count: u64) -> Vec<knotfly_envs::forest::For
 
 #[test]
 fn nothing_is_within_the_sensor_range_of_the_start() {
-    for preset in Preset::ALL {
+    for preset in ReplannerPreset::ALL {
         let cfg = preset.config();
         for forest in crossings(&cfg, 300) {
             for o in &forest.obstacles {
@@ -614,7 +614,7 @@ fn nothing_is_within_the_sensor_range_of_the_start() {
 
 #[test]
 fn the_last_control_points_act_outside_the_square() {
-    for preset in Preset::ALL {
+    for preset in ReplannerPreset::ALL {
         let cfg = preset.config();
         for forest in crossings(&cfg, 300) {
             let plan = initial_plan(&cfg, &forest).unwrap();
@@ -642,7 +642,10 @@ fn the_last_control_points_act_outside_the_square() {
 
 #[test]
 fn chords_are_at_least_the_minimum_and_shared_by_the_presets() {
-    let (thesis, default) = (Preset::Thesis.config(), Preset::Default.config());
+    let (thesis, default) = (
+        ReplannerPreset::Thesis.config(),
+        ReplannerPreset::Default.config(),
+    );
     assert_ne!(thesis.forest.run_up, default.forest.run_up);
     for (a, b) in crossings(&thesis, 300)
         .into_iter()
@@ -657,7 +660,7 @@ fn chords_are_at_least_the_minimum_and_shared_by_the_presets() {
 #[test]
 fn crossings_are_deterministic_whatever_the_thread_count() {
     use rayon::prelude::*;
-    let cfg = Preset::Default.config();
+    let cfg = ReplannerPreset::Default.config();
     let draw = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -679,7 +682,7 @@ fn crossings_are_deterministic_whatever_the_thread_count() {
 #[test]
 fn bad_world_parameters_are_refused_by_name() {
     let refused = |edit: fn(&mut ReplannerConfig)| {
-        let mut cfg = Preset::Default.config();
+        let mut cfg = ReplannerPreset::Default.config();
         edit(&mut cfg);
         cfg.validate().unwrap_err().field
     };

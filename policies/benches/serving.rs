@@ -24,7 +24,7 @@ use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::conflict::conflict_group;
 use knotfly_envs::replanner::flight::{CONFLICT_GROUP_RADIUS, Event, Flight};
 use knotfly_envs::replanner::{
-    Decision, Preset, Relocator, ReplanOutcome, ReplannerConfig, observation,
+    Decision, Relocator, ReplanOutcome, ReplannerConfig, ReplannerPreset, observation,
 };
 use knotfly_envs::tracker::{TrackerEnv, TrackerPreset};
 use knotfly_envs::{Env, seeding::derive};
@@ -150,7 +150,7 @@ fn inference(c: &mut Criterion) {
 }
 
 fn replan(c: &mut Criterion) {
-    let cfg = Preset::Default.config();
+    let cfg = ReplannerPreset::Default.config();
     let scenarios = scenarios(&cfg, 200);
     let Ok(mut replanner) = Replanner::default_policy() else {
         return;
@@ -159,7 +159,11 @@ fn replan(c: &mut Criterion) {
     if let Ok(mut alone) = Replanner::default_policy().and_then(|r| r.with_candidates(1)) {
         print_latency_distribution(&mut alone, &scenarios, 20);
     }
-    print_latency_distribution(&mut Replanner::heuristic(Preset::Default), &scenarios, 20);
+    print_latency_distribution(
+        &mut Replanner::heuristic(ReplannerPreset::Default),
+        &scenarios,
+        20,
+    );
     let mut k = 0;
     let mut next = || {
         k = (k + 1) % scenarios.len();
@@ -274,7 +278,7 @@ criterion_group!(benches, inference, replan, tracker);
 /// `KNOTFLY_REPLAN_NEWTON_STEPS=N` set the policy-guided search's K and Newton steps (default:
 /// the embedding API's).
 fn replan_rounds(rounds: usize) {
-    let scenarios = scenarios(&Preset::Default.config(), 200);
+    let scenarios = scenarios(&ReplannerPreset::Default.config(), 200);
     let setting = |name: &str| std::env::var(name).ok().and_then(|k| k.parse().ok());
     let defaults = SearchSettings::default();
     let search = SearchSettings {

@@ -5,7 +5,7 @@
 //! embedded binary with no files beside it; loading still validates them like any checkpoint.
 
 use crate::checkpoint::{Checkpoint, CheckpointError};
-use knotfly_envs::replanner::Preset;
+use knotfly_envs::replanner::ReplannerPreset;
 use knotfly_envs::tracker::TrackerPreset;
 use std::path::{Path, PathBuf};
 
@@ -44,18 +44,18 @@ pub const TRACKER_DEFAULT: Shipped = shipped!("tracker-default", "tracker");
 pub const TRACKER_THESIS: Shipped = shipped!("tracker-thesis", "tracker");
 
 /// The shipped replanner for a preset.
-pub fn replanner(preset: Preset) -> Shipped {
+pub fn replanner(preset: ReplannerPreset) -> Shipped {
     match preset {
-        Preset::Default => REPLANNER_DEFAULT,
-        Preset::Thesis => REPLANNER_THESIS,
+        ReplannerPreset::Default => REPLANNER_DEFAULT,
+        ReplannerPreset::Thesis => REPLANNER_THESIS,
     }
 }
 
 /// The shipped horizon-decision replanner for a preset, where it has one (`default`).
-pub fn replanner_horizon(preset: Preset) -> Option<Shipped> {
+pub fn replanner_horizon(preset: ReplannerPreset) -> Option<Shipped> {
     match preset {
-        Preset::Default => Some(REPLANNER_HORIZON),
-        Preset::Thesis => None,
+        ReplannerPreset::Default => Some(REPLANNER_HORIZON),
+        ReplannerPreset::Thesis => None,
     }
 }
 

@@ -9,7 +9,7 @@ use knotfly_envs::bspline::{BSpline, Point, Trajectory};
 use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::constraints::{Tolerance, check_plan, plan_yaw};
 use knotfly_envs::replanner::flight::{CLEARANCE_TOLERANCE, LIMITS_TOLERANCE};
-use knotfly_envs::replanner::{Preset, ReplanError, ReplanOutcome, Verdict};
+use knotfly_envs::replanner::{ReplanError, ReplanOutcome, ReplannerPreset, Verdict};
 use knotfly_envs::tracker::{TrackerConfig, TrackerEnv, TrackerPreset};
 use knotfly_policies::replanner::{DEFAULT_CANDIDATES, SearchError};
 use knotfly_policies::tracker::{
@@ -23,9 +23,9 @@ use proptest::prelude::*;
 #[test]
 fn default_policies_load() {
     let replanner = Replanner::default_policy().unwrap();
-    assert_eq!(replanner.config().preset, Preset::Default);
-    let thesis = Replanner::default_policy_for(Preset::Thesis).unwrap();
-    assert_eq!(thesis.config().preset, Preset::Thesis);
+    assert_eq!(replanner.config().preset, ReplannerPreset::Default);
+    let thesis = Replanner::default_policy_for(ReplannerPreset::Thesis).unwrap();
+    assert_eq!(thesis.config().preset, ReplannerPreset::Thesis);
     let tracker = Tracker::default_policy().unwrap();
     assert_eq!(tracker.name(), "ppo");
     for shipped in [
@@ -66,7 +66,7 @@ fn a_checkpoint_of_the_wrong_task_is_refused() {
 
 /// A straight 40 m plan along x at 9.75 m/s, with the `default` preset's knot spacing.
 fn straight_plan() -> Trajectory {
-    let count = Preset::Default.config().control_point_count(40.0);
+    let count = ReplannerPreset::Default.config().control_point_count(40.0);
     let spline =
         BSpline::straight_line(6, count, Point::new(0.0, 0.0), Point::new(40.0, 0.0)).unwrap();
     Trajectory::new(spline, 40.0 / 9.75).unwrap()
@@ -80,13 +80,13 @@ fn an_obstacle_ahead_is_dodged_with_a_checked_plan() {
         center: Point::new(16.0, 0.5),
         radius: 0.3,
     }];
-    let mut replanner = Replanner::heuristic(Preset::Default);
+    let mut replanner = Replanner::heuristic(ReplannerPreset::Default);
     match replanner.replan(&plan, 0.1, &sensed).unwrap() {
         ReplanOutcome::Replanned {
             plan: new,
             relocation,
         } => {
-            let m = Preset::Default.config().relocated_points;
+            let m = ReplannerPreset::Default.config().relocated_points;
             assert_eq!(relocation.moved.len(), m);
             assert!(relocation.evaluation.clearance_margin >= 0.0);
             assert!(relocation.evaluation.limits_margin >= 0.0);
@@ -131,7 +131,7 @@ fn candidate_counts_outside_the_search_are_typed_errors() {
         replanner.with_search(nan_stop),
         Err(ReplannerError::Search(SearchError::StopMargin(_)))
     ));
-    let err = Replanner::heuristic(Preset::Default)
+    let err = Replanner::heuristic(ReplannerPreset::Default)
         .with_candidates(4)
         .unwrap_err();
     assert!(
@@ -327,8 +327,8 @@ proptest! {
     ) {
         let sensed = place(&plan, u0, &spec);
         let mut replanner = match which {
-            0 => Replanner::heuristic(Preset::Default),
-            1 => Replanner::heuristic(Preset::Thesis),
+            0 => Replanner::heuristic(ReplannerPreset::Default),
+            1 => Replanner::heuristic(ReplannerPreset::Thesis),
             2 => Replanner::default_policy().unwrap(),
             // Policy-guided search with the most candidates, ranked by margin, and Newton steps
             // where none passes.

@@ -5,14 +5,14 @@
 use knotfly_envs::bspline::{BSpline, Point, Trajectory};
 use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::planner::{check_plan_level, same_curve_on};
-use knotfly_envs::replanner::{PlanOutcome, Preset, ReplanError};
+use knotfly_envs::replanner::{PlanOutcome, ReplanError, ReplannerPreset};
 use knotfly_policies::{
     HorizonReplanner, HorizonReplannerError, Replanner, ReplannerError, pretrained,
 };
 
 /// A straight 40 m plan along x at 9.75 m/s, with the `default` preset's knot spacing.
 fn straight_plan() -> Trajectory {
-    let count = Preset::Default.config().control_point_count(40.0);
+    let count = ReplannerPreset::Default.config().control_point_count(40.0);
     let spline =
         BSpline::straight_line(6, count, Point::new(0.0, 0.0), Point::new(40.0, 0.0)).unwrap();
     Trajectory::new(spline, 40.0 / 9.75).unwrap()

@@ -2,15 +2,15 @@
 //! densities and devices, each refusing a bad value with a message naming it, and the episode
 //! maximum.
 
-use knotfly_envs::replanner::Preset;
+use knotfly_envs::replanner::ReplannerPreset;
 use knotfly_envs::tracker::TrackerPreset;
 
 /// Most episodes one evaluation flies, in training (`[evaluation] episodes`) and in every `eval`
 /// command (`--episodes`).
 pub const MAX_EPISODES: u64 = 1_000_000;
 
-pub fn parse_preset(s: &str) -> Result<Preset, String> {
-    s.parse::<Preset>().map_err(|e| e.to_string())
+pub fn parse_preset(s: &str) -> Result<ReplannerPreset, String> {
+    s.parse::<ReplannerPreset>().map_err(|e| e.to_string())
 }
 
 /// A replanner decision by name (`knot` or `horizon`).

@@ -2,7 +2,7 @@
 //! "Configuration" section opens with `# train <task> --config FILE`, is a configuration that
 //! task accepts, and changes none of the task's defaults on its default preset.
 
-use knotfly_envs::replanner::Preset;
+use knotfly_envs::replanner::ReplannerPreset;
 use knotfly_envs::tracker::TrackerPreset;
 use knotfly_training::config::TrainConfig;
 use knotfly_training::replanner::{ForestOverrides, ReplannerTask};
@@ -40,10 +40,10 @@ fn the_readme_configuration_blocks_are_the_defaults() {
     for (task, block) in &blocks {
         match task.as_str() {
             "replanner" => {
-                let defaults = ReplannerTask.defaults(Preset::Default);
+                let defaults = ReplannerTask.defaults(ReplannerPreset::Default);
                 let mut config = TrainConfig::from_toml(&defaults, block).unwrap();
                 // The forest's lengths are the preset world's.
-                let world = Preset::Default.config();
+                let world = ReplannerPreset::Default.config();
                 let mut forest = world.forest.clone();
                 config.env.replanner_forest.apply(&mut forest);
                 assert_eq!(forest, world.forest, "README's [env.replanner_forest]");

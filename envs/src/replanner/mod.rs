@@ -25,7 +25,8 @@ pub use env::{EpisodeKind, ReplannerEnv};
 pub use flight::{FailureReason, FlightReport, Knowledge, Outcome, ReplanRecord, fly, fly_planner};
 pub use planner::{PlanOutcome, PlanReplan, PlanRequest, Planner, replan_with};
 pub use presets::{
-    ActionOrigin, AgilityWeights, ConfigError, DecisionKind, Preset, ReplannerConfig, UnknownPreset,
+    ActionOrigin, AgilityWeights, ConfigError, DecisionKind, ReplannerConfig, ReplannerPreset,
+    UnknownPreset,
 };
 pub use relocator::{Candidates, Objective, Relocator};
 pub use replan::{MAX_PLAN_DURATION_S, Rejection, Relocation, ReplanError, ReplanOutcome, replan};

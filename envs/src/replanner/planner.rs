@@ -339,7 +339,7 @@ fn changed_interval(spline: &BSpline, changed: &[usize]) -> (f64, f64) {
 mod tests {
     use super::*;
     use crate::bspline::Point;
-    use crate::replanner::Preset;
+    use crate::replanner::ReplannerPreset;
 
     /// Proposes fixed plans.
     struct Fixed(Vec<Trajectory>);
@@ -351,7 +351,7 @@ mod tests {
 
     /// A straight 30 m plan, an obstacle on it 15 m ahead, and u0 = 0.1.
     fn scene() -> (ReplannerConfig, Trajectory, Vec<Obstacle>, f64) {
-        let cfg = Preset::Default.config();
+        let cfg = ReplannerPreset::Default.config();
         let spline = BSpline::straight_line(
             cfg.degree,
             cfg.control_point_count(30.0),

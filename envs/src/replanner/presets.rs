@@ -11,30 +11,30 @@ use std::str::FromStr;
 /// Which preset a configuration came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
-pub enum Preset {
+pub enum ReplannerPreset {
     Thesis,
     Default,
 }
 
-impl Preset {
-    pub const ALL: [Preset; 2] = [Preset::Thesis, Preset::Default];
+impl ReplannerPreset {
+    pub const ALL: [ReplannerPreset; 2] = [ReplannerPreset::Thesis, ReplannerPreset::Default];
 
     pub fn name(self) -> &'static str {
         match self {
-            Preset::Thesis => "thesis",
-            Preset::Default => "default",
+            ReplannerPreset::Thesis => "thesis",
+            ReplannerPreset::Default => "default",
         }
     }
 
     pub fn config(self) -> ReplannerConfig {
         match self {
-            Preset::Thesis => ReplannerConfig::thesis(),
-            Preset::Default => ReplannerConfig::default_preset(),
+            ReplannerPreset::Thesis => ReplannerConfig::thesis(),
+            ReplannerPreset::Default => ReplannerConfig::default_preset(),
         }
     }
 }
 
-impl fmt::Display for Preset {
+impl fmt::Display for ReplannerPreset {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.name())
     }
@@ -45,12 +45,12 @@ impl fmt::Display for Preset {
 #[error("unknown preset `{0}` (expected `thesis` or `default`)")]
 pub struct UnknownPreset(pub String);
 
-impl FromStr for Preset {
+impl FromStr for ReplannerPreset {
     type Err = UnknownPreset;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
-            "thesis" => Ok(Preset::Thesis),
-            "default" => Ok(Preset::Default),
+            "thesis" => Ok(ReplannerPreset::Thesis),
+            "default" => Ok(ReplannerPreset::Default),
             other => Err(UnknownPreset(other.to_string())),
         }
     }
@@ -124,7 +124,7 @@ impl DecisionKind {
 /// Everything that defines a replanning problem (docs/replanner.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReplannerConfig {
-    pub preset: Preset,
+    pub preset: ReplannerPreset,
     /// What a replan's decision may change (the knot decision where a config does not say).
     #[serde(default)]
     pub decision: DecisionKind,
@@ -178,7 +178,7 @@ impl ReplannerConfig {
     /// (calibrated in docs/replanner.md, Fig. 3.9).
     pub fn thesis() -> Self {
         Self {
-            preset: Preset::Thesis,
+            preset: ReplannerPreset::Thesis,
             decision: DecisionKind::Knot,
             degree: 6,
             control_points_per_metre: 0.5,
@@ -227,7 +227,7 @@ impl ReplannerConfig {
     /// (docs/replanner.md, "Calibration": range 20 m, j_max 200 m/s³, 8 relocated points).
     pub fn default_preset() -> Self {
         let mut cfg = Self::thesis();
-        cfg.preset = Preset::Default;
+        cfg.preset = ReplannerPreset::Default;
         cfg.sensor.range = 20.0;
         cfg.j_max = 200.0;
         cfg.relocated_points = 8;
@@ -427,7 +427,7 @@ mod tests {
         t.validate().unwrap();
         d.validate().unwrap();
         let mut d_as_t = d.clone();
-        d_as_t.preset = Preset::Thesis;
+        d_as_t.preset = ReplannerPreset::Thesis;
         d_as_t.sensor.range = t.sensor.range;
         d_as_t.j_max = t.j_max;
         d_as_t.relocated_points = t.relocated_points;
@@ -443,9 +443,9 @@ mod tests {
 
     #[test]
     fn preset_names_round_trip() {
-        for p in Preset::ALL {
-            assert_eq!(p.name().parse::<Preset>().unwrap(), p);
+        for p in ReplannerPreset::ALL {
+            assert_eq!(p.name().parse::<ReplannerPreset>().unwrap(), p);
         }
-        assert!("fast".parse::<Preset>().is_err());
+        assert!("fast".parse::<ReplannerPreset>().is_err());
     }
 }

@@ -14,7 +14,7 @@
 //! `run-out` lengthens the preset's run-out by each of EXTRAS metres; `failures` lists where the
 //! oracle's failing decisions happen.
 
-use knotfly_envs::replanner::{Outcome, Preset, ReplannerConfig};
+use knotfly_envs::replanner::{Outcome, ReplannerConfig, ReplannerPreset};
 use knotfly_training::replanner::eval::{EvaluatedFlight, ReplannerAgent, evaluate_replanner};
 use knotfly_training::replanner::report::ReplannerSummary;
 
@@ -71,7 +71,7 @@ fn one<T: std::str::FromStr>(args: &[String], at: usize, what: &str) -> T {
 
 fn preset(args: &[String]) -> ReplannerConfig {
     let name = args.get(2).map(String::as_str).unwrap_or("");
-    name.parse::<Preset>()
+    name.parse::<ReplannerPreset>()
         .unwrap_or_else(|e| fail(2, &e.to_string()))
         .config()
 }

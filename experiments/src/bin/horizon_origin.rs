@@ -4,7 +4,9 @@
 use knotfly_envs::bspline::Trajectory;
 use knotfly_envs::replanner::horizon::HorizonDecision;
 use knotfly_envs::replanner::horizon::decision::STATIONS;
-use knotfly_envs::replanner::{Knowledge, Outcome, PlanRequest, Planner, Preset, fly_planner};
+use knotfly_envs::replanner::{
+    Knowledge, Outcome, PlanRequest, Planner, ReplannerPreset, fly_planner,
+};
 use knotfly_training::replanner::eval::episode_forest;
 use rayon::prelude::*;
 
@@ -42,7 +44,7 @@ fn main() {
     let density: f64 = arg(1, "0.1").parse().unwrap_or(0.1);
     let seed: u64 = arg(2, "1").parse().unwrap_or(1);
     let episodes: u64 = arg(3, "200").parse().unwrap_or(200);
-    let mut cfg = Preset::Default.config();
+    let mut cfg = ReplannerPreset::Default.config();
     cfg.forest.density = density;
     let start = std::time::Instant::now();
     let flown: Vec<_> = (0..episodes)
@@ -102,7 +104,7 @@ fn violations() {
     use knotfly_envs::Env;
     use knotfly_envs::replanner::EpisodeKind;
     use knotfly_envs::replanner::horizon::HorizonEnv;
-    let cfg = Preset::Default.config();
+    let cfg = ReplannerPreset::Default.config();
     let mut env = HorizonEnv::new(cfg, EpisodeKind::Repair, 7);
     let mut obs = vec![0.0; knotfly_envs::replanner::horizon::decision::observation_dim()];
     let mut v = Vec::new();
@@ -134,7 +136,7 @@ fn reach() {
     use knotfly_envs::replanner::horizon::HorizonEnv;
     use knotfly_envs::replanner::planner::check_plan_level;
     use knotfly_policies::replanner::Horizon;
-    let cfg = Preset::Default.config();
+    let cfg = ReplannerPreset::Default.config();
     let mut env = HorizonEnv::new(cfg.clone(), EpisodeKind::Repair, 7);
     let mut obs = vec![0.0; knotfly_envs::replanner::horizon::decision::observation_dim()];
     let (mut solved, mut total, mut projected, mut learned) = (0, 0, 0, 0);

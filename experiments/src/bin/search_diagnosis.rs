@@ -10,7 +10,7 @@
 //!
 //! `cargo run --release -p knotfly-experiments --bin search_diagnosis -- K SPREAD [EPISODES] [SEED] [DENSITY] [REFINE]`
 
-use knotfly_envs::replanner::{Candidates, Decision, Outcome, Preset, Relocator, fly};
+use knotfly_envs::replanner::{Candidates, Decision, Outcome, Relocator, ReplannerPreset, fly};
 use knotfly_envs::seeding::derive;
 use knotfly_policies::{
     FastPolicy, Oracle, OracleConfig, PolicySearch, SearchSettings, pretrained,
@@ -108,9 +108,9 @@ fn main() {
     let refine: usize = arg(5, "0").parse().unwrap_or(0);
     let stride: usize = arg(6, "1").parse().unwrap_or(1);
     let overshoot: f64 = arg(7, "1.5").parse().unwrap_or(1.5);
-    let mut cfg = Preset::Default.config();
+    let mut cfg = ReplannerPreset::Default.config();
     cfg.forest.density = density;
-    let checkpoint = match pretrained::replanner(Preset::Default).checkpoint() {
+    let checkpoint = match pretrained::replanner(ReplannerPreset::Default).checkpoint() {
         Ok(c) => c,
         Err(e) => {
             eprintln!("search_diagnosis: {e}");

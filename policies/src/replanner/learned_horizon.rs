@@ -12,8 +12,8 @@ use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::horizon::HorizonDecision;
 use knotfly_envs::replanner::horizon::decision::{STATIONS, observation_dim};
 use knotfly_envs::replanner::{
-    ConfigError, DecisionKind, PlanOutcome, PlanRequest, Planner, Preset, ReplanError,
-    ReplannerConfig, UnknownPreset, replan_with,
+    ConfigError, DecisionKind, PlanOutcome, PlanRequest, Planner, ReplanError, ReplannerConfig,
+    ReplannerPreset, UnknownPreset, replan_with,
 };
 use std::path::{Path, PathBuf};
 
@@ -130,7 +130,7 @@ pub enum HorizonReplannerError {
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
     #[error("{path}: field `preset`: {source}")]
-    Preset {
+    ReplannerPreset {
         path: PathBuf,
         source: UnknownPreset,
     },
@@ -150,13 +150,13 @@ impl HorizonReplanner {
     /// (the horizon decision). `dir` names the checkpoint in errors and reports.
     pub fn from_policy(policy: FastPolicy, dir: &Path) -> Result<Self, HorizonReplannerError> {
         let path = dir.join("policy.json");
-        let preset: Preset = policy
+        let preset: ReplannerPreset = policy
             .meta()
             .preset
             .clone()
             .unwrap_or_default()
             .parse()
-            .map_err(|source| HorizonReplannerError::Preset {
+            .map_err(|source| HorizonReplannerError::ReplannerPreset {
                 path: path.clone(),
                 source,
             })?;
@@ -182,8 +182,9 @@ impl HorizonReplanner {
     /// The shipped horizon-decision policy (`policies/pretrained/replanner-horizon`, `default`
     /// preset).
     pub fn default_policy() -> Result<Self, HorizonReplannerError> {
-        let shipped = pretrained::replanner_horizon(Preset::Default)
-            .ok_or(HorizonReplannerError::NotShipped(Preset::Default.name()))?;
+        let shipped = pretrained::replanner_horizon(ReplannerPreset::Default).ok_or(
+            HorizonReplannerError::NotShipped(ReplannerPreset::Default.name()),
+        )?;
         let mut replanner =
             Self::from_policy(FastPolicy::new(&shipped.checkpoint()?), &shipped.dir())?;
         replanner.name = format!("horizon decision ({})", shipped.name);

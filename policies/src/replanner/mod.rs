@@ -50,8 +50,8 @@ use crate::pretrained;
 use knotfly_envs::bspline::Trajectory;
 use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::{
-    ConfigError, DecisionKind, Preset, Relocator, ReplanError, ReplanOutcome, ReplannerConfig,
-    UnknownPreset, observation, replan,
+    ConfigError, DecisionKind, Relocator, ReplanError, ReplanOutcome, ReplannerConfig,
+    ReplannerPreset, UnknownPreset, observation, replan,
 };
 use std::path::{Path, PathBuf};
 
@@ -61,7 +61,7 @@ pub enum ReplannerError {
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
     #[error("{path}: field `preset`: {source}")]
-    Preset {
+    ReplannerPreset {
         path: PathBuf,
         source: UnknownPreset,
     },
@@ -70,7 +70,7 @@ pub enum ReplannerError {
     )]
     Dimensions {
         path: PathBuf,
-        preset: Preset,
+        preset: ReplannerPreset,
         found: (usize, usize),
         expected: (usize, usize),
     },
@@ -141,16 +141,16 @@ impl Replanner {
     }
 
     /// The push-away baseline on a preset.
-    pub fn heuristic(preset: Preset) -> Self {
+    pub fn heuristic(preset: ReplannerPreset) -> Self {
         Self::baseline(preset, Box::new(Heuristic), "heuristic")
     }
 
     /// The search oracle on a preset (slow: thousands of constraint checks per replan).
-    pub fn oracle(preset: Preset) -> Self {
+    pub fn oracle(preset: ReplannerPreset) -> Self {
         Self::baseline(preset, Box::new(Oracle::default()), "oracle")
     }
 
-    fn baseline(preset: Preset, relocator: Box<dyn Relocator + Send>, name: &str) -> Self {
+    fn baseline(preset: ReplannerPreset, relocator: Box<dyn Relocator + Send>, name: &str) -> Self {
         Self::with_relocating(preset.config(), Relocating::Other(relocator), name)
     }
 
@@ -163,12 +163,13 @@ impl Replanner {
             });
         }
         let preset_name = policy.meta().preset.clone().unwrap_or_default();
-        let preset: Preset = preset_name
-            .parse()
-            .map_err(|source| ReplannerError::Preset {
-                path: dir.join("policy.json"),
-                source,
-            })?;
+        let preset: ReplannerPreset =
+            preset_name
+                .parse()
+                .map_err(|source| ReplannerError::ReplannerPreset {
+                    path: dir.join("policy.json"),
+                    source,
+                })?;
         let config = preset.config();
         // A repair policy also sees the repair block after the task's observation.
         let repair = if policy.meta().repair {
@@ -235,11 +236,11 @@ impl Replanner {
 
     /// The shipped policy for the `default` preset (`policies/pretrained/replanner-default`).
     pub fn default_policy() -> Result<Self, ReplannerError> {
-        Self::default_policy_for(Preset::Default)
+        Self::default_policy_for(ReplannerPreset::Default)
     }
 
     /// The shipped policy for `preset`.
-    pub fn default_policy_for(preset: Preset) -> Result<Self, ReplannerError> {
+    pub fn default_policy_for(preset: ReplannerPreset) -> Result<Self, ReplannerError> {
         let shipped = pretrained::replanner(preset);
         let policy = FastPolicy::new(&shipped.checkpoint()?);
         let mut replanner = Self::from_policy(policy, &shipped.dir())?;

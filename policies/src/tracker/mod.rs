@@ -109,7 +109,7 @@ pub enum TrackerError {
     #[error("invalid tracker config: {0}")]
     Config(#[from] TrackerConfigError),
     #[error("{path}: field `preset`: {source}")]
-    Preset {
+    ReplannerPreset {
         path: PathBuf,
         source: UnknownTrackerPreset,
     },
@@ -189,7 +189,7 @@ impl Tracker {
     pub fn from_policy(policy: FastPolicy, dir: &Path) -> Result<Self, TrackerError> {
         let preset =
             TrackerPreset::of_checkpoint(policy.meta().preset.as_deref()).map_err(|source| {
-                TrackerError::Preset {
+                TrackerError::ReplannerPreset {
                     path: dir.join("policy.json"),
                     source,
                 }

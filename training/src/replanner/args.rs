@@ -3,7 +3,7 @@
 
 use crate::values::{parse_decision, parse_density, parse_preset};
 use clap::ValueEnum;
-use knotfly_envs::replanner::{DecisionKind, Preset};
+use knotfly_envs::replanner::{DecisionKind, ReplannerPreset};
 use knotfly_policies::replanner::{Ceiling, Horizon};
 use std::path::PathBuf;
 
@@ -61,7 +61,7 @@ pub struct ReplannerArgs {
     pub checkpoint: Option<PathBuf>,
     /// World preset (default: the checkpoint's, else `default`; also picks the shipped policy).
     #[arg(long, value_parser = parse_preset)]
-    pub preset: Option<Preset>,
+    pub preset: Option<ReplannerPreset>,
     /// The decision the policy flies, `knot` or `horizon` (default: the checkpoint's; with no
     /// checkpoint, the shipped policy of that decision; docs/replanner.md, "The horizon
     /// decision"). A checkpoint trained for the other decision is refused.

@@ -17,7 +17,7 @@ use args::{ReplannerArgs, ReplannerPolicy};
 use eval::{EvaluatedFlight, ReplannerAgent, evaluate_replanner};
 use knotfly_envs::SplineError;
 use knotfly_envs::replanner::{
-    ConfigError, DecisionKind, EpisodeKind, Preset, ReplannerConfig, ReplannerEnv,
+    ConfigError, DecisionKind, EpisodeKind, ReplannerConfig, ReplannerEnv, ReplannerPreset,
 };
 use knotfly_policies::replanner::{
     Ceiling, Horizon, HorizonError, HorizonPolicy, HorizonPolicyError, HorizonSettings,
@@ -109,14 +109,17 @@ impl Relocation {
 
     /// The shipped default policy of `preset` (policies/pretrained/), searching as `settings`
     /// say.
-    pub fn shipped(preset: Preset, settings: SearchSettings) -> Result<Self, ReplannerEvalError> {
+    pub fn shipped(
+        preset: ReplannerPreset,
+        settings: SearchSettings,
+    ) -> Result<Self, ReplannerEvalError> {
         let shipped = pretrained::replanner(preset);
         let name = format!("default ({})", shipped.name);
         Self::trained(FastPolicy::new(&shipped.checkpoint()?), settings, &name)
     }
 
     /// The shipped horizon-decision policy of `preset` (policies/pretrained/).
-    pub fn shipped_horizon(preset: Preset) -> Result<Self, ReplannerEvalError> {
+    pub fn shipped_horizon(preset: ReplannerPreset) -> Result<Self, ReplannerEvalError> {
         let shipped = pretrained::replanner_horizon(preset)
             .ok_or(ReplannerEvalError::NoShippedHorizon(preset.name()))?;
         let name = format!("horizon decision ({})", shipped.name);
@@ -126,7 +129,10 @@ impl Relocation {
 }
 
 /// The preset's world at density `density` (the preset's when `None`), validated.
-pub fn world(preset: Preset, density: Option<f64>) -> Result<ReplannerConfig, ConfigError> {
+pub fn world(
+    preset: ReplannerPreset,
+    density: Option<f64>,
+) -> Result<ReplannerConfig, ConfigError> {
     let mut cfg = preset.config();
     if let Some(rho) = density {
         cfg.forest.density = rho;
@@ -197,7 +203,7 @@ pub fn run(args: ReplannerArgs) -> Result<(), ReplannerEvalError> {
         Some(dir) => Some(FastPolicy::load(dir, "replanner")?),
         None => None,
     };
-    let trained_preset: Option<Preset> = checkpoint
+    let trained_preset: Option<ReplannerPreset> = checkpoint
         .as_ref()
         .and_then(|p| p.meta().preset.as_deref())
         .and_then(|name| name.parse().ok());
@@ -210,7 +216,7 @@ pub fn run(args: ReplannerArgs) -> Result<(), ReplannerEvalError> {
         }
         (Some(asked), _) => asked,
         (None, Some(trained)) => trained,
-        (None, None) => Preset::Default,
+        (None, None) => ReplannerPreset::Default,
     };
     let mut cfg = world(preset, args.density)?;
     let trained_decision = match &checkpoint {

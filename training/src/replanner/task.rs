@@ -13,7 +13,7 @@ use knotfly_agents::PpoConfig;
 use knotfly_envs::forest::ForestConfig;
 use knotfly_envs::replanner::horizon::HorizonEnv;
 use knotfly_envs::replanner::{
-    DecisionKind, EpisodeKind, Outcome, Preset, ReplannerConfig, ReplannerEnv,
+    DecisionKind, EpisodeKind, Outcome, ReplannerConfig, ReplannerEnv, ReplannerPreset,
 };
 use knotfly_policies::replanner::checkpoint_decision;
 use knotfly_policies::{
@@ -25,13 +25,13 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ReplannerTask;
 
-impl WorldPreset for Preset {
+impl WorldPreset for ReplannerPreset {
     fn all() -> &'static [Self] {
-        &[Preset::Default, Preset::Thesis]
+        &[ReplannerPreset::Default, ReplannerPreset::Thesis]
     }
 
     fn name(self) -> &'static str {
-        Preset::name(self)
+        ReplannerPreset::name(self)
     }
 }
 
@@ -127,7 +127,7 @@ impl ReplannerTask {
 }
 
 impl Task for ReplannerTask {
-    type Preset = Preset;
+    type Preset = ReplannerPreset;
     type Env = ReplannerEnvOptions;
     type TrainFlags = ReplannerFlags;
     type EvalArgs = ReplannerArgs;
@@ -144,7 +144,7 @@ impl Task for ReplannerTask {
         "Closed-loop forest flights with a replanning policy (thesis §3.5)."
     }
 
-    fn defaults(&self, preset: Preset) -> TrainConfig<ReplannerEnvOptions> {
+    fn defaults(&self, preset: ReplannerPreset) -> TrainConfig<ReplannerEnvOptions> {
         let ppo = PpoConfig {
             // Length is the one setting that kept paying on `default`: 102,400 / 307,200 /
             // 1,228,800 steps fly 67.2 / 72.4 / 75.0 % of the crossings (NdArray;
@@ -152,8 +152,8 @@ impl Task for ReplannerTask {
             // ≈ 40 min on 2 cores. `thesis`, where almost no conflict has a feasible
             // relocation, keeps 307,200 (≈ 1 min).
             total_steps: match preset {
-                Preset::Thesis => 307_200,
-                Preset::Default => 1_228_800,
+                ReplannerPreset::Thesis => 307_200,
+                ReplannerPreset::Default => 1_228_800,
             },
             num_envs: 32,
             num_steps: 64,
@@ -328,7 +328,7 @@ mod tests {
 
     #[test]
     fn toml_sets_the_episode_kind() {
-        let defaults = ReplannerTask.defaults(Preset::Default);
+        let defaults = ReplannerTask.defaults(ReplannerPreset::Default);
         assert_eq!(defaults.env.replanner_episodes, EpisodeKind::Repair);
         let text = "[env]\nreplanner_episodes = \"one_decision\"\n";
         let cfg = TrainConfig::from_toml(&defaults, text).unwrap();

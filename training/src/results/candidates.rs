@@ -11,7 +11,7 @@ use crate::output::write_file;
 use crate::replanner::args::ReplannerPolicy;
 use crate::replanner::report::{Latency, ReplannerSummary};
 use crate::replanner::{Relocation, fly_forests, world};
-use knotfly_envs::replanner::{Objective, Preset};
+use knotfly_envs::replanner::{Objective, ReplannerPreset};
 use knotfly_policies::SearchSettings;
 use plotters::prelude::*;
 use std::fmt::Write as _;
@@ -80,7 +80,7 @@ pub fn record(provenance: &Provenance, recorded: &Path, episodes: u64) -> Result
 fn sweep(episodes: u64) -> Result<Vec<Point>, ResultsError> {
     let mut points = Vec::new();
     for (density, seed) in WORLDS {
-        let cfg = world(Preset::Default, Some(density))
+        let cfg = world(ReplannerPreset::Default, Some(density))
             .map_err(crate::replanner::ReplannerEvalError::from)?;
         let mut fly = |who: String,
                        relocation: Relocation,
@@ -141,7 +141,7 @@ fn sweep(episodes: u64) -> Result<Vec<Point>, ResultsError> {
                         newton_steps: 0,
                         seed: 0,
                     };
-                    let relocation = Relocation::shipped(Preset::Default, settings)?;
+                    let relocation = Relocation::shipped(ReplannerPreset::Default, settings)?;
                     fly(label(&settings), relocation, Some(settings))?;
                 }
             }
@@ -155,7 +155,7 @@ fn sweep(episodes: u64) -> Result<Vec<Point>, ResultsError> {
                 newton_steps,
                 seed: 0,
             };
-            let relocation = Relocation::shipped(Preset::Default, settings)?;
+            let relocation = Relocation::shipped(ReplannerPreset::Default, settings)?;
             fly(label(&settings), relocation, Some(settings))?;
         }
         for oracle in [ReplannerPolicy::Oracle, ReplannerPolicy::MarginOracle] {

@@ -26,7 +26,7 @@ use crate::tracker::eval::{TrackerControllerKind, TrackerEvalError};
 use crate::tracker::{compare, controllers, shipped_policy};
 use args::ReportArgs;
 use knotfly_envs::replanner::Outcome;
-use knotfly_envs::replanner::Preset;
+use knotfly_envs::replanner::ReplannerPreset;
 use knotfly_envs::tracker::TrackerPreset;
 use knotfly_policies::SearchSettings;
 use knotfly_policies::replanner::{Ceiling, ceiling};
@@ -39,7 +39,7 @@ pub const README_BEGIN: &str = "<!-- results:begin -->";
 pub const README_END: &str = "<!-- results:end -->";
 
 /// The replanner worlds every report evaluates.
-const PRESETS: [Preset; 2] = [Preset::Default, Preset::Thesis];
+const PRESETS: [ReplannerPreset; 2] = [ReplannerPreset::Default, ReplannerPreset::Thesis];
 const DENSITIES: [f64; 2] = [0.1, 0.05];
 const SEEDS: [u64; 2] = [1, 2000];
 
@@ -82,7 +82,7 @@ impl Who {
         }
     }
 
-    fn relocation(self, preset: Preset) -> Result<Relocation, ResultsError> {
+    fn relocation(self, preset: ReplannerPreset) -> Result<Relocation, ResultsError> {
         Ok(match self {
             Who::Shipped(k) => {
                 let defaults = SearchSettings::default();
@@ -323,10 +323,10 @@ fn evaluate_replanner(
             for seed in SEEDS {
                 let searches = CANDIDATE_ROWS
                     .iter()
-                    .filter(|_| preset == Preset::Default)
+                    .filter(|_| preset == ReplannerPreset::Default)
                     .map(|&(name, k)| (name, Who::Shipped(Some(k))));
-                let learned =
-                    std::iter::once(HORIZON_DECISION).filter(|_| preset == Preset::Default);
+                let learned = std::iter::once(HORIZON_DECISION)
+                    .filter(|_| preset == ReplannerPreset::Default);
                 let everyone = RELOCATORS
                     .into_iter()
                     .chain(searches)
@@ -484,7 +484,7 @@ fn results_document(
          decision\") in place of `horizon`.\n\n{}\n",
         tables::beyond_the_cap(
             replanner,
-            Preset::Default.name(),
+            ReplannerPreset::Default.name(),
             [
                 "margin oracle",
                 HORIZON_DECISION.0,

@@ -14,18 +14,18 @@ use crate::replanner::eval::EvaluatedFlight;
 use crate::replanner::plot::plot_flights;
 use crate::replanner::report::ReplannerSummary;
 use crate::replanner::{Relocation, ReplannerEvalError, fly_forests, world};
-use knotfly_envs::replanner::{Outcome, Preset};
+use knotfly_envs::replanner::{Outcome, ReplannerPreset};
 use knotfly_policies::SearchSettings;
 use std::fmt::Write as _;
 use std::path::Path;
 
 /// The worlds: (preset, ρ, seed).
-const WORLDS: [(Preset, f64, u64); 5] = [
-    (Preset::Default, 0.1, 1),
-    (Preset::Default, 0.1, 2000),
-    (Preset::Default, 0.05, 1),
-    (Preset::Default, 0.05, 2000),
-    (Preset::Thesis, 0.1, 1),
+const WORLDS: [(ReplannerPreset, f64, u64); 5] = [
+    (ReplannerPreset::Default, 0.1, 1),
+    (ReplannerPreset::Default, 0.1, 2000),
+    (ReplannerPreset::Default, 0.05, 1),
+    (ReplannerPreset::Default, 0.05, 2000),
+    (ReplannerPreset::Thesis, 0.1, 1),
 ];
 
 /// The relocators, by table name; `None`: the shipped policy with its default search.
@@ -41,7 +41,7 @@ const RELOCATORS: [(&str, Option<ReplannerPolicy>); 7] = [
 
 /// One evaluation, and the wall time it took.
 struct Cell {
-    preset: Preset,
+    preset: ReplannerPreset,
     density: f64,
     seed: u64,
     who: &'static str,
@@ -68,7 +68,8 @@ pub fn record(provenance: &Provenance, recorded: &Path, episodes: u64) -> Result
         .join("img/replanner-horizon-vs-margin-oracle.svg");
     let pictured = match &pair {
         Some((horizon, margin)) => {
-            let cfg = world(Preset::Default, Some(0.1)).map_err(ReplannerEvalError::from)?;
+            let cfg =
+                world(ReplannerPreset::Default, Some(0.1)).map_err(ReplannerEvalError::from)?;
             plot_flights(
                 &cfg,
                 horizon,
