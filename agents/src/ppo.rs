@@ -20,6 +20,10 @@
 //! All Burn work must run inside one rayon pool's `install` (the training binary does this):
 //! Burn hands every small op to rayon, and calls from outside the pool block on each.
 
+mod imitation;
+
+pub use imitation::ImitationSettings;
+
 use crate::config::{ConfigError, PpoConfig};
 use crate::grad_clip::clip_global_norm;
 use crate::network::ActorCritic;

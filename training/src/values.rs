@@ -42,3 +42,18 @@ pub fn parse_density(s: &str) -> Result<f64, String> {
         Err(format!("density {v} must be in [0, 2] obstacles/m²"))
     }
 }
+
+/// A plant mismatch case by name, or `all` for every case.
+pub fn parse_mismatch(s: &str) -> Result<Vec<knotfly_envs::tracker::MismatchCase>, String> {
+    use knotfly_envs::tracker::MismatchCase;
+    if s == "all" {
+        return Ok(MismatchCase::ALL.to_vec());
+    }
+    MismatchCase::from_name(s).map(|c| vec![c]).ok_or_else(|| {
+        let names: Vec<&str> = MismatchCase::ALL.iter().map(|c| c.name()).collect();
+        format!(
+            "unknown mismatch case `{s}`: expected all or one of {}",
+            names.join(", ")
+        )
+    })
+}

@@ -22,13 +22,20 @@
 //! the episode (`terminated`). **Truncation**: the step on which t reaches the trajectory's
 //! duration T is `truncated` (the agent is then bootstrapped with V(final observation)).
 //!
+//! **Plant mismatch** ([`super::mismatch`], none by default): the vehicle flown may differ from
+//! the nominal one, receive its commands late, have lagging motors, or be seen through noise
+//! ([`TrackerEnv::measured_snapshot`]); rewards and terminations use the true state.
+//!
 //! Everything is a function of the seed passed to [`Env::reset`].
 
-use nalgebra::{Vector2, Vector3};
-use rand::SeedableRng;
-use rand::rngs::StdRng;
+use std::collections::VecDeque;
 
-use super::dynamics::{RigidBodyState, rk4_step};
+use nalgebra::{Vector2, Vector3};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
+
+use super::dynamics::{RigidBodyState, VehicleParams, rk4_step};
 use super::firmware::{Firmware, Setpoint, TICK_HZ};
 use super::observation::{TrackerSnapshot, write_observation};
 use super::trajectories::{
@@ -64,6 +71,29 @@ struct Episode {
     /// A(t−1) and A(t−2).
     actions: [[f64; 2]; 2],
     over: bool,
+    /// Commands on their way to the vehicle, oldest first (a command latency).
+    in_flight: VecDeque<[f64; 2]>,
+    /// The motors' lagged PWMs (a motor lag).
+    motors: Option<[f64; 4]>,
+    /// The stream of observation noise and the current sample (position, velocity), when the
+    /// state is seen through noise.
+    noise: Option<(StdRng, [f64; 6])>,
+}
+
+impl Episode {
+    /// Draws the observation noise of the current step.
+    fn draw_noise(&mut self, mismatch: &super::PlantMismatch) {
+        if let Some((rng, sample)) = self.noise.as_mut() {
+            for (k, x) in sample.iter_mut().enumerate() {
+                let sigma = if k < 3 {
+                    mismatch.position_noise_m
+                } else {
+                    mismatch.velocity_noise_mps
+                };
+                *x = sigma * rng.sample::<f64, _>(StandardNormal);
+            }
+        }
+    }
 }
 
 /// The tracker as an RL environment. A clone continues the same episode from the same state
@@ -71,6 +101,8 @@ struct Episode {
 #[derive(Clone)]
 pub struct TrackerEnv {
     cfg: TrackerConfig,
+    /// The vehicle flown: `cfg.vehicle` under `cfg.plant`.
+    plant: VehicleParams,
     envelope: FlightEnvelope,
     rng: StdRng,
     episode: Option<Episode>,
@@ -82,6 +114,7 @@ impl TrackerEnv {
         cfg.validate()?;
         Ok(Self {
             envelope: FlightEnvelope::of(&cfg.vehicle),
+            plant: cfg.plant.plant(&cfg.vehicle),
             cfg,
             rng: StdRng::seed_from_u64(seed),
             episode: None,
@@ -100,6 +133,19 @@ impl TrackerEnv {
     /// Agent steps in the current episode: ⌈T / Δt⌉.
     pub fn episode_steps(&self) -> Option<u64> {
         self.episode.as_ref().map(|e| e.last_steps)
+    }
+
+    /// The state at the current step as the controllers see it: [`TrackerEnv::snapshot`] with
+    /// the observation noise of a noisy plant (position and world velocity; the body velocity
+    /// follows), the true state otherwise.
+    pub fn measured_snapshot(&self) -> Option<TrackerSnapshot> {
+        let mut s = self.snapshot()?;
+        if let Some((_, n)) = self.episode.as_ref().and_then(|e| e.noise.as_ref()) {
+            s.body.position += Vector3::new(n[0], n[1], n[2]);
+            s.velocity += Vector3::new(n[3], n[4], n[5]);
+            s.body.body_velocity = s.body.world_to_body() * s.velocity;
+        }
+        Some(s)
     }
 
     /// The state at the current step (after a reset).
@@ -127,22 +173,33 @@ impl TrackerEnv {
         check_len("observation", self.cfg.observation_dim(), observation.len())?;
         let dt = self.cfg.step_dt();
         let last_steps = ((trajectory.duration() / dt - 1e-9).ceil() as u64).max(1);
-        self.episode = Some(Episode {
+        let plant = &self.cfg.plant;
+        let firmware = Firmware::new(self.cfg.vehicle.clone(), self.cfg.firmware.clone());
+        // The nominal plant draws nothing more from the stream.
+        let noise = plant
+            .has_noise()
+            .then(|| (StdRng::seed_from_u64(self.rng.random()), [0.0; 6]));
+        let mut episode = Episode {
             trajectory,
             body,
-            firmware: Firmware::new(self.cfg.vehicle.clone(), self.cfg.firmware.clone()),
+            motors: (plant.motor_lag_s > 0.0).then(|| firmware.pwm()),
+            firmware,
             tick: 0,
             step: 0,
             last_steps,
             actions: [[0.0; 2]; 2],
             over: false,
-        });
+            in_flight: std::iter::repeat_n([0.0; 2], plant.latency_steps as usize).collect(),
+            noise,
+        };
+        episode.draw_noise(plant);
+        self.episode = Some(episode);
         self.write_observation(observation);
         Ok(())
     }
 
     fn write_observation(&self, out: &mut [f32]) {
-        let (Some(s), Some(e)) = (self.snapshot(), self.episode.as_ref()) else {
+        let (Some(s), Some(e)) = (self.measured_snapshot(), self.episode.as_ref()) else {
             return;
         };
         // A reference that cannot be evaluated (never for a validated configuration) leaves the
@@ -233,20 +290,36 @@ impl Env for TrackerEnv {
         let dt = self.cfg.step_dt();
         let applied = applied_action([f64::from(action[0]), f64::from(action[1])], limit);
         let cfg = &self.cfg;
+        let plant = &self.plant;
         let e = match self.episode.as_mut() {
             Some(e) if !e.over => e,
             _ => return Err(EnvError::NotReset),
         };
+        // A command latency delivers the command sent that many steps before.
+        let received = match e.in_flight.pop_front() {
+            Some(late) => {
+                e.in_flight.push_back(applied);
+                late
+            }
+            None => applied,
+        };
         let setpoint = Setpoint {
-            roll: applied[0],
-            pitch: applied[1],
+            roll: received[0],
+            pitch: received[1],
             yaw: 0.0,
             altitude: e.trajectory.altitude,
         };
         let h = 1.0 / TICK_HZ as f64;
+        let lag = 1.0 - (-h / cfg.plant.motor_lag_s).exp();
         for _ in 0..cfg.ticks_per_step {
-            let pwm = e.firmware.tick(e.tick, &e.body, &setpoint);
-            e.body = rk4_step(&cfg.vehicle, &e.body, &pwm, h);
+            let mut pwm = e.firmware.tick(e.tick, &e.body, &setpoint);
+            if let Some(motors) = e.motors.as_mut() {
+                for (m, p) in motors.iter_mut().zip(pwm) {
+                    *m += (p - *m) * lag;
+                }
+                pwm = *motors;
+            }
+            e.body = rk4_step(plant, &e.body, &pwm, h);
             e.tick += 1;
         }
         e.step += 1;
@@ -269,6 +342,7 @@ impl Env for TrackerEnv {
         };
         if let Some(e) = self.episode.as_mut() {
             e.over = terminated || truncated;
+            e.draw_noise(&self.cfg.plant);
         }
         self.write_observation(observation);
         Ok(Step {

@@ -8,6 +8,7 @@
 pub mod dynamics;
 pub mod env;
 pub mod firmware;
+pub mod mismatch;
 pub mod observation;
 pub mod presets;
 pub mod trajectories;
@@ -15,6 +16,7 @@ pub mod trajectories;
 pub use dynamics::{RigidBodyState, VehicleParams};
 pub use env::{TrackerEnv, applied_action};
 pub use firmware::{Firmware, FirmwareGains, Setpoint};
+pub use mismatch::{MismatchCase, PlantMismatch};
 pub use observation::{
     DEFAULT_OBSERVATION_DIM, OBSERVATION_DIM, PREVIEW_HORIZONS, TrackerSnapshot, observation,
     write_observation,
@@ -56,6 +58,10 @@ pub struct TrackerConfig {
     /// A roll or pitch beyond this ends the episode like leaving the box (the Euler kinematics
     /// (4.6) are singular at ±90°), rad.
     pub max_tilt: f64,
+    /// How the vehicle flown differs from `vehicle`, the one every controller assumes
+    /// ([`mismatch`]; none by default).
+    #[serde(default, skip_serializing_if = "PlantMismatch::is_nominal")]
+    pub plant: PlantMismatch,
 }
 
 fn thesis_preset() -> TrackerPreset {
@@ -81,6 +87,7 @@ impl TrackerConfig {
             termination_reward: -100.0,
             arena: [4.0, 4.0, 2.0],
             max_tilt: 80f64.to_radians(),
+            plant: PlantMismatch::default(),
         }
     }
 
@@ -189,6 +196,14 @@ impl TrackerConfig {
             if !ok {
                 return Err(TrackerConfigError { field, value });
             }
+        }
+        self.plant.validate()?;
+        let flown = self.plant.plant(v);
+        if flown.max_thrust <= flown.mass * crate::flatness::GRAVITY {
+            return Err(TrackerConfigError {
+                field: "plant.thrust_scale",
+                value: self.plant.thrust_scale,
+            });
         }
         Ok(())
     }

@@ -163,7 +163,8 @@ impl ResidualTrackerEnv {
 
     /// Computes the base command at the current state and writes the observation.
     fn observe(&mut self, out: &mut [f32]) -> Result<(), EnvError> {
-        let (Some(state), Some(trajectory)) = (self.env.snapshot(), self.env.trajectory()) else {
+        let (Some(state), Some(trajectory)) = (self.env.measured_snapshot(), self.env.trajectory())
+        else {
             return Err(EnvError::NotReset);
         };
         let input = ControllerInput {

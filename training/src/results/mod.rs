@@ -9,6 +9,7 @@
 
 pub mod args;
 mod candidates;
+mod mismatch;
 mod planners;
 mod provenance;
 mod rerun;

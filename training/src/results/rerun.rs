@@ -24,6 +24,9 @@ pub enum Rerun {
     /// `thesis` at ρ 0.1, one thread: success, failures and latency
     /// (docs/recorded/replanner-planners.md and its picture).
     ReplannerPlanners,
+    /// The MPC and the shipped `default` tracker under every plant mismatch case, the first
+    /// trajectories of seed 1 (docs/recorded/tracker-mismatch.md).
+    TrackerMismatch,
 }
 
 impl Rerun {
@@ -34,6 +37,7 @@ impl Rerun {
             Self::CartpoleTraining => "cartpole-training",
             Self::ReplannerCandidates => "replanner-candidates",
             Self::ReplannerPlanners => "replanner-planners",
+            Self::TrackerMismatch => "tracker-mismatch",
         }
     }
 
@@ -44,6 +48,7 @@ impl Rerun {
             Self::CartpoleTraining => "cartpole-training.md",
             Self::ReplannerCandidates => "replanner-candidates.md",
             Self::ReplannerPlanners => "replanner-planners.md",
+            Self::TrackerMismatch => "tracker-mismatch.md",
         }
     }
 
@@ -52,7 +57,7 @@ impl Rerun {
         match self {
             Self::PendulumTraining => Some(SanityTask::Pendulum),
             Self::CartpoleTraining => Some(SanityTask::CartPole),
-            Self::ReplannerCandidates | Self::ReplannerPlanners => None,
+            Self::ReplannerCandidates | Self::ReplannerPlanners | Self::TrackerMismatch => None,
         }
     }
 
@@ -65,16 +70,20 @@ impl Rerun {
         recorded: &Path,
         episodes: u64,
     ) -> Result<(), ResultsError> {
-        match self.task() {
-            Some(task) => {
+        match (self, self.task()) {
+            (_, Some(task)) => {
                 let text = sanity_training(self, task, registry, provenance)?;
                 write_file(&recorded.join(self.file_name()), &text)?;
                 Ok(())
             }
-            None if self == Self::ReplannerPlanners => {
+            (Self::ReplannerPlanners, None) => {
                 super::planners::record(provenance, recorded, episodes)
             }
-            None => super::candidates::record(provenance, recorded, episodes),
+            // The first trajectories: at most 100 of them.
+            (Self::TrackerMismatch, None) => {
+                super::mismatch::record(provenance, recorded, episodes.min(100))
+            }
+            _ => super::candidates::record(provenance, recorded, episodes),
         }
     }
 }

@@ -45,6 +45,12 @@ pub struct TrackerArgs {
     /// policy keeps the bound it was trained with only when this is 30.
     #[arg(long)]
     pub action_limit_deg: Option<f64>,
+    /// Plant mismatch cases to fly, each with its own table (repeat, or a comma list; `all` for
+    /// every case): nominal, mass-0.85, mass-1.15, drag-0.5, drag-2, thrust-0.9, thrust-1.1,
+    /// latency-1, latency-2, motor-lag-20ms, motor-lag-50ms, noise (docs/tracker.md, "Plant
+    /// mismatch"). Default: nominal.
+    #[arg(long, value_parser = crate::values::parse_mismatch, value_delimiter = ',')]
+    pub mismatch: Vec<Vec<knotfly_envs::tracker::MismatchCase>>,
 }
 
 /// `eval tracker-floor` options.

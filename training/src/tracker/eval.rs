@@ -151,7 +151,7 @@ pub fn run_episode(
         trace: record.then(Vec::new),
     };
     loop {
-        let state = env.snapshot().ok_or(EnvError::NotReset)?;
+        let state = env.measured_snapshot().ok_or(EnvError::NotReset)?;
         let input = ControllerInput {
             observation: &obs,
             state: &state,

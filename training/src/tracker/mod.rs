@@ -19,7 +19,7 @@ pub use task::{
 use crate::output::{plot_error, write_file};
 use args::TrackerArgs;
 use eval::{EpisodeResult, Factory, TrackerControllerKind, TrackerEvalError, evaluate_tracker};
-use knotfly_envs::tracker::{TrackerConfig, TrackerPreset};
+use knotfly_envs::tracker::{MismatchCase, TrackerConfig, TrackerPreset};
 use knotfly_policies::FastPolicy;
 use knotfly_policies::tracker::{TrackerController, TrainedTracker};
 use report::{TrackerSummary, table};
@@ -181,10 +181,38 @@ pub fn run(args: TrackerArgs) -> Result<(), TrackerEvalError> {
         None => None,
     };
     println!("preset: {preset}");
-    let controllers = controllers(&cfg, &kinds, policy)?;
-    let Comparison { summaries, traces } =
-        compare(&cfg, &controllers, args.episodes, args.seed, record)?;
-    print!("{}", table(&summaries));
+    let mut cases: Vec<MismatchCase> = Vec::new();
+    for case in args.mismatch.concat() {
+        if !cases.contains(&case) {
+            cases.push(case);
+        }
+    }
+    if cases.is_empty() {
+        cases.push(MismatchCase::Nominal);
+    }
+    let mut summaries = Vec::new();
+    let mut plotted = None;
+    for case in cases {
+        let flown = TrackerConfig {
+            plant: case.mismatch(),
+            ..cfg.clone()
+        };
+        // Every controller is built for the nominal vehicle: only the flown plant changes.
+        let controllers = controllers(&flown, &kinds, policy.clone())?;
+        let Comparison {
+            summaries: mut these,
+            traces,
+        } = compare(&flown, &controllers, args.episodes, args.seed, record)?;
+        if case != MismatchCase::Nominal {
+            println!("plant: {case}");
+            for s in &mut these {
+                s.mismatch = Some(case.name());
+            }
+        }
+        print!("{}", table(&these));
+        plotted.get_or_insert(traces);
+        summaries.extend(these);
+    }
     println!(
         "  {:<18} {:.1} s",
         "wall time",
@@ -199,8 +227,8 @@ pub fn run(args: TrackerArgs) -> Result<(), TrackerEvalError> {
         .unwrap_or_default();
         write_file(path, &(text + "\n"))?;
     }
-    if let Some(path) = &args.plot {
-        plot::plot_tracking(&traces, path).map_err(|e| plot_error(path, e))?;
+    if let (Some(path), Some(traces)) = (&args.plot, &plotted) {
+        plot::plot_tracking(traces, path).map_err(|e| plot_error(path, e))?;
     }
     Ok(())
 }

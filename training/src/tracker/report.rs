@@ -28,6 +28,10 @@ pub struct TrackerSummary {
     pub rms: Rms,
     /// Episodes that left the box (or lost attitude).
     pub terminated: u64,
+    /// The plant mismatch flown (docs/tracker.md, "Plant mismatch"); absent for the nominal
+    /// plant.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mismatch: Option<&'static str>,
 }
 
 impl TrackerSummary {
@@ -59,6 +63,7 @@ impl TrackerSummary {
                 vy_mps: rms[3],
             },
             terminated: results.iter().filter(|r| r.terminated).count() as u64,
+            mismatch: None,
         }
     }
 

@@ -338,6 +338,7 @@ mod tests {
                 vy_mps: 0.0,
             },
             terminated,
+            mismatch: None,
         }
     }
 
