@@ -94,6 +94,9 @@ impl Registry {
             .push(Box::new(crate::replanner::ReplannerTask));
         registry.tasks.push(Box::new(crate::tracker::TrackerTask));
         registry
+            .tasks
+            .push(Box::new(crate::tracker::direct::TrackerDirectTask));
+        registry
     }
 
     /// Adds `task`; its name must be new, and no `eval` command of its own.

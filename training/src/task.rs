@@ -127,6 +127,12 @@ pub trait Task: Sync {
         Ok(())
     }
 
+    /// The line `train` prints before training (`None`: the PPO run's steps, environments, seed
+    /// and directory).
+    fn plan(&self, _run: &RunOf<Self>) -> Option<String> {
+        None
+    }
+
     /// Trains the run on the generic loop ([`crate::trainer::train_task`]).
     fn train(
         &self,

@@ -106,40 +106,33 @@ pub fn train<T: Task>(
     task.check(&run).map_err(CommandError::bad_input)?;
     // Held until the run ends: another `train` into the same directory is refused meanwhile.
     let _claimed = claim(&run.out, run.resume.is_some(), overwrite(matches))?;
-    // Training runs whole updates of num_envs × num_steps samples.
-    let ppo = &run.config.ppo;
-    let planned = ppo.num_updates() * ppo.batch_size() as u64;
-    let rounded = match planned == ppo.total_steps {
-        true => String::new(),
-        false => format!(
-            " ({} asked, in whole updates of {})",
-            ppo.total_steps,
-            ppo.batch_size()
-        ),
-    };
-    println!(
-        "training {} for {planned} steps{rounded} ({} envs, seed {}) into {}",
-        task.name(),
-        ppo.num_envs,
-        ppo.seed,
-        run.out.display()
-    );
+    match task.plan(&run) {
+        Some(plan) => println!("{plan}"),
+        None => println!("{}", ppo_plan(task.name(), &run)),
+    }
     // The loop runs all Burn work inside one rayon pool (docs/training.md).
     let summary = task
         .train(&run, callbacks)
         .map_err(|e| CommandError::new(train_error_code(&e), e))?;
+    let steps = match summary.steps {
+        // A run that trains no PPO steps (a distillation) says only its time.
+        0 => format!("done in {:.1} s", summary.seconds),
+        _ => format!(
+            "done: {} steps{} in {:.1} s ({:.0} steps/s; rollout {:.1} s, update {:.1} s)",
+            summary.steps,
+            if summary.steps_this_run == summary.steps {
+                String::new()
+            } else {
+                format!(" ({} after the resumed checkpoint)", summary.steps_this_run)
+            },
+            summary.seconds,
+            summary.steps_per_second(),
+            summary.rollout_seconds,
+            summary.update_seconds,
+        ),
+    };
     println!(
-        "done: {} steps{} in {:.1} s ({:.0} steps/s; rollout {:.1} s, update {:.1} s); last score {:.4}, best {:.4}; checkpoints in {}",
-        summary.steps,
-        if summary.steps_this_run == summary.steps {
-            String::new()
-        } else {
-            format!(" ({} after the resumed checkpoint)", summary.steps_this_run)
-        },
-        summary.seconds,
-        summary.steps_per_second(),
-        summary.rollout_seconds,
-        summary.update_seconds,
+        "{steps}; last score {:.4}, best {:.4}; checkpoints in {}",
         summary.last_score,
         summary.best_score,
         summary.checkpoints.display()
@@ -151,6 +144,26 @@ pub fn train<T: Task>(
         );
     }
     Ok(summary)
+}
+
+/// The PPO run's plan: whole updates of num_envs × num_steps samples.
+fn ppo_plan<P, E>(task: &str, run: &TrainRun<P, E>) -> String {
+    let ppo = &run.config.ppo;
+    let planned = ppo.num_updates() * ppo.batch_size() as u64;
+    let rounded = match planned == ppo.total_steps {
+        true => String::new(),
+        false => format!(
+            " ({} asked, in whole updates of {})",
+            ppo.total_steps,
+            ppo.batch_size()
+        ),
+    };
+    format!(
+        "training {task} for {planned} steps{rounded} ({} envs, seed {}) into {}",
+        ppo.num_envs,
+        ppo.seed,
+        run.out.display()
+    )
 }
 
 fn overwrite(matches: &ArgMatches) -> bool {

@@ -26,11 +26,19 @@ pub struct ImitationSettings {
 }
 
 impl<E: Env> Ppo<E> {
-    /// Updates the observation statistics with `observations` (n rows of the environment's raw
-    /// observations), then fits the policy's mean action to `targets` (n rows of actions) by mean
-    /// squared error: `epochs` passes over shuffled minibatches, each an Adam step after the
-    /// global gradient clip of `max_grad_norm`. The value head is not trained. Returns the mean
-    /// loss of the last pass.
+    /// Adds `observations` (rows of the environment's raw observations) to the running
+    /// statistics the policy normalises with (a no-op when normalisation is off).
+    pub fn update_observation_statistics(&mut self, observations: &[f32]) {
+        if self.config.normalize_observations {
+            self.observation_stats.update(observations);
+        }
+    }
+
+    /// Fits the policy's mean action to `targets` (n rows of actions) on `observations` (n rows
+    /// of raw observations, normalised with the current statistics) by mean squared error:
+    /// `epochs` passes over shuffled minibatches, each an Adam step after the global gradient
+    /// clip of `max_grad_norm`. The value head is not trained. Returns the mean loss of the last
+    /// pass.
     pub fn imitate(
         &mut self,
         observations: &[f32],
@@ -60,7 +68,6 @@ impl<E: Env> Ppo<E> {
         }
         super::check_finite("imitation observation", observations, self.global_step)?;
         super::check_finite("imitation target", targets, self.global_step)?;
-        self.observation_stats.update(observations);
         let mut normalized = observations.to_vec();
         self.observation_stats.normalize_batch(&mut normalized);
         let mut rng = StdRng::seed_from_u64(settings.seed);
@@ -109,7 +116,7 @@ impl<E: Env> Ppo<E> {
         let grad_norm = clip_global_norm(model, &mut grads, self.config.max_grad_norm);
         if !(grad_norm.is_finite() && loss_value.is_finite()) {
             return Err(PpoError::NonFinite(format!(
-                "imitation loss {loss_value} or gradient norm {grad_norm}"
+                "imitation loss {loss_value} or gradient norm {grad_norm} (minibatch of {m})"
             )));
         }
         let model = self.model.clone();

@@ -256,6 +256,12 @@ impl TrainedTracker {
         })
     }
 
+    /// The base controller a residual policy corrects (`None`: a direct policy, which runs the
+    /// network alone).
+    pub fn base(&self) -> Option<&str> {
+        self.base.as_ref().map(|(base, _)| base.name())
+    }
+
     /// The observation length the policy must have.
     pub fn expected_observation_dim(&self) -> usize {
         self.observation_dim
@@ -288,6 +294,14 @@ impl TrackerController for TrainedTracker {
                 base.sent(applied_action(sent, self.action_limit));
                 Ok(sent)
             }
+        }
+    }
+
+    /// A residual tracker's base hears what the vehicle received when another controller flew
+    /// (a teacher labelling a student's flight).
+    fn sent(&mut self, command: [f64; 2]) {
+        if let Some((base, _)) = self.base.as_mut() {
+            base.sent(applied_action(command, self.action_limit));
         }
     }
 }

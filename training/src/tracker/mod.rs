@@ -5,6 +5,8 @@
 //! tracker-floor`, the whole-future floor ([`floor`]).
 
 pub mod args;
+pub mod direct;
+pub mod distill;
 pub mod eval;
 pub mod floor;
 pub mod plot;
