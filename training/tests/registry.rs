@@ -316,7 +316,14 @@ fn a_name_is_registered_once_and_never_as_an_eval_tool() {
     let names: Vec<&str> = registry.tasks().map(|t| t.name()).collect();
     assert_eq!(
         names,
-        ["pendulum", "cartpole", "replanner", "tracker", "homing"]
+        [
+            "pendulum",
+            "cartpole",
+            "replanner",
+            "tracker",
+            "tracker-direct",
+            "homing"
+        ]
     );
     assert_eq!(
         registry.with(HomingTask).err(),

@@ -37,6 +37,9 @@ pub struct DirectOptions {
     /// The first round's learning rate; it falls geometrically to the last round's.
     pub imitation_learning_rate: f64,
     pub imitation_final_learning_rate: f64,
+    /// Label on randomized plants (mass, drag, thrust, latency, motor lag, noise; docs/tracker.md,
+    /// "The direct tracker").
+    pub randomize_plant: bool,
 }
 
 impl Default for DirectOptions {
@@ -49,6 +52,7 @@ impl Default for DirectOptions {
             imitation_minibatch: 512,
             imitation_learning_rate: 1e-3,
             imitation_final_learning_rate: 1e-4,
+            randomize_plant: false,
         }
     }
 }
@@ -62,6 +66,7 @@ impl DirectOptions {
             minibatch: self.imitation_minibatch,
             learning_rate: self.imitation_learning_rate,
             final_learning_rate: self.imitation_final_learning_rate,
+            randomize_plant: self.randomize_plant,
         }
     }
 

@@ -7,6 +7,9 @@
 //! student flies the held-out trajectories and the best is kept. The teacher runs only here,
 //! at training time.
 //!
+//! With `randomize_plant`, every labelled trajectory flies a plant drawn at random
+//! ([`randomized_plant`]): the teacher and the student are still built for the nominal vehicle.
+//!
 //! Everything is a function of the seeds: episode i of round r flies trajectory
 //! derive(seed, r · episodes + i), the rounds' labels are gathered in episode order, and the
 //! fit's minibatch order comes from the run seed and the round.
@@ -19,9 +22,13 @@ use crate::trainer::{TrainError, TrainSummary};
 use knotfly_agents::{ImitationSettings, Ppo, PpoConfig};
 use knotfly_envs::env::{Env, EnvError};
 use knotfly_envs::seeding::derive;
-use knotfly_envs::tracker::{TrackerConfig, TrackerEnv, applied_action};
+use knotfly_envs::tracker::{
+    MismatchCase, PlantMismatch, TrackerConfig, TrackerEnv, applied_action,
+};
 use knotfly_policies::tracker::{ControllerInput, TrainedTracker};
 use knotfly_policies::{Checkpoint, ControllerError, FastPolicy, TrackerController};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -43,6 +50,35 @@ pub struct DistillSettings {
     /// `final_learning_rate` at the last.
     pub learning_rate: f64,
     pub final_learning_rate: f64,
+    /// Fly each labelled trajectory on a plant drawn from [`randomized_plant`] instead of the
+    /// nominal one (domain randomization; the held-out trajectories stay nominal).
+    pub randomize_plant: bool,
+}
+
+/// A plant drawn for one labelled trajectory: mass ×[0.85, 1.15] and maximum thrust ×[0.9, 1.1]
+/// with no worse a thrust-to-weight ratio than mass ×1.15 alone, drag ×[0.5, 2] (log-uniform), a
+/// latency of 0–2 steps, a motor lag of 0–50 ms, and half the time
+/// the observation noise of [`MismatchCase::Noise`]: the ranges `eval tracker --mismatch` spans.
+pub fn randomized_plant(seed: u64) -> PlantMismatch {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let noise = MismatchCase::Noise.mismatch();
+    let noisy = rng.random::<bool>();
+    // No worse thrust-to-weight than the heaviest case alone (×1.15 at nominal thrust).
+    let (mass_scale, thrust_scale) = loop {
+        let (mass, thrust) = (rng.random_range(0.85..=1.15), rng.random_range(0.9..=1.1));
+        if thrust / mass >= 1.0 / 1.15 {
+            break (mass, thrust);
+        }
+    };
+    PlantMismatch {
+        mass_scale,
+        drag_scale: rng.random_range(0.5f64.ln()..=2f64.ln()).exp(),
+        thrust_scale,
+        latency_steps: rng.random_range(0..=2),
+        motor_lag_s: rng.random_range(0.0..=0.05),
+        position_noise_m: if noisy { noise.position_noise_m } else { 0.0 },
+        velocity_noise_mps: if noisy { noise.velocity_noise_mps } else { 0.0 },
+    }
 }
 
 impl DistillSettings {
@@ -80,12 +116,22 @@ fn collect(
     teacher: &TrainedTracker,
     student: Option<&TrainedTracker>,
     seed: u64,
-    first: u64,
-    count: u64,
+    (first, count): (u64, u64),
+    randomize: bool,
 ) -> Result<(Vec<f32>, Vec<f32>), TrackerEvalError> {
     let episodes: Vec<(Vec<f32>, Vec<f32>)> = (first..first + count)
         .into_par_iter()
-        .map(|episode| fly_and_label(world, teacher, student, derive(seed, episode)))
+        .map(|episode| {
+            let episode_seed = derive(seed, episode);
+            let flown = TrackerConfig {
+                plant: match randomize {
+                    true => randomized_plant(derive(episode_seed, 1)),
+                    false => world.plant.clone(),
+                },
+                ..world.clone()
+            };
+            fly_and_label(&flown, teacher, student, episode_seed)
+        })
         .collect::<Result<_, _>>()?;
     let mut observations = Vec::new();
     let mut labels = Vec::new();
@@ -195,8 +241,8 @@ pub fn distill(
             run.teacher,
             student.as_ref(),
             run.ppo.seed,
-            first,
-            run.settings.episodes_per_round,
+            (first, run.settings.episodes_per_round),
+            run.settings.randomize_plant,
         )
         .map_err(failed)?;
         ppo.update_observation_statistics(&o);
@@ -266,4 +312,31 @@ pub fn distill(
         interrupted: false,
         stopped: false,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use knotfly_envs::tracker::TrackerPreset;
+
+    #[test]
+    fn every_randomized_plant_flies_and_stays_in_its_ranges() {
+        let nominal = TrackerPreset::Default.config();
+        let mut noisy = 0;
+        for seed in 0..2000 {
+            let plant = randomized_plant(seed);
+            assert!((0.85..=1.15).contains(&plant.mass_scale));
+            assert!((0.5..=2.0).contains(&plant.drag_scale));
+            assert!((0.9..=1.1).contains(&plant.thrust_scale));
+            assert!(plant.latency_steps <= 2 && plant.motor_lag_s <= 0.05);
+            noisy += usize::from(plant.has_noise());
+            let cfg = TrackerConfig {
+                plant,
+                ..nominal.clone()
+            };
+            assert!(cfg.validate().is_ok(), "seed {seed}: {:?}", cfg.plant);
+        }
+        assert!((800..1200).contains(&noisy), "{noisy} of 2000 noisy");
+        assert_eq!(randomized_plant(7), randomized_plant(7));
+    }
 }
