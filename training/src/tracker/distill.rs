@@ -14,7 +14,7 @@
 //! derive(seed, r · episodes + i), the rounds' labels are gathered in episode order, and the
 //! fit's minibatch order comes from the run seed and the round.
 
-use super::eval::{TrackerEvalError, evaluate_tracker};
+use super::eval::{TrackerEvalError, evaluate_tracker, start_episode};
 use super::report::TrackerSummary;
 use super::task::tracker_score;
 use crate::config::EvaluationConfig;
@@ -149,10 +149,7 @@ fn fly_and_label(
     student: Option<&TrainedTracker>,
     episode_seed: u64,
 ) -> Result<(Vec<f32>, Vec<f32>), TrackerEvalError> {
-    let mut env = TrackerEnv::new(world.clone(), 0)?;
-    let mut obs = vec![0f32; world.observation_dim()];
-    env.reset(Some(episode_seed), &mut obs)?;
-    let trajectory = env.trajectory().cloned().ok_or(EnvError::NotReset)?;
+    let (mut env, mut obs, trajectory) = start_episode(world, episode_seed)?;
     let mut teacher = teacher.clone();
     teacher.reset();
     let mut student = student.cloned();

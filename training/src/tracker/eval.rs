@@ -8,7 +8,7 @@
 use clap::ValueEnum;
 use knotfly_envs::env::{Env, EnvError};
 use knotfly_envs::seeding::derive;
-use knotfly_envs::tracker::{TrackerConfig, TrackerConfigError, TrackerEnv};
+use knotfly_envs::tracker::{TrackerConfig, TrackerConfigError, TrackerEnv, TrackerTrajectory};
 use knotfly_policies::checkpoint::{ATTITUDE_LQR_BASE, MPC_BASE};
 use knotfly_policies::tracker::{
     AttitudeLqr, ControllerError, ControllerInput, FlatnessConfig, FlatnessController, Mpc,
@@ -129,6 +129,19 @@ pub struct EpisodeResult {
     pub trace: Option<Vec<TracePoint>>,
 }
 
+/// A fresh environment of `cfg` reset with `episode_seed`: the environment, its first
+/// observation and the trajectory it flies.
+pub fn start_episode(
+    cfg: &TrackerConfig,
+    episode_seed: u64,
+) -> Result<(TrackerEnv, Vec<f32>, TrackerTrajectory), TrackerEvalError> {
+    let mut env = TrackerEnv::new(cfg.clone(), 0)?;
+    let mut obs = vec![0f32; cfg.observation_dim()];
+    env.reset(Some(episode_seed), &mut obs)?;
+    let trajectory = env.trajectory().cloned().ok_or(EnvError::NotReset)?;
+    Ok((env, obs, trajectory))
+}
+
 /// Flies episode `episode` of run `seed` with `controller`.
 pub fn run_episode(
     cfg: &TrackerConfig,
@@ -137,11 +150,8 @@ pub fn run_episode(
     episode: u64,
     record: bool,
 ) -> Result<EpisodeResult, TrackerEvalError> {
-    let mut env = TrackerEnv::new(cfg.clone(), 0)?;
-    let mut obs = vec![0f32; cfg.observation_dim()];
-    env.reset(Some(derive(seed, episode)), &mut obs)?;
+    let (mut env, mut obs, trajectory) = start_episode(cfg, derive(seed, episode))?;
     controller.reset();
-    let trajectory = env.trajectory().cloned().ok_or(EnvError::NotReset)?;
     let mut result = EpisodeResult {
         episode,
         sum_squares: [0.0; 4],
