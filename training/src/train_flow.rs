@@ -102,10 +102,11 @@ pub fn train<T: Task>(
     interrupt: Option<Arc<AtomicBool>>,
     callbacks: &mut (dyn Callbacks + Send),
 ) -> Result<TrainSummary, CommandError> {
-    let run = resolve(task, matches, interrupt)?;
+    let args = TrainArgs::from_arg_matches(matches).map_err(CommandError::bad_input)?;
+    let run = resolve(task, &args, matches, interrupt)?;
     task.check(&run).map_err(CommandError::bad_input)?;
     // Held until the run ends: another `train` into the same directory is refused meanwhile.
-    let _claimed = claim(&run.out, run.resume.is_some(), overwrite(matches))?;
+    let _claimed = claim(&run.out, run.resume.is_some(), args.overwrite)?;
     match task.plan(&run) {
         Some(plan) => println!("{plan}"),
         None => println!("{}", ppo_plan(task.name(), &run)),
@@ -166,10 +167,6 @@ fn ppo_plan<P, E>(task: &str, run: &TrainRun<P, E>) -> String {
     )
 }
 
-fn overwrite(matches: &ArgMatches) -> bool {
-    matches.get_flag("overwrite")
-}
-
 /// The exit code of a training that stopped on `error`: 2 where the input was bad (the
 /// configuration, the resumed files, the device), 1 where the run itself failed.
 fn train_error_code(error: &TrainError) -> u8 {
@@ -183,13 +180,14 @@ fn train_error_code(error: &TrainError) -> u8 {
 
 /// The run `train <task>` is asked for: the preset (the resumed checkpoint's, else `--preset`,
 /// else the default), the configuration (the defaults, the `--config` file, the flags; a
-/// resume's saved one), the run directory and the device.
+/// resume's saved one), the run directory and the device, from the common flags `args` and the
+/// task's own in `matches`.
 pub fn resolve<T: Task>(
     task: &T,
+    args: &TrainArgs,
     matches: &ArgMatches,
     interrupt: Option<Arc<AtomicBool>>,
 ) -> Result<RunOf<T>, CommandError> {
-    let args = TrainArgs::from_arg_matches(matches).map_err(CommandError::bad_input)?;
     let flags = T::TrainFlags::from_arg_matches(matches).map_err(CommandError::bad_input)?;
     // A device this build cannot use is refused before anything is read or written.
     args.device
@@ -244,7 +242,7 @@ pub fn resolve<T: Task>(
         preset,
         config,
         out,
-        resume: args.resume,
+        resume: args.resume.clone(),
         device: args.device,
         interrupt,
     })

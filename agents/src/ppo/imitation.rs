@@ -3,7 +3,7 @@
 //! error with the PPO learner's own network, normalisation and Adam. A policy warm-started this
 //! way is a checkpoint like any other ([`Ppo::checkpoint`]).
 
-use super::{Ppo, PpoError, to_vec};
+use super::{Ppo, PpoError};
 use crate::config::ConfigError;
 use crate::grad_clip::clip_global_norm;
 use burn::optim::GradientsParams;
@@ -111,7 +111,7 @@ impl<E: Env> Ppo<E> {
             .sum_dim(1)
             .mean()
             .mul_scalar(0.5);
-        let loss_value = to_vec(loss.clone()).first().copied().unwrap_or(f32::NAN);
+        let loss_value = loss.clone().into_scalar::<f32>();
         let mut grads = GradientsParams::from_grads(loss.backward(), model);
         let grad_norm = clip_global_norm(model, &mut grads, self.config.max_grad_norm);
         if !(grad_norm.is_finite() && loss_value.is_finite()) {

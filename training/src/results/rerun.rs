@@ -52,15 +52,6 @@ impl Rerun {
         }
     }
 
-    /// The sanity task it trains.
-    fn task(self) -> Option<SanityTask> {
-        match self {
-            Self::PendulumTraining => Some(SanityTask::Pendulum),
-            Self::CartpoleTraining => Some(SanityTask::CartPole),
-            Self::ReplannerCandidates | Self::ReplannerPlanners | Self::TrackerMismatch => None,
-        }
-    }
-
     /// Re-runs the table (its evaluations `episodes` long where it has any) and rewrites its
     /// file in `recorded`.
     pub fn run(
@@ -70,20 +61,22 @@ impl Rerun {
         recorded: &Path,
         episodes: u64,
     ) -> Result<(), ResultsError> {
-        match (self, self.task()) {
-            (_, Some(task)) => {
+        match self {
+            Self::PendulumTraining | Self::CartpoleTraining => {
+                let task = match self {
+                    Self::PendulumTraining => SanityTask::Pendulum,
+                    _ => SanityTask::CartPole,
+                };
                 let text = sanity_training(self, task, registry, provenance)?;
                 write_file(&recorded.join(self.file_name()), &text)?;
                 Ok(())
             }
-            (Self::ReplannerPlanners, None) => {
-                super::planners::record(provenance, recorded, episodes)
-            }
+            Self::ReplannerCandidates => super::candidates::record(provenance, recorded, episodes),
+            Self::ReplannerPlanners => super::planners::record(provenance, recorded, episodes),
             // The first trajectories: at most 100 of them.
-            (Self::TrackerMismatch, None) => {
+            Self::TrackerMismatch => {
                 super::mismatch::record(provenance, recorded, episodes.min(100))
             }
-            _ => super::candidates::record(provenance, recorded, episodes),
         }
     }
 }

@@ -22,6 +22,7 @@ use crate::trainer::{TrainError, TrainSummary};
 use knotfly_agents::{ImitationSettings, Ppo, PpoConfig};
 use knotfly_envs::env::{Env, EnvError};
 use knotfly_envs::seeding::derive;
+use knotfly_envs::tracker::env::ACTION_DIM;
 use knotfly_envs::tracker::{
     MismatchCase, PlantMismatch, TrackerConfig, TrackerEnv, applied_action,
 };
@@ -263,13 +264,11 @@ pub fn distill(
         let summary = TrackerSummary::new("student", world.preset, eval.seed, &results);
         last = tracker_score(&summary);
         let improved = last >= best;
+        let count = labels.len() / ACTION_DIM;
+        // The run's configuration and where the distillation stood (it does not resume).
         let state = serde_json::json!({
-            "best": best.max(last),
-            "next_eval": eval.every_steps,
-            "rollout_seconds": 0.0,
-            "update_seconds": 0.0,
             "config": run.config,
-            "distilled": {"round": round, "labels": labels.len() / 2},
+            "distilled": {"round": round, "labels": count},
         });
         if improved {
             best = last;
@@ -278,11 +277,8 @@ pub fn distill(
         ppo.save(&checkpoints.join("last"), &checkpoint, state)?;
         let seconds = started.elapsed().as_secs_f64();
         csv.push_str(&format!(
-            "{round},{},{loss},{last},{},{},{},{seconds:.1}\n",
-            labels.len() / 2,
-            summary.rms.x_cm,
-            summary.rms.y_cm,
-            summary.terminated
+            "{round},{count},{loss},{last},{},{},{},{seconds:.1}\n",
+            summary.rms.x_cm, summary.rms.y_cm, summary.terminated
         ));
         std::fs::write(&curve, &csv).map_err(|source| TrainError::Io {
             path: curve.clone(),
@@ -290,7 +286,7 @@ pub fn distill(
         })?;
         after_round(&DistillRound {
             round,
-            labels: labels.len() / 2,
+            labels: count,
             loss,
             score: last,
             summary,
