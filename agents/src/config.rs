@@ -55,6 +55,15 @@ pub struct PpoConfig {
     pub log_std_init: f32,
     /// Run seed: network initialisation, action noise, minibatch order, environments.
     pub seed: u64,
+    /// Updates at the start of a run that train the value function alone (the policy and its
+    /// σ stay as they are), so that a policy started from elsewhere ([`crate::Ppo::warm_start`])
+    /// is not moved by the advantages of an untrained critic. 0, the default, for a fresh policy.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub value_warmup_updates: u64,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 impl Default for PpoConfig {
@@ -84,6 +93,7 @@ impl Default for PpoConfig {
             hidden: vec![64, 64],
             log_std_init: 0.0,
             seed: 1,
+            value_warmup_updates: 0,
         }
     }
 }
@@ -245,6 +255,16 @@ impl PpoConfig {
         }
         if !self.log_std_init.is_finite() {
             return err("log_std_init", "must be finite".into());
+        }
+        if self.value_warmup_updates > self.num_updates() {
+            return err(
+                "value_warmup_updates",
+                format!(
+                    "{} is more than the run's {} updates",
+                    self.value_warmup_updates,
+                    self.num_updates()
+                ),
+            );
         }
         Ok(())
     }

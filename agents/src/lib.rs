@@ -25,4 +25,4 @@ pub use config::{ConfigError, PpoConfig};
 pub use device::{ComputeDevice, DeviceError};
 pub use network::ActorCritic;
 pub use policy::{Policy, inference_device};
-pub use ppo::{ImitationSettings, Ppo, PpoError, UpdateReport};
+pub use ppo::{ImitationSettings, Ppo, PpoError, UpdateReport, WarmStartError};

@@ -22,7 +22,7 @@
 
 mod imitation;
 
-pub use imitation::ImitationSettings;
+pub use imitation::{ImitationSettings, WarmStartError};
 
 use crate::config::{ConfigError, PpoConfig};
 use crate::grad_clip::clip_global_norm;
@@ -60,6 +60,8 @@ pub enum PpoError {
     Checkpoint(#[from] knotfly_policies::CheckpointError),
     #[error("resume: {0}")]
     Resume(#[from] ResumeError),
+    #[error(transparent)]
+    WarmStart(#[from] WarmStartError),
     /// A NaN or infinity appeared; nothing was updated with it (the last checkpoint is good).
     #[error("non-finite value: {0}")]
     NonFinite(String),
@@ -394,7 +396,15 @@ impl<E: Env> Ppo<E> {
             self.config.gae_lambda,
         );
 
-        // 4. Epochs over shuffled minibatches.
+        // 4. Epochs over shuffled minibatches. The first update after a value warm-up starts
+        // Adam afresh: the policy's moments, zero through the warm-up, would otherwise make its
+        // first steps several times the learning rate (m warms up faster than v with no bias
+        // correction left).
+        if self.updates > 0 && self.updates == self.config.value_warmup_updates {
+            self.optimizer = AdamConfig::new()
+                .with_epsilon(self.config.adam_eps as f32)
+                .init();
+        }
         let mut stats = LossStats::default();
         let mut order: Vec<usize> = (0..self.rollout.len()).collect();
         let minibatch = self.config.minibatch_size();
@@ -602,8 +612,16 @@ impl<E: Env> Ppo<E> {
             (new_values - returns).square().mean().mul_scalar(0.5)
         };
 
-        let loss = policy_loss.clone() - entropy.clone().mul_scalar(self.config.ent_coef)
-            + value_loss.clone().mul_scalar(self.config.vf_coef);
+        let mut policy_term =
+            policy_loss.clone() - entropy.clone().mul_scalar(self.config.ent_coef);
+        if self.updates < self.config.value_warmup_updates {
+            // The value warm-up trains the critic alone (`PpoConfig::value_warmup_updates`).
+            // The policy's term stays in the graph with weight 0: a branch left out of the
+            // backward pass is never freed by Burn's autodiff (measured: memory grew and each
+            // update slowed several-fold).
+            policy_term = policy_term.mul_scalar(0.0);
+        }
+        let loss = policy_term + value_loss.clone().mul_scalar(self.config.vf_coef);
         let mut grads = GradientsParams::from_grads(loss.backward(), model);
         let grad_norm = clip_global_norm(model, &mut grads, self.config.max_grad_norm);
         if !grad_norm.is_finite() {

@@ -71,12 +71,31 @@ pub struct CheckpointMeta {
     /// `knotfly_envs::replanner::DecisionKind`). Absent: the knot decision.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub decision: Option<String>,
+    /// The task's observations the policy sees at once, newest first (a frame stack,
+    /// `knotfly_envs::FrameStack`): `env.observation_dim` is this many times the task's own.
+    /// Absent: 1, the observation alone.
+    #[serde(
+        default = "one_observation",
+        skip_serializing_if = "is_one_observation"
+    )]
+    pub observation_history: usize,
     /// Checksums of `policy.safetensors` and of this file ([`crate::checksum`]), written by every
     /// save and verified at load (a loaded checkpoint holds `None`). Absent in checkpoints
     /// written before they were recorded: those load with a warning.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub checksums: Option<Checksums>,
 }
+
+fn one_observation() -> usize {
+    1
+}
+
+fn is_one_observation(n: &usize) -> bool {
+    *n == 1
+}
+
+/// The most observations a policy may stack ([`CheckpointMeta::observation_history`]).
+pub const MAX_OBSERVATION_HISTORY: usize = 64;
 
 /// The controller a residual policy corrects: the command is base + `bound` × action.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -140,6 +159,7 @@ impl CheckpointMeta {
             residual: None,
             repair: false,
             decision: None,
+            observation_history: 1,
             checksums: None,
         }
     }
@@ -501,6 +521,14 @@ pub fn parse_meta(path: &Path, text: &str) -> Result<CheckpointMeta, CheckpointE
             let message = format!("a {distribution:?} policy cannot act in {space:?}");
             return Err(invalid("network.distribution", message));
         }
+    }
+    let history = meta.observation_history;
+    if !(1..=MAX_OBSERVATION_HISTORY).contains(&history) || env.observation_dim % history != 0 {
+        let message = format!(
+            "{history}: need 1 to {MAX_OBSERVATION_HISTORY} observations that divide env.observation_dim {}",
+            env.observation_dim
+        );
+        return Err(invalid("observation_history", message));
     }
     let norm = &meta.observation_normalization;
     if norm.dim() != env.observation_dim || !norm.is_valid() {

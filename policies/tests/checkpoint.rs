@@ -108,6 +108,7 @@ fn meta(task: &str) -> CheckpointMeta {
         residual: None,
         repair: false,
         decision: None,
+        observation_history: 1,
         checksums: None,
     }
 }

@@ -55,6 +55,9 @@ pub struct TrainRun<P, E> {
     pub out: PathBuf,
     /// Continue the run saved in this checkpoint directory instead of starting afresh.
     pub resume: Option<PathBuf>,
+    /// Start afresh from this checkpoint's policy (`train --init`: fine-tuning; the trainer's
+    /// [`RunOptions::warm_start`]).
+    pub init: Option<knotfly_policies::Checkpoint>,
     /// Where Burn trains (CPU unless a GPU feature is built and asked for).
     pub device: ComputeDevice,
     /// Set from outside (the binary's Ctrl-C handler) to stop after the current update, writing
@@ -74,6 +77,7 @@ impl<P, E: Serialize> TrainRun<P, E> {
             out: self.out.clone(),
             resume: self.resume.clone(),
             device: self.device,
+            warm_start: self.init.clone(),
             interrupt: self.interrupt.clone(),
             // The PPO configuration is saved beside it (`trainer.json` → `config`, with the
             // current total), so the run state holds the rest.

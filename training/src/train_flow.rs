@@ -43,6 +43,12 @@ pub struct TrainArgs {
     /// follows the new total).
     #[arg(long)]
     pub resume: Option<PathBuf>,
+    /// Start a fresh run from this checkpoint's policy (fine-tuning): its actor and observation
+    /// statistics, which stay frozen; a fresh critic, log σ and optimizer. The checkpoint must be
+    /// of this task and preset, with this run's network; `[ppo] value_warmup_updates` trains
+    /// the critic alone first. The policy is scored before the first update.
+    #[arg(long, conflicts_with = "resume")]
+    pub init: Option<PathBuf>,
     /// Where Burn trains: `cpu`, `wgpu` or `cuda` (the GPU ones need the binary built with the
     /// `wgpu` or `cuda` feature; docs/training.md, "Devices").
     #[arg(long, value_parser = crate::values::parse_device, default_value = "cpu")]
@@ -173,7 +179,12 @@ fn train_error_code(error: &TrainError) -> u8 {
     match error {
         TrainError::NothingToTrain { .. }
         | TrainError::Device(_)
-        | TrainError::Ppo(PpoError::Config(_) | PpoError::Resume(_) | PpoError::Checkpoint(_)) => 2,
+        | TrainError::Ppo(
+            PpoError::Config(_)
+            | PpoError::Resume(_)
+            | PpoError::Checkpoint(_)
+            | PpoError::WarmStart(_),
+        ) => 2,
         _ => 1,
     }
 }
@@ -206,6 +217,10 @@ pub fn resolve<T: Task>(
         None => None,
     };
     let preset = saved.or(asked).unwrap_or(T::Preset::all()[0]);
+    let init = match &args.init {
+        Some(dir) => Some(initial_policy(task, dir, preset)?),
+        None => None,
+    };
     let defaults = task.defaults(preset);
     let mut config = match &args.config {
         Some(path) => TrainConfig::from_file(&defaults, path).map_err(CommandError::bad_input)?,
@@ -243,9 +258,57 @@ pub fn resolve<T: Task>(
         config,
         out,
         resume: args.resume.clone(),
+        init,
         device: args.device,
         interrupt,
     })
+}
+
+/// Why `--init` refused a checkpoint.
+#[derive(Debug, thiserror::Error)]
+pub enum InitError {
+    #[error("--init {path}: a checkpoint of task `{found}`, not `{expected}`")]
+    Task {
+        path: PathBuf,
+        found: String,
+        expected: String,
+    },
+    #[error("--init {path}: trained on preset `{found}`, this run is on `{expected}`")]
+    Preset {
+        path: PathBuf,
+        found: String,
+        expected: String,
+    },
+}
+
+/// The policy `--init dir` starts from: a checkpoint of `task` on `preset`.
+fn initial_policy<T: Task>(
+    task: &T,
+    dir: &Path,
+    preset: T::Preset,
+) -> Result<Checkpoint, CommandError> {
+    let checkpoint = Checkpoint::load(dir).map_err(CommandError::bad_input)?;
+    let path = dir.to_path_buf();
+    if checkpoint.meta.task != task.name() {
+        let found = checkpoint.meta.task.clone();
+        let expected = task.name().to_string();
+        let error = InitError::Task {
+            path,
+            found,
+            expected,
+        };
+        return Err(CommandError::bad_input(error));
+    }
+    match task.checkpoint_preset(&checkpoint.meta) {
+        Some(found) if found.name() == preset.name() => Ok(checkpoint),
+        // A task with one preset names none in its checkpoints.
+        None if T::Preset::all().len() == 1 => Ok(checkpoint),
+        found => Err(CommandError::bad_input(InitError::Preset {
+            path,
+            found: found.map_or("unknown", |p| p.name()).to_string(),
+            expected: preset.name().to_string(),
+        })),
+    }
 }
 
 /// Claims the run directory: refused while another run trains there, or when it holds a run

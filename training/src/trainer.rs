@@ -78,6 +78,10 @@ pub struct RunOptions {
     pub resume: Option<PathBuf>,
     /// Where Burn trains (CPU unless a GPU feature is built and asked for).
     pub device: ComputeDevice,
+    /// Start a fresh run from this policy's actor and observation statistics (a fresh critic,
+    /// log σ and Adam: [`Ppo::warm_start`]); the policy is scored before the first update, so
+    /// `checkpoints/best` is never worse than it. Ignored by a resume.
+    pub warm_start: Option<Checkpoint>,
     /// Set from outside (a Ctrl-C handler) to stop after the current update, writing
     /// `checkpoints/last` first.
     pub interrupt: Option<Arc<AtomicBool>>,
@@ -96,6 +100,7 @@ impl RunOptions {
             out: out.into(),
             resume: None,
             device: ComputeDevice::Cpu,
+            warm_start: None,
             interrupt: None,
             config: serde_json::Value::Null,
         }
@@ -205,6 +210,63 @@ fn run_state(state: &LoopState, config: &serde_json::Value) -> serde_json::Value
     saved
 }
 
+/// The held-out evaluation of a run: scores the learner's policy and writes `checkpoints/best`
+/// (when the score is the best so far) and `checkpoints/last`.
+struct HeldOut<'a, T: TrainTask> {
+    task: &'a T,
+    options: &'a RunOptions,
+    role: PolicyRole,
+    checkpoints: PathBuf,
+    started: Instant,
+}
+
+impl<T: TrainTask> HeldOut<'_, T> {
+    /// The learner's policy as a checkpoint of the task, with its role and decision.
+    fn checkpoint(&self, ppo: &Ppo<T::Env>) -> Checkpoint {
+        let checkpoint = ppo.checkpoint(self.task.name(), self.task.preset());
+        let mut meta = checkpoint.meta.with_role(self.role.clone());
+        meta.decision = self.task.decision().map(str::to_string);
+        Checkpoint { meta, ..checkpoint }
+    }
+
+    fn evaluate(
+        &self,
+        ppo: &Ppo<T::Env>,
+        state: &mut LoopState,
+        log: &mut RunLog,
+    ) -> Result<Evaluation, TrainError> {
+        let checkpoint = self.checkpoint(ppo);
+        let eval = &self.options.evaluation;
+        let score = self.task.score(&checkpoint, eval.episodes, eval.seed)?;
+        let improved = state.best.is_none_or(|b| score >= b);
+        if improved {
+            state.best = Some(score);
+        }
+        let saved = run_state(state, &self.options.config);
+        // `best` before `last`: the loop state in `last` must never claim a best score whose
+        // checkpoint was not written (a kill between the two saves). Killed after `best`,
+        // the resumed run repeats this update exactly, scores the same, and writes both.
+        if improved {
+            ppo.save(&self.checkpoints.join("best"), &checkpoint, saved.clone())?;
+        }
+        ppo.save(&self.checkpoints.join("last"), &checkpoint, saved)?;
+        let evaluation = Evaluation {
+            step: ppo.global_step(),
+            seconds: self.started.elapsed().as_secs_f64(),
+            training_seconds: state.rollout_seconds + state.update_seconds,
+            score,
+            best: state.best.unwrap_or(score),
+            improved,
+        };
+        log.evaluation(&evaluation, self.task.score_name())
+            .map_err(|source| TrainError::Io {
+                path: log.curve_path().to_path_buf(),
+                source,
+            })?;
+        Ok(evaluation)
+    }
+}
+
 /// Trains `task` as `options` say, calling `callbacks` after each update and evaluation.
 ///
 /// Runs inside the current rayon pool, or in a new one of the default size (`RAYON_NUM_THREADS`,
@@ -232,7 +294,6 @@ fn train_in_pool<T: TrainTask, C: Callbacks + ?Sized>(
     callbacks: &mut C,
 ) -> Result<TrainSummary, TrainError> {
     let name = task.name();
-    let preset = task.preset();
     let fresh_envs = |n: usize| {
         (0..n)
             .map(|_| task.make_env())
@@ -242,7 +303,10 @@ fn train_in_pool<T: TrainTask, C: Callbacks + ?Sized>(
     let (mut ppo, mut state, role) = match &options.resume {
         None => {
             let envs = fresh_envs(options.ppo.num_envs)?;
-            let ppo = Ppo::new_on(device, options.ppo.clone(), envs)?;
+            let mut ppo = Ppo::new_on(device, options.ppo.clone(), envs)?;
+            if let Some(policy) = &options.warm_start {
+                ppo.warm_start(policy).map_err(PpoError::from)?;
+            }
             let state = LoopState {
                 best: None,
                 next_eval: options.evaluation.every_steps,
@@ -274,12 +338,6 @@ fn train_in_pool<T: TrainTask, C: Callbacks + ?Sized>(
             (ppo, state, role)
         }
     };
-    let labelled = |ppo: &Ppo<T::Env>| {
-        let checkpoint = ppo.checkpoint(name, preset);
-        let mut meta = checkpoint.meta.with_role(role.clone());
-        meta.decision = task.decision().map(str::to_string);
-        Checkpoint { meta, ..checkpoint }
-    };
     let cfg = ppo.config().clone();
     let checkpoints = options.out.join("checkpoints");
     // A run killed mid-save left temporaries; `best` may never be written again by this run.
@@ -292,7 +350,14 @@ fn train_in_pool<T: TrainTask, C: Callbacks + ?Sized>(
             path: options.out.clone(),
             source,
         })?;
-    let started = Instant::now();
+    let held_out = HeldOut {
+        task,
+        options,
+        role,
+        checkpoints: checkpoints.clone(),
+        started: Instant::now(),
+    };
+    let started = held_out.started;
     let started_at = (
         ppo.global_step(),
         state.rollout_seconds,
@@ -306,7 +371,13 @@ fn train_in_pool<T: TrainTask, C: Callbacks + ?Sized>(
     };
     let mut last_score = f64::NEG_INFINITY;
     let mut stopped = false;
-    while !ppo.finished() {
+    if options.warm_start.is_some() && options.resume.is_none() {
+        // The policy started from is scored too, so `best` is never worse than it.
+        let evaluation = held_out.evaluate(&ppo, &mut state, &mut log)?;
+        last_score = evaluation.score;
+        stopped |= callbacks.after_evaluation(&evaluation) == Flow::Stop;
+    }
+    while !stopped && !ppo.finished() {
         let report = ppo.update()?;
         state.rollout_seconds += report.rollout_seconds;
         state.update_seconds += report.update_seconds;
@@ -320,40 +391,14 @@ fn train_in_pool<T: TrainTask, C: Callbacks + ?Sized>(
             // Stopped between evaluations: `last` is written with the loop state as it is, and
             // no evaluation is made, so that a resumed run evaluates on the steps the
             // uninterrupted run does and ends with the same `best`.
-            let checkpoint = labelled(&ppo);
+            let checkpoint = held_out.checkpoint(&ppo);
             let saved = run_state(&state, &options.config);
             ppo.save(&checkpoints.join("last"), &checkpoint, saved)?;
         }
         if scheduled {
             state.next_eval += options.evaluation.every_steps;
-            let checkpoint = labelled(&ppo);
-            let eval = &options.evaluation;
-            last_score = task.score(&checkpoint, eval.episodes, eval.seed)?;
-            let improved = state.best.is_none_or(|b| last_score >= b);
-            if improved {
-                state.best = Some(last_score);
-            }
-            let saved = run_state(&state, &options.config);
-            // `best` before `last`: the loop state in `last` must never claim a best score whose
-            // checkpoint was not written (a kill between the two saves). Killed after `best`,
-            // the resumed run repeats this update exactly, scores the same, and writes both.
-            if improved {
-                ppo.save(&checkpoints.join("best"), &checkpoint, saved.clone())?;
-            }
-            ppo.save(&checkpoints.join("last"), &checkpoint, saved)?;
-            let evaluation = Evaluation {
-                step: report.global_step,
-                seconds: started.elapsed().as_secs_f64(),
-                training_seconds: state.rollout_seconds + state.update_seconds,
-                score: last_score,
-                best: state.best.unwrap_or(last_score),
-                improved,
-            };
-            log.evaluation(&evaluation, task.score_name())
-                .map_err(|source| TrainError::Io {
-                    path: log.curve_path().to_path_buf(),
-                    source,
-                })?;
+            let evaluation = held_out.evaluate(&ppo, &mut state, &mut log)?;
+            last_score = evaluation.score;
             stopped |= callbacks.after_evaluation(&evaluation) == Flow::Stop;
         }
         if stopping || stopped {

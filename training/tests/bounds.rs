@@ -108,6 +108,7 @@ fn refusal<T: Task>(task: &T, text: &str) -> Option<String> {
         config,
         out: "never-written".into(),
         resume: None,
+        init: None,
         device: knotfly_agents::ComputeDevice::Cpu,
         interrupt: None,
     };

@@ -46,6 +46,7 @@ fn short_run<T: Task>(
         config,
         out,
         resume: None,
+        init: None,
         device: knotfly_agents::ComputeDevice::Cpu,
         interrupt: None,
     }

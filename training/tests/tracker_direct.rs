@@ -1,12 +1,13 @@
 //! The direct tracker (docs/tracker.md, "The direct tracker"): `train tracker-direct`
 //! distils the shipped residual tracker by DAgger into a policy that serves on the Burn-free fast
-//! path with no MPC; the distillation is bit-identical with 1 and 2 threads; a residual
+//! path with no MPC, on its last observations stacked; the distillation is bit-identical with 1 and 2 threads; a residual
 //! checkpoint where a direct one is required, or a direct one as the teacher, exits with 2.
 
 use knotfly_envs::env::Env;
 use knotfly_envs::tracker::{TrackerEnv, TrackerPreset};
 use knotfly_policies::tracker::{ControllerInput, TrainedTracker};
 use knotfly_policies::{FastPolicy, TrackerController};
+use knotfly_training::tracker::direct::DirectOptions;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -69,15 +70,20 @@ fn the_distilled_tracker_is_direct_deterministic_and_serves_without_an_mpc() {
         "a header and one row per round: {curve}"
     );
 
-    // Served on the fast path: no base controller, the command is the network's action.
+    // Served on the fast path: no base controller, the command is the network's action on the
+    // last `observation_history` observations, newest first (the first repeated at the start).
     let mut policy = FastPolicy::load(&one.join("checkpoints/best"), "tracker").unwrap();
+    let frames = policy.meta().observation_history;
+    assert_eq!(frames, DirectOptions::default().observation_history);
     let world = TrackerPreset::Default.config();
+    assert_eq!(policy.observation_dim(), frames * world.observation_dim());
     let mut tracker = TrainedTracker::new(policy.clone(), &world).unwrap();
     assert_eq!(tracker.base(), None);
     let mut env = TrackerEnv::new(world.clone(), 0).unwrap();
     let mut obs = vec![0.0; world.observation_dim()];
     env.reset(Some(4), &mut obs).unwrap();
     let trajectory = env.trajectory().cloned().unwrap();
+    let mut seen: Vec<Vec<f32>> = vec![obs.clone(); frames];
     for _ in 0..20 {
         let state = env.snapshot().unwrap();
         let input = ControllerInput {
@@ -86,9 +92,12 @@ fn the_distilled_tracker_is_direct_deterministic_and_serves_without_an_mpc() {
             trajectory: &trajectory,
         };
         let command = tracker.command(&input).unwrap();
-        let action = policy.act(&obs).unwrap();
+        let stacked: Vec<f32> = seen.iter().flatten().copied().collect();
+        let action = policy.act(&stacked).unwrap();
         assert_eq!(command, [f64::from(action[0]), f64::from(action[1])]);
         env.step(&action, &mut obs).unwrap();
+        seen.pop();
+        seen.insert(0, obs.clone());
     }
     let _ = std::fs::remove_dir_all(&root);
 }

@@ -1,14 +1,18 @@
 //! Behaviour cloning, the supervised step of DAgger (Ross, Gordon & Bagnell 2011): the policy's
 //! mean action μ(s) is fitted to a teacher's actions on recorded observations, by mean squared
 //! error with the PPO learner's own network, normalisation and Adam. A policy warm-started this
-//! way is a checkpoint like any other ([`Ppo::checkpoint`]).
+//! way is a checkpoint like any other ([`Ppo::checkpoint`]), and PPO can fine-tune from it
+//! ([`Ppo::warm_start`]).
 
 use super::{Ppo, PpoError};
 use crate::config::ConfigError;
 use crate::grad_clip::clip_global_norm;
+use crate::network::ActorCritic;
 use burn::optim::GradientsParams;
 use burn::tensor::{Tensor, TensorData};
 use knotfly_envs::Env;
+use knotfly_policies::Checkpoint;
+use knotfly_policies::network::NetworkConfig;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
@@ -122,5 +126,59 @@ impl<E: Env> Ppo<E> {
         let model = self.model.clone();
         self.model = self.optimizer.step(learning_rate, model, grads);
         Ok(f64::from(loss_value))
+    }
+}
+
+/// Why [`Ppo::warm_start`] refused a policy.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("the policy to start from does not fit this learner: {0}")]
+pub struct WarmStartError(String);
+
+impl<E: Env> Ppo<E> {
+    /// Starts from `checkpoint`'s policy (a distilled student, say): its actor and its
+    /// observation statistics replace this learner's, which keeps its own fresh critic, its
+    /// log σ (`log_std_init`: fine-tuning usually explores less than a fresh run) and its fresh
+    /// Adam state. The statistics stay frozen from then on (`normalize_observations` is turned
+    /// off): updated with PPO's noisier rollouts they moved every input the actor was fitted on
+    /// (docs/experiments.md, the direct tracker's fine-tuning). Only before the first update; the checkpoint's observation and action sizes,
+    /// hidden widths and distribution must be this learner's.
+    pub fn warm_start(&mut self, checkpoint: &Checkpoint) -> Result<(), WarmStartError> {
+        if self.updates > 0 {
+            return Err(WarmStartError(format!(
+                "the learner has made {} updates already",
+                self.updates
+            )));
+        }
+        let ours = super::network_config(&self.config, self.envs.spec());
+        let theirs = &checkpoint.meta.network;
+        let shape = |n: &NetworkConfig| {
+            (
+                n.observation_dim,
+                n.action_dim,
+                n.hidden.clone(),
+                n.distribution,
+            )
+        };
+        if shape(&ours) != shape(theirs) {
+            return Err(WarmStartError(format!(
+                "its network is {:?}, this learner's {:?} (observation, action, hidden, distribution)",
+                shape(theirs),
+                shape(&ours)
+            )));
+        }
+        if checkpoint.meta.observation_normalization.dim() != self.observation_stats.dim() {
+            return Err(WarmStartError(
+                "its observation statistics have another size".into(),
+            ));
+        }
+        let actor = ActorCritic::from_checkpoint(checkpoint, &self.device).actor;
+        let model = self.model.clone();
+        self.model =
+            ActorCritic::from_parts(&ours, actor, model.critic, model.log_std.map(|p| p.val()));
+        self.observation_stats = checkpoint.meta.observation_normalization.clone();
+        // Frozen: PPO's rollouts, noisier than the flights the policy was fitted on, would move
+        // the normalisation of every input under it.
+        self.config.normalize_observations = false;
+        Ok(())
     }
 }

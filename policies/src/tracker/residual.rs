@@ -21,6 +21,7 @@ use super::{
 };
 use crate::checkpoint::{ATTITUDE_LQR_BASE, LQR_BASE, MPC_BASE, ResidualBase};
 use crate::fast_mlp::FastPolicy;
+use knotfly_envs::ObservationHistory;
 use knotfly_envs::env::{Env, EnvError, EnvSpec, Step, check_len};
 use knotfly_envs::tracker::env::ACTION_DIM;
 use knotfly_envs::tracker::{
@@ -225,6 +226,25 @@ impl Env for ResidualTrackerEnv {
     }
 }
 
+/// The policy's action on `observation`, stacked over the last steps when it has a history.
+fn act(
+    policy: &mut FastPolicy,
+    history: &mut Option<ObservationHistory>,
+    observation: &[f32],
+) -> Result<Vec<f32>, crate::PolicyError> {
+    match history {
+        None => policy.act(observation),
+        Some(history) => {
+            let length = crate::PolicyError::ObservationLength {
+                dim: history.stacked_dim() / history.frames(),
+                got: observation.len(),
+            };
+            history.push(observation).map_err(|_| length)?;
+            policy.act(history.stacked())
+        }
+    }
+}
+
 /// A trained tracker checkpoint as a controller: a direct policy commands its action; a residual
 /// one (the checkpoint names its base) adds its correction to the base controller's command.
 #[derive(Debug, Clone)]
@@ -233,6 +253,9 @@ pub struct TrainedTracker {
     base: Option<(BaseController, f64)>,
     /// The observation length the policy must have on its task.
     observation_dim: usize,
+    /// The policy's last observations, newest first, when its checkpoint stacks several
+    /// (`observation_history`); `None` for a policy that sees one.
+    history: Option<ObservationHistory>,
     /// The task's command clip: what the vehicle receives is what a base hears was sent.
     action_limit: f64,
 }
@@ -244,14 +267,17 @@ impl TrainedTracker {
             Some(r) => Some((base_controller(r, task)?, r.bound)),
             None => None,
         };
-        let observation_dim = match base {
+        let one = match base {
             Some(_) => residual_observation_dim(task),
             None => task.observation_dim(),
         };
+        let frames = policy.meta().observation_history;
+        let history = (frames > 1).then(|| ObservationHistory::new(one, frames));
         Ok(Self {
             policy,
             base,
-            observation_dim,
+            observation_dim: one * frames,
+            history,
             action_limit: task.action_limit,
         })
     }
@@ -281,15 +307,18 @@ impl TrackerController for TrainedTracker {
         if let Some((base, _)) = self.base.as_mut() {
             base.reset();
         }
+        if let Some(history) = self.history.as_mut() {
+            history.clear();
+        }
     }
 
     fn command(&mut self, input: &ControllerInput<'_>) -> Result<[f64; 2], ControllerError> {
         match self.base.as_mut() {
-            None => super::roll_pitch(self.policy.act(input.observation)),
+            None => super::roll_pitch(act(&mut self.policy, &mut self.history, input.observation)),
             Some((base, bound)) => {
                 let base_command = base.command(input)?;
                 let obs = observation(input.observation, base_command, input.state);
-                let action = super::roll_pitch(self.policy.act(&obs))?;
+                let action = super::roll_pitch(act(&mut self.policy, &mut self.history, &obs))?;
                 let sent = command(base_command, &action.map(|a| a as f32), *bound);
                 base.sent(applied_action(sent, self.action_limit));
                 Ok(sent)

@@ -40,6 +40,9 @@ pub struct DirectOptions {
     /// Label on randomized plants (mass, drag, thrust, latency, motor lag, noise; docs/tracker.md,
     /// "The direct tracker").
     pub randomize_plant: bool,
+    /// The observations the student sees at once, newest first: 1 is the `default` observation
+    /// alone, 2 adds the one before (docs/tracker.md, "The direct tracker").
+    pub observation_history: usize,
 }
 
 impl Default for DirectOptions {
@@ -53,6 +56,7 @@ impl Default for DirectOptions {
             imitation_learning_rate: 1e-3,
             imitation_final_learning_rate: 1e-4,
             randomize_plant: false,
+            observation_history: 2,
         }
     }
 }
@@ -67,6 +71,7 @@ impl DirectOptions {
             learning_rate: self.imitation_learning_rate,
             final_learning_rate: self.imitation_final_learning_rate,
             randomize_plant: self.randomize_plant,
+            observation_history: self.observation_history,
         }
     }
 
@@ -77,6 +82,11 @@ impl DirectOptions {
             ("env.dagger_rounds", u64::from(self.dagger_rounds), 1000),
             ("env.dagger_episodes", self.dagger_episodes, 100_000),
             ("env.imitation_epochs", self.imitation_epochs as u64, 1000),
+            (
+                "env.observation_history",
+                self.observation_history as u64,
+                knotfly_policies::checkpoint::MAX_OBSERVATION_HISTORY as u64,
+            ),
             (
                 "env.imitation_minibatch",
                 self.imitation_minibatch as u64,
@@ -120,7 +130,9 @@ pub enum DirectError {
         "{0}: a direct tracker checkpoint is required; this one is a residual policy on `{1}` (eval tracker flies it)"
     )]
     NotDirect(PathBuf, String),
-    #[error("train tracker-direct does not resume: a distillation is short, start it again")]
+    #[error(
+        "train tracker-direct neither resumes nor starts from a checkpoint (--resume, --init): a distillation is short, start it again"
+    )]
     NoResume,
 }
 
@@ -174,7 +186,7 @@ impl Task for TrackerDirectTask {
     }
 
     fn check(&self, run: &RunOf<Self>) -> Result<(), BoxError> {
-        if run.resume.is_some() {
+        if run.resume.is_some() || run.init.is_some() {
             return Err(DirectError::NoResume.into());
         }
         run.config.env.validate()?;
@@ -190,7 +202,8 @@ impl Task for TrackerDirectTask {
                 .to_string(),
         };
         Some(format!(
-            "distilling {teacher} into a direct tracker: {} DAgger rounds of {} trajectories, {} passes each (seed {}) into {}",
+            "distilling {teacher} into a direct tracker observing {} steps: {} DAgger rounds of {} trajectories, {} passes each (seed {}) into {}",
+            env.observation_history,
             env.dagger_rounds,
             env.dagger_episodes,
             env.imitation_epochs,

@@ -26,6 +26,7 @@ use knotfly_envs::tracker::env::ACTION_DIM;
 use knotfly_envs::tracker::{
     MismatchCase, PlantMismatch, TrackerConfig, TrackerEnv, applied_action,
 };
+use knotfly_envs::{FrameStack, ObservationHistory};
 use knotfly_policies::tracker::{ControllerInput, TrainedTracker};
 use knotfly_policies::{Checkpoint, ControllerError, FastPolicy, TrackerController};
 use rand::rngs::StdRng;
@@ -54,6 +55,9 @@ pub struct DistillSettings {
     /// Fly each labelled trajectory on a plant drawn from [`randomized_plant`] instead of the
     /// nominal one (domain randomization; the held-out trajectories stay nominal).
     pub randomize_plant: bool,
+    /// The observations the student sees at once, newest first (1: the task's observation
+    /// alone; `knotfly_envs::FrameStack`).
+    pub observation_history: usize,
 }
 
 /// A plant drawn for one labelled trajectory: mass ×[0.85, 1.15] and maximum thrust ×[0.9, 1.1]
@@ -118,7 +122,7 @@ fn collect(
     student: Option<&TrainedTracker>,
     seed: u64,
     (first, count): (u64, u64),
-    randomize: bool,
+    (randomize, history): (bool, usize),
 ) -> Result<(Vec<f32>, Vec<f32>), TrackerEvalError> {
     let episodes: Vec<(Vec<f32>, Vec<f32>)> = (first..first + count)
         .into_par_iter()
@@ -131,7 +135,7 @@ fn collect(
                 },
                 ..world.clone()
             };
-            fly_and_label(&flown, teacher, student, episode_seed)
+            fly_and_label(&flown, teacher, student, history, episode_seed)
         })
         .collect::<Result<_, _>>()?;
     let mut observations = Vec::new();
@@ -143,14 +147,17 @@ fn collect(
     Ok((observations, labels))
 }
 
-/// One episode: every step's observation and the teacher's command there.
+/// One episode: every step's observation (stacked over the last `history` steps) and the
+/// teacher's command there.
 fn fly_and_label(
     world: &TrackerConfig,
     teacher: &TrainedTracker,
     student: Option<&TrainedTracker>,
+    history: usize,
     episode_seed: u64,
 ) -> Result<(Vec<f32>, Vec<f32>), TrackerEvalError> {
     let (mut env, mut obs, trajectory) = start_episode(world, episode_seed)?;
+    let mut stacked = ObservationHistory::new(obs.len(), history);
     let mut teacher = teacher.clone();
     teacher.reset();
     let mut student = student.cloned();
@@ -175,7 +182,8 @@ fn fly_and_label(
             }
             None => label,
         };
-        observations.extend_from_slice(&obs);
+        stacked.push(&obs)?;
+        observations.extend_from_slice(stacked.stacked());
         labels.extend(label.map(|x| x as f32));
         let step = env.step(&flown.map(|x| x as f32), &mut obs)?;
         if step.terminated || step.truncated {
@@ -217,8 +225,9 @@ pub fn distill(
 ) -> Result<TrainSummary, TrainError> {
     let started = Instant::now();
     let world = run.world;
+    let history = run.settings.observation_history;
     let envs = (0..run.ppo.num_envs)
-        .map(|_| TrackerEnv::new(world.clone(), 0))
+        .map(|_| TrackerEnv::new(world.clone(), 0).map(|env| FrameStack::new(env, history)))
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| TrainError::Task(e.into()))?;
     let mut ppo = Ppo::new(run.ppo.clone(), envs)?;
@@ -240,7 +249,7 @@ pub fn distill(
             student.as_ref(),
             run.ppo.seed,
             (first, run.settings.episodes_per_round),
-            run.settings.randomize_plant,
+            (run.settings.randomize_plant, history),
         )
         .map_err(failed)?;
         ppo.update_observation_statistics(&o);
@@ -253,7 +262,8 @@ pub fn distill(
             seed: derive(run.ppo.seed, u64::from(round)),
         };
         let loss = ppo.imitate(&observations, &labels, &settings)?;
-        let checkpoint = ppo.checkpoint("tracker", Some(run.preset));
+        let mut checkpoint = ppo.checkpoint("tracker", Some(run.preset));
+        checkpoint.meta.observation_history = history;
         let tracker = as_tracker(&checkpoint, world)?;
         let eval = run.evaluation;
         let make = || -> Result<Box<dyn TrackerController>, ControllerError> {

@@ -184,17 +184,7 @@ impl Task for TrackerTask {
     ) -> Result<TrainSummary, TrainError> {
         let env = &run.config.env;
         let world = run.preset.config();
-        // The termination penalty is configurable (`[env] tracker_termination_reward`, the
-        // thesis's −100 by default); the held-out evaluation measures RMS errors and
-        // terminations, which do not depend on it.
-        let training_world = TrackerConfig {
-            termination_reward: env.tracker_termination_reward,
-            ..world.clone()
-        };
-        let direct = TrackerTraining {
-            world,
-            training_world,
-        };
+        let direct = TrackerTraining::new(world, env.tracker_termination_reward);
         // A resumed run keeps the base its checkpoint was trained on, whatever the config says.
         let residual = match &run.resume {
             Some(dir) => Checkpoint::load(dir).map_err(PpoError::from)?.meta.residual,
@@ -228,6 +218,22 @@ struct TrackerTraining {
     world: TrackerConfig,
     /// The world trained in: the preset's with the configured termination reward.
     training_world: TrackerConfig,
+}
+
+impl TrackerTraining {
+    /// Training in `world` with `termination_reward` for leaving the box (configurable, the
+    /// thesis's −100 by default); the held-out evaluation measures RMS errors and terminations,
+    /// which do not depend on it.
+    fn new(world: TrackerConfig, termination_reward: f64) -> Self {
+        let training_world = TrackerConfig {
+            termination_reward,
+            ..world.clone()
+        };
+        Self {
+            world,
+            training_world,
+        }
+    }
 }
 
 impl TrainTask for TrackerTraining {
