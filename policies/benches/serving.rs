@@ -12,8 +12,9 @@
 //!   scores of the action origin with their gradients, what a repair policy sees
 //!   ([`Decision::sensitivities`], from the relocated spline itself).
 //! * `tracker/command`: one [`Tracker::command`] of each preset's shipped tracker
-//!   (`tracker-default`, which calls the MPC it corrects, and `tracker-thesis`) and of the
-//!   constrained MPC alone on each preset (`mpc-default`, `mpc-thesis`).
+//!   (`tracker-default`, which calls the MPC it corrects, and `tracker-thesis`), of the shipped
+//!   direct tracker (`tracker-direct`, the network alone on its last three observations) and of
+//!   the constrained MPC alone on each preset (`mpc-default`, `mpc-thesis`).
 //!
 //! Before criterion runs, the per-call replan latency distribution (p50, p99, max over every
 //! scenario, repeated) is printed, since criterion reports means and medians of batches.
@@ -130,6 +131,7 @@ fn inference(c: &mut Criterion) {
         pretrained::REPLANNER_DEFAULT,
         pretrained::TRACKER_DEFAULT,
         pretrained::TRACKER_THESIS,
+        pretrained::TRACKER_DIRECT,
     ] {
         let Ok(checkpoint) = shipped.checkpoint() else {
             continue;
@@ -259,6 +261,13 @@ fn tracker(c: &mut Criterion) {
         c.bench_function(&format!("tracker/command/{name}"), |b| {
             b.iter(|| tracker.command(black_box(&s.body), &trajectory, s.time))
         });
+        if let Some(shipped) = pretrained::tracker_direct(preset)
+            && let Ok(mut direct) = Tracker::direct_policy()
+        {
+            c.bench_function(&format!("tracker/command/{}", shipped.name), |b| {
+                b.iter(|| direct.command(black_box(&s.body), &trajectory, s.time))
+            });
+        }
         let Ok(controller) = Mpc::tuned(&cfg) else {
             continue;
         };

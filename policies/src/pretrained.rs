@@ -42,6 +42,9 @@ pub const REPLANNER_HORIZON: Shipped = shipped!("replanner-horizon", "replanner"
 pub const TRACKER_DEFAULT: Shipped = shipped!("tracker-default", "tracker");
 /// The tracker for the `thesis` preset.
 pub const TRACKER_THESIS: Shipped = shipped!("tracker-thesis", "tracker");
+/// The direct tracker for the `default` preset (docs/tracker.md, "The direct tracker"): the
+/// network alone on its last three observations, no MPC in flight.
+pub const TRACKER_DIRECT: Shipped = shipped!("tracker-direct", "tracker");
 
 /// The shipped replanner for a preset.
 pub fn replanner(preset: ReplannerPreset) -> Shipped {
@@ -64,6 +67,14 @@ pub fn tracker(preset: TrackerPreset) -> Shipped {
     match preset {
         TrackerPreset::Default => TRACKER_DEFAULT,
         TrackerPreset::Thesis => TRACKER_THESIS,
+    }
+}
+
+/// The shipped direct tracker for a preset, where it has one (`default`).
+pub fn tracker_direct(preset: TrackerPreset) -> Option<Shipped> {
+    match preset {
+        TrackerPreset::Default => Some(TRACKER_DIRECT),
+        TrackerPreset::Thesis => None,
     }
 }
 

@@ -4,16 +4,17 @@
 //! typed error; `Tracker::command` builds its observation exactly as the training environment
 //! does.
 
-use knotfly_envs::Env;
 use knotfly_envs::bspline::{BSpline, Point, Trajectory};
 use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::constraints::{Tolerance, check_plan, plan_yaw};
 use knotfly_envs::replanner::flight::{CLEARANCE_TOLERANCE, LIMITS_TOLERANCE};
 use knotfly_envs::replanner::{ReplanError, ReplanOutcome, ReplannerPreset, Verdict};
 use knotfly_envs::tracker::{TrackerConfig, TrackerEnv, TrackerPreset};
+use knotfly_envs::{Env, FrameStack};
 use knotfly_policies::replanner::{DEFAULT_CANDIDATES, SearchError};
 use knotfly_policies::tracker::{
-    AttitudeLqr, ControllerError, ControllerInput, ResidualTrackerEnv, TrackerController, residual,
+    AttitudeLqr, ControllerError, ControllerInput, ResidualTrackerEnv, TrackerController,
+    TrainedTracker, residual,
 };
 use knotfly_policies::{
     FastPolicy, FlatnessController, Replanner, ReplannerError, SearchSettings, Tracker, pretrained,
@@ -403,6 +404,46 @@ fn tracker_commands_match_the_training_environment() {
                 if step.terminated || step.truncated {
                     break;
                 }
+            }
+        }
+    }
+}
+
+#[test]
+fn the_direct_tracker_serves_without_an_mpc_on_its_stacked_observations() {
+    // The shipped direct tracker: no base controller is built, and the API's command is the
+    // network's action on the environment's last observations stacked (`FrameStack`).
+    let cfg = TrackerPreset::Default.config();
+    let shipped = pretrained::tracker_direct(TrackerPreset::Default).unwrap();
+    assert!(pretrained::tracker_direct(TrackerPreset::Thesis).is_none());
+    let checkpoint = shipped.checkpoint().unwrap();
+    assert!(checkpoint.meta.residual.is_none());
+    let frames = checkpoint.meta.observation_history;
+    assert!(frames > 1, "it observes a history");
+    let served = TrainedTracker::new(FastPolicy::new(&checkpoint), &cfg).unwrap();
+    assert_eq!(served.base(), None);
+    let mut fast = FastPolicy::new(&checkpoint);
+    let mut tracker = Tracker::direct_policy().unwrap();
+    let mut env = FrameStack::new(TrackerEnv::new(cfg.clone(), 0).unwrap(), frames);
+    let mut obs = vec![0.0f32; checkpoint.meta.env.observation_dim];
+    assert_eq!(obs.len(), frames * cfg.observation_dim());
+    for seed in [1, 2] {
+        let mut twin = TrackerEnv::new(cfg.clone(), 0).unwrap();
+        let mut twin_obs = vec![0.0f32; cfg.observation_dim()];
+        env.reset(Some(seed), &mut obs).unwrap();
+        twin.reset(Some(seed), &mut twin_obs).unwrap();
+        let trajectory = twin.trajectory().unwrap().clone();
+        tracker.reset();
+        for _ in 0..300 {
+            let s = twin.snapshot().unwrap();
+            let command = tracker.command(&s.body, &trajectory, s.time).unwrap();
+            let action = fast.act(&obs).unwrap();
+            let step = env.step(&action, &mut obs).unwrap();
+            twin.step(&[command[0] as f32, command[1] as f32], &mut twin_obs)
+                .unwrap();
+            assert_eq!(&obs[..twin_obs.len()], &twin_obs[..]);
+            if step.terminated || step.truncated {
+                break;
             }
         }
     }

@@ -61,6 +61,11 @@ fn negative_counts_name_the_value() {
         &["replanner", "--density", "-1"],
         &["density -1 must be in [0, 2]"],
     );
+    refused(
+        EVAL,
+        &["tracker", "--preset", "thesis", "--controller", "direct"],
+        &["the `thesis` preset has no shipped direct tracker"],
+    );
 }
 
 #[test]

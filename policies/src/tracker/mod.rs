@@ -225,6 +225,13 @@ impl Tracker {
         Self::from_policy(FastPolicy::new(&shipped.checkpoint()?), &shipped.dir())
     }
 
+    /// The shipped direct tracker of the `default` preset (`policies/pretrained/tracker-direct`):
+    /// the network alone, with no MPC in flight (docs/tracker.md, "The direct tracker").
+    pub fn direct_policy() -> Result<Self, TrackerError> {
+        let shipped = pretrained::TRACKER_DIRECT;
+        Self::from_policy(FastPolicy::new(&shipped.checkpoint()?), &shipped.dir())
+    }
+
     pub fn name(&self) -> &str {
         self.controller.name()
     }

@@ -1,6 +1,6 @@
 //! The recorded table of the tracker under plant mismatch (docs/tracker.md, "Plant mismatch"):
-//! `eval report --rerun tracker-mismatch` flies the MPC alone and the shipped `default` tracker
-//! (the residual policy on the MPC) on the first trajectories of seed 1 under every
+//! `eval report --rerun tracker-mismatch` flies the MPC alone, the shipped direct tracker and
+//! the shipped `default` tracker (the residual policy on the MPC) on the first trajectories of seed 1 under every
 //! [`MismatchCase`], and writes their RMS errors and lost trajectories
 //! (docs/recorded/tracker-mismatch.md).
 
@@ -29,7 +29,8 @@ pub fn record(provenance: &Provenance, recorded: &Path, episodes: u64) -> Result
         };
         let started = std::time::Instant::now();
         let shipped = shipped_policy(preset)?;
-        let controllers = controllers(&flown, &[TrackerControllerKind::Mpc], Some(shipped))?;
+        let kinds = [TrackerControllerKind::Mpc, TrackerControllerKind::Direct];
+        let controllers = controllers(&flown, &kinds, Some(shipped))?;
         let comparison = compare(&flown, &controllers, episodes, SEED, None)?;
         println!(
             "  tracker mismatch {case:<16} {:.0} s",

@@ -366,8 +366,8 @@ fn evaluate_replanner(
     Ok(rows)
 }
 
-/// Every tracker controller on both presets and both seeds, and the shipped policy where one
-/// flies the preset.
+/// Every tracker controller on both presets and both seeds, the shipped policy where one flies
+/// the preset, and the shipped direct tracker where the preset has one.
 fn evaluate_tracker(
     episodes: u64,
     json_dir: Option<&Path>,
@@ -391,6 +391,15 @@ fn evaluate_tracker(
                 write_json(&dir.join(file), &flown)?;
             }
             summaries.extend(flown);
+            if knotfly_policies::pretrained::tracker_direct(preset).is_some() {
+                let direct = controllers(&cfg, &[TrackerControllerKind::Direct], None)?;
+                let flown = compare(&cfg, &direct, episodes, seed, None)?.summaries;
+                if let Some(dir) = json_dir {
+                    let file = format!("tracker-{name}-direct-s{seed}.json");
+                    write_json(&dir.join(file), &flown)?;
+                }
+                summaries.extend(flown);
+            }
             println!(
                 "  tracker {name:<7} seed {seed:<4} {} controllers",
                 summaries.len()

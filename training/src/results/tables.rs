@@ -391,15 +391,16 @@ pub fn headline(
     out
 }
 
-/// One tracker preset's headline table: the shipped policy, the MPC, the attitude-model LQR, the
-/// flatness LQR and LQI (and on `thesis` the thesis's own row).
+/// One tracker preset's headline table: the shipped policy, the shipped direct tracker (where the
+/// preset has one), the MPC, the attitude-model LQR, the flatness LQR and LQI (and on `thesis`
+/// the thesis's own row).
 fn tracker_headline(out: &mut String, seed_rows: &TrackerRows, episodes: u64) {
     let (preset, seed) = (seed_rows.preset, seed_rows.seed);
     let _ = write!(
         out,
-        "\nTracker, `{preset}` preset, {episodes} random trajectories, seed {seed}. Command: `cargo run --release --bin eval -- tracker --preset {preset} --episodes {episodes} --seed {seed}` (the shipped policy beside `lqr`, `lqi`, `lqr-attitude`, `mpc`).\n\n",
+        "\nTracker, `{preset}` preset, {episodes} random trajectories, seed {seed}. Command: `cargo run --release --bin eval -- tracker --preset {preset} --episodes {episodes} --seed {seed}` (the shipped policy beside `lqr`, `lqi`, `lqr-attitude`, `mpc`; on `default` also `--controller direct`, the shipped direct tracker).\n\n",
     );
-    let mut rows: Vec<Vec<String>> = ["ppo", "mpc", "lqr-attitude", "lqr", "lqi"]
+    let mut rows: Vec<Vec<String>> = ["ppo", "direct", "mpc", "lqr-attitude", "lqr", "lqi"]
         .iter()
         .filter_map(|name| {
             let s = seed_rows.summaries.iter().find(|s| {

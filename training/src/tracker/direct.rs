@@ -38,10 +38,14 @@ pub struct DirectOptions {
     pub imitation_learning_rate: f64,
     pub imitation_final_learning_rate: f64,
     /// Label on randomized plants (mass, drag, thrust, latency, motor lag, noise; docs/tracker.md,
-    /// "The direct tracker").
+    /// "The direct tracker"); the default, since a student that reads its last observations
+    /// otherwise amplifies observation noise (measured: 14.8 cm under `noise` trained nominal,
+    /// 2.8 cm randomized).
     pub randomize_plant: bool,
     /// The observations the student sees at once, newest first: 1 is the `default` observation
-    /// alone, 2 adds the one before (docs/tracker.md, "The direct tracker").
+    /// alone; 3, the default, adds the two before, from which the vehicle's acceleration (hence
+    /// its attitude), which no one observation holds, can be read (docs/tracker.md, "The direct
+    /// tracker").
     pub observation_history: usize,
 }
 
@@ -55,8 +59,8 @@ impl Default for DirectOptions {
             imitation_minibatch: 512,
             imitation_learning_rate: 1e-3,
             imitation_final_learning_rate: 1e-4,
-            randomize_plant: false,
-            observation_history: 2,
+            randomize_plant: true,
+            observation_history: 3,
         }
     }
 }

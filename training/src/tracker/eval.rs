@@ -9,10 +9,11 @@ use clap::ValueEnum;
 use knotfly_envs::env::{Env, EnvError};
 use knotfly_envs::seeding::derive;
 use knotfly_envs::tracker::{TrackerConfig, TrackerConfigError, TrackerEnv, TrackerTrajectory};
+use knotfly_policies::FastPolicy;
 use knotfly_policies::checkpoint::{ATTITUDE_LQR_BASE, MPC_BASE};
 use knotfly_policies::tracker::{
     AttitudeLqr, ControllerError, ControllerInput, FlatnessConfig, FlatnessController, Mpc,
-    TrackerController,
+    TrackerController, TrainedTracker,
 };
 use rayon::prelude::*;
 use serde::Serialize;
@@ -38,6 +39,9 @@ pub enum TrackerControllerKind {
     LqiThesis,
     /// The box-constrained MPC on the attitude-loop model, horizon 0.3 s (beyond the thesis).
     Mpc,
+    /// The shipped direct tracker (policies/pretrained/tracker-direct, `default` only): the
+    /// network alone, no MPC in flight.
+    Direct,
 }
 
 impl TrackerControllerKind {
@@ -51,6 +55,7 @@ impl TrackerControllerKind {
             Self::LqrThesis => "lqr-thesis",
             Self::LqiThesis => "lqi-thesis",
             Self::Mpc => MPC_BASE,
+            Self::Direct => "direct",
         }
     }
 
@@ -65,6 +70,7 @@ impl TrackerControllerKind {
             Self::LqiThesis => FlatnessConfig::lqi_thesis(),
             Self::LqrAttitude => return Ok(Box::new(AttitudeLqr::tuned(cfg)?)),
             Self::Mpc => return Ok(Box::new(Mpc::tuned(cfg)?)),
+            Self::Direct => return direct_tracker(cfg),
         };
         Ok(Box::new(FlatnessController::new(
             self.name(),
@@ -72,6 +78,23 @@ impl TrackerControllerKind {
             cfg,
         )?))
     }
+}
+
+/// The shipped direct tracker of `cfg`'s preset.
+fn direct_tracker(cfg: &TrackerConfig) -> Result<Box<dyn TrackerController>, ControllerError> {
+    let shipped = knotfly_policies::pretrained::tracker_direct(cfg.preset).ok_or_else(|| {
+        ControllerError::Policy(format!(
+            "the `{}` preset has no shipped direct tracker",
+            cfg.preset
+        ))
+    })?;
+    let checkpoint = shipped
+        .checkpoint()
+        .map_err(|e| ControllerError::Policy(e.to_string()))?;
+    Ok(Box::new(TrainedTracker::new(
+        FastPolicy::new(&checkpoint),
+        cfg,
+    )?))
 }
 
 /// What can go wrong in `eval tracker`.

@@ -93,6 +93,13 @@ pub fn controllers<'a>(
     policy: Option<(FastPolicy, String)>,
 ) -> Result<Vec<(String, Factory<'a>)>, TrackerEvalError> {
     let mut controllers: Vec<(String, Factory<'a>)> = Vec::new();
+    let no_direct = knotfly_policies::pretrained::tracker_direct(cfg.preset).is_none();
+    if no_direct && kinds.contains(&TrackerControllerKind::Direct) {
+        return Err(TrackerEvalError::Checkpoint(format!(
+            "--controller direct: the `{}` preset has no shipped direct tracker",
+            cfg.preset
+        )));
+    }
     for &kind in kinds {
         if !controllers.iter().any(|(name, _)| name == kind.name()) {
             controllers.push((kind.name().to_string(), Box::new(move || kind.build(cfg))));
