@@ -87,10 +87,10 @@ fn document(
         doc,
         "## Tracker: plant mismatch\n\n\
          Recorded at commit `{}` ({}), {}-core machine: `cargo run --release --bin eval -- report --rerun tracker-mismatch` \
-         (each row as `cargo run --release --bin eval -- tracker --controller mpc --episodes {episodes} --seed {SEED} --mismatch <plant>`, \
+         (each row as `cargo run --release --bin eval -- tracker --controller mpc,direct --episodes {episodes} --seed {SEED} --mismatch <plant>`, \
          and the same without `--controller` for the shipped tracker).\n\n\
-         The `default` preset's first {episodes} trajectories of seed {SEED}, flown by the MPC alone and by the shipped tracker \
-         (a residual policy on the MPC), on a vehicle that differs from the nominal one every controller and the firmware assume: \
+         The `default` preset's first {episodes} trajectories of seed {SEED}, flown by the MPC alone, by the shipped direct tracker \
+         (`direct`: the network alone, no MPC in flight) and by the shipped tracker (a residual policy on the MPC), on a vehicle that differs from the nominal one every controller and the firmware assume: \
          mass ×0.85 / ×1.15, drag ×0.5 / ×2, maximum thrust ×0.9 / ×1.1, a command latency of 1 / 2 agent steps (10 ms each), a \
          first-order motor lag of 20 / 50 ms, and observation noise of 5 mm and 2 cm/s per axis (docs/tracker.md, \"Plant \
          mismatch\"). \"lost\" counts the trajectories that left the box or lost attitude.\n\n{}",
