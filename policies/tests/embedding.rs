@@ -371,7 +371,6 @@ fn tracker_commands_match_the_training_environment() {
     for preset in [TrackerPreset::Default, TrackerPreset::Thesis] {
         let cfg = preset.config();
         let checkpoint = pretrained::tracker(preset).checkpoint().unwrap();
-        let mut fast = FastPolicy::new(&checkpoint);
         let mut tracker = Tracker::default_policy_for(preset).unwrap();
         assert_eq!(tracker.config().preset, preset);
         let mut env: Box<dyn Env> = match &checkpoint.meta.residual {
@@ -382,28 +381,40 @@ fn tracker_commands_match_the_training_environment() {
             )),
             None => Box::new(TrackerEnv::new(cfg.clone(), 0).unwrap()),
         };
-        let mut obs = vec![0.0f32; checkpoint.meta.env.observation_dim];
-        for seed in [1, 2, 3] {
-            // A twin of the environment, reset with the same seed, gives the state and trajectory.
-            let mut twin = TrackerEnv::new(cfg.clone(), 0).unwrap();
-            let mut twin_obs = vec![0.0f32; cfg.observation_dim()];
-            env.reset(Some(seed), &mut obs).unwrap();
-            twin.reset(Some(seed), &mut twin_obs).unwrap();
-            let trajectory = twin.trajectory().unwrap().clone();
-            tracker.reset();
-            for _ in 0..300 {
-                let s = twin.snapshot().unwrap();
-                let command = tracker.command(&s.body, &trajectory, s.time).unwrap();
-                let action = fast.act(&obs).unwrap();
-                let step = env.step(&action, &mut obs).unwrap();
-                // The twin receives the API's command; both must reach the same state, so the
-                // task's observation (the start of a residual observation) is the same.
-                twin.step(&[command[0] as f32, command[1] as f32], &mut twin_obs)
-                    .unwrap();
-                assert_eq!(&obs[..twin_obs.len()], &twin_obs[..], "{preset}");
-                if step.terminated || step.truncated {
-                    break;
-                }
+        fly_beside_the_training_env(&mut tracker, &checkpoint, env.as_mut(), &[1, 2, 3]);
+    }
+}
+
+/// Flies `tracker` (served from `checkpoint`) and, step for step, `env` (the environment it was
+/// trained in, acted in by the checkpoint's policy) on the trajectories of `seeds`: a twin of the
+/// task's environment receives the API's command and must reach the state `env` reaches, so the
+/// task's observation (the start of `env`'s) is the same at every step.
+fn fly_beside_the_training_env(
+    tracker: &mut Tracker,
+    checkpoint: &knotfly_policies::Checkpoint,
+    env: &mut dyn Env,
+    seeds: &[u64],
+) {
+    let cfg = tracker.config().clone();
+    let mut fast = FastPolicy::new(checkpoint);
+    let mut obs = vec![0.0f32; checkpoint.meta.env.observation_dim];
+    for &seed in seeds {
+        let mut twin = TrackerEnv::new(cfg.clone(), 0).unwrap();
+        let mut twin_obs = vec![0.0f32; cfg.observation_dim()];
+        env.reset(Some(seed), &mut obs).unwrap();
+        twin.reset(Some(seed), &mut twin_obs).unwrap();
+        let trajectory = twin.trajectory().unwrap().clone();
+        tracker.reset();
+        for _ in 0..300 {
+            let s = twin.snapshot().unwrap();
+            let command = tracker.command(&s.body, &trajectory, s.time).unwrap();
+            let action = fast.act(&obs).unwrap();
+            let step = env.step(&action, &mut obs).unwrap();
+            twin.step(&[command[0] as f32, command[1] as f32], &mut twin_obs)
+                .unwrap();
+            assert_eq!(&obs[..twin_obs.len()], &twin_obs[..], "{}", cfg.preset);
+            if step.terminated || step.truncated {
+                break;
             }
         }
     }
@@ -422,31 +433,10 @@ fn the_direct_tracker_serves_without_an_mpc_on_its_stacked_observations() {
     assert!(frames > 1, "it observes a history");
     let served = TrainedTracker::new(FastPolicy::new(&checkpoint), &cfg).unwrap();
     assert_eq!(served.base(), None);
-    let mut fast = FastPolicy::new(&checkpoint);
     let mut tracker = Tracker::direct_policy().unwrap();
     let mut env = FrameStack::new(TrackerEnv::new(cfg.clone(), 0).unwrap(), frames);
-    let mut obs = vec![0.0f32; checkpoint.meta.env.observation_dim];
-    assert_eq!(obs.len(), frames * cfg.observation_dim());
-    for seed in [1, 2] {
-        let mut twin = TrackerEnv::new(cfg.clone(), 0).unwrap();
-        let mut twin_obs = vec![0.0f32; cfg.observation_dim()];
-        env.reset(Some(seed), &mut obs).unwrap();
-        twin.reset(Some(seed), &mut twin_obs).unwrap();
-        let trajectory = twin.trajectory().unwrap().clone();
-        tracker.reset();
-        for _ in 0..300 {
-            let s = twin.snapshot().unwrap();
-            let command = tracker.command(&s.body, &trajectory, s.time).unwrap();
-            let action = fast.act(&obs).unwrap();
-            let step = env.step(&action, &mut obs).unwrap();
-            twin.step(&[command[0] as f32, command[1] as f32], &mut twin_obs)
-                .unwrap();
-            assert_eq!(&obs[..twin_obs.len()], &twin_obs[..]);
-            if step.terminated || step.truncated {
-                break;
-            }
-        }
-    }
+    assert_eq!(env.spec().observation_dim, frames * cfg.observation_dim());
+    fly_beside_the_training_env(&mut tracker, &checkpoint, &mut env, &[1, 2]);
 }
 
 #[test]

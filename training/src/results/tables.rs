@@ -396,9 +396,14 @@ pub fn headline(
 /// the thesis's own row).
 fn tracker_headline(out: &mut String, seed_rows: &TrackerRows, episodes: u64) {
     let (preset, seed) = (seed_rows.preset, seed_rows.seed);
+    let has_direct = seed_rows.summaries.iter().any(|s| s.controller == "direct");
+    let direct = match has_direct {
+        true => ", and `direct`, the shipped direct tracker, as `--controller direct` flies it",
+        false => "",
+    };
     let _ = write!(
         out,
-        "\nTracker, `{preset}` preset, {episodes} random trajectories, seed {seed}. Command: `cargo run --release --bin eval -- tracker --preset {preset} --episodes {episodes} --seed {seed}` (the shipped policy beside `lqr`, `lqi`, `lqr-attitude`, `mpc`; on `default` also `--controller direct`, the shipped direct tracker).\n\n",
+        "\nTracker, `{preset}` preset, {episodes} random trajectories, seed {seed}. Command: `cargo run --release --bin eval -- tracker --preset {preset} --episodes {episodes} --seed {seed}` (the shipped policy beside `lqr`, `lqi`, `lqr-attitude`, `mpc`{direct}).\n\n",
     );
     let mut rows: Vec<Vec<String>> = ["ppo", "direct", "mpc", "lqr-attitude", "lqr", "lqi"]
         .iter()
