@@ -39,7 +39,9 @@ pub struct PpoConfig {
     pub target_kl: Option<f64>,
     /// Normalise advantages per minibatch.
     pub norm_adv: bool,
-    /// Running observation normalisation (statistics saved in every checkpoint).
+    /// Running observation normalisation (statistics saved in every checkpoint): the statistics
+    /// are updated as rollouts are collected. A warm-started learner ([`crate::Ppo::warm_start`])
+    /// turns this off, so that the statistics of the policy it starts from stay as they are.
     pub normalize_observations: bool,
     /// Scale rewards by the running std of the discounted return (Gymnasium's NormalizeReward).
     pub normalize_rewards: bool,

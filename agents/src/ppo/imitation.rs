@@ -140,8 +140,9 @@ impl<E: Env> Ppo<E> {
     /// log σ (`log_std_init`: fine-tuning usually explores less than a fresh run) and its fresh
     /// Adam state. The statistics stay frozen from then on (`normalize_observations` is turned
     /// off): updated with PPO's noisier rollouts they moved every input the actor was fitted on
-    /// (docs/experiments.md, the direct tracker's fine-tuning). Only before the first update; the checkpoint's observation and action sizes,
-    /// hidden widths and distribution must be this learner's.
+    /// (docs/experiments.md, the direct tracker's fine-tuning). Only before the first update;
+    /// the checkpoint's observation and action sizes, hidden widths and distribution must be
+    /// this learner's.
     pub fn warm_start(&mut self, checkpoint: &Checkpoint) -> Result<(), WarmStartError> {
         if self.updates > 0 {
             return Err(WarmStartError(format!(

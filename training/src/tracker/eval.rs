@@ -70,7 +70,7 @@ impl TrackerControllerKind {
             Self::LqiThesis => FlatnessConfig::lqi_thesis(),
             Self::LqrAttitude => return Ok(Box::new(AttitudeLqr::tuned(cfg)?)),
             Self::Mpc => return Ok(Box::new(Mpc::tuned(cfg)?)),
-            Self::Direct => return direct_tracker(cfg),
+            Self::Direct => return Ok(Box::new(direct_tracker(cfg)?)),
         };
         Ok(Box::new(FlatnessController::new(
             self.name(),
@@ -81,7 +81,7 @@ impl TrackerControllerKind {
 }
 
 /// The shipped direct tracker of `cfg`'s preset.
-fn direct_tracker(cfg: &TrackerConfig) -> Result<Box<dyn TrackerController>, ControllerError> {
+pub fn direct_tracker(cfg: &TrackerConfig) -> Result<TrainedTracker, ControllerError> {
     let shipped = knotfly_policies::pretrained::tracker_direct(cfg.preset).ok_or_else(|| {
         ControllerError::Policy(format!(
             "the `{}` preset has no shipped direct tracker",
@@ -91,10 +91,7 @@ fn direct_tracker(cfg: &TrackerConfig) -> Result<Box<dyn TrackerController>, Con
     let checkpoint = shipped
         .checkpoint()
         .map_err(|e| ControllerError::Policy(e.to_string()))?;
-    Ok(Box::new(TrainedTracker::new(
-        FastPolicy::new(&checkpoint),
-        cfg,
-    )?))
+    TrainedTracker::new(FastPolicy::new(&checkpoint), cfg)
 }
 
 /// What can go wrong in `eval tracker`.
