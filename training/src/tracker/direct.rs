@@ -53,7 +53,7 @@ impl Default for DirectOptions {
     fn default() -> Self {
         Self {
             teacher: None,
-            dagger_rounds: 12,
+            dagger_rounds: 16,
             dagger_episodes: 100,
             imitation_epochs: 20,
             imitation_minibatch: 512,
