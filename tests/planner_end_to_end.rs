@@ -1,5 +1,5 @@
 //! End to end across the crates for plan-level replanning (docs/replanner.md, "Horizon
-//! optimizer" and "Whole-forest ceiling"): every trace line re-checked from its own numbers with
+//! optimizer", "Whole-forest ceiling" and "CL-RRT*"): every trace line re-checked from its own numbers with
 //! an implementation other than the one that made it, a wall with one gap, and determinism.
 
 use knotfly::envs::bspline::Point;
@@ -9,7 +9,7 @@ use knotfly::envs::replanner::flight::initial_plan;
 use knotfly::envs::replanner::{
     FailureReason, Outcome, PlanOutcome, ReplanOutcome, ReplannerPreset, replan, replan_with,
 };
-use knotfly::policies::replanner::{Ceiling, Horizon, Oracle};
+use knotfly::policies::replanner::{Ceiling, ClRrt, Horizon, Oracle};
 use knotfly_training::replanner::eval::{ReplannerAgent, evaluate_replanner};
 use knotfly_training::replanner::report::trace_lines;
 use serde_json::Value;
@@ -96,6 +96,7 @@ fn horizon_and_ceiling_traces_recheck_from_their_own_numbers() {
     let cfg = ReplannerPreset::Default.config();
     recheck_traces(&cfg, ReplannerAgent::Horizon(Horizon::default()), 30, 3);
     recheck_traces(&cfg, ReplannerAgent::Ceiling(Ceiling::default()), 8, 3);
+    recheck_traces(&cfg, ReplannerAgent::ClRrt(&ClRrt::default()), 30, 3);
 }
 
 /// Every accepted replan of `horizon` in the first world of the recorded evaluations (`default`,
@@ -200,9 +201,27 @@ fn horizon_finds_the_gap_in_a_wall_where_the_knot_decision_has_no_feasible_actio
     let PlanOutcome::Replanned { plan: through, .. } = horizon else {
         panic!("horizon found no plan: {horizon:?}");
     };
-    // Where it crosses the wall, it is between the gap's discs.
+    assert_crosses_the_gap(&through);
+}
+
+#[test]
+fn cl_rrt_finds_the_gap_in_a_wall() {
+    let cfg = ReplannerPreset::Default.config();
+    let forest = wall_with_a_gap();
+    let plan = initial_plan(&cfg, &forest).unwrap();
+    let length = (forest.goal - forest.start).norm();
+    let u0 = (forest.entry.x - forest.start.x + 8.0 - 16.0) / length;
+    let outcome = replan_with(&cfg, &plan, u0, &forest.obstacles, &mut ClRrt::default()).unwrap();
+    let PlanOutcome::Replanned { plan: through, .. } = outcome else {
+        panic!("cl-rrt found no plan: {outcome:?}");
+    };
+    assert_crosses_the_gap(&through);
+}
+
+/// Where `plan` crosses the wall of [`wall_with_a_gap`], it is between the gap's discs.
+fn assert_crosses_the_gap(plan: &knotfly::envs::bspline::Trajectory) {
     let crossing = (0..=4000)
-        .map(|k| through.spline.point(k as f64 / 4000.0).unwrap())
+        .map(|k| plan.spline.point(k as f64 / 4000.0).unwrap())
         .find(|p| (p.x - 8.0).abs() < 0.01)
         .expect("the new plan crosses x = 8");
     assert!(
@@ -213,11 +232,13 @@ fn horizon_finds_the_gap_in_a_wall_where_the_knot_decision_has_no_feasible_actio
 }
 
 #[test]
-fn horizon_and_ceiling_are_deterministic_whatever_the_thread_count() {
+fn horizon_ceiling_and_cl_rrt_are_deterministic_whatever_the_thread_count() {
     let cfg = ReplannerPreset::Default.config();
+    let cl_rrt = ClRrt::default();
     for (agent, episodes) in [
         (ReplannerAgent::Horizon(Horizon::default()), 24),
         (ReplannerAgent::Ceiling(Ceiling::default()), 6),
+        (ReplannerAgent::ClRrt(&cl_rrt), 12),
     ] {
         let run = |threads| {
             let pool = rayon::ThreadPoolBuilder::new()
@@ -232,6 +253,11 @@ fn horizon_and_ceiling_are_deterministic_whatever_the_thread_count() {
             assert_eq!(a.report.flown, b.report.flown);
             assert_eq!(b.report.flown, c.report.flown);
             assert_eq!(a.report.replans.len(), b.report.replans.len());
+            let samples = |f: &knotfly_training::replanner::eval::EvaluatedFlight| {
+                let searches = f.report.replans.iter().map(|r| r.search.map(|s| s.samples));
+                searches.collect::<Vec<_>>()
+            };
+            assert_eq!(samples(a), samples(b));
         }
     }
 }

@@ -69,6 +69,42 @@ fn negative_counts_name_the_value() {
 }
 
 #[test]
+fn cl_rrt_sample_budgets_outside_their_range_are_refused() {
+    for (flag, field) in [
+        ("--plan-samples", "samples"),
+        ("--rewire-samples", "rewire_samples"),
+    ] {
+        let cl_rrt = ["replanner", "--episodes", "1", "--policy", "cl-rrt", flag];
+        refused(
+            EVAL,
+            &[&cl_rrt[..], &["0"]].concat(),
+            &[&format!(
+                "cl-rrt settings: {field} = 0: must be in 1..=100000"
+            )],
+        );
+        refused(
+            EVAL,
+            &[&cl_rrt[..], &["-5"]].concat(),
+            &[&format!("invalid value '-5' for '{flag}")],
+        );
+        // Another planner has no sample budget to give.
+        refused(
+            EVAL,
+            &[
+                "replanner",
+                "--episodes",
+                "1",
+                "--policy",
+                "horizon",
+                flag,
+                "10",
+            ],
+            &["--plan-samples and --rewire-samples to --policy cl-rrt"],
+        );
+    }
+}
+
+#[test]
 fn candidate_counts_outside_the_search_are_refused() {
     for k in ["0", "65"] {
         refused(

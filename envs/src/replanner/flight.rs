@@ -19,7 +19,7 @@ pub use super::relocator::Relocator;
 
 use super::conflict::{conflict_group, conflicts};
 use super::constraints::{Tolerance, first_violation, plan_yaw};
-use super::planner::{PlanOutcome, Planner, replan_with};
+use super::planner::{PlanOutcome, PlanSearch, Planner, replan_with};
 use super::replan::{Relocation, ReplanError, ReplanOutcome, replan};
 use super::{ReplannerConfig, Verdict};
 use crate::bspline::{BSpline, Point, SplineError, SplineEvaluator, Trajectory};
@@ -94,6 +94,8 @@ pub struct ReplanRecord {
     pub latency_us: f64,
     /// Agility cost of the accepted modification.
     pub agility_cost: Option<f64>,
+    /// A sampling planner's search ([`super::Planner::last_search`]); `None` otherwise.
+    pub search: Option<PlanSearch>,
 }
 
 /// A whole flight.
@@ -411,6 +413,7 @@ fn plan_recorded(
         }
     }
     record.sensed = known;
+    record.search = planner.last_search();
     Ok(record)
 }
 
@@ -431,6 +434,7 @@ impl ReplanRecord {
             verdict: String::new(),
             latency_us: detected_at.elapsed().as_secs_f64() * 1e6,
             agility_cost: None,
+            search: None,
         }
     }
 }

@@ -23,7 +23,7 @@ pub use decision::{
 };
 pub use env::{EpisodeKind, ReplannerEnv};
 pub use flight::{FailureReason, FlightReport, Knowledge, Outcome, ReplanRecord, fly, fly_planner};
-pub use planner::{PlanOutcome, PlanReplan, PlanRequest, Planner, replan_with};
+pub use planner::{PlanOutcome, PlanReplan, PlanRequest, PlanSearch, Planner, replan_with};
 pub use presets::{
     ActionOrigin, AgilityWeights, ConfigError, DecisionKind, ReplannerConfig, ReplannerPreset,
     UnknownPreset,

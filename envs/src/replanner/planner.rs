@@ -50,6 +50,28 @@ pub trait Planner {
     /// flies. Each must keep the plan's degree and duration and leave it unchanged before
     /// [`PlanRequest::earliest_change`]. An empty list means the planner found nothing.
     fn plans(&mut self, request: &PlanRequest<'_>) -> Vec<Trajectory>;
+
+    /// What the last [`Planner::plans`] call's search did, for a planner that counts it (a
+    /// sampling planner's samples to its first feasible plan); `None` by default.
+    fn last_search(&self) -> Option<PlanSearch> {
+        None
+    }
+}
+
+/// What one sampling planner's search did ([`Planner::last_search`]): the flight records it
+/// with the replan, and `eval` reports its distribution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanSearch {
+    /// Samples drawn in all.
+    pub samples: usize,
+    /// Nodes of the tree (or states kept) at the end.
+    pub nodes: usize,
+    /// Samples drawn when the first plan that passes the plan-level check was found; `None`
+    /// when none was.
+    pub first_feasible_samples: Option<usize>,
+    /// Wall time from the search's start to that plan, microseconds (measured, never used to
+    /// decide anything).
+    pub first_feasible_us: Option<f64>,
 }
 
 /// An accepted plan-level replan, or the best of the rejected.

@@ -32,12 +32,14 @@
 
 pub mod baselines;
 pub mod ceiling;
+pub mod cl_rrt;
 pub mod horizon;
 pub mod learned_horizon;
 pub mod search;
 
 pub use baselines::{Heuristic, Oracle, OracleConfig, OracleObjective, SmoothHeuristic};
 pub use ceiling::Ceiling;
+pub use cl_rrt::{ClRrt, ClRrtError, ClRrtSettings};
 pub use horizon::{Horizon, HorizonError, HorizonSettings};
 pub use learned_horizon::{
     HorizonPolicy, HorizonPolicyError, HorizonReplanner, HorizonReplannerError, checkpoint_decision,

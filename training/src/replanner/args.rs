@@ -4,8 +4,9 @@
 use crate::values::{parse_decision, parse_density, parse_preset};
 use clap::ValueEnum;
 use knotfly_envs::replanner::{DecisionKind, ReplannerPreset};
-use knotfly_policies::replanner::{Ceiling, Horizon};
+use knotfly_policies::replanner::{Ceiling, ClRrt, Horizon};
 use std::path::PathBuf;
+use std::sync::LazyLock;
 
 /// A replanner baseline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -25,7 +26,13 @@ pub enum ReplannerPolicy {
     /// Plan the whole crossing knowing every obstacle from the start, with no sensor: the
     /// whole-forest ceiling (docs/replanner.md, "Whole-forest ceiling").
     Ceiling,
+    /// Closed-loop RRT* over the sensed obstacles, its first feasible trajectory flown (the
+    /// thesis's comparison, §3.5.2; docs/replanner.md, "CL-RRT*").
+    ClRrt,
 }
+
+/// `--policy cl-rrt` on its defaults.
+static DEFAULT_CL_RRT: LazyLock<ClRrt> = LazyLock::new(ClRrt::default);
 
 impl ReplannerPolicy {
     pub fn name(self) -> &'static str {
@@ -45,6 +52,9 @@ impl ReplannerPolicy {
             }
             ReplannerPolicy::Ceiling => {
                 crate::replanner::eval::ReplannerAgent::Ceiling(Ceiling::default())
+            }
+            ReplannerPolicy::ClRrt => {
+                crate::replanner::eval::ReplannerAgent::ClRrt(&DEFAULT_CL_RRT)
             }
         }
     }
@@ -117,6 +127,15 @@ pub struct ReplannerArgs {
     /// conflict groups (1..=4096; default: the planner's, 6 for horizon, 48 for ceiling).
     #[arg(long, value_name = "N")]
     pub plan_solves: Option<usize>,
+    /// `--policy cl-rrt`: samples one replan may draw before it gives up (1..=100000; default
+    /// 2000).
+    #[arg(long, value_name = "N")]
+    pub plan_samples: Option<usize>,
+    /// `--policy cl-rrt`: after the first feasible trajectory, go on growing and rewiring the
+    /// tree to N samples in all and fly the cheapest (1..=100000; default: the first feasible
+    /// flies).
+    #[arg(long, value_name = "N")]
+    pub rewire_samples: Option<usize>,
 }
 
 /// `--candidate-ranking`.

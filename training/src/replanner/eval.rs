@@ -7,7 +7,7 @@ use knotfly_envs::bspline::SplineError;
 use knotfly_envs::forest::Forest;
 use knotfly_envs::replanner::{FlightReport, Knowledge, ReplannerConfig, fly, fly_planner};
 use knotfly_envs::seeding::derive;
-use knotfly_policies::replanner::{Ceiling, Horizon, HorizonPolicy, PolicySearch};
+use knotfly_policies::replanner::{Ceiling, ClRrt, Horizon, HorizonPolicy, PolicySearch};
 use knotfly_policies::{Heuristic, Oracle, OracleConfig, OracleObjective, SmoothHeuristic};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -34,6 +34,9 @@ pub enum ReplannerAgent<'a> {
     Horizon(Horizon),
     /// The whole-forest ceiling: it knows every obstacle.
     Ceiling(Ceiling),
+    /// CL-RRT*, its samples seeded per flight from (run seed, episode); the settings' own seed
+    /// is not used.
+    ClRrt(&'a ClRrt),
 }
 
 impl ReplannerAgent<'_> {
@@ -47,6 +50,7 @@ impl ReplannerAgent<'_> {
             ReplannerAgent::Trained(..) | ReplannerAgent::Learned(..) => "checkpoint",
             ReplannerAgent::Horizon(..) => "horizon",
             ReplannerAgent::Ceiling(..) => "ceiling",
+            ReplannerAgent::ClRrt(..) => "cl-rrt",
         }
     }
 }
@@ -63,6 +67,11 @@ pub struct EvaluatedFlight {
 pub fn episode_forest(cfg: &ReplannerConfig, seed: u64, episode: u64) -> Forest {
     let mut rng = StdRng::seed_from_u64(derive(seed, episode));
     cfg.sample_forest(&mut rng)
+}
+
+/// The seed of CL-RRT*'s samples in flight `episode` of run `seed`.
+pub fn cl_rrt_seed(seed: u64, episode: u64) -> u64 {
+    derive(seed ^ 0xC1_22F5, episode)
 }
 
 /// Flies `episodes` forests with `policy`.
@@ -103,6 +112,11 @@ pub fn evaluate_replanner(
                 }
                 ReplannerAgent::Ceiling(mut ceiling) => {
                     fly_planner(cfg, &forest, &mut ceiling, Knowledge::WholeForest)
+                }
+                ReplannerAgent::ClRrt(planner) => {
+                    let mut planner = planner.clone();
+                    planner.reseed(cl_rrt_seed(seed, episode));
+                    fly_planner(cfg, &forest, &mut planner, Knowledge::Sensed)
                 }
             }?;
             Ok(EvaluatedFlight {

@@ -20,8 +20,9 @@ use knotfly_envs::replanner::{
     ConfigError, DecisionKind, EpisodeKind, ReplannerConfig, ReplannerEnv, ReplannerPreset,
 };
 use knotfly_policies::replanner::{
-    Ceiling, Horizon, HorizonError, HorizonPolicy, HorizonPolicyError, HorizonSettings,
-    PolicySearch, SearchError, SearchSettings, ceiling, checkpoint_decision,
+    Ceiling, ClRrt, ClRrtError, ClRrtSettings, Horizon, HorizonError, HorizonPolicy,
+    HorizonPolicyError, HorizonSettings, PolicySearch, SearchError, SearchSettings, ceiling,
+    checkpoint_decision,
 };
 use knotfly_policies::{CheckpointError, FastPolicy, pretrained};
 use report::{ReplannerSummary, trace_lines};
@@ -45,10 +46,14 @@ pub enum ReplannerEvalError {
     SearchNeedsPolicy(&'static str),
     #[error("--plot-episode {episode} is not among the {episodes} episodes flown (0..{episodes})")]
     PlotEpisode { episode: u64, episodes: u64 },
-    #[error("the --plan-… options apply to --policy horizon or --policy ceiling only")]
+    #[error(
+        "--plan-iterations and --plan-solves apply to --policy horizon or ceiling, --plan-samples and --rewire-samples to --policy cl-rrt"
+    )]
     PlanOptionsNeedPlanner,
     #[error("planner settings: {0}")]
     Planner(#[from] HorizonError),
+    #[error("cl-rrt settings: {0}")]
+    ClRrt(#[from] ClRrtError),
     #[error(
         "the checkpoint acts in the {trained} decision, not the {asked} decision asked by --decision"
     )]
@@ -94,6 +99,8 @@ pub enum Relocation {
     Trained(Box<PolicySearch>, String),
     /// A trained horizon-decision policy, and the name reports give it.
     Learned(Box<HorizonPolicy>, String),
+    /// CL-RRT* with its settings.
+    ClRrt(Box<ClRrt>),
 }
 
 impl Relocation {
@@ -152,6 +159,7 @@ pub fn fly_forests(
         Relocation::Baseline(baseline) => (baseline.agent(), baseline.name().to_string()),
         Relocation::Plans(agent) => (*agent, agent.name().to_string()),
         Relocation::Learned(planner, name) => (ReplannerAgent::Learned(planner), name.clone()),
+        Relocation::ClRrt(planner) => (ReplannerAgent::ClRrt(planner), "cl-rrt".to_string()),
         Relocation::Trained(search, name) => {
             let policy = search.policy();
             let episodes = if policy.meta().repair {
@@ -194,6 +202,16 @@ fn planner(
         ReplannerPolicy::Ceiling => ReplannerAgent::Ceiling(Ceiling::new(settings)?),
         _ => ReplannerAgent::Horizon(Horizon::new(settings)?),
     })
+}
+
+/// `--policy cl-rrt` with `--plan-samples` and `--rewire-samples` applied, validated.
+fn cl_rrt(args: &ReplannerArgs) -> Result<ClRrt, ReplannerEvalError> {
+    let defaults = ClRrtSettings::default();
+    Ok(ClRrt::new(ClRrtSettings {
+        samples: args.plan_samples.unwrap_or(defaults.samples),
+        rewire_samples: args.rewire_samples,
+        ..defaults
+    })?)
 }
 
 /// `eval replanner`: flies the forests, prints the summary, writes `--json`, `--trace` and
@@ -266,7 +284,10 @@ pub fn run(args: ReplannerArgs) -> Result<(), ReplannerEvalError> {
         args.policy,
         Some(ReplannerPolicy::Horizon | ReplannerPolicy::Ceiling)
     );
-    if (args.plan_iterations.is_some() || args.plan_solves.is_some()) && !planner_asked {
+    let sampler_asked = args.policy == Some(ReplannerPolicy::ClRrt);
+    if ((args.plan_iterations.is_some() || args.plan_solves.is_some()) && !planner_asked)
+        || ((args.plan_samples.is_some() || args.rewire_samples.is_some()) && !sampler_asked)
+    {
         return Err(ReplannerEvalError::PlanOptionsNeedPlanner);
     }
     let horizon = cfg.decision == DecisionKind::Horizon;
@@ -284,6 +305,7 @@ pub fn run(args: ReplannerArgs) -> Result<(), ReplannerEvalError> {
         (None, Some(baseline @ (ReplannerPolicy::Horizon | ReplannerPolicy::Ceiling))) => {
             Relocation::Plans(planner(baseline, &args)?)
         }
+        (None, Some(ReplannerPolicy::ClRrt)) => Relocation::ClRrt(Box::new(cl_rrt(&args)?)),
         (None, Some(baseline)) => Relocation::Baseline(baseline),
         // Neither --checkpoint nor --policy: the shipped default policy of the preset.
         (None, None) if horizon => Relocation::shipped_horizon(preset)?,

@@ -15,16 +15,28 @@ pub fn plot_flight(
     flight: &EvaluatedFlight,
     path: &Path,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    plot_flights(cfg, flight, "flown", None, path)
+    plot_flights(cfg, flight, "flown", None, &[], path)
 }
 
-/// Draws `flight` to `path` (SVG), its flown plan labelled `label`, and beside it the flown plan
-/// of `other` (a label and another flight of the same forest), where it stopped marked.
+/// Polylines drawn over a flight's picture (a planner's tree, a trajectory it found), under one
+/// legend entry.
+#[derive(Debug, Clone)]
+pub struct Overlay {
+    pub label: String,
+    pub color: RGBColor,
+    pub width: u32,
+    pub lines: Vec<Vec<(f64, f64)>>,
+}
+
+/// Draws `flight` to `path` (SVG), its flown plan labelled `label`, beside it the flown plan of
+/// `other` (a label and another flight of the same forest), where it stopped marked, and the
+/// `overlays` under the flown plan.
 pub fn plot_flights(
     cfg: &ReplannerConfig,
     flight: &EvaluatedFlight,
     label: &str,
     other: Option<(&str, &FlightReport)>,
+    overlays: &[Overlay],
     path: &Path,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let forest = &flight.forest;
@@ -123,6 +135,18 @@ pub fn plot_flights(
         ))?
         .label("initial plan")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLUE.mix(0.5)));
+    for overlay in overlays {
+        let style = overlay.color.stroke_width(overlay.width);
+        chart
+            .draw_series(
+                overlay
+                    .lines
+                    .iter()
+                    .map(|line| PathElement::new(line.clone(), style)),
+            )?
+            .label(overlay.label.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], style));
+    }
     chart
         .draw_series(LineSeries::new(
             curve(&flight.report.flown, 0.0, flight.report.u_end.max(1e-9)),

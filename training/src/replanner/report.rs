@@ -72,6 +72,76 @@ pub struct ReplannerSummary {
     /// `forest_m` over the number of failed flights: a failure rate that does not depend on the
     /// chord's length. `null` in the JSON when no flight failed.
     pub forest_m_per_failure: Option<f64>,
+    /// A sampling planner's searches (`--policy cl-rrt`); absent from the JSON otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sampling: Option<Sampling>,
+}
+
+/// What a sampling planner's searches took, over the replans that searched.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Sampling {
+    /// Replans that searched.
+    pub searches: u64,
+    /// Of them, those that found a trajectory whose plan passed the check.
+    pub feasible: u64,
+    /// Samples drawn per search, mean.
+    pub mean_samples: f64,
+    /// Samples to the first feasible trajectory (over the searches that found one): mean, p50,
+    /// p99.
+    pub first_feasible_samples: Spread,
+    /// Wall time to it, milliseconds: mean, p50, p99.
+    pub first_feasible_ms: Spread,
+}
+
+/// A mean and two percentiles.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Spread {
+    pub mean: f64,
+    pub p50: f64,
+    pub p99: f64,
+}
+
+impl Spread {
+    /// Of `values` (sorted here; all 0 when empty).
+    pub fn of(mut values: Vec<f64>) -> Self {
+        values.sort_by(f64::total_cmp);
+        let mean = if values.is_empty() {
+            0.0
+        } else {
+            values.iter().sum::<f64>() / values.len() as f64
+        };
+        Self {
+            mean,
+            p50: percentile(&values, 0.5),
+            p99: percentile(&values, 0.99),
+        }
+    }
+}
+
+impl Sampling {
+    /// Over the replans of `flights` that a sampling planner searched; `None` when none did.
+    pub fn of(flights: &[EvaluatedFlight]) -> Option<Self> {
+        let searches: Vec<_> = flights
+            .iter()
+            .flat_map(|f| &f.report.replans)
+            .filter_map(|r| r.search)
+            .collect();
+        if searches.is_empty() {
+            return None;
+        }
+        let found: Vec<_> = searches
+            .iter()
+            .filter_map(|s| Some((s.first_feasible_samples?, s.first_feasible_us?)))
+            .collect();
+        Some(Self {
+            searches: searches.len() as u64,
+            feasible: found.len() as u64,
+            mean_samples: searches.iter().map(|s| s.samples as f64).sum::<f64>()
+                / searches.len() as f64,
+            first_feasible_samples: Spread::of(found.iter().map(|f| f.0 as f64).collect()),
+            first_feasible_ms: Spread::of(found.iter().map(|f| f.1 * 1e-3).collect()),
+        })
+    }
 }
 
 impl ReplannerSummary {
@@ -134,6 +204,7 @@ impl ReplannerSummary {
             },
             forest_m,
             forest_m_per_failure: (failed > 0).then(|| forest_m / failed as f64),
+            sampling: Sampling::of(flights),
         }
     }
 
@@ -182,6 +253,30 @@ impl ReplannerSummary {
         ];
         for (k, v) in rows {
             let _ = writeln!(s, "  {k:<32} {v}");
+        }
+        if let Some(g) = &self.sampling {
+            let (n, t) = (&g.first_feasible_samples, &g.first_feasible_ms);
+            let rows = [
+                (
+                    "searches, feasible",
+                    format!("{}, {}", g.searches, g.feasible),
+                ),
+                ("samples per search, mean", format!("{:.1}", g.mean_samples)),
+                (
+                    "samples to first feasible",
+                    format!("mean {:.1} · p50 {:.0} · p99 {:.0}", n.mean, n.p50, n.p99),
+                ),
+                (
+                    "time to first feasible",
+                    format!(
+                        "mean {:.2} · p50 {:.2} · p99 {:.2} ms",
+                        t.mean, t.p50, t.p99
+                    ),
+                ),
+            ];
+            for (k, v) in rows {
+                let _ = writeln!(s, "  {k:<32} {v}");
+            }
         }
         s
     }

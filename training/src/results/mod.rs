@@ -9,6 +9,7 @@
 
 pub mod args;
 mod candidates;
+mod cl_rrt;
 mod mismatch;
 mod planners;
 mod provenance;

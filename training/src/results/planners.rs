@@ -75,6 +75,7 @@ pub fn record(provenance: &Provenance, recorded: &Path, episodes: u64) -> Result
                 horizon,
                 "horizon",
                 Some(("margin oracle", &margin.report)),
+                &[],
                 &image,
             )
             .map_err(|e| error(format!("{}: {e}", image.display())))?;

@@ -24,6 +24,10 @@ pub enum Rerun {
     /// `thesis` at ρ 0.1, one thread: success, failures and latency
     /// (docs/recorded/replanner-planners.md and its picture).
     ReplannerPlanners,
+    /// CL-RRT*, first feasible and rewired to 1,000 samples, on the four `default` worlds and
+    /// `thesis` at ρ 0.1, one thread: success, failures, latency and the samples and time to
+    /// the first feasible trajectory (docs/recorded/replanner-cl-rrt.md and its picture).
+    ReplannerClRrt,
     /// The MPC and the shipped `default` tracker under every plant mismatch case, the first
     /// trajectories of seed 1 (docs/recorded/tracker-mismatch.md).
     TrackerMismatch,
@@ -37,6 +41,7 @@ impl Rerun {
             Self::CartpoleTraining => "cartpole-training",
             Self::ReplannerCandidates => "replanner-candidates",
             Self::ReplannerPlanners => "replanner-planners",
+            Self::ReplannerClRrt => "replanner-cl-rrt",
             Self::TrackerMismatch => "tracker-mismatch",
         }
     }
@@ -48,6 +53,7 @@ impl Rerun {
             Self::CartpoleTraining => "cartpole-training.md",
             Self::ReplannerCandidates => "replanner-candidates.md",
             Self::ReplannerPlanners => "replanner-planners.md",
+            Self::ReplannerClRrt => "replanner-cl-rrt.md",
             Self::TrackerMismatch => "tracker-mismatch.md",
         }
     }
@@ -73,6 +79,7 @@ impl Rerun {
             }
             Self::ReplannerCandidates => super::candidates::record(provenance, recorded, episodes),
             Self::ReplannerPlanners => super::planners::record(provenance, recorded, episodes),
+            Self::ReplannerClRrt => super::cl_rrt::record(provenance, recorded, episodes),
             // The first trajectories: at most 100 of them.
             Self::TrackerMismatch => {
                 super::mismatch::record(provenance, recorded, episodes.min(100))
