@@ -282,23 +282,26 @@ impl Sensor {
     /// True when any part of the obstacle's disc lies inside the sector with its apex at
     /// `position`, centred on the direction of `velocity`. A zero velocity senses nothing.
     pub fn senses(&self, position: Point, velocity: Point, obstacle: &Obstacle) -> bool {
-        let rel = obstacle.center - position;
-        // The sector lies inside the disc of radius `range` about its apex, so a disc whose
-        // centre is farther than range + radius (with a margin far above rounding) cannot touch
-        // it: most of a forest, at a fraction of the sector test's cost.
-        let reach = self.range + obstacle.radius + 1e-9;
-        if rel.norm_squared() > reach * reach {
-            return false;
+        self.view(position, velocity)
+            .is_some_and(|view| view.senses(obstacle))
+    }
+
+    /// The sector from `position` looking along `velocity`, set up once for every obstacle it
+    /// is asked about; `None` for a zero (or non-finite) velocity, which senses nothing.
+    pub fn view(&self, position: Point, velocity: Point) -> Option<SensorView> {
+        self.sector().view(position, velocity)
+    }
+
+    /// The sector's shape, its angles' trigonometry computed once for every view of it.
+    pub fn sector(&self) -> Sector {
+        let half = 0.5 * self.fov_deg.to_radians();
+        Sector {
+            range: self.range,
+            half,
+            cos_half: half.cos(),
+            sin_half: half.sin(),
+            tan_half: half.tan(),
         }
-        let speed = velocity.norm();
-        if speed <= 0.0 || !speed.is_finite() {
-            return false;
-        }
-        let forward = velocity / speed;
-        let left = Point::new(-forward.y, forward.x);
-        // Obstacle centre in the sensor frame: x forward, y left.
-        let local = Point::new(rel.dot(&forward), rel.dot(&left));
-        distance_to_sector(local, 0.5 * self.fov_deg.to_radians(), self.range) < obstacle.radius
     }
 
     /// The obstacles of `obstacles` sensed from `position` flying along `velocity`.
@@ -308,29 +311,124 @@ impl Sensor {
         velocity: Point,
         obstacles: &'a [Obstacle],
     ) -> impl Iterator<Item = (usize, &'a Obstacle)> + 'a {
+        let view = self.view(position, velocity);
         obstacles
             .iter()
             .enumerate()
-            .filter(move |(_, o)| self.senses(position, velocity, o))
+            .filter(move |(_, o)| view.as_ref().is_some_and(|v| v.senses(o)))
     }
 }
 
-/// Euclidean distance from `q` (sensor frame) to the closed sector {r ≤ range, |bearing| ≤ half}
-/// with its apex at the origin. Zero inside. The sector is convex for half ≤ 90°.
-fn distance_to_sector(q: Point, half: f64, range: f64) -> f64 {
-    let r = q.norm();
-    let bearing = q.y.atan2(q.x);
-    if bearing.abs() <= half {
-        // Inside the wedge: only the arc can be the nearest boundary.
-        return (r - range).max(0.0);
+/// The sensor's sector, apex and heading aside ([`Sensor::sector`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sector {
+    range: f64,
+    /// Half the field of view, radians, and its cosine, sine and tangent.
+    half: f64,
+    cos_half: f64,
+    sin_half: f64,
+    tan_half: f64,
+}
+
+impl Sector {
+    /// The sector from `position` looking along `velocity` ([`Sensor::view`]).
+    pub fn view(&self, position: Point, velocity: Point) -> Option<SensorView> {
+        let speed = velocity.norm();
+        if speed <= 0.0 || !speed.is_finite() {
+            return None;
+        }
+        let forward = velocity / speed;
+        Some(SensorView {
+            position,
+            forward,
+            left: Point::new(-forward.y, forward.x),
+            sector: *self,
+        })
     }
-    // Outside the wedge: nearest point is on one of the two edge segments.
-    let edge = |sign: f64| {
-        let dir = Point::new(half.cos(), sign * half.sin());
-        let t = q.dot(&dir).clamp(0.0, range);
-        (q - dir * t).norm()
-    };
-    edge(1.0).min(edge(-1.0))
+}
+
+/// The sensor's sector from one position and heading ([`Sensor::view`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorView {
+    position: Point,
+    forward: Point,
+    left: Point,
+    sector: Sector,
+}
+
+/// How far from a wedge's edge, relatively, [`SensorView::in_wedge`] decides by comparing
+/// slopes: a million million times the rounding of the arctangent and the tangent it stands for.
+const WEDGE_MARGIN: f64 = 1e-9;
+
+impl SensorView {
+    /// True when any part of the obstacle's disc lies inside the sector.
+    pub fn senses(&self, obstacle: &Obstacle) -> bool {
+        let rel = obstacle.center - self.position;
+        // The sector lies inside the disc of radius `range` about its apex, so a disc whose
+        // centre is farther than range + radius (with a margin far above rounding) cannot touch
+        // it: most of a forest, at a fraction of the sector test's cost.
+        if !self.in_reach(obstacle) {
+            return false;
+        }
+        // Obstacle centre in the sensor frame: x forward, y left.
+        let local = Point::new(rel.dot(&self.forward), rel.dot(&self.left));
+        // Beside the wedge, at least the radius (and a margin far above rounding) from the line
+        // of the edge on its side, hence from the sector: not sensed, without the distance.
+        let beside = local.y.abs() * self.sector.cos_half - local.x * self.sector.sin_half;
+        if beside > obstacle.radius + 1e-9 {
+            return false;
+        }
+        self.distance_to_sector(local) < obstacle.radius
+    }
+
+    /// Whether the obstacle's disc lies within the sensor's reach (the range plus its radius,
+    /// with the margin [`SensorView::senses`] allows): only such an obstacle can be sensed.
+    pub fn in_reach(&self, obstacle: &Obstacle) -> bool {
+        let reach = self.sector.range + obstacle.radius + 1e-9;
+        (obstacle.center - self.position).norm_squared() <= reach * reach
+    }
+
+    /// How far the obstacle's centre lies beyond the farthest it could be sensed from (the
+    /// range plus its radius, and the margin [`SensorView::senses`] allows), metres: positive,
+    /// and it is not sensed until the sensor has moved at least that far.
+    pub fn gap(&self, obstacle: &Obstacle) -> f64 {
+        (obstacle.center - self.position).norm() - (self.sector.range + obstacle.radius + 1e-9)
+    }
+
+    /// Euclidean distance from `q` (sensor frame) to the closed sector {r ≤ range, |bearing| ≤
+    /// half} with its apex at the origin. Zero inside. The sector is convex for half ≤ 90°.
+    fn distance_to_sector(&self, q: Point) -> f64 {
+        if self.in_wedge(q) {
+            // Inside the wedge: only the arc can be the nearest boundary.
+            return (q.norm() - self.sector.range).max(0.0);
+        }
+        // Outside the wedge: nearest point is on one of the two edge segments.
+        let edge = |sign: f64| {
+            let dir = Point::new(self.sector.cos_half, sign * self.sector.sin_half);
+            let t = q.dot(&dir).clamp(0.0, self.sector.range);
+            (q - dir * t).norm()
+        };
+        edge(1.0).min(edge(-1.0))
+    }
+
+    /// |atan2(q.y, q.x)| ≤ half. Away from the wedge's edges the slopes decide it (|y| against
+    /// x tan half, with [`WEDGE_MARGIN`] to spare; behind the apex, any bearing is past 90°);
+    /// near them, and for the degenerate points, the arctangent itself does, so the answer is
+    /// always the arctangent's.
+    fn in_wedge(&self, q: Point) -> bool {
+        if q.x > 1e-200 && q.x.is_finite() && q.y.is_finite() {
+            let (across, edge) = (q.y.abs(), q.x * self.sector.tan_half);
+            if across < edge * (1.0 - WEDGE_MARGIN) {
+                return true;
+            }
+            if across > edge * (1.0 + WEDGE_MARGIN) {
+                return false;
+            }
+        } else if q.x < 0.0 && self.sector.half < std::f64::consts::FRAC_PI_2 - WEDGE_MARGIN {
+            return false;
+        }
+        q.y.atan2(q.x).abs() <= self.sector.half
+    }
 }
 
 #[cfg(test)]
@@ -383,6 +481,41 @@ mod tests {
         assert!(SENSOR.senses(Point::zeros(), Point::new(0.0, 3.0), &o));
         assert!(!SENSOR.senses(Point::zeros(), Point::new(3.0, 0.0), &o));
         assert!(!SENSOR.senses(Point::zeros(), Point::zeros(), &o));
+    }
+
+    #[test]
+    fn the_wedge_test_is_the_arctangents_everywhere_and_at_its_edges() {
+        use rand::Rng;
+        let mut rng = StdRng::seed_from_u64(11);
+        for fov_deg in [20.0, 90.0, 179.0, 180.0] {
+            let sensor = Sensor {
+                fov_deg,
+                range: 20.0,
+            };
+            let view = sensor.view(Point::zeros(), Point::new(1.0, 0.0)).unwrap();
+            let half = 0.5 * f64::to_radians(fov_deg);
+            let mut points: Vec<Point> = (0..20_000)
+                .map(|_| Point::new(rng.random_range(-30.0..30.0), rng.random_range(-30.0..30.0)))
+                .collect();
+            // On the edges themselves, a few ulps either side, and the degenerate points.
+            for k in 0..2000 {
+                let r = 0.01 + 0.01 * k as f64;
+                let wobble = (k as f64 - 1000.0) * 1e-18;
+                let edge = Point::new((half + wobble).cos(), (half + wobble).sin()) * r;
+                points.extend([edge, Point::new(edge.x, -edge.y)]);
+            }
+            points.extend([
+                Point::zeros(),
+                Point::new(0.0, 1.0),
+                Point::new(-1.0, 0.0),
+                Point::new(1e-300, 1e-310),
+                Point::new(-1e-300, 0.0),
+            ]);
+            for q in points {
+                let by_arctangent = q.y.atan2(q.x).abs() <= half;
+                assert_eq!(view.in_wedge(q), by_arctangent, "fov {fov_deg}, {q:?}");
+            }
+        }
     }
 
     fn config() -> ForestConfig {

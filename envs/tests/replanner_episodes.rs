@@ -66,8 +66,7 @@ fn the_first_decisions_of_20_seeds_are_those_of_the_fixture() {
     assert_eq!(now.len(), fixture.len());
     for (a, b) in now.iter().zip(fixture) {
         assert_eq!(
-            a,
-            b,
+            a, b,
             "{} {} seed {}: the episode changed",
             b["preset"], b["kind"], b["seed"]
         );

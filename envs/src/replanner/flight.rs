@@ -22,8 +22,8 @@ use super::constraints::{Tolerance, first_violation, plan_yaw};
 use super::planner::{PlanOutcome, PlanSearch, Planner, replan_with};
 use super::replan::{Relocation, ReplanError, ReplanOutcome, replan};
 use super::{ReplannerConfig, Verdict};
-use crate::bspline::{BSpline, Point, SplineError, SplineEvaluator, Trajectory};
-use crate::forest::{Forest, Obstacle};
+use crate::bspline::{BSpline, Point, SpanCurve, SplineError, SplineEvaluator, Trajectory};
+use crate::forest::{Forest, Obstacle, Sector};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -155,6 +155,17 @@ pub struct Flight {
     known: Vec<bool>,
     /// The known obstacles changed or the plan changed since the last conflict check.
     dirty: bool,
+    /// The plan's polynomial on the knot span the vehicle is in, kept from tick to tick.
+    span: Option<SpanCurve>,
+    /// The sensor's sector, its trigonometry done once.
+    sector: Sector,
+    /// A bound on the plan's speed, m/s: the largest control point of its derivative over T
+    /// (the convex hull property).
+    speed_bound: f64,
+    /// Ticks ahead at which the sensor provably senses nothing new: every unknown obstacle is
+    /// farther beyond the sensor's reach than the vehicle can fly by then. They are not sensed,
+    /// which changes nothing but the time taken.
+    quiet_ticks: u64,
 }
 
 /// What the flight meets next.
@@ -189,13 +200,18 @@ impl Flight {
         forest: &Forest,
         knowledge: Knowledge,
     ) -> Result<Self, SplineError> {
+        let plan = initial_plan(cfg, forest)?;
         Ok(Self {
             cfg: cfg.clone(),
             obstacles: forest.obstacles.clone(),
-            plan: initial_plan(cfg, forest)?,
+            speed_bound: speed_bound(&plan),
+            sector: cfg.sensor.sector(),
+            span: None,
+            plan,
             u: 0.0,
             known: vec![knowledge == Knowledge::WholeForest; forest.obstacles.len()],
             dirty: true,
+            quiet_ticks: 0,
         })
     }
 
@@ -211,8 +227,28 @@ impl Flight {
 
     /// Replaces the plan (after an accepted replan); conflicts are checked again.
     pub fn set_plan(&mut self, plan: Trajectory) {
+        self.speed_bound = speed_bound(&plan);
         self.plan = plan;
         self.dirty = true;
+        self.quiet_ticks = 0;
+        self.span = None;
+    }
+
+    /// The vehicle's position and velocity now, from the plan's polynomial on the current knot
+    /// span (built once per span).
+    fn sensing_state(&mut self) -> Result<[Point; 2], SplineError> {
+        let u = self.u;
+        let holds = |c: &SpanCurve| c.start <= u && (u < c.end || (u == 1.0 && c.end == 1.0));
+        let curve = match &mut self.span {
+            Some(curve) if holds(curve) => curve,
+            slot => slot.insert(
+                self.plan
+                    .spline
+                    .span_curve(self.plan.spline.find_span(u)?)?,
+            ),
+        };
+        let d = curve.derivatives(u);
+        Ok([d[0], d[1] / self.plan.duration()])
     }
 
     /// Flies tick by tick (sensing at each) until a known obstacle conflicts with the remaining
@@ -220,7 +256,11 @@ impl Flight {
     pub fn next_event(&mut self) -> Result<Event, SplineError> {
         let dt_u = self.cfg.latency_budget_s / self.plan.duration();
         loop {
-            self.sense()?;
+            if self.quiet_ticks > 0 {
+                self.quiet_ticks -= 1;
+            } else {
+                self.sense()?;
+            }
             if self.dirty {
                 self.dirty = false;
                 let detected_at = Instant::now();
@@ -249,15 +289,57 @@ impl Flight {
     }
 
     fn sense(&mut self) -> Result<(), SplineError> {
-        let mut state = [Point::zeros(); 2];
-        self.plan.state_at(self.u, &mut state)?;
+        let state = self.sensing_state()?;
+        let Some(view) = self.sector.view(state[0], state[1]) else {
+            return Ok(());
+        };
+        let mut within_reach = false;
         for (i, o) in self.obstacles.iter().enumerate() {
-            if !self.known[i] && self.cfg.sensor.senses(state[0], state[1], o) {
+            if self.known[i] || !view.in_reach(o) {
+                continue;
+            }
+            within_reach = true;
+            if view.senses(o) {
                 self.known[i] = true;
                 self.dirty = true;
             }
         }
+        if !within_reach {
+            // Every unknown obstacle is beyond reach: it stays so while the vehicle flies less
+            // than its gap (a tick flies at most the speed bound times δ; 1 % to spare, and one
+            // tick less, for rounding).
+            let gap = (self.obstacles.iter().zip(&self.known))
+                .filter(|(_, known)| !**known)
+                .map(|(o, _)| view.gap(o))
+                .fold(f64::INFINITY, f64::min);
+            let tick_m = 1.01 * self.speed_bound * self.cfg.latency_budget_s;
+            let ticks = (gap / tick_m).floor();
+            self.quiet_ticks = if ticks.is_finite() && ticks >= 2.0 {
+                (ticks as u64 - 1).min(u64::from(u32::MAX))
+            } else if gap.is_infinite() {
+                u64::from(u32::MAX)
+            } else {
+                0
+            };
+        }
         Ok(())
+    }
+}
+
+/// A bound on `plan`'s speed, m/s: the largest control point of its derivative curve over its
+/// duration (every point of a B-spline lies in the convex hull of its control points); infinite
+/// when the derivative cannot be formed.
+fn speed_bound(plan: &Trajectory) -> f64 {
+    match plan.spline.derivative_curve() {
+        Ok(derivative) => {
+            let largest = derivative
+                .control_points()
+                .iter()
+                .map(|q| q.norm())
+                .fold(0.0, f64::max);
+            largest / plan.duration()
+        }
+        Err(_) => f64::INFINITY,
     }
 }
 
@@ -395,6 +477,10 @@ fn plan_recorded(
         record.moved = r.moved;
         record.candidates_checked = r.candidates_checked;
     };
+    let asked = matches!(
+        outcome,
+        Ok(PlanOutcome::Replanned { .. } | PlanOutcome::NoFeasiblePlan { .. })
+    );
     match outcome {
         Err(ReplanError::Spline(e)) => return Err(e),
         Err(other) => record.verdict = other.to_string(),
@@ -412,8 +498,11 @@ fn plan_recorded(
             }
         }
     }
+    // Only a replan that asked the planner has a search of its own to report.
+    if asked {
+        record.search = planner.last_search();
+    }
     record.sensed = known;
-    record.search = planner.last_search();
     Ok(record)
 }
 
