@@ -92,7 +92,7 @@ fn recheck_line(v: &Value) {
 }
 
 #[test]
-fn horizon_and_ceiling_traces_recheck_from_their_own_numbers() {
+fn horizon_ceiling_and_cl_rrt_traces_recheck_from_their_own_numbers() {
     let cfg = ReplannerPreset::Default.config();
     recheck_traces(&cfg, ReplannerAgent::Horizon(Horizon::default()), 30, 3);
     recheck_traces(&cfg, ReplannerAgent::Ceiling(Ceiling::default()), 8, 3);
@@ -105,6 +105,18 @@ fn horizon_and_ceiling_traces_recheck_from_their_own_numbers() {
 fn every_horizon_replan_of_a_recorded_evaluation_rechecks() {
     let cfg = ReplannerPreset::Default.config();
     let accepted = recheck_traces(&cfg, ReplannerAgent::Horizon(Horizon::default()), 500, 1);
+    assert!(
+        accepted > 500,
+        "{accepted} accepted replans in 500 crossings"
+    );
+}
+
+/// Every accepted replan of `cl-rrt` in the first world of its recorded table (`default`, ρ 0.1,
+/// seed 1, 500 crossings, the first feasible trajectory) re-checks from its trace line.
+#[test]
+fn every_cl_rrt_replan_of_a_recorded_evaluation_rechecks() {
+    let cfg = ReplannerPreset::Default.config();
+    let accepted = recheck_traces(&cfg, ReplannerAgent::ClRrt(&ClRrt::default()), 500, 1);
     assert!(
         accepted > 500,
         "{accepted} accepted replans in 500 crossings"
@@ -143,6 +155,15 @@ fn recheck_traces(
             v["u_bar"].is_array(),
             "a plan-level line writes u_bar as an array"
         );
+        // A sampling planner's line says what its search drew; an accepted one, when it found
+        // the plan it flies.
+        let search = &v["search"];
+        assert_eq!(search.is_null(), agent.name() != "cl-rrt", "{search}");
+        if let Some(samples) = search["samples"].as_u64() {
+            let first = search["first_feasible_samples"].as_u64();
+            assert_eq!(first.is_some(), v["verdict"] == "accepted", "{search}");
+            assert!(first.is_none_or(|f| (1..=samples).contains(&f)), "{search}");
+        }
         if v["verdict"] == "accepted" {
             recheck_line(&v);
             accepted += 1;

@@ -24,8 +24,9 @@
 //! policies ([`crate::checkpoint::CheckpointMeta::repair`]): the replan flies the action origin
 //! (the smooth push) when the check accepts it and asks the policy only when it does not.
 //!
-//! Beyond the knot decision, [`Horizon`] optimises every control point of the sensed horizon and
-//! [`Ceiling`] plans a whole crossing knowing every obstacle; both are plan-level
+//! Beyond the knot decision, [`Horizon`] optimises every control point of the sensed horizon,
+//! [`Ceiling`] plans a whole crossing knowing every obstacle, and [`ClRrt`] grows closed-loop
+//! RRT* over the sensed obstacles (the thesis's comparison); all three are plan-level
 //! [`knotfly_envs::replanner::Planner`]s, called through
 //! [`fn@knotfly_envs::replanner::replan_with`], whose plan-level check accepts a plan before it
 //! is returned (docs/replanner.md, "Planning past the knot decision's cap").

@@ -331,6 +331,13 @@ pub fn trace_lines(cfg: &ReplannerConfig, flights: &[EvaluatedFlight]) -> Vec<St
                 "obstacles": r.sensed.iter().map(|o| [o.center.x, o.center.y, o.radius]).collect::<Vec<_>>(),
                 "limits": limits,
                 "verdict": r.verdict,
+                // A sampling planner's search (`--policy cl-rrt`), else null.
+                "search": r.search.map(|g| json!({
+                    "samples": g.samples,
+                    "nodes": g.nodes,
+                    "first_feasible_samples": g.first_feasible_samples,
+                    "first_feasible_us": g.first_feasible_us,
+                })),
             });
             lines.push(line.to_string());
         }

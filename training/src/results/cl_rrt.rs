@@ -7,7 +7,7 @@
 //! crossing: the trees, the first feasible trajectories and the flown plan
 //! (docs/img/replanner-cl-rrt.svg).
 
-use super::tables::{FAILURE_HEADERS, failure_cells, markdown, metres_per_failure};
+use super::tables::{OUTCOME_HEADERS, markdown, outcome_cells};
 use super::{Provenance, ResultsError};
 use crate::output::write_file;
 use crate::replanner::eval::{EvaluatedFlight, cl_rrt_seed, episode_forest};
@@ -141,23 +141,17 @@ fn picture(image: &Path) -> Result<u64, Box<dyn std::error::Error>> {
 
 fn document(provenance: &Provenance, episodes: u64, cells: &[Cell], pictured: u64) -> String {
     let headers = [
-        "preset",
-        "ρ",
-        "seed",
-        "mode",
-        "crossings",
-        "success",
-        "forest m per failure",
-        FAILURE_HEADERS[0],
-        FAILURE_HEADERS[1],
-        FAILURE_HEADERS[2],
-        FAILURE_HEADERS[3],
-        "replan latency p50 / p99 [ms]",
-        "searches (feasible)",
-        "samples to first feasible, mean / p50 / p99",
-        "time to first feasible, mean / p50 / p99 [ms]",
-        "evaluation wall time [s]",
-    ];
+        &["preset", "ρ", "seed", "mode", "crossings"][..],
+        &OUTCOME_HEADERS,
+        &[
+            "replan latency p50 / p99 [ms]",
+            "searches (feasible)",
+            "samples to first feasible, mean / p50 / p99",
+            "time to first feasible, mean / p50 / p99 [ms]",
+            "evaluation wall time [s]",
+        ],
+    ]
+    .concat();
     let rows: Vec<Vec<String>> = cells
         .iter()
         .map(|c| {
@@ -168,10 +162,8 @@ fn document(provenance: &Provenance, episodes: u64, cells: &[Cell], pictured: u6
                 c.seed.to_string(),
                 c.mode.to_string(),
                 s.episodes.to_string(),
-                format!("{:.1} %", 100.0 * s.success_rate),
-                metres_per_failure(s),
             ];
-            row.extend(failure_cells(s));
+            row.extend(outcome_cells(s));
             row.push(format!(
                 "{:.1} / {:.1}",
                 s.latency_us.p50 * 1e-3,

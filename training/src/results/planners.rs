@@ -6,7 +6,7 @@
 //! latencies (docs/recorded/replanner-planners.md), with the picture of one crossing the margin
 //! oracle fails and `horizon` flies (docs/img/replanner-horizon-vs-margin-oracle.svg).
 
-use super::tables::{FAILURE_HEADERS, failure_cells, markdown, metres_per_failure};
+use super::tables::{OUTCOME_HEADERS, markdown, outcome_cells};
 use super::{Provenance, ResultsError};
 use crate::output::write_file;
 use crate::replanner::args::ReplannerPolicy;
@@ -149,20 +149,15 @@ fn document(
     pictured: Option<u64>,
 ) -> String {
     let headers = [
-        "preset",
-        "ρ",
-        "seed",
-        "relocator",
-        "success",
-        "forest m per failure",
-        FAILURE_HEADERS[0],
-        FAILURE_HEADERS[1],
-        FAILURE_HEADERS[2],
-        FAILURE_HEADERS[3],
-        "replan latency p50 / p99 [µs]",
-        "evaluation wall time [s]",
-        "longest crossing's replanning [s]",
-    ];
+        &["preset", "ρ", "seed", "relocator"][..],
+        &OUTCOME_HEADERS,
+        &[
+            "replan latency p50 / p99 [µs]",
+            "evaluation wall time [s]",
+            "longest crossing's replanning [s]",
+        ],
+    ]
+    .concat();
     let rows: Vec<Vec<String>> = cells
         .iter()
         .map(|c| {
@@ -172,10 +167,8 @@ fn document(
                 c.density.to_string(),
                 c.seed.to_string(),
                 c.who.to_string(),
-                format!("{:.1} %", 100.0 * s.success_rate),
-                metres_per_failure(s),
             ];
-            row.extend(failure_cells(s));
+            row.extend(outcome_cells(s));
             row.extend([
                 format!("{:.0} / {:.0}", s.latency_us.p50, s.latency_us.p99),
                 format!("{:.1}", c.seconds),

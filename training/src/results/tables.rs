@@ -61,6 +61,23 @@ pub fn failure_cells(summary: &ReplannerSummary) -> [String; 4] {
     .map(|n| n.to_string())
 }
 
+/// The outcome columns' headers of a recorded replanner table, in [`outcome_cells`]' order.
+pub const OUTCOME_HEADERS: [&str; 6] = [
+    "success",
+    "forest m per failure",
+    FAILURE_HEADERS[0],
+    FAILURE_HEADERS[1],
+    FAILURE_HEADERS[2],
+    FAILURE_HEADERS[3],
+];
+
+/// A summary's success rate, forest metres per failure and failure counts by reason.
+pub fn outcome_cells(summary: &ReplannerSummary) -> Vec<String> {
+    let mut cells = vec![percent(summary.success_rate), metres_per_failure(summary)];
+    cells.extend(failure_cells(summary));
+    cells
+}
+
 pub fn metres_per_failure(summary: &ReplannerSummary) -> String {
     match summary.forest_m_per_failure {
         Some(m) => format!("{m:.0}"),
