@@ -5,6 +5,7 @@
 //! success, the failures and the latencies (docs/recorded/replanner-candidates.md) with the plot
 //! of success against latency (docs/img/replanner-candidates.svg).
 
+use super::rerun::{image_beside, on_one_thread};
 use super::tables::markdown;
 use super::{Provenance, ResultsError};
 use crate::output::write_file;
@@ -62,15 +63,8 @@ pub fn record(provenance: &Provenance, recorded: &Path, episodes: u64) -> Result
         table: "replanner-candidates",
         message,
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .map_err(|e| error(e.to_string()))?;
-    let points = pool.install(|| sweep(episodes))?;
-    let image = recorded
-        .parent()
-        .unwrap_or(Path::new("."))
-        .join("img/replanner-candidates.svg");
+    let points = on_one_thread("replanner-candidates", || sweep(episodes))?;
+    let image = image_beside(recorded, "replanner-candidates.svg")?;
     plot(&points, &image).map_err(|e| error(format!("{}: {e}", image.display())))?;
     let text = document(provenance, episodes, &points);
     write_file(&recorded.join("replanner-candidates.md"), &text)?;

@@ -7,6 +7,7 @@
 //! crossing: the trees, the first feasible trajectories and the flown plan
 //! (docs/img/replanner-cl-rrt.svg).
 
+use super::rerun::{image_beside, on_one_thread};
 use super::tables::{OUTCOME_HEADERS, markdown, outcome_cells};
 use super::{Provenance, ResultsError};
 use crate::output::write_file;
@@ -49,15 +50,8 @@ pub fn record(provenance: &Provenance, recorded: &Path, episodes: u64) -> Result
         table: "replanner-cl-rrt",
         message,
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .map_err(|e| error(e.to_string()))?;
-    let cells = pool.install(|| evaluate(episodes))?;
-    let image = recorded
-        .parent()
-        .unwrap_or(Path::new("."))
-        .join("img/replanner-cl-rrt.svg");
+    let cells = on_one_thread("replanner-cl-rrt", || evaluate(episodes))?;
+    let image = image_beside(recorded, "replanner-cl-rrt.svg")?;
     let pictured = picture(&image).map_err(|e| error(format!("{}: {e}", image.display())))?;
     let text = document(provenance, episodes, &cells, pictured);
     write_file(&recorded.join("replanner-cl-rrt.md"), &text)?;

@@ -6,6 +6,7 @@
 //! latencies (docs/recorded/replanner-planners.md), with the picture of one crossing the margin
 //! oracle fails and `horizon` flies (docs/img/replanner-horizon-vs-margin-oracle.svg).
 
+use super::rerun::{image_beside, on_one_thread};
 use super::tables::{OUTCOME_HEADERS, markdown, outcome_cells};
 use super::{Provenance, ResultsError};
 use crate::output::write_file;
@@ -57,15 +58,8 @@ pub fn record(provenance: &Provenance, recorded: &Path, episodes: u64) -> Result
         table: "replanner-planners",
         message,
     };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .map_err(|e| error(e.to_string()))?;
-    let (cells, pair) = pool.install(|| evaluate(episodes))?;
-    let image = recorded
-        .parent()
-        .unwrap_or(Path::new("."))
-        .join("img/replanner-horizon-vs-margin-oracle.svg");
+    let (cells, pair) = on_one_thread("replanner-planners", || evaluate(episodes))?;
+    let image = image_beside(recorded, "replanner-horizon-vs-margin-oracle.svg")?;
     let pictured = match &pair {
         Some((horizon, margin)) => {
             let cfg =
