@@ -5,7 +5,7 @@
 //! success, the failures and the latencies (docs/recorded/replanner-candidates.md) with the plot
 //! of success against latency (docs/img/replanner-candidates.svg).
 
-use super::rerun::{image_beside, on_one_thread};
+use super::shared::{image_beside, on_one_thread};
 use super::tables::markdown;
 use super::{Provenance, ResultsError};
 use crate::output::write_file;

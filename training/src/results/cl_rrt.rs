@@ -7,7 +7,7 @@
 //! crossing: the trees, the first feasible trajectories and the flown plan
 //! (docs/img/replanner-cl-rrt.svg).
 
-use super::rerun::{image_beside, on_one_thread};
+use super::shared::{image_beside, on_one_thread};
 use super::tables::{OUTCOME_HEADERS, markdown, outcome_cells};
 use super::{Provenance, ResultsError};
 use crate::output::write_file;

@@ -14,6 +14,7 @@ mod mismatch;
 mod planners;
 mod provenance;
 mod rerun;
+mod shared;
 pub mod tables;
 
 pub use provenance::{Provenance, civil_date};

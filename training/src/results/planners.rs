@@ -6,7 +6,7 @@
 //! latencies (docs/recorded/replanner-planners.md), with the picture of one crossing the margin
 //! oracle fails and `horizon` flies (docs/img/replanner-horizon-vs-margin-oracle.svg).
 
-use super::rerun::{image_beside, on_one_thread};
+use super::shared::{image_beside, on_one_thread};
 use super::tables::{OUTCOME_HEADERS, markdown, outcome_cells};
 use super::{Provenance, ResultsError};
 use crate::output::write_file;
