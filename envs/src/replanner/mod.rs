@@ -47,3 +47,13 @@ pub struct Limits {
     /// δ, seconds.
     pub latency_budget_s: f64,
 }
+
+impl Limits {
+    /// ā = min(a_max, g tan tilt_max): the acceleration bound that holds the tilt too, since the
+    /// roll and the pitch are each at most the total tilt atan(‖a‖/g) (the tilt limit of
+    /// (3.40)–(3.45)).
+    pub fn acceleration_bound(&self) -> f64 {
+        self.a_max
+            .min(crate::flatness::GRAVITY * self.tilt_max.tan())
+    }
+}

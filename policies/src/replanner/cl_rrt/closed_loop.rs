@@ -24,7 +24,6 @@
 //! passes therefore meets the limits everywhere between its states, not only at them.
 
 use knotfly_envs::bspline::{Point, SplineError, SplineEvaluator, Trajectory};
-use knotfly_envs::flatness::GRAVITY;
 use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::Limits;
 
@@ -123,7 +122,7 @@ impl TrackingLaw {
             k_a: (3.0 * bandwidth).min(1.0 / STEP_S),
             v_low: limits.v_min + SPEED_BAND_MARGIN * half_band,
             v_high: limits.v_max - SPEED_BAND_MARGIN * half_band,
-            a_bar: acceleration_bound(limits) * keep,
+            a_bar: limits.acceleration_bound() * keep,
             j_bar: limits.j_max * keep,
         }
     }
@@ -150,12 +149,6 @@ impl TrackingLaw {
         clip(&mut jerk, self.j_bar);
         jerk
     }
-}
-
-/// min(a_max, g tan tilt_max): the acceleration bound that holds the tilt too.
-pub fn acceleration_bound(limits: &Limits) -> f64 {
-    let tilt = limits.tilt_max.min(std::f64::consts::FRAC_PI_2 - 1e-6);
-    limits.a_max.min(GRAVITY * tilt.tan())
 }
 
 fn clip(x: &mut Point, bound: f64) {
@@ -191,7 +184,7 @@ pub struct EdgeCheck {
 impl EdgeCheck {
     /// The check of `limits` against `obstacles`, each grown by the clearance and `inflation_m`.
     pub fn new(limits: &Limits, obstacles: &[Obstacle], inflation_m: f64) -> Self {
-        let a_bar = acceleration_bound(limits);
+        let a_bar = limits.acceleration_bound();
         let hidden_speed = a_bar * STEP_S / 2.0;
         let hidden_distance = limits.v_max * STEP_S / 2.0;
         Self {
@@ -358,7 +351,7 @@ mod tests {
                 let a = (p2 - p1 * 2.0 + p0) / (dt * dt);
                 let speed = v.norm();
                 assert!(speed >= limits.v_min - 1e-3 && speed <= limits.v_max + 1e-3);
-                assert!(a.norm() <= acceleration_bound(&limits) * 1.001 + 1e-2);
+                assert!(a.norm() <= limits.acceleration_bound() * 1.001 + 1e-2);
                 // Within one step the jerk is constant: the third difference is it.
                 let j = (p3 - p2 * 3.0 + p1 * 3.0 - p0) / dt.powi(3);
                 let same_step = ((w[0].0 / STEP_S).floor() - (w[3].0 / STEP_S).floor()).abs() < 0.5;

@@ -55,7 +55,8 @@ pub struct ClRrtSettings {
     /// Samples one replan may draw before it gives up (1..=[`MAX_SAMPLES`]).
     pub samples: usize,
     /// Go on growing and rewiring to this many samples after the first feasible trajectory, and
-    /// fly the cheapest (1..=[`MAX_SAMPLES`]; `None`: the first feasible flies).
+    /// fly the cheapest (1..=[`MAX_SAMPLES`]; `None`: the first feasible flies). It is then the
+    /// search's whole budget, found or not, in place of `samples`.
     pub rewire_samples: Option<usize>,
     /// The longest reference segment a sample is steered to, metres (η).
     pub step_m: f64,
@@ -262,7 +263,7 @@ impl ClRrt {
         };
         let mut tree = Tree::new(root);
         let budget = match self.settings.rewire_samples {
-            Some(n) => n.max(1),
+            Some(n) => n,
             None => self.settings.samples,
         };
         // RRT*'s radius: γ (ln n / n)^(1/2), γ above 2 (1 + 1/2)^(1/2) (area / π)^(1/2), capped

@@ -18,7 +18,6 @@
 
 use super::lbfgs::Objective;
 use knotfly_envs::bspline::{BSpline, MAX_DEGREE, Point, SplineError, Trajectory};
-use knotfly_envs::flatness::GRAVITY;
 use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::Limits;
 
@@ -130,7 +129,7 @@ impl SplineProblem {
             }
         }
         let shrink = 1.0 - penalties.limit_margin;
-        let a_bar = limits.a_max.min(GRAVITY * limits.tilt_max.tan()) * shrink;
+        let a_bar = limits.acceleration_bound() * shrink;
         Ok(Self {
             spline,
             duration: t,
