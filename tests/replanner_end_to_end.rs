@@ -33,26 +33,48 @@ fn shipped_search(k: usize, ranking: Objective, newton_steps: usize) -> PolicySe
 
 #[test]
 fn trace_lines_recheck_from_their_own_numbers() {
-    recheck_traces(ReplannerAgent::Oracle, 12);
+    recheck_traces(ReplannerPreset::Default, ReplannerAgent::Oracle, 12, 3);
 }
 
 #[test]
 fn traces_of_policy_guided_search_recheck_too() {
     for (ranking, newton_steps) in [(Objective::Reward, 0), (Objective::Margin, 4)] {
         let search = shipped_search(16, ranking, newton_steps);
-        recheck_traces(ReplannerAgent::Trained(&search), 40);
+        recheck_traces(
+            ReplannerPreset::Default,
+            ReplannerAgent::Trained(&search),
+            40,
+            3,
+        );
     }
 }
 
-/// Every trace line of `episodes` `default` crossings (seed 3) flown by `agent` re-checks from
-/// its own numbers.
-fn recheck_traces(agent: ReplannerAgent<'_>, episodes: u64) {
-    let cfg = ReplannerPreset::Default.config();
-    let flights = evaluate_replanner(&cfg, agent, episodes, 3).unwrap();
+/// The shipped `crazyflie` policy, as `eval replanner --preset crazyflie` flies it, in the room
+/// at ρ = 1.2 on forests of the evaluation seed 2000.
+#[test]
+fn traces_of_the_crazyflie_policy_recheck() {
+    let checkpoint = pretrained::replanner(ReplannerPreset::Crazyflie)
+        .checkpoint()
+        .unwrap();
+    let search =
+        PolicySearch::new(FastPolicy::new(&checkpoint), SearchSettings::default()).unwrap();
+    recheck_traces(
+        ReplannerPreset::Crazyflie,
+        ReplannerAgent::Trained(&search),
+        40,
+        2000,
+    );
+}
+
+/// Every trace line of `episodes` crossings of `preset` (forests of `seed`) flown by `agent`
+/// re-checks from its own numbers.
+fn recheck_traces(preset: ReplannerPreset, agent: ReplannerAgent<'_>, episodes: u64, seed: u64) {
+    let cfg = preset.config();
+    let flights = evaluate_replanner(&cfg, agent, episodes, seed).unwrap();
     let lines = trace_lines(&cfg, &flights);
     assert!(
         !lines.is_empty(),
-        "12 forests at ρ = 0.1 must need some replans"
+        "{episodes} forests must need some replans"
     );
     let mut accepted = 0;
     for line in &lines {

@@ -104,6 +104,7 @@ fn fast_path_equals_burn_on_the_shipped_policies() {
     for shipped in [
         pretrained::REPLANNER_DEFAULT,
         pretrained::REPLANNER_THESIS,
+        pretrained::REPLANNER_CRAZYFLIE,
         pretrained::TRACKER_DEFAULT,
         pretrained::TRACKER_THESIS,
     ] {

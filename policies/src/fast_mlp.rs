@@ -361,11 +361,13 @@ mod tests {
     fn every_instruction_set_gives_the_same_bits() {
         let mut rng = StdRng::seed_from_u64(11);
         use crate::pretrained::{
-            REPLANNER_DEFAULT, REPLANNER_THESIS, TRACKER_DEFAULT, TRACKER_THESIS,
+            REPLANNER_CRAZYFLIE, REPLANNER_DEFAULT, REPLANNER_THESIS, TRACKER_DEFAULT,
+            TRACKER_THESIS,
         };
         for policy in [
             REPLANNER_DEFAULT,
             REPLANNER_THESIS,
+            REPLANNER_CRAZYFLIE,
             TRACKER_DEFAULT,
             TRACKER_THESIS,
         ] {

@@ -35,6 +35,8 @@ macro_rules! shipped {
 pub const REPLANNER_DEFAULT: Shipped = shipped!("replanner-default", "replanner");
 /// The replanner for the `thesis` preset.
 pub const REPLANNER_THESIS: Shipped = shipped!("replanner-thesis", "replanner");
+/// The replanner for the `crazyflie` preset (docs/replanner.md, "The `crazyflie` preset").
+pub const REPLANNER_CRAZYFLIE: Shipped = shipped!("replanner-crazyflie", "replanner");
 /// The horizon-decision replanner for the `default` preset (docs/replanner.md, "The horizon
 /// decision"); `thesis` keeps the knot decision.
 pub const REPLANNER_HORIZON: Shipped = shipped!("replanner-horizon", "replanner");
@@ -51,6 +53,7 @@ pub fn replanner(preset: ReplannerPreset) -> Shipped {
     match preset {
         ReplannerPreset::Default => REPLANNER_DEFAULT,
         ReplannerPreset::Thesis => REPLANNER_THESIS,
+        ReplannerPreset::Crazyflie => REPLANNER_CRAZYFLIE,
     }
 }
 
@@ -58,7 +61,7 @@ pub fn replanner(preset: ReplannerPreset) -> Shipped {
 pub fn replanner_horizon(preset: ReplannerPreset) -> Option<Shipped> {
     match preset {
         ReplannerPreset::Default => Some(REPLANNER_HORIZON),
-        ReplannerPreset::Thesis => None,
+        ReplannerPreset::Thesis | ReplannerPreset::Crazyflie => None,
     }
 }
 

@@ -119,6 +119,7 @@ fn format_1_checkpoints_read_and_write_unchanged() {
     for shipped in [
         pretrained::REPLANNER_DEFAULT,
         pretrained::REPLANNER_THESIS,
+        pretrained::REPLANNER_CRAZYFLIE,
         pretrained::TRACKER_DEFAULT,
         pretrained::TRACKER_THESIS,
     ] {

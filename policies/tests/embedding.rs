@@ -27,11 +27,14 @@ fn default_policies_load() {
     assert_eq!(replanner.config().preset, ReplannerPreset::Default);
     let thesis = Replanner::default_policy_for(ReplannerPreset::Thesis).unwrap();
     assert_eq!(thesis.config().preset, ReplannerPreset::Thesis);
+    let crazyflie = Replanner::default_policy_for(ReplannerPreset::Crazyflie).unwrap();
+    assert_eq!(crazyflie.config().preset, ReplannerPreset::Crazyflie);
     let tracker = Tracker::default_policy().unwrap();
     assert_eq!(tracker.name(), "ppo");
     for shipped in [
         pretrained::REPLANNER_DEFAULT,
         pretrained::REPLANNER_THESIS,
+        pretrained::REPLANNER_CRAZYFLIE,
         pretrained::TRACKER_DEFAULT,
         pretrained::TRACKER_THESIS,
     ] {

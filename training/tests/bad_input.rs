@@ -256,6 +256,67 @@ fn config_values_train_cannot_use() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The `crazyflie` preset's world is checked like any other: a run-up shorter than its 2 m
+/// sensor range plus the largest pipe, a run-out shorter than its (p + 1)/k, a square below the
+/// shortest chord, and a density no forest can have are each refused with the field's name and
+/// exit 2, before anything is trained or flown.
+#[test]
+fn crazyflie_config_values_are_refused() {
+    let dir = scratch("crazyflie");
+    for (toml, needles) in [
+        (
+            "[env.replanner_forest]\nrun_up = 1\n",
+            &[
+                "`forest.run_up` has an invalid value 1: must be at least the sensor range plus the largest obstacle radius",
+            ][..],
+        ),
+        (
+            "[env.replanner_forest]\nrun_out = 1\n",
+            &[
+                "`forest.run_out` has an invalid value 1: must be at least (degree + 1) / control_points_per_metre",
+            ],
+        ),
+        (
+            "[env.replanner_forest]\nside = 2\n",
+            &[
+                "`forest.min_chord` has an invalid value 3.2: must be positive and shorter than the square's diagonal",
+            ],
+        ),
+    ] {
+        let file = dir.join("c.toml");
+        std::fs::write(&file, toml).unwrap();
+        let out = dir.join("run");
+        refused(
+            TRAIN,
+            &[
+                "replanner",
+                "--preset",
+                "crazyflie",
+                "--config",
+                file.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            needles,
+        );
+        assert!(!out.join("checkpoints").exists(), "{toml}: trained anyway");
+    }
+    refused(
+        EVAL,
+        &[
+            "replanner",
+            "--preset",
+            "crazyflie",
+            "--density",
+            "-0.5",
+            "--episodes",
+            "1",
+        ],
+        &["density"],
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// A small trained pendulum checkpoint.
 fn trained(dir: &Path) -> PathBuf {
     let config = dir.join("tiny.toml");

@@ -1,7 +1,8 @@
-//! The replanner's numbers: every limit, size and weight of docs/replanner.md in one struct, and the two
-//! presets `thesis` (the thesis's numbers, unchanged) and `default` (the thesis's numbers with
-//! the changes that make the task solvable, each justified by a measurement in
-//! docs/replanner.md, "Calibration").
+//! The replanner's numbers: every limit, size and weight of docs/replanner.md in one struct, and the
+//! presets `thesis` (the thesis's numbers, unchanged), `default` (the thesis's numbers with the
+//! changes that make the task solvable, each justified by a measurement in docs/replanner.md,
+//! "Calibration") and `crazyflie` (the room-sized crossing the simulated Crazyflie of the tracker
+//! can fly, SPEC §11; docs/replanner.md, "The `crazyflie` preset").
 
 use crate::forest::{ForestConfig, Sensor};
 use serde::{Deserialize, Serialize};
@@ -14,15 +15,21 @@ use std::str::FromStr;
 pub enum ReplannerPreset {
     Thesis,
     Default,
+    Crazyflie,
 }
 
 impl ReplannerPreset {
-    pub const ALL: [ReplannerPreset; 2] = [ReplannerPreset::Thesis, ReplannerPreset::Default];
+    pub const ALL: [ReplannerPreset; 3] = [
+        ReplannerPreset::Thesis,
+        ReplannerPreset::Default,
+        ReplannerPreset::Crazyflie,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
             ReplannerPreset::Thesis => "thesis",
             ReplannerPreset::Default => "default",
+            ReplannerPreset::Crazyflie => "crazyflie",
         }
     }
 
@@ -30,6 +37,17 @@ impl ReplannerPreset {
         match self {
             ReplannerPreset::Thesis => ReplannerConfig::thesis(),
             ReplannerPreset::Default => ReplannerConfig::default_preset(),
+            ReplannerPreset::Crazyflie => ReplannerConfig::crazyflie(),
+        }
+    }
+
+    /// What the run-up and run-out add to the sensor range and to (p + 1)/k: 1 m in the 20 m
+    /// forest, 0.25 m in the 4 m room, each more than the preset's largest obstacle radius
+    /// ([`ReplannerConfig::fit_run_lengths`]).
+    pub fn run_length_extra(self) -> f64 {
+        match self {
+            ReplannerPreset::Thesis | ReplannerPreset::Default => 1.0,
+            ReplannerPreset::Crazyflie => 0.25,
         }
     }
 }
@@ -42,7 +60,7 @@ impl fmt::Display for ReplannerPreset {
 
 /// An unknown preset name.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown preset `{0}` (expected `thesis` or `default`)")]
+#[error("unknown preset `{0}` (expected `thesis`, `default` or `crazyflie`)")]
 pub struct UnknownPreset(pub String);
 
 impl FromStr for ReplannerPreset {
@@ -51,6 +69,7 @@ impl FromStr for ReplannerPreset {
         match s {
             "thesis" => Ok(ReplannerPreset::Thesis),
             "default" => Ok(ReplannerPreset::Default),
+            "crazyflie" => Ok(ReplannerPreset::Crazyflie),
             other => Err(UnknownPreset(other.to_string())),
         }
     }
@@ -234,6 +253,73 @@ impl ReplannerConfig {
         // The sensor's range and 1 m more, as in the thesis preset.
         cfg.forest.run_up = 21.0;
         cfg
+    }
+
+    /// The room-sized crossing of SPEC §11 for the simulated Crazyflie the tracker flies
+    /// (docs/replanner.md, "The `crazyflie` preset"). The limits lie inside the tracker's `default`
+    /// envelope, κ · (min(c₁, g tan 30°) − c₂v²) with κ = 0.9: at v_max = 2 m/s that is
+    /// 4.63 m/s², above both a_max = 4.5 m/s² and g tan 25° = 4.57 m/s² (tested against the
+    /// envelope's own numbers). Cruise 1.5 m/s in a band of 1–2 m/s, where the tracker's
+    /// references fly (peak speed 1.9–2.7 m/s, 10th–90th percentile). A 4 m square (the
+    /// tracker's box) of pipes 0.05–0.10 m in radius, a vehicle of 0.07 m radius, the 20° sensor
+    /// along the velocity, sensing and replanning at 100 Hz (δ = 10 ms). Sensor range, jerk
+    /// limit, relocated points, control-point density and obstacle density are the calibration's
+    /// (docs/replanner.md, "Calibration of `crazyflie`").
+    pub fn crazyflie() -> Self {
+        let mut cfg = Self {
+            preset: ReplannerPreset::Crazyflie,
+            decision: DecisionKind::Knot,
+            degree: 6,
+            control_points_per_metre: 2.0,
+            relocated_points: 8,
+            v_min: 1.0,
+            v_max: 2.0,
+            v_cruise: 1.5,
+            a_max: 4.5,
+            j_max: 20.0,
+            tilt_max_deg: 25.0,
+            sensor: Sensor {
+                fov_deg: 20.0,
+                range: 3.0,
+            },
+            vehicle_radius: 0.07,
+            safety_margin: 0.05,
+            latency_budget_s: 0.01,
+            forest: ForestConfig {
+                side: 4.0,
+                density: 1.2,
+                radius_range: (0.05, 0.10),
+                min_chord: 3.2,
+                run_up: 0.0,
+                run_out: 0.0,
+            },
+            infeasible_reward: -10.0,
+            action_bound: 0.25,
+            action_origin: ActionOrigin::SmoothPush,
+            agility: AgilityWeights {
+                acceleration: 0.1,
+                jerk: 0.2,
+                body_rate: 0.7,
+                acceleration_ref: 4.5,
+                jerk_ref: 40.0,
+                body_rate_ref: 3.0,
+            },
+            samples_per_span: 32,
+            observed_obstacles: 4,
+            max_replans_per_flight: 64,
+        };
+        cfg.fit_run_lengths();
+        cfg
+    }
+
+    /// Sets the run-up to the sensor range and the run-out to (p + 1)/k, each plus the preset's
+    /// [`ReplannerPreset::run_length_extra`] (more than the largest obstacle radius): nothing is
+    /// sensed at the start and the first obstacle is sensed at full range, and the last p + 1
+    /// control points act outside the square (docs/replanner.md, "Run-out").
+    pub fn fit_run_lengths(&mut self) {
+        let extra = self.preset.run_length_extra();
+        self.forest.run_up = self.sensor.range + extra;
+        self.forest.run_out = (self.degree + 1) as f64 / self.control_points_per_metre + extra;
     }
 
     /// Control points of the initial straight plan over `length` metres: p + ⌈length · k⌉
@@ -439,6 +525,69 @@ mod tests {
             d_as_t, t,
             "default may change only jerk, sensor range, relocated points, control-point density"
         );
+    }
+
+    #[test]
+    fn crazyflie_run_lengths_follow_its_sensor_range_and_knot_density() {
+        let cfg = ReplannerConfig::crazyflie();
+        cfg.validate().unwrap();
+        let extra = ReplannerPreset::Crazyflie.run_length_extra();
+        assert!(extra > cfg.forest.radius_range.1);
+        let support = (cfg.degree + 1) as f64 / cfg.control_points_per_metre;
+        assert!((cfg.forest.run_up - (cfg.sensor.range + extra)).abs() < 1e-12);
+        assert!((cfg.forest.run_out - (support + extra)).abs() < 1e-12);
+        // Another range and density move them the same way.
+        let mut other = cfg.clone();
+        other.sensor.range = 3.5;
+        other.control_points_per_metre = 4.0;
+        other.fit_run_lengths();
+        assert!((other.forest.run_up - (3.5 + extra)).abs() < 1e-12);
+        assert!((other.forest.run_out - (7.0 / 4.0 + extra)).abs() < 1e-12);
+        other.validate().unwrap();
+        // The rule reproduces the other presets' lengths.
+        for mut preset in [ReplannerConfig::thesis(), ReplannerConfig::default_preset()] {
+            let written = preset.forest.clone();
+            preset.fit_run_lengths();
+            assert_eq!(preset.forest, written);
+        }
+    }
+
+    #[test]
+    fn crazyflie_limits_lie_inside_the_tracker_default_envelope() {
+        use crate::flatness::GRAVITY;
+        use crate::tracker::{FlightEnvelope, TrackerConfig};
+        let cfg = ReplannerConfig::crazyflie();
+        let tracker = TrackerConfig::default_preset();
+        let kappa = tracker.trajectory.limit_fraction;
+        let envelope =
+            FlightEnvelope::of(&tracker.vehicle).with_tilt_limit(tracker.trajectory.tilt_limit);
+        // Flown at constant altitude, the replanner's horizontal acceleration is at most
+        // min(a_max, g tan tilt_max); the tracker's references stay within κ(c₁' − c₂v²), least
+        // at the top of the speed band.
+        for k in 0..=100 {
+            let v = cfg.v_max * k as f64 / 100.0;
+            assert!(
+                cfg.a_max <= kappa * envelope.max_acceleration(v),
+                "a_max at {v} m/s"
+            );
+            assert!(
+                GRAVITY * cfg.tilt_max_deg.to_radians().tan()
+                    <= kappa * envelope.max_acceleration(v),
+                "tilt at {v} m/s"
+            );
+        }
+        assert!(cfg.v_max < envelope.max_forward_speed());
+        assert!(cfg.tilt_max_deg.to_radians() <= tracker.action_limit);
+        assert!(cfg.v_cruise >= 1.5 && cfg.v_min < cfg.v_cruise && cfg.v_cruise < cfg.v_max);
+        // The tracker's box, the vehicle, the pipes and the sensor of SPEC §11.
+        assert_eq!(cfg.forest.side, tracker.arena[0]);
+        assert_eq!(cfg.forest.side, tracker.arena[1]);
+        assert_eq!(cfg.vehicle_radius, 0.07);
+        assert_eq!(cfg.forest.radius_range, (0.05, 0.10));
+        assert_eq!(cfg.sensor.fov_deg, 20.0);
+        assert_eq!(cfg.decision, DecisionKind::Knot);
+        // Sensing and replanning at the tracker's 100 Hz.
+        assert!((cfg.latency_budget_s - tracker.step_dt()).abs() < 1e-12);
     }
 
     #[test]

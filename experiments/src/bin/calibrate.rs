@@ -10,7 +10,8 @@
 //! `margin` (the margin oracle); RANGES are sensor ranges (m), JERKS jerk limits (m/s³),
 //! RELOCATED relocated control points, DENSITIES control points per metre, BOUND the action
 //! bound (m; not a value a preset may change: it shows what the search space caps). The run-up follows
-//! the range (range + 1 m) and the run-out the density ((p + 1) / k + 1 m), as in the presets.
+//! the range and the run-out the density, as in the presets (`ReplannerConfig::fit_run_lengths`:
+//! range + 1 m and (p + 1) / k + 1 m on `thesis` and `default`, + 0.25 m on `crazyflie`).
 //! `run-out` lengthens the preset's run-out by each of EXTRAS metres; `failures` lists where the
 //! oracle's failing decisions happen.
 
@@ -74,13 +75,6 @@ fn preset(args: &[String]) -> ReplannerConfig {
     name.parse::<ReplannerPreset>()
         .unwrap_or_else(|e| fail(2, &e.to_string()))
         .config()
-}
-
-/// The run-up and run-out a preset derives from its sensor range and control-point density.
-fn with_run_lengths(mut cfg: ReplannerConfig) -> ReplannerConfig {
-    cfg.forest.run_up = cfg.sensor.range + 1.0;
-    cfg.forest.run_out = (cfg.degree + 1) as f64 / cfg.control_points_per_metre + 1.0;
-    cfg
 }
 
 /// One row: the setting, then each agent's success and forest metres per failure.
@@ -155,7 +149,7 @@ fn grid(args: &[String]) {
                     cfg.control_points_per_metre = k;
                     cfg.forest.density = rho;
                     cfg.action_bound = bound;
-                    let cfg = with_run_lengths(cfg);
+                    cfg.fit_run_lengths();
                     let label = format!("{range} m, {j_max}, {m}, {k}");
                     row(&label, &cfg, &agents, flights, seed);
                 }

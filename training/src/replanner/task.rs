@@ -27,7 +27,11 @@ pub struct ReplannerTask;
 
 impl WorldPreset for ReplannerPreset {
     fn all() -> &'static [Self] {
-        &[ReplannerPreset::Default, ReplannerPreset::Thesis]
+        &[
+            ReplannerPreset::Default,
+            ReplannerPreset::Thesis,
+            ReplannerPreset::Crazyflie,
+        ]
     }
 
     fn name(self) -> &'static str {
@@ -148,12 +152,12 @@ impl Task for ReplannerTask {
         let ppo = PpoConfig {
             // Length is the one setting that kept paying on `default`: 102,400 / 307,200 /
             // 1,228,800 steps fly 67.2 / 72.4 / 75.0 % of the crossings (NdArray;
-            // docs/experiments.md); a repair episode costs about 1 ms to draw, so this is
-            // ≈ 40 min on 2 cores. `thesis`, where almost no conflict has a feasible
-            // relocation, keeps 307,200 (≈ 1 min).
+            // docs/experiments.md); on 2 cores this is ≈ 12 min. `thesis`, where almost no
+            // conflict has a feasible relocation, keeps 307,200 (≈ 1 min); `crazyflie` takes
+            // `default`'s length (≈ 7 min).
             total_steps: match preset {
                 ReplannerPreset::Thesis => 307_200,
-                ReplannerPreset::Default => 1_228_800,
+                ReplannerPreset::Default | ReplannerPreset::Crazyflie => 1_228_800,
             },
             num_envs: 32,
             num_steps: 64,

@@ -41,9 +41,21 @@ use tables::{ReplannerRow, TrackerRows};
 pub const README_BEGIN: &str = "<!-- results:begin -->";
 pub const README_END: &str = "<!-- results:end -->";
 
-/// The replanner worlds every report evaluates.
-const PRESETS: [ReplannerPreset; 2] = [ReplannerPreset::Default, ReplannerPreset::Thesis];
-const DENSITIES: [f64; 2] = [0.1, 0.05];
+/// The replanner presets every report evaluates, each at its densities ([`densities`]).
+const PRESETS: [ReplannerPreset; 3] = [
+    ReplannerPreset::Default,
+    ReplannerPreset::Thesis,
+    ReplannerPreset::Crazyflie,
+];
+
+/// The densities a preset is evaluated at: 0.1 and 0.05 in the 20 m forest, the calibrated 1.2
+/// in `crazyflie`'s room.
+fn densities(preset: ReplannerPreset) -> Vec<f64> {
+    match preset {
+        ReplannerPreset::Default | ReplannerPreset::Thesis => vec![0.1, 0.05],
+        ReplannerPreset::Crazyflie => vec![preset.config().forest.density],
+    }
+}
 const SEEDS: [u64; 2] = [1, 2000];
 
 /// Who relocates in a report row.
@@ -313,55 +325,55 @@ fn recorded_tables(dir: &Path) -> Result<Vec<(String, String)>, ResultsError> {
         .collect()
 }
 
-/// Every replanner evaluation: both presets, both densities, both seeds, every relocator.
+/// Every replanner evaluation: every preset at its densities, both seeds, every relocator.
 fn evaluate_replanner(
     episodes: u64,
     json_dir: Option<&Path>,
 ) -> Result<Vec<ReplannerRow>, ResultsError> {
+    let worlds = PRESETS
+        .into_iter()
+        .flat_map(|preset| densities(preset).into_iter().map(move |d| (preset, d)));
     let mut rows = Vec::new();
-    for preset in PRESETS {
-        for density in DENSITIES {
-            let cfg =
-                crate::replanner::world(preset, Some(density)).map_err(ReplannerEvalError::from)?;
-            for seed in SEEDS {
-                let searches = CANDIDATE_ROWS
+    for (preset, density) in worlds {
+        let cfg =
+            crate::replanner::world(preset, Some(density)).map_err(ReplannerEvalError::from)?;
+        for seed in SEEDS {
+            let searches = CANDIDATE_ROWS
+                .iter()
+                .filter(|_| preset == ReplannerPreset::Default)
+                .map(|&(name, k)| (name, Who::Shipped(Some(k))));
+            let learned =
+                std::iter::once(HORIZON_DECISION).filter(|_| preset == ReplannerPreset::Default);
+            let everyone = RELOCATORS
+                .into_iter()
+                .chain(searches)
+                .chain(learned)
+                .chain(std::iter::once(CEILING_DOUBLED));
+            for (relocator, who) in everyone {
+                let relocation = who.relocation(preset)?;
+                let (flights, summary) = fly_forests(&cfg, &relocation, episodes, seed)?;
+                let flown = flights
                     .iter()
-                    .filter(|_| preset == ReplannerPreset::Default)
-                    .map(|&(name, k)| (name, Who::Shipped(Some(k))));
-                let learned = std::iter::once(HORIZON_DECISION)
-                    .filter(|_| preset == ReplannerPreset::Default);
-                let everyone = RELOCATORS
-                    .into_iter()
-                    .chain(searches)
-                    .chain(learned)
-                    .chain(std::iter::once(CEILING_DOUBLED));
-                for (relocator, who) in everyone {
-                    let relocation = who.relocation(preset)?;
-                    let (flights, summary) = fly_forests(&cfg, &relocation, episodes, seed)?;
-                    let flown = flights
-                        .iter()
-                        .map(|f| f.report.outcome == Outcome::Success)
-                        .collect();
-                    if let Some(dir) = json_dir {
-                        let name = who.file_name();
-                        let file =
-                            format!("replanner-{}-{density}-s{seed}-{name}.json", preset.name());
-                        write_json(&dir.join(file), &summary)?;
-                    }
-                    println!(
-                        "  replanner {:<7} ρ {density:<4} seed {seed:<4} {relocator:<14} {:.1} %",
-                        preset.name(),
-                        100.0 * summary.success_rate
-                    );
-                    rows.push(ReplannerRow {
-                        preset: preset.name(),
-                        density,
-                        seed,
-                        relocator,
-                        summary,
-                        flown,
-                    });
+                    .map(|f| f.report.outcome == Outcome::Success)
+                    .collect();
+                if let Some(dir) = json_dir {
+                    let name = who.file_name();
+                    let file = format!("replanner-{}-{density}-s{seed}-{name}.json", preset.name());
+                    write_json(&dir.join(file), &summary)?;
                 }
+                println!(
+                    "  replanner {:<9} ρ {density:<4} seed {seed:<4} {relocator:<14} {:.1} %",
+                    preset.name(),
+                    100.0 * summary.success_rate
+                );
+                rows.push(ReplannerRow {
+                    preset: preset.name(),
+                    density,
+                    seed,
+                    relocator,
+                    summary,
+                    flown,
+                });
             }
         }
     }
@@ -440,7 +452,9 @@ fn results_document(
     let _ = write!(
         doc,
         "## Replanner: the shipped policies and every baseline\n\n\
-         {episodes} forest crossings per cell (docs/replanner.md describes the world); success is \
+         {episodes} forest crossings per cell (docs/replanner.md describes the world: `default` \
+         and `thesis` fly the 20 m forest at ρ = 0.1 and 0.05, `crazyflie` the 4 m room at its \
+         calibrated ρ = {}); success is \
          the share of flights that reach the goal with no collision and no accepted constraint \
          violation. A cell is `cargo run --release --bin eval -- replanner --preset <preset> \
          --density <ρ> --seed <seed> --episodes {episodes}`, with `--policy smooth-heuristic`, \
@@ -448,6 +462,7 @@ fn results_document(
          `--policy` for the shipped policy, which searches {} candidates per replan \
          (docs/replanner.md, \"Policy-guided search\"); `--candidates 1` flies the policy \
          alone.\n\n",
+        ReplannerPreset::Crazyflie.config().forest.density,
         SearchSettings::default().candidates
     );
     for preset in PRESETS {
