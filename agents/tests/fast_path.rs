@@ -106,6 +106,7 @@ fn fast_path_equals_burn_on_the_shipped_policies() {
         pretrained::REPLANNER_THESIS,
         pretrained::REPLANNER_CRAZYFLIE,
         pretrained::TRACKER_DEFAULT,
+        pretrained::TRACKER_STACK,
         pretrained::TRACKER_THESIS,
     ] {
         let checkpoint = shipped.checkpoint().unwrap();

@@ -237,3 +237,44 @@ fn observation_layout_and_bad_input() {
     // The action-rate term: 30° in 10 ms is 3000 °/s, far above 600 °/s.
     assert!(!s.terminated);
 }
+
+/// A source that starts every episode on a line along x and, at 0.5 s, replans to a line 0.3 m
+/// to the side, in a box 5 × 4 m.
+struct Sidestep;
+
+impl knotfly_envs::tracker::ReferenceSource for Sidestep {
+    fn draw(&self, _seed: u64) -> Option<knotfly_envs::tracker::Schedule> {
+        let start = Point::new(1.3, 2.0);
+        Some(knotfly_envs::tracker::Schedule {
+            first: line(start, 2.0),
+            start: RigidBodyState::at_rest(Vector3::new(start.x, start.y, 1.0)),
+            arena: [5.0, 4.0],
+            replans: vec![(0.5, line(start + Point::new(0.0, 0.3), 2.0))],
+        })
+    }
+}
+
+#[test]
+fn a_reference_source_gives_the_start_the_box_and_the_replans() {
+    let mut e = env().with_references(std::sync::Arc::new(Sidestep));
+    let mut obs = [0f32; OBSERVATION_DIM];
+    e.reset(Some(3), &mut obs).unwrap();
+    let y = |e: &TrackerEnv| e.snapshot().unwrap().reference.position.y;
+    assert_eq!(e.snapshot().unwrap().body.position.x, 1.3);
+    // The schedule's box replaces the configuration's 4 × 4 m.
+    assert!(e.in_arena(&Vector3::new(4.5, 2.0, 1.0)));
+    assert!(!e.in_arena(&Vector3::new(5.0, 2.0, 1.0)));
+    for k in 1..=60 {
+        e.step(&[0.0, 0.0], &mut obs).unwrap();
+        // 10 ms steps: from the 50th on, the replanned line is followed, on the same clock.
+        let expected = if k >= 50 { 2.3 } else { 2.0 };
+        assert!((y(&e) - expected).abs() < 1e-12, "step {k}: y {}", y(&e));
+    }
+    assert!((e.snapshot().unwrap().reference.position.x - 1.9).abs() < 1e-9);
+    // The observation is written against the replanned reference: y error −0.3 m (thesis
+    // observation: P_y − y first-order, the vehicle still near y = 2).
+    assert!((obs[1] - 0.3).abs() < 0.01, "P_y − y = {}", obs[1]);
+    // A new episode starts on the schedule's first reference again.
+    e.reset(Some(3), &mut obs).unwrap();
+    assert_eq!(y(&e), 2.0);
+}

@@ -362,13 +362,14 @@ mod tests {
         let mut rng = StdRng::seed_from_u64(11);
         use crate::pretrained::{
             REPLANNER_CRAZYFLIE, REPLANNER_DEFAULT, REPLANNER_THESIS, TRACKER_DEFAULT,
-            TRACKER_THESIS,
+            TRACKER_STACK, TRACKER_THESIS,
         };
         for policy in [
             REPLANNER_DEFAULT,
             REPLANNER_THESIS,
             REPLANNER_CRAZYFLIE,
             TRACKER_DEFAULT,
+            TRACKER_STACK,
             TRACKER_THESIS,
         ] {
             let mut policy = FastPolicy::new(&policy.checkpoint().unwrap());

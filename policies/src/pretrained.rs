@@ -42,6 +42,10 @@ pub const REPLANNER_CRAZYFLIE: Shipped = shipped!("replanner-crazyflie", "replan
 pub const REPLANNER_HORIZON: Shipped = shipped!("replanner-horizon", "replanner");
 /// The tracker for the `default` preset.
 pub const TRACKER_DEFAULT: Shipped = shipped!("tracker-default", "tracker");
+/// The stack tracker: trained on the `default` preset's vehicle following the stack's
+/// crossings as the `crazyflie` replanner plans and replans them (docs/stack.md, "The stack
+/// tracker"); `eval stack` flies it.
+pub const TRACKER_STACK: Shipped = shipped!("tracker-stack", "tracker");
 /// The tracker for the `thesis` preset.
 pub const TRACKER_THESIS: Shipped = shipped!("tracker-thesis", "tracker");
 /// The direct tracker for the `default` preset (docs/tracker.md, "The direct tracker"): the

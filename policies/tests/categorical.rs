@@ -121,6 +121,7 @@ fn format_1_checkpoints_read_and_write_unchanged() {
         pretrained::REPLANNER_THESIS,
         pretrained::REPLANNER_CRAZYFLIE,
         pretrained::TRACKER_DEFAULT,
+        pretrained::TRACKER_STACK,
         pretrained::TRACKER_THESIS,
     ] {
         let path = shipped.dir().join(META_FILE);

@@ -36,6 +36,7 @@ fn default_policies_load() {
         pretrained::REPLANNER_THESIS,
         pretrained::REPLANNER_CRAZYFLIE,
         pretrained::TRACKER_DEFAULT,
+        pretrained::TRACKER_STACK,
         pretrained::TRACKER_THESIS,
     ] {
         assert!(

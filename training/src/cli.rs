@@ -29,6 +29,10 @@ pub enum EvalTool {
     Act(ActArgs),
     /// Re-evaluate the shipped policies and every baseline and write docs/results.md.
     Report(ReportArgs),
+    /// The replanner and the tracker fly the simulated Crazyflie through the `crazyflie` room
+    /// together, collisions judged on the flown path (docs/stack.md).
+    #[command(allow_negative_numbers = true)]
+    Stack(crate::stack::args::StackArgs),
 }
 
 /// `train`'s command line: one subcommand per task of `registry`.
@@ -98,6 +102,9 @@ pub fn eval_matches(registry: &Registry, matches: &ArgMatches) -> Result<(), Com
         EvalTool::Act(args) => crate::act::run(args).map_err(CommandError::bad_input),
         EvalTool::Report(args) => {
             crate::results::run(args, registry).map_err(|e| CommandError::new(e.exit_code(), e))
+        }
+        EvalTool::Stack(args) => {
+            crate::stack::run(args).map_err(|e| CommandError::new(e.exit_code(), e))
         }
     }
 }

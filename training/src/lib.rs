@@ -20,6 +20,7 @@ pub mod replanner;
 pub mod results;
 pub mod run_dir;
 pub mod sanity;
+pub mod stack;
 pub mod task;
 pub mod tracker;
 pub mod train_flow;

@@ -69,6 +69,33 @@ fn negative_counts_name_the_value() {
 }
 
 #[test]
+fn stack_references_on_the_thesis_vehicle_are_refused() {
+    let out = scratch("stack-thesis").join("run");
+    refused(
+        TRAIN,
+        &[
+            "tracker",
+            "--preset",
+            "thesis",
+            "--references",
+            "stack",
+            "--steps",
+            "64",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &[
+            "env.tracker_references",
+            "`stack` flies the `default` preset's vehicle; this run is on `thesis`",
+        ],
+    );
+    assert!(
+        !out.join("checkpoints").exists(),
+        "a refused run writes no checkpoint"
+    );
+}
+
+#[test]
 fn cl_rrt_sample_budgets_outside_their_range_are_refused() {
     for (flag, field) in [
         ("--plan-samples", "samples"),

@@ -23,7 +23,7 @@ use super::planner::{PlanOutcome, PlanSearch, Planner, replan_with};
 use super::replan::{Relocation, ReplanError, ReplanOutcome, replan};
 use super::{ReplannerConfig, Verdict};
 use crate::bspline::{BSpline, Point, SpanCurve, SplineError, SplineEvaluator, Trajectory};
-use crate::forest::{Forest, Obstacle, Sector};
+use crate::forest::{Forest, Obstacle, Sector, SensorView};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -261,25 +261,8 @@ impl Flight {
             } else {
                 self.sense()?;
             }
-            if self.dirty {
-                self.dirty = false;
-                let detected_at = Instant::now();
-                let sensed = self.sensed();
-                let group = conflict_group(
-                    &self.plan,
-                    self.u,
-                    &sensed,
-                    self.cfg.clearance(),
-                    self.cfg.samples_per_span,
-                    CONFLICT_GROUP_RADIUS,
-                )?;
-                if !group.is_empty() {
-                    return Ok(Event::Conflict {
-                        sensed,
-                        group,
-                        detected_at,
-                    });
-                }
+            if let Some(conflict) = self.conflict()? {
+                return Ok(conflict);
             }
             if self.u >= 1.0 {
                 return Ok(Event::Goal);
@@ -288,23 +271,38 @@ impl Flight {
         }
     }
 
+    /// The conflict of the remaining plan (from [`Flight::u`]) with the known obstacles, if the
+    /// obstacles or the plan changed since the last check and there is one.
+    pub fn conflict(&mut self) -> Result<Option<Event>, SplineError> {
+        if !self.dirty {
+            return Ok(None);
+        }
+        self.dirty = false;
+        let detected_at = Instant::now();
+        let sensed = self.sensed();
+        let group = conflict_group(
+            &self.plan,
+            self.u,
+            &sensed,
+            self.cfg.clearance(),
+            self.cfg.samples_per_span,
+            CONFLICT_GROUP_RADIUS,
+        )?;
+        Ok((!group.is_empty()).then_some(Event::Conflict {
+            sensed,
+            group,
+            detected_at,
+        }))
+    }
+
+    /// Senses from the plan's state at [`Flight::u`]; when every unknown obstacle is beyond the
+    /// sensor's reach, skips the ticks in which it stays so.
     fn sense(&mut self) -> Result<(), SplineError> {
         let state = self.sensing_state()?;
         let Some(view) = self.sector.view(state[0], state[1]) else {
             return Ok(());
         };
-        let mut within_reach = false;
-        for (i, o) in self.obstacles.iter().enumerate() {
-            if self.known[i] || !view.in_reach(o) {
-                continue;
-            }
-            within_reach = true;
-            if view.senses(o) {
-                self.known[i] = true;
-                self.dirty = true;
-            }
-        }
-        if !within_reach {
+        if !self.sense_view(&view) {
             // Every unknown obstacle is beyond reach: it stays so while the vehicle flies less
             // than its gap (a tick flies at most the speed bound times δ; 1 % to spare, and one
             // tick less, for rounding).
@@ -323,6 +321,31 @@ impl Flight {
             };
         }
         Ok(())
+    }
+
+    /// Senses from a vehicle at `position` moving with `velocity` (the flown state of a tracked
+    /// vehicle, rather than the plan's): every obstacle in the sensor's sector becomes known.
+    pub fn sense_from(&mut self, position: Point, velocity: Point) {
+        if let Some(view) = self.sector.view(position, velocity) {
+            self.sense_view(&view);
+        }
+    }
+
+    /// Marks the obstacles `view` senses as known; whether any unknown obstacle was within the
+    /// sensor's reach.
+    fn sense_view(&mut self, view: &SensorView) -> bool {
+        let mut within_reach = false;
+        for (i, o) in self.obstacles.iter().enumerate() {
+            if self.known[i] || !view.in_reach(o) {
+                continue;
+            }
+            within_reach = true;
+            if view.senses(o) {
+                self.known[i] = true;
+                self.dirty = true;
+            }
+        }
+        within_reach
     }
 }
 
@@ -349,11 +372,7 @@ pub fn fly(
     forest: &Forest,
     relocator: &mut dyn Relocator,
 ) -> Result<FlightReport, SplineError> {
-    let mut obs = Vec::new();
-    let flight = Flight::new(cfg, forest)?;
-    fly_replanning(cfg, forest, flight, |flight, sensed, detected_at| {
-        replan_recorded(cfg, flight, sensed, detected_at, relocator, &mut obs)
-    })
+    fly_with(cfg, forest, Replanning::Knot(relocator))
 }
 
 /// Flies one forest with a plan-level `planner` ([`super::planner`]), knowing `knowledge` of
@@ -364,14 +383,61 @@ pub fn fly_planner(
     planner: &mut dyn Planner,
     knowledge: Knowledge,
 ) -> Result<FlightReport, SplineError> {
-    let flight = Flight::with_knowledge(cfg, forest, knowledge)?;
-    fly_replanning(cfg, forest, flight, |flight, known, detected_at| {
-        plan_recorded(cfg, flight, known, detected_at, planner)
+    fly_with(cfg, forest, Replanning::Plan(planner, knowledge))
+}
+
+/// What handles a flight's conflicts: a knot decision's relocator ([`replan`]) or a plan-level
+/// planner ([`replan_with`]) with what it knows of the forest.
+pub enum Replanning<'a> {
+    Knot(&'a mut dyn Relocator),
+    Plan(&'a mut dyn Planner, Knowledge),
+}
+
+impl Replanning<'_> {
+    /// What the flight knows of the forest.
+    pub fn knowledge(&self) -> Knowledge {
+        match self {
+            Replanning::Knot(_) => Knowledge::Sensed,
+            Replanning::Plan(_, knowledge) => *knowledge,
+        }
+    }
+
+    /// One replan of `flight`'s plan at its present against the `sensed` obstacles, recorded;
+    /// `obs` is the relocator's observation buffer.
+    pub fn replan(
+        &mut self,
+        cfg: &ReplannerConfig,
+        flight: &Flight,
+        sensed: Vec<Obstacle>,
+        detected_at: Instant,
+        obs: &mut Vec<f32>,
+    ) -> Result<ReplanRecord, SplineError> {
+        match self {
+            Replanning::Knot(relocator) => {
+                replan_recorded(cfg, flight, sensed, detected_at, *relocator, obs)
+            }
+            Replanning::Plan(planner, _) => {
+                plan_recorded(cfg, flight, sensed, detected_at, *planner)
+            }
+        }
+    }
+}
+
+/// Flies one forest with `replanning`, returning the outcome and every replan.
+pub fn fly_with(
+    cfg: &ReplannerConfig,
+    forest: &Forest,
+    mut replanning: Replanning<'_>,
+) -> Result<FlightReport, SplineError> {
+    let mut obs = Vec::new();
+    let flight = Flight::with_knowledge(cfg, forest, replanning.knowledge())?;
+    fly_replanning(cfg, forest, flight, |flight, sensed, detected_at| {
+        replanning.replan(cfg, flight, sensed, detected_at, &mut obs)
     })
 }
 
-/// The closed-loop flight shared by [`fly`] and [`fly_planner`]: `replan` handles each conflict
-/// and returns its record.
+/// The closed-loop flight of [`fly_with`]: `replan` handles each conflict and returns its
+/// record.
 fn fly_replanning(
     cfg: &ReplannerConfig,
     forest: &Forest,

@@ -22,7 +22,10 @@ pub use decision::{
     Decision, DecisionError, Evaluation, MAX_RELOCATED, Sensitivities, VehicleFrame, Verdict,
 };
 pub use env::{EpisodeKind, ReplannerEnv};
-pub use flight::{FailureReason, FlightReport, Knowledge, Outcome, ReplanRecord, fly, fly_planner};
+pub use flight::{
+    FailureReason, FlightReport, Knowledge, Outcome, ReplanRecord, Replanning, fly, fly_planner,
+    fly_with,
+};
 pub use planner::{PlanOutcome, PlanReplan, PlanRequest, PlanSearch, Planner, replan_with};
 pub use presets::{
     ActionOrigin, AgilityWeights, ConfigError, DecisionKind, ReplannerConfig, ReplannerPreset,

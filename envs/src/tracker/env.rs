@@ -29,6 +29,7 @@
 //! Everything is a function of the seed passed to [`Env::reset`].
 
 use std::collections::VecDeque;
+use std::sync::Arc;
 
 use nalgebra::{Vector2, Vector3};
 use rand::rngs::StdRng;
@@ -38,6 +39,7 @@ use rand_distr::StandardNormal;
 use super::dynamics::{RigidBodyState, VehicleParams, rk4_step};
 use super::firmware::{Firmware, Setpoint, TICK_HZ};
 use super::observation::{TrackerSnapshot, write_observation};
+use super::references::{ReferenceSource, Schedule};
 use super::trajectories::{
     FlightEnvelope, TrackerTrajectory, feasible_duration, random_trajectory,
 };
@@ -78,6 +80,10 @@ struct Episode {
     /// The stream of observation noise and the current sample (position, velocity), when the
     /// state is seen through noise.
     noise: Option<(StdRng, [f64; 6])>,
+    /// This episode's box (the configuration's, or its schedule's).
+    arena: [f64; 3],
+    /// Replanned references still to come, in time order ([`super::references`]).
+    pending: VecDeque<(f64, TrackerTrajectory)>,
 }
 
 impl Episode {
@@ -106,6 +112,8 @@ pub struct TrackerEnv {
     envelope: FlightEnvelope,
     rng: StdRng,
     episode: Option<Episode>,
+    /// Where episodes draw their references when not from the random splines.
+    references: Option<Arc<dyn ReferenceSource>>,
 }
 
 impl TrackerEnv {
@@ -118,7 +126,15 @@ impl TrackerEnv {
             cfg,
             rng: StdRng::seed_from_u64(seed),
             episode: None,
+            references: None,
         })
+    }
+
+    /// The environment drawing every episode's references from `source` instead of the random
+    /// splines of [`super::trajectories`] ([`super::references`]).
+    pub fn with_references(mut self, source: Arc<dyn ReferenceSource>) -> Self {
+        self.references = Some(source);
+        self
     }
 
     pub fn config(&self) -> &TrackerConfig {
@@ -171,8 +187,7 @@ impl TrackerEnv {
         observation: &mut [f32],
     ) -> Result<(), EnvError> {
         check_len("observation", self.cfg.observation_dim(), observation.len())?;
-        let dt = self.cfg.step_dt();
-        let last_steps = ((trajectory.duration() / dt - 1e-9).ceil() as u64).max(1);
+        let last_steps = self.steps_for(&trajectory);
         let plant = &self.cfg.plant;
         let firmware = Firmware::new(self.cfg.vehicle.clone(), self.cfg.firmware.clone());
         // The nominal plant draws nothing more from the stream.
@@ -191,11 +206,36 @@ impl TrackerEnv {
             over: false,
             in_flight: std::iter::repeat_n([0.0; 2], plant.latency_steps as usize).collect(),
             noise,
+            arena: self.cfg.arena,
+            pending: VecDeque::new(),
         };
         episode.draw_noise(plant);
         self.episode = Some(episode);
         self.write_observation(observation);
         Ok(())
+    }
+
+    /// Replaces the trajectory the current episode follows (a replanned reference of the same
+    /// clock: the episode's time runs on), keeping the vehicle, the firmware and the action
+    /// history, and writes the observation against the new trajectory. Before a reset it is
+    /// [`EnvError::NotReset`].
+    pub fn replace_trajectory(
+        &mut self,
+        trajectory: TrackerTrajectory,
+        observation: &mut [f32],
+    ) -> Result<(), EnvError> {
+        check_len("observation", self.cfg.observation_dim(), observation.len())?;
+        let steps = self.steps_for(&trajectory);
+        let e = self.episode.as_mut().ok_or(EnvError::NotReset)?;
+        e.last_steps = steps;
+        e.trajectory = trajectory;
+        self.write_observation(observation);
+        Ok(())
+    }
+
+    /// Agent steps that fly `trajectory`: ⌈T / Δt⌉, at least 1.
+    fn steps_for(&self, trajectory: &TrackerTrajectory) -> u64 {
+        ((trajectory.duration() / self.cfg.step_dt() - 1e-9).ceil() as u64).max(1)
     }
 
     fn write_observation(&self, out: &mut [f32]) {
@@ -235,9 +275,36 @@ impl TrackerEnv {
             + reward_term(action_rate_deg_s, t.action_rate_deg_s)
     }
 
-    /// Whether `position` is strictly inside the box 0 < x < 4, 0 < y < 4, 0 < z < 2.
+    /// Whether `position` is strictly inside the box 0 < x < 4, 0 < y < 4, 0 < z < 2 (the
+    /// configuration's; the current episode's when its schedule gave one).
     pub fn in_arena(&self, position: &Vector3<f64>) -> bool {
-        (0..3).all(|i| position[i] > 0.0 && position[i] < self.cfg.arena[i])
+        let arena = self.episode.as_ref().map_or(self.cfg.arena, |e| e.arena);
+        (0..3).all(|i| position[i] > 0.0 && position[i] < arena[i])
+    }
+
+    /// Starts an episode on `schedule` ([`super::references`]).
+    fn reset_on(&mut self, schedule: Schedule, observation: &mut [f32]) -> Result<(), EnvError> {
+        self.reset_with(schedule.first, schedule.start, observation)?;
+        if let Some(e) = self.episode.as_mut() {
+            e.arena = [schedule.arena[0], schedule.arena[1], self.cfg.arena[2]];
+            e.pending = schedule.replans.into();
+        }
+        Ok(())
+    }
+
+    /// Follows the replanned references whose time has come (before the observation of the
+    /// step is written).
+    fn follow_replans(&mut self) {
+        let dt = self.cfg.step_dt();
+        let Some(e) = self.episode.as_mut() else {
+            return;
+        };
+        let now = e.step as f64 * dt;
+        while e.pending.front().is_some_and(|(t, _)| *t <= now + 1e-9) {
+            if let Some((_, trajectory)) = e.pending.pop_front() {
+                e.trajectory = trajectory;
+            }
+        }
     }
 }
 
@@ -262,6 +329,13 @@ impl Env for TrackerEnv {
         check_len("observation", self.cfg.observation_dim(), observation.len())?;
         if let Some(seed) = seed {
             self.rng = StdRng::seed_from_u64(seed);
+        }
+        if let Some(source) = self.references.clone() {
+            for _ in 0..16 {
+                if let Some(schedule) = source.draw(self.rng.random()) {
+                    return self.reset_on(schedule, observation);
+                }
+            }
         }
         // A validated configuration always yields a valid spline; should a draw fail anyway,
         // redraw a few times and then fly the diagonal of the area rather than panic.
@@ -344,6 +418,7 @@ impl Env for TrackerEnv {
             e.over = terminated || truncated;
             e.draw_noise(&self.cfg.plant);
         }
+        self.follow_replans();
         self.write_observation(observation);
         Ok(Step {
             reward,

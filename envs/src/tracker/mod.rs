@@ -11,6 +11,7 @@ pub mod firmware;
 pub mod mismatch;
 pub mod observation;
 pub mod presets;
+pub mod references;
 pub mod trajectories;
 
 pub use dynamics::{RigidBodyState, VehicleParams};
@@ -22,6 +23,7 @@ pub use observation::{
     write_observation,
 };
 pub use presets::{DEFAULT_MARGIN, DEFAULT_WALL_CLEARANCE, TrackerPreset, UnknownTrackerPreset};
+pub use references::{ReferenceSource, Schedule};
 pub use trajectories::{FlightEnvelope, Reference, TrackerTrajectory, TrajectoryConfig};
 
 use serde::{Deserialize, Serialize};

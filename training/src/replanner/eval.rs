@@ -5,7 +5,7 @@
 
 use knotfly_envs::bspline::SplineError;
 use knotfly_envs::forest::Forest;
-use knotfly_envs::replanner::{FlightReport, Knowledge, ReplannerConfig, fly, fly_planner};
+use knotfly_envs::replanner::{FlightReport, Knowledge, ReplannerConfig, Replanning, fly_with};
 use knotfly_envs::seeding::derive;
 use knotfly_policies::replanner::{Ceiling, ClRrt, Horizon, HorizonPolicy, PolicySearch};
 use knotfly_policies::{Heuristic, Oracle, OracleConfig, OracleObjective, SmoothHeuristic};
@@ -85,40 +85,9 @@ pub fn evaluate_replanner(
         .into_par_iter()
         .map(|episode| {
             let forest = episode_forest(cfg, seed, episode);
-            let oracle = |objective| {
-                Oracle::new(OracleConfig {
-                    seed: derive(seed ^ 0x5EED, episode),
-                    objective,
-                    ..OracleConfig::default()
-                })
-            };
-            let report = match agent {
-                ReplannerAgent::Heuristic => fly(cfg, &forest, &mut Heuristic),
-                ReplannerAgent::SmoothHeuristic => fly(cfg, &forest, &mut SmoothHeuristic),
-                ReplannerAgent::Trained(search) => {
-                    let mut search = search.clone();
-                    search.reseed(derive(seed ^ 0xCA4D_1DA7, episode));
-                    fly(cfg, &forest, &mut search)
-                }
-                ReplannerAgent::Oracle => fly(cfg, &forest, &mut oracle(OracleObjective::Reward)),
-                ReplannerAgent::MarginOracle => {
-                    fly(cfg, &forest, &mut oracle(OracleObjective::Margin))
-                }
-                ReplannerAgent::Learned(planner) => {
-                    fly_planner(cfg, &forest, &mut planner.clone(), Knowledge::Sensed)
-                }
-                ReplannerAgent::Horizon(mut horizon) => {
-                    fly_planner(cfg, &forest, &mut horizon, Knowledge::Sensed)
-                }
-                ReplannerAgent::Ceiling(mut ceiling) => {
-                    fly_planner(cfg, &forest, &mut ceiling, Knowledge::WholeForest)
-                }
-                ReplannerAgent::ClRrt(planner) => {
-                    let mut planner = planner.clone();
-                    planner.reseed(cl_rrt_seed(seed, episode));
-                    fly_planner(cfg, &forest, &mut planner, Knowledge::Sensed)
-                }
-            }?;
+            let report = with_replanning(agent, seed, episode, |replanning| {
+                fly_with(cfg, &forest, replanning)
+            })?;
             Ok(EvaluatedFlight {
                 episode,
                 forest,
@@ -126,4 +95,47 @@ pub fn evaluate_replanner(
             })
         })
         .collect()
+}
+
+/// Calls `fly` with `agent`'s replanning for flight `episode` of run `seed`: a fresh baseline,
+/// or a copy of a trained policy or planner, with its random numbers seeded from (run seed,
+/// episode), so that every flight of an evaluation replans the same whoever flies it.
+pub fn with_replanning<T>(
+    agent: ReplannerAgent<'_>,
+    seed: u64,
+    episode: u64,
+    fly: impl FnOnce(Replanning<'_>) -> T,
+) -> T {
+    let oracle = |objective| {
+        Oracle::new(OracleConfig {
+            seed: derive(seed ^ 0x5EED, episode),
+            objective,
+            ..OracleConfig::default()
+        })
+    };
+    match agent {
+        ReplannerAgent::Heuristic => fly(Replanning::Knot(&mut Heuristic)),
+        ReplannerAgent::SmoothHeuristic => fly(Replanning::Knot(&mut SmoothHeuristic)),
+        ReplannerAgent::Trained(search) => {
+            let mut search = search.clone();
+            search.reseed(derive(seed ^ 0xCA4D_1DA7, episode));
+            fly(Replanning::Knot(&mut search))
+        }
+        ReplannerAgent::Oracle => fly(Replanning::Knot(&mut oracle(OracleObjective::Reward))),
+        ReplannerAgent::MarginOracle => fly(Replanning::Knot(&mut oracle(OracleObjective::Margin))),
+        ReplannerAgent::Learned(planner) => {
+            fly(Replanning::Plan(&mut planner.clone(), Knowledge::Sensed))
+        }
+        ReplannerAgent::Horizon(mut horizon) => {
+            fly(Replanning::Plan(&mut horizon, Knowledge::Sensed))
+        }
+        ReplannerAgent::Ceiling(mut ceiling) => {
+            fly(Replanning::Plan(&mut ceiling, Knowledge::WholeForest))
+        }
+        ReplannerAgent::ClRrt(planner) => {
+            let mut planner = planner.clone();
+            planner.reseed(cl_rrt_seed(seed, episode));
+            fly(Replanning::Plan(&mut planner, Knowledge::Sensed))
+        }
+    }
 }

@@ -125,6 +125,33 @@ impl Relocation {
         Self::trained(FastPolicy::new(&shipped.checkpoint()?), settings, &name)
     }
 
+    /// Who flies `cfg`'s forests for this relocation, and the name summaries give it; a trained
+    /// policy whose dimensions do not fit `cfg` is refused.
+    pub fn agent(
+        &self,
+        cfg: &ReplannerConfig,
+    ) -> Result<(ReplannerAgent<'_>, String), ReplannerEvalError> {
+        Ok(match self {
+            Relocation::Baseline(baseline) => (baseline.agent(), baseline.name().to_string()),
+            Relocation::Plans(agent) => (*agent, agent.name().to_string()),
+            Relocation::Learned(planner, name) => (ReplannerAgent::Learned(planner), name.clone()),
+            Relocation::ClRrt(planner) => (ReplannerAgent::ClRrt(planner), "cl-rrt".to_string()),
+            Relocation::Trained(search, name) => {
+                let policy = search.policy();
+                let episodes = if policy.meta().repair {
+                    EpisodeKind::Repair
+                } else {
+                    EpisodeKind::OneDecision
+                };
+                check_dims(
+                    policy.meta(),
+                    &ReplannerEnv::with_episodes(cfg.clone(), episodes, 0),
+                )?;
+                (ReplannerAgent::Trained(search), name.clone())
+            }
+        })
+    }
+
     /// The shipped horizon-decision policy of `preset` (policies/pretrained/).
     pub fn shipped_horizon(preset: ReplannerPreset) -> Result<Self, ReplannerEvalError> {
         let shipped = pretrained::replanner_horizon(preset)
@@ -155,25 +182,7 @@ pub fn fly_forests(
     episodes: u64,
     seed: u64,
 ) -> Result<(Vec<EvaluatedFlight>, ReplannerSummary), ReplannerEvalError> {
-    let (agent, name) = match relocation {
-        Relocation::Baseline(baseline) => (baseline.agent(), baseline.name().to_string()),
-        Relocation::Plans(agent) => (*agent, agent.name().to_string()),
-        Relocation::Learned(planner, name) => (ReplannerAgent::Learned(planner), name.clone()),
-        Relocation::ClRrt(planner) => (ReplannerAgent::ClRrt(planner), "cl-rrt".to_string()),
-        Relocation::Trained(search, name) => {
-            let policy = search.policy();
-            let episodes = if policy.meta().repair {
-                EpisodeKind::Repair
-            } else {
-                EpisodeKind::OneDecision
-            };
-            check_dims(
-                policy.meta(),
-                &ReplannerEnv::with_episodes(cfg.clone(), episodes, 0),
-            )?;
-            (ReplannerAgent::Trained(search), name.clone())
-        }
-    };
+    let (agent, name) = relocation.agent(cfg)?;
     let flights = evaluate_replanner(cfg, agent, episodes, seed)?;
     let mut summary = ReplannerSummary::new(cfg, &name, seed, &flights);
     if let Relocation::Trained(search, _) = relocation {

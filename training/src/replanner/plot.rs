@@ -15,7 +15,17 @@ pub fn plot_flight(
     flight: &EvaluatedFlight,
     path: &Path,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    plot_flights(cfg, flight, "flown", None, &[], path)
+    plot_flights(cfg, flight, "flown", None, &[], None, path)
+}
+
+/// Where and why a flight stopped, when the caller judges it (the stack judges the flown path,
+/// not the plan): drawn in place of the plan's own outcome.
+#[derive(Debug, Clone)]
+pub struct Stop {
+    /// Forest frame, metres.
+    pub at: (f64, f64),
+    /// "success", or the failure reason.
+    pub outcome: String,
 }
 
 /// Polylines drawn over a flight's picture (a planner's tree, a trajectory it found), under one
@@ -29,23 +39,35 @@ pub struct Overlay {
 }
 
 /// Draws `flight` to `path` (SVG), its flown plan labelled `label`, beside it the flown plan of
-/// `other` (a label and another flight of the same forest), where it stopped marked, and the
-/// `overlays` under the flown plan.
+/// `other` (a label and another flight of the same forest), where it stopped marked (at `stop`
+/// when the caller judges it), and the `overlays` under the flown plan.
 pub fn plot_flights(
     cfg: &ReplannerConfig,
     flight: &EvaluatedFlight,
     label: &str,
     other: Option<(&str, &FlightReport)>,
     overlays: &[Overlay],
+    stop: Option<Stop>,
     path: &Path,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let forest = &flight.forest;
     let side = forest.side;
     let root = SVGBackend::new(path, (840, 840)).into_drawing_area();
     root.fill(&WHITE)?;
-    let outcome = match flight.report.outcome {
-        Outcome::Success => "success".to_string(),
-        Outcome::Failure(r) => format!("failure: {}", r.name()),
+    let stop = stop.or_else(|| match flight.report.outcome {
+        Outcome::Success => None,
+        Outcome::Failure(reason) => {
+            let p = flight.report.flown.spline.point(flight.report.u_end).ok()?;
+            Some(Stop {
+                at: (p.x, p.y),
+                outcome: reason.name().to_string(),
+            })
+        }
+    });
+    let outcome = match &stop {
+        None => "success".to_string(),
+        Some(s) if s.outcome == "success" => "success".to_string(),
+        Some(s) => format!("failure: {}", s.outcome),
     };
     // A square view holding the square, the start and the goal.
     let xs = [0.0, side, forest.start.x, forest.goal.x];
@@ -210,14 +232,11 @@ pub fn plot_flights(
         .draw_series(knots.iter().map(|&p| Circle::new(p, 4, GREEN.filled())))?
         .label("inserted knots")
         .legend(|(x, y)| Circle::new((x + 8, y), 4, GREEN.filled()));
-    if let Outcome::Failure(reason) = flight.report.outcome
-        && let Ok(p) = flight.report.flown.spline.point(flight.report.u_end)
-    {
-        let at = (p.x, p.y);
+    if let Some(Stop { at, outcome }) = stop.filter(|s| s.outcome != "success") {
         chart.draw_series([
             Cross::new(at, 9, RED.stroke_width(3)).into_dyn(),
             Text::new(
-                format!("stopped: {}", reason.name()),
+                format!("stopped: {outcome}"),
                 at,
                 ("sans-serif", 16).into_font().color(&RED),
             )

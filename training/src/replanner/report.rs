@@ -3,7 +3,7 @@
 
 use super::eval::EvaluatedFlight;
 use knotfly_envs::bspline::Trajectory;
-use knotfly_envs::replanner::{FailureReason, Outcome, ReplannerConfig};
+use knotfly_envs::replanner::{FailureReason, Outcome, ReplanRecord, ReplannerConfig};
 use serde::Serialize;
 use serde_json::{Value, json};
 use std::fmt::Write as _;
@@ -27,7 +27,7 @@ pub struct Latency {
 
 impl Latency {
     /// "p50 / p99 / max µs".
-    fn microseconds(&self) -> String {
+    pub fn microseconds(&self) -> String {
         format!("{:.1} / {:.1} / {:.1} µs", self.p50, self.p99, self.max)
     }
 
@@ -293,6 +293,19 @@ pub fn percentile(sorted: &[f64], q: f64) -> f64 {
 
 /// The trace lines (`--trace`, docs/cli.md "Traces"): one JSON object per replan.
 pub fn trace_lines(cfg: &ReplannerConfig, flights: &[EvaluatedFlight]) -> Vec<String> {
+    replan_lines(
+        cfg,
+        flights
+            .iter()
+            .map(|f| (f.episode, f.report.replans.as_slice())),
+    )
+}
+
+/// The trace lines of each episode's replans.
+pub fn replan_lines<'a>(
+    cfg: &ReplannerConfig,
+    flights: impl IntoIterator<Item = (u64, &'a [ReplanRecord])>,
+) -> Vec<String> {
     let limits = cfg.limits();
     let limits = json!({
         "v_min": limits.v_min,
@@ -304,14 +317,14 @@ pub fn trace_lines(cfg: &ReplannerConfig, flights: &[EvaluatedFlight]) -> Vec<St
         "latency_budget_s": limits.latency_budget_s,
     });
     let mut lines = Vec::new();
-    for f in flights {
-        for r in &f.report.replans {
+    for (episode, replans) in flights {
+        for r in replans {
             let (knots_after, points_after) = match &r.after {
                 Some(t) => (json!(t.spline.knots()), points_json(t)),
                 None => (Value::Null, Value::Null),
             };
             let line = json!({
-                "episode": f.episode,
+                "episode": episode,
                 "degree": r.before.spline.degree(),
                 "duration_s": r.before.duration(),
                 "knots_before": r.before.spline.knots(),

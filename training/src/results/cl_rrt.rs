@@ -129,7 +129,7 @@ fn picture(image: &Path) -> Result<u64, Box<dyn std::error::Error>> {
         forest,
         report,
     };
-    plot_flights(&cfg, &flight, "flown plan", None, &overlays, image)?;
+    plot_flights(&cfg, &flight, "flown plan", None, &overlays, None, image)?;
     Ok(episode)
 }
 

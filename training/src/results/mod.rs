@@ -15,6 +15,7 @@ mod planners;
 mod provenance;
 mod rerun;
 mod shared;
+mod stack;
 pub mod tables;
 
 pub use provenance::{Provenance, civil_date};
@@ -256,14 +257,25 @@ pub fn run(args: ReportArgs, registry: &Registry) -> Result<(), ResultsError> {
     }
     let replanner = evaluate_replanner(episodes, args.json_dir.as_deref())?;
     let tracker = evaluate_tracker(episodes, args.json_dir.as_deref())?;
+    let images = out.parent().unwrap_or(Path::new("")).join("img");
+    std::fs::create_dir_all(&images).map_err(|source| OutputError::Write {
+        path: images.display().to_string(),
+        source,
+    })?;
+    let stack = stack::section(
+        episodes,
+        &images.join("stack-flight.svg"),
+        "img/stack-flight.svg",
+    )?;
 
-    let document = results_document(&provenance, episodes, &replanner, &tracker, &recorded);
-    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).map_err(|source| OutputError::Write {
-            path: parent.display().to_string(),
-            source,
-        })?;
-    }
+    let document = results_document(
+        &provenance,
+        episodes,
+        &replanner,
+        &tracker,
+        &stack,
+        &recorded,
+    );
     write_file(&out, &document)?;
     println!("eval report: wrote {}", out.display());
     if let (Some(path), Some(text)) = (&readme, &readme_text) {
@@ -434,6 +446,7 @@ fn results_document(
     episodes: u64,
     replanner: &[ReplannerRow],
     tracker: &[TrackerRows],
+    stack: &str,
     recorded: &[(String, String)],
 ) -> String {
     let mut doc = String::new();
@@ -568,6 +581,7 @@ fn results_document(
             tables::tracker_table(rows)
         );
     }
+    doc.push_str(stack);
     let _ = writeln!(
         doc,
         "## Recorded tables\n\n\

@@ -70,6 +70,7 @@ pub fn record(provenance: &Provenance, recorded: &Path, episodes: u64) -> Result
                 "horizon",
                 Some(("margin oracle", &margin.report)),
                 &[],
+                None,
                 &image,
             )
             .map_err(|e| error(format!("{}: {e}", image.display())))?;

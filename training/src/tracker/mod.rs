@@ -14,8 +14,8 @@ pub mod report;
 mod task;
 
 pub use task::{
-    THESIS_TERMINATION_REWARD, TRACKER_CRASH_COST, TrackerEnvOptions, TrackerTask,
-    tracker_residual_base, tracker_score,
+    THESIS_TERMINATION_REWARD, TRACKER_CRASH_COST, TrackerEnvOptions, TrackerReferences,
+    TrackerTask, crash_ranked_score, tracker_residual_base, tracker_score,
 };
 
 use crate::output::{plot_error, write_file};
@@ -76,7 +76,13 @@ pub fn choose_preset(
 /// The shipped tracker policy of `preset` (policies/pretrained/tracker-<preset>) and the name
 /// tables give it.
 pub fn shipped_policy(preset: TrackerPreset) -> Result<(FastPolicy, String), TrackerEvalError> {
-    let shipped = knotfly_policies::pretrained::tracker(preset);
+    serve_shipped(knotfly_policies::pretrained::tracker(preset))
+}
+
+/// The compiled-in tracker `shipped`, named `ppo (<its name>)`.
+pub fn serve_shipped(
+    shipped: knotfly_policies::pretrained::Shipped,
+) -> Result<(FastPolicy, String), TrackerEvalError> {
     let checkpoint = shipped
         .checkpoint()
         .map_err(|e| TrackerEvalError::Checkpoint(e.to_string()))?;

@@ -8,6 +8,8 @@ use super::args::TrackerArgs;
 use super::eval::evaluate_tracker;
 use super::report::TrackerSummary;
 use crate::config::{EvaluationConfig, TrainConfig, TrainConfigError};
+use crate::stack::evaluate_stack;
+use crate::stack::references::{StackReferences, stack_tracker_score};
 use crate::task::{BoxError, CommandError, RunOf, Task, WorldPreset};
 use crate::trainer::{Callbacks, TrainError, TrainSummary, TrainTask, train_task};
 use knotfly_agents::{PpoConfig, PpoError};
@@ -19,6 +21,7 @@ use knotfly_policies::{
     Checkpoint, ControllerError, FastPolicy, PolicyRole, ResidualBase, TrackerController,
 };
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// The tracker: command roll and pitch to a Crazyflie following a random trajectory (thesis
 /// ch. 4).
@@ -55,6 +58,22 @@ pub struct TrackerEnvOptions {
     /// The baseline a residual policy corrects, one of [`RESIDUAL_BASES`]
     /// ([`tracker_residual_base`] says which `train tracker` uses).
     pub tracker_residual_base: String,
+    /// What the episodes follow: `random`, the preset's random splines (the default), or
+    /// `stack`, the stack's crossings as the shipped `crazyflie` replanner plans and replans
+    /// them (`default` preset only; docs/stack.md, "The stack tracker"). The held-out
+    /// evaluation then flies the stack ([`crate::stack::references::stack_tracker_score`]).
+    pub tracker_references: TrackerReferences,
+}
+
+/// Where `train tracker`'s episodes draw their references ([`TrackerEnvOptions`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrackerReferences {
+    /// The preset's random splines (thesis §4.3).
+    #[default]
+    Random,
+    /// The stack's crossings and their replans.
+    Stack,
 }
 
 impl Default for TrackerEnvOptions {
@@ -63,6 +82,7 @@ impl Default for TrackerEnvOptions {
             tracker_termination_reward: THESIS_TERMINATION_REWARD,
             tracker_residual_bound: 0.0,
             tracker_residual_base: knotfly_policies::checkpoint::ATTITUDE_LQR_BASE.into(),
+            tracker_references: TrackerReferences::Random,
         }
     }
 }
@@ -105,10 +125,19 @@ pub fn tracker_residual_base(preset: TrackerPreset) -> &'static str {
     }
 }
 
+/// `train tracker`'s own flags.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TrackerFlags {
+    /// What the episodes follow: `random` (the preset's random splines) or `stack` (the stack's
+    /// crossings and their replans; `default` preset only); sets `[env] tracker_references`.
+    #[arg(long, value_enum)]
+    pub references: Option<TrackerReferences>,
+}
+
 impl Task for TrackerTask {
     type Preset = TrackerPreset;
     type Env = TrackerEnvOptions;
-    type TrainFlags = crate::task::NoFlags;
+    type TrainFlags = TrackerFlags;
     type EvalArgs = TrackerArgs;
 
     fn name(&self) -> &'static str {
@@ -161,6 +190,12 @@ impl Task for TrackerTask {
         }
     }
 
+    fn apply_flags(&self, flags: &TrackerFlags, config: &mut TrainConfig<TrackerEnvOptions>) {
+        if let Some(references) = flags.references {
+            config.env.tracker_references = references;
+        }
+    }
+
     /// A tracker checkpoint that names no preset was trained before there were presets: on
     /// `thesis`.
     fn checkpoint_preset(&self, meta: &CheckpointMeta) -> Option<TrackerPreset> {
@@ -174,7 +209,19 @@ impl Task for TrackerTask {
     }
 
     fn check(&self, run: &RunOf<Self>) -> Result<(), BoxError> {
-        Ok(run.config.env.validate()?)
+        run.config.env.validate()?;
+        if run.config.env.tracker_references == TrackerReferences::Stack
+            && run.preset != TrackerPreset::Default
+        {
+            return Err(Box::new(TrainConfigError::new(
+                "env.tracker_references",
+                format!(
+                    "`stack` flies the `default` preset's vehicle; this run is on `{}`",
+                    run.preset.name()
+                ),
+            )));
+        }
+        Ok(())
     }
 
     fn train(
@@ -184,7 +231,10 @@ impl Task for TrackerTask {
     ) -> Result<TrainSummary, TrainError> {
         let env = &run.config.env;
         let world = run.preset.config();
-        let direct = TrackerTraining::new(world, env.tracker_termination_reward);
+        let mut direct = TrackerTraining::new(world, env.tracker_termination_reward);
+        if env.tracker_references == TrackerReferences::Stack {
+            direct.stack = Some(Arc::new(stack_references().map_err(TrainError::Task)?));
+        }
         // A resumed run keeps the base its checkpoint was trained on, whatever the config says.
         let residual = match &run.resume {
             Some(dir) => Checkpoint::load(dir).map_err(PpoError::from)?.meta.residual,
@@ -218,6 +268,18 @@ struct TrackerTraining {
     world: TrackerConfig,
     /// The world trained in: the preset's with the configured termination reward.
     training_world: TrackerConfig,
+    /// With `[env] tracker_references = "stack"`: the stack's crossings, trained on and
+    /// evaluated by flying the stack.
+    stack: Option<Arc<StackReferences>>,
+}
+
+/// The stack's crossings planned by the shipped `crazyflie` replanner, held to
+/// [`crate::stack::REFERENCE_ERROR_BUDGET_M`]: crossings as `eval stack` flies them.
+fn stack_references() -> Result<StackReferences, BoxError> {
+    Ok(StackReferences {
+        world: crate::stack::world(None, crate::stack::REFERENCE_ERROR_BUDGET_M)?,
+        relocation: crate::stack::relocation(None, None)?,
+    })
 }
 
 impl TrackerTraining {
@@ -232,6 +294,7 @@ impl TrackerTraining {
         Self {
             world,
             training_world,
+            stack: None,
         }
     }
 }
@@ -248,7 +311,12 @@ impl TrainTask for TrackerTraining {
     }
 
     fn make_env(&self) -> Result<TrackerEnv, TrainError> {
-        TrackerEnv::new(self.training_world.clone(), 0).map_err(|e| TrainError::Task(e.into()))
+        let env = TrackerEnv::new(self.training_world.clone(), 0)
+            .map_err(|e| TrainError::Task(e.into()))?;
+        Ok(match &self.stack {
+            Some(references) => env.with_references(references.clone()),
+            None => env,
+        })
     }
 
     fn score(&self, checkpoint: &Checkpoint, episodes: u64, seed: u64) -> Result<f64, TrainError> {
@@ -258,6 +326,18 @@ impl TrainTask for TrackerTraining {
         let make = || -> Result<Box<dyn TrackerController>, ControllerError> {
             Ok(Box::new(tracker.clone()))
         };
+        if let Some(stack) = &self.stack {
+            let planning = stack.world.planning();
+            let evaluation = |e: &dyn std::fmt::Display| TrainError::Evaluation(e.to_string());
+            let (agent, _) = stack
+                .relocation
+                .agent(&planning)
+                .map_err(|e| evaluation(&e))?;
+            let make: crate::tracker::eval::Factory<'_> = Box::new(make);
+            let flights = evaluate_stack(&stack.world, agent, &make, episodes, seed)
+                .map_err(|e| evaluation(&e))?;
+            return Ok(stack_tracker_score(&flights));
+        }
         let results = evaluate_tracker(world, make, episodes, seed, None)
             .map_err(|e| TrainError::Evaluation(e.to_string()))?;
         let summary = TrackerSummary::new("ppo", world.preset, seed, &results);
@@ -316,13 +396,21 @@ pub const TRACKER_CRASH_COST: f64 = 1000.0;
 /// early (and flies few, poorly tracked steps) could score as well as one that flies every
 /// trajectory to its end.
 pub fn tracker_score(summary: &TrackerSummary) -> f64 {
-    let rms_cm = (summary.rms.x_cm + summary.rms.y_cm) / 2.0;
+    crash_ranked_score(
+        summary.terminated,
+        (summary.rms.x_cm + summary.rms.y_cm) / 2.0,
+    )
+}
+
+/// −([`TRACKER_CRASH_COST`] × `crashes` + `rms_cm` capped below the crash cost; a non-finite RMS
+/// is the cap): [`tracker_score`] of any count of crashes and RMS.
+pub fn crash_ranked_score(crashes: u64, rms_cm: f64) -> f64 {
     let rms_cm = if rms_cm.is_finite() {
         rms_cm.min(TRACKER_CRASH_COST - 1.0)
     } else {
         TRACKER_CRASH_COST - 1.0
     };
-    -(TRACKER_CRASH_COST * summary.terminated as f64 + rms_cm)
+    -(TRACKER_CRASH_COST * crashes as f64 + rms_cm)
 }
 
 #[cfg(test)]
