@@ -2,12 +2,15 @@
 //! trajectories closely, the tuned ones beat the thesis's Bryson's-rule ones, and they plug in
 //! behind the `TrackerController` interface.
 
+use knotfly_envs::bspline::{BSpline, Point, Trajectory};
 use knotfly_envs::env::Env;
 use knotfly_envs::seeding::derive;
-use knotfly_envs::tracker::{OBSERVATION_DIM, TrackerConfig, TrackerEnv};
+use knotfly_envs::tracker::{
+    OBSERVATION_DIM, RigidBodyState, TrackerConfig, TrackerEnv, TrackerPreset, TrackerTrajectory,
+};
 use knotfly_policies::tracker::{
-    AttitudeLqr, AttitudeLqrConfig, ControllerInput, FlatnessConfig, FlatnessController, Mpc,
-    MpcConfig, TrackerController,
+    AttitudeLqr, AttitudeLqrConfig, Cascade, CascadeConfig, ControllerError, ControllerInput,
+    FlatnessConfig, FlatnessController, Mpc, MpcConfig, TrackerController,
 };
 
 /// (RMS position error in m, terminated) of one episode.
@@ -216,5 +219,91 @@ fn mpc_is_the_attitude_lqr_where_the_bound_never_binds() {
         let (m, _) = fly(&cfg, &mut mpc, seed);
         let (l, _) = fly(&cfg, &mut lqr, seed);
         assert!((m - l).abs() < 0.05 * l, "episode {episode}: {m} vs {l} m");
+    }
+}
+
+/// Flies `points` (a degree-5 spline over `duration` s at 1 m) with `c` on `default`'s world,
+/// starting on the reference at its velocity; the largest horizontal position error, m, and
+/// the largest command, rad.
+fn fly_spline(c: &mut dyn TrackerController, points: Vec<Point>, duration: f64) -> (f64, f64) {
+    let cfg = TrackerPreset::Default.config();
+    let spline = BSpline::clamped_uniform(5, points).unwrap();
+    let reference = TrackerTrajectory {
+        path: Trajectory::new(spline, duration).unwrap(),
+        altitude: 1.0,
+    };
+    let start = reference.reference(0.0).unwrap();
+    let mut body = RigidBodyState::at_rest(start.position);
+    body.body_velocity = start.velocity;
+    let mut env = TrackerEnv::new(cfg.clone(), 0).unwrap();
+    let mut obs = vec![0f32; cfg.observation_dim()];
+    env.reset_with(reference.clone(), body, &mut obs).unwrap();
+    c.reset();
+    let (mut error, mut command) = (0.0f64, 0.0f64);
+    loop {
+        let state = env.snapshot().unwrap();
+        let e = state.errors();
+        error = error.max(e[0].hypot(e[1]));
+        let [roll, pitch] = c
+            .command(&ControllerInput {
+                observation: &obs,
+                state: &state,
+                trajectory: &reference,
+            })
+            .unwrap();
+        command = command.max(roll.abs()).max(pitch.abs());
+        let step = env.step(&[roll as f32, pitch as f32], &mut obs).unwrap();
+        assert!(!step.terminated, "{} left the box", c.name());
+        if step.truncated {
+            return (error, command);
+        }
+    }
+}
+
+#[test]
+fn the_cascades_hover_in_place_without_a_reference_change() {
+    let cfg = TrackerPreset::Default.config();
+    for mut c in [Cascade::pv(&cfg).unwrap(), Cascade::pva(&cfg).unwrap()] {
+        let (error, command) = fly_spline(&mut c, vec![Point::new(1.5, 1.5); 6], 3.0);
+        assert!(error < 1e-6, "{}: drifted {error} m", c.name());
+        assert!(command < 1e-6, "{}: commanded {command} rad", c.name());
+    }
+}
+
+#[test]
+fn the_cascades_follow_a_straight_line_at_constant_speed() {
+    let cfg = TrackerPreset::Default.config();
+    let line = BSpline::straight_line(5, 8, Point::new(0.5, 0.5), Point::new(3.0, 2.5)).unwrap();
+    for mut c in [Cascade::pv(&cfg).unwrap(), Cascade::pva(&cfg).unwrap()] {
+        // 3.2 m in 2.5 s: 1.28 m/s, the stack's speeds.
+        let (error, _) = fly_spline(&mut c, line.control_points().to_vec(), 2.5);
+        assert!(error < 0.01, "{}: {error} m off the line", c.name());
+    }
+}
+
+#[test]
+fn bad_cascade_gains_are_typed_errors() {
+    let cfg = TrackerPreset::Default.config();
+    for (field, gains) in [
+        (
+            "velocity_p",
+            CascadeConfig {
+                velocity_p: -1.0,
+                ..CascadeConfig::pv_tuned()
+            },
+        ),
+        (
+            "velocity_d",
+            CascadeConfig {
+                velocity_d: f64::NAN,
+                ..CascadeConfig::pva_tuned()
+            },
+        ),
+    ] {
+        let error = Cascade::new("bad", gains, &cfg).unwrap_err();
+        assert!(
+            matches!(error, ControllerError::Config { field: f, .. } if f == field),
+            "{error}"
+        );
     }
 }

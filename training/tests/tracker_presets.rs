@@ -74,7 +74,15 @@ fn plain_eval_flies_each_presets_shipped_tracker() {
         let policy = format!("ppo ({shipped})");
         assert_eq!(
             names,
-            ["lqr", "lqi", "lqr-attitude", "mpc", policy.as_str()]
+            [
+                "lqr",
+                "lqi",
+                "lqr-attitude",
+                "mpc",
+                "cascade-pv",
+                "cascade-pva",
+                policy.as_str()
+            ]
         );
         assert!(rows.iter().all(|r| r["preset"] == preset), "{preset}");
     }

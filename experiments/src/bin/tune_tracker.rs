@@ -6,17 +6,18 @@
 //! Objective (lexicographic): fewest terminated episodes, then the smallest RMS position error
 //! √(x² + y²) in cm.
 //!
-//!     cargo run --release -p knotfly-experiments --bin tune_tracker -- [episodes] [seed] [attitude|thesis]
+//!     cargo run --release -p knotfly-experiments --bin tune_tracker -- [episodes] [seed] [attitude|thesis|cascade]
 //!
 //! (defaults 100 trajectories, tuning seed 1000; `attitude` runs only the attitude-model LQR's
-//! stage; `thesis` searches the weights of the thesis's LQR and LQI as it built them — no lead, no
+//! stage; `cascade` tunes the cascaded position and velocity loops on the `default` preset;
+//! `thesis` searches the weights of the thesis's LQR and LQI as it built them — no lead, no
 //! drag feed-forward — for `FlatnessConfig::lqr_thesis` / `lqi_thesis`, recorded on validation
 //! seed 1 000 003).
 
-use knotfly_envs::tracker::TrackerConfig;
+use knotfly_envs::tracker::{TrackerConfig, TrackerPreset};
 use knotfly_policies::tracker::{
-    AttitudeLqr, AttitudeLqrConfig, ControllerError, FlatnessConfig, FlatnessController,
-    TrackerController,
+    AttitudeLqr, AttitudeLqrConfig, Cascade, CascadeConfig, ControllerError, FlatnessConfig,
+    FlatnessController, TrackerController,
 };
 use knotfly_training::tracker::eval::evaluate_tracker;
 use knotfly_training::tracker::report::TrackerSummary;
@@ -72,6 +73,11 @@ fn main() {
     if args.get(3).map(String::as_str) == Some("attitude") {
         println!("tuning the attitude-model LQR on {episodes} trajectories, seed {seed}");
         tune_attitude(&cfg, episodes, seed);
+        return;
+    }
+    if args.get(3).map(String::as_str) == Some("cascade") {
+        println!("tuning the cascaded loops on {episodes} `default` trajectories, seed {seed}");
+        tune_cascade(episodes, seed);
         return;
     }
     if args.get(3).map(String::as_str) == Some("thesis") {
@@ -292,4 +298,77 @@ fn tune_thesis(cfg: &TrackerConfig, episodes: u64, seed: u64) {
         "LQI-thesis best: p {p:.4} v {v:.4} i {:.4}: {ls:?}",
         i.unwrap_or(0.0)
     );
+}
+
+/// The cascaded loops ([`CascadeConfig`]) on the `default` preset, with and without the
+/// acceleration feed-forward, each tuned alone: a grid on k_p, k_vp, k_vi and k_vd, then a
+/// pattern search ×/÷ (1 + h) on every non-zero gain, h halving from 0.5 to 0.0625.
+fn tune_cascade(episodes: u64, seed: u64) {
+    let cfg = TrackerPreset::Default.config();
+    let better = |a: (u64, f64), b: (u64, f64)| a.0 < b.0 || (a.0 == b.0 && a.1 < b.1);
+    for feedforward in [false, true] {
+        let name = if feedforward {
+            "cascade-pva"
+        } else {
+            "cascade-pv"
+        };
+        let gains = |g: [f64; 4]| CascadeConfig {
+            position_gain: g[0],
+            velocity_p: g[1],
+            velocity_i: g[2],
+            velocity_d: g[3],
+            integral_limit: 2.0,
+            acceleration_feedforward: feedforward,
+        };
+        let score = |g: [f64; 4]| {
+            score_with(&cfg, episodes, seed, || {
+                Cascade::new(name, gains(g), &cfg)
+                    .map(|c| Box::new(c) as Box<dyn TrackerController>)
+            })
+        };
+        let mut best = ((u64::MAX, f64::INFINITY), [0.0; 4]);
+        for kp in [0.5, 1.0, 2.0, 4.0, 8.0] {
+            for kvp in [1.0, 2.0, 4.0, 8.0, 16.0] {
+                for kvi in [0.0, 1.0, 4.0] {
+                    for kvd in [0.0, 0.05, 0.2] {
+                        let g = [kp, kvp, kvi, kvd];
+                        let s = score(g);
+                        if better(s, best.0) {
+                            best = (s, g);
+                            println!(
+                                "{name} grid {g:?}: terminated {} position {:.2} cm",
+                                s.0, s.1
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        let (mut s, mut g) = best;
+        let mut h = 0.5;
+        while h > 0.06 {
+            let mut moved = false;
+            for axis in 0..4 {
+                for factor in [1.0 + h, 1.0 / (1.0 + h)] {
+                    if g[axis] == 0.0 {
+                        continue;
+                    }
+                    let mut c = g;
+                    c[axis] *= factor;
+                    let cs = score(c);
+                    if better(cs, s) {
+                        (s, g, moved) = (cs, c, true);
+                        println!(
+                            "  refine {c:?}: terminated {} position {:.2} cm",
+                            cs.0, cs.1
+                        );
+                    }
+                }
+            }
+            if !moved {
+                h /= 2.0;
+            }
+        }
+        println!("{name} best: k_p, k_vp, k_vi, k_vd = {g:?}: {s:?}");
+    }
 }

@@ -1,16 +1,19 @@
 //! What flies the tracker (docs/tracker.md): the [`TrackerController`] interface that every roll/pitch
-//! commander implements — the classical LQR and LQI of [`lqr`], the LQR on the attitude-loop
+//! commander implements — the classical LQR and LQI of [`lqr`], the thesis's cascaded
+//! position and velocity loops of [`cascade`], the LQR on the attitude-loop
 //! model of [`attitude_lqr`] and the constrained MPC on that model of [`mpc`] (both beyond the
 //! thesis), a trained PPO checkpoint on the
 //! fast path ([`TrainedTracker`]: a direct policy, or a residual one that corrects the LQR,
 //! [`residual`]) — and [`Tracker`], the embedding API a flight stack calls at 100 Hz.
 
 pub mod attitude_lqr;
+pub mod cascade;
 pub mod lqr;
 pub mod mpc;
 pub mod residual;
 
 pub use attitude_lqr::{AttitudeLqr, AttitudeLqrConfig};
+pub use cascade::{Cascade, CascadeConfig};
 pub use lqr::{FlatnessConfig, FlatnessController, design_gain, inverse_map};
 pub use mpc::{Mpc, MpcConfig};
 pub use residual::{ResidualTrackerEnv, TrainedTracker};

@@ -160,7 +160,7 @@ const CANDIDATE_ROWS: [(&str, usize); 6] = [
 ];
 
 /// The tracker controllers every report evaluates on both presets, in table order.
-const TRACKER_BASELINES: [TrackerControllerKind; 8] = [
+const TRACKER_BASELINES: [TrackerControllerKind; 10] = [
     TrackerControllerKind::LqrThesis,
     TrackerControllerKind::LqiThesis,
     TrackerControllerKind::LqrBryson,
@@ -169,6 +169,8 @@ const TRACKER_BASELINES: [TrackerControllerKind; 8] = [
     TrackerControllerKind::Lqi,
     TrackerControllerKind::LqrAttitude,
     TrackerControllerKind::Mpc,
+    TrackerControllerKind::CascadePv,
+    TrackerControllerKind::CascadePva,
 ];
 
 /// The tracker presets, each flown by its shipped policy beside the classical controllers.
@@ -565,7 +567,7 @@ fn results_document(
         "## Tracker: the shipped policy and the classical controllers\n\n\
          Thesis Table 4.3's RMS errors on {episodes} random feasible trajectories per table, on \
          both presets (docs/tracker.md, \"Presets\"). A table's controllers: `cargo run \
-         --release --bin eval -- tracker --preset <preset> --controller lqr-thesis,lqi-thesis,lqr-bryson,lqi-bryson,lqr,lqi,lqr-attitude,mpc \
+         --release --bin eval -- tracker --preset <preset> --controller lqr-thesis,lqi-thesis,lqr-bryson,lqi-bryson,lqr,lqi,lqr-attitude,mpc,cascade-pv,cascade-pva \
          --episodes {episodes} --seed <seed>`; the preset's shipped policy (`ppo (tracker-<preset>)`): \
          `cargo run --release --bin eval -- tracker --preset <preset> --episodes {episodes} \
          --seed <seed>`. The whole-future floor of each preset is in the recorded table \

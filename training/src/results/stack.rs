@@ -11,10 +11,12 @@ use crate::stack::{DEFAULT_ERROR_BUDGET_M, StackEvalError, controller, fly_and_s
 use std::fmt::Write as _;
 use std::path::Path;
 
-const CONTROLLERS: [StackController; 4] = [
+const CONTROLLERS: [StackController; 6] = [
     StackController::Ppo,
     StackController::Direct,
     StackController::Mpc,
+    StackController::CascadePva,
+    StackController::CascadePv,
     StackController::LqrAttitude,
 ];
 const SEEDS: [u64; 2] = [1, 2000];

@@ -420,22 +420,31 @@ fn tracker_headline(out: &mut String, seed_rows: &TrackerRows, episodes: u64) {
     };
     let _ = write!(
         out,
-        "\nTracker, `{preset}` preset, {episodes} random trajectories, seed {seed}. Command: `cargo run --release --bin eval -- tracker --preset {preset} --episodes {episodes} --seed {seed}` (the shipped policy beside `lqr`, `lqi`, `lqr-attitude`, `mpc`{direct}).\n\n",
+        "\nTracker, `{preset}` preset, {episodes} random trajectories, seed {seed}. Command: `cargo run --release --bin eval -- tracker --preset {preset} --episodes {episodes} --seed {seed}` (the shipped policy beside `lqr`, `lqi`, `lqr-attitude`, `mpc`, the thesis's cascaded loops `cascade-pv` and `cascade-pva`{direct}).\n\n",
     );
-    let mut rows: Vec<Vec<String>> = ["ppo", "direct", "mpc", "lqr-attitude", "lqr", "lqi"]
-        .iter()
-        .filter_map(|name| {
-            let s = seed_rows.summaries.iter().find(|s| {
-                s.controller == *name || (*name == "ppo" && s.controller.starts_with("ppo"))
-            })?;
-            Some(vec![
-                format!("`{}`", s.controller),
-                format!("{:.2} / {:.2}", s.rms.x_cm, s.rms.y_cm),
-                format!("{:.3} / {:.3}", s.rms.vx_mps, s.rms.vy_mps),
-                s.terminated.to_string(),
-            ])
-        })
-        .collect();
+    let mut rows: Vec<Vec<String>> = [
+        "ppo",
+        "direct",
+        "mpc",
+        "cascade-pva",
+        "cascade-pv",
+        "lqr-attitude",
+        "lqr",
+        "lqi",
+    ]
+    .iter()
+    .filter_map(|name| {
+        let s = seed_rows.summaries.iter().find(|s| {
+            s.controller == *name || (*name == "ppo" && s.controller.starts_with("ppo"))
+        })?;
+        Some(vec![
+            format!("`{}`", s.controller),
+            format!("{:.2} / {:.2}", s.rms.x_cm, s.rms.y_cm),
+            format!("{:.3} / {:.3}", s.rms.vx_mps, s.rms.vy_mps),
+            s.terminated.to_string(),
+        ])
+    })
+    .collect();
     if preset == "thesis" {
         rows.push(THESIS_TRACKER.iter().map(|c| c.to_string()).collect());
     }

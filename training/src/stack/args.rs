@@ -17,6 +17,10 @@ pub enum StackController {
     LqrAttitude,
     /// The shipped direct tracker (no MPC in flight).
     Direct,
+    /// The thesis's cascaded "pos+vel" loops (ArduPilot's position and velocity controller).
+    CascadePv,
+    /// The same with the reference acceleration as feed-forward ("pos+vel+acc").
+    CascadePva,
 }
 
 impl StackController {
@@ -26,6 +30,8 @@ impl StackController {
             StackController::Mpc => "mpc",
             StackController::LqrAttitude => "lqr-attitude",
             StackController::Direct => "direct",
+            StackController::CascadePv => "cascade-pv",
+            StackController::CascadePva => "cascade-pva",
         }
     }
 }

@@ -126,6 +126,8 @@ pub fn controller<'a>(
         StackController::Mpc => &[TrackerControllerKind::Mpc],
         StackController::LqrAttitude => &[TrackerControllerKind::LqrAttitude],
         StackController::Direct => &[TrackerControllerKind::Direct],
+        StackController::CascadePv => &[TrackerControllerKind::CascadePv],
+        StackController::CascadePva => &[TrackerControllerKind::CascadePva],
     };
     let mut built = controllers(cfg, kinds, policy)?;
     Ok(built.remove(0))

@@ -12,8 +12,8 @@ use knotfly_envs::tracker::{TrackerConfig, TrackerConfigError, TrackerEnv, Track
 use knotfly_policies::FastPolicy;
 use knotfly_policies::checkpoint::{ATTITUDE_LQR_BASE, MPC_BASE};
 use knotfly_policies::tracker::{
-    AttitudeLqr, ControllerError, ControllerInput, FlatnessConfig, FlatnessController, Mpc,
-    TrackerController, TrainedTracker,
+    AttitudeLqr, Cascade, ControllerError, ControllerInput, FlatnessConfig, FlatnessController,
+    Mpc, TrackerController, TrainedTracker,
 };
 use rayon::prelude::*;
 use serde::Serialize;
@@ -39,6 +39,11 @@ pub enum TrackerControllerKind {
     LqiThesis,
     /// The box-constrained MPC on the attitude-loop model, horizon 0.3 s (beyond the thesis).
     Mpc,
+    /// The thesis's cascaded "pos+vel" controller (§3.7, ArduPilot's position and velocity
+    /// loops), tuned on `default` references.
+    CascadePv,
+    /// The same with the reference acceleration as feed-forward ("pos+vel+acc"), tuned alike.
+    CascadePva,
     /// The shipped direct tracker (policies/pretrained/tracker-direct, `default` only): the
     /// network alone, no MPC in flight.
     Direct,
@@ -55,6 +60,8 @@ impl TrackerControllerKind {
             Self::LqrThesis => "lqr-thesis",
             Self::LqiThesis => "lqi-thesis",
             Self::Mpc => MPC_BASE,
+            Self::CascadePv => "cascade-pv",
+            Self::CascadePva => "cascade-pva",
             Self::Direct => "direct",
         }
     }
@@ -70,6 +77,8 @@ impl TrackerControllerKind {
             Self::LqiThesis => FlatnessConfig::lqi_thesis(),
             Self::LqrAttitude => return Ok(Box::new(AttitudeLqr::tuned(cfg)?)),
             Self::Mpc => return Ok(Box::new(Mpc::tuned(cfg)?)),
+            Self::CascadePv => return Ok(Box::new(Cascade::pv(cfg)?)),
+            Self::CascadePva => return Ok(Box::new(Cascade::pva(cfg)?)),
             Self::Direct => return Ok(Box::new(direct_tracker(cfg)?)),
         };
         Ok(Box::new(FlatnessController::new(

@@ -27,11 +27,13 @@ use knotfly_policies::tracker::{TrackerController, TrainedTracker};
 use report::{TrackerSummary, table};
 
 /// The controllers `eval tracker` compares when none is named.
-pub const DEFAULT_CONTROLLERS: [TrackerControllerKind; 4] = [
+pub const DEFAULT_CONTROLLERS: [TrackerControllerKind; 6] = [
     TrackerControllerKind::Lqr,
     TrackerControllerKind::Lqi,
     TrackerControllerKind::LqrAttitude,
     TrackerControllerKind::Mpc,
+    TrackerControllerKind::CascadePv,
+    TrackerControllerKind::CascadePva,
 ];
 
 /// The preset's tracker world with the trajectory limit fraction and the command bound given
