@@ -16,10 +16,18 @@
 //!   direct tracker (`tracker-direct`, the network alone on its last three observations) and of
 //!   the constrained MPC alone on each preset (`mpc-default`, `mpc-thesis`).
 //!
+//! * `autopilot/*`: one [`Autopilot::step`] of the shipped stack (`crazyflie` replanner,
+//!   `tracker-stack`, the default error budget) on the first conflicts of `crazyflie` flights:
+//!   `step/no-replan` when nothing new is sensed, beside `parts/command`, the same command of
+//!   the stack tracker alone; `step/replan` when the conflicting obstacles arrive, beside
+//!   `parts/replan+command`, the same replan and command called directly. The differences are
+//!   what the autopilot adds.
+//!
 //! Before criterion runs, the per-call replan latency distribution (p50, p99, max over every
 //! scenario, repeated) is printed, since criterion reports means and medians of batches.
 
 use criterion::{Criterion, criterion_group};
+use knotfly_envs::bspline::Point;
 use knotfly_envs::bspline::Trajectory;
 use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::conflict::conflict_group;
@@ -27,14 +35,14 @@ use knotfly_envs::replanner::flight::{CONFLICT_GROUP_RADIUS, Event, Flight};
 use knotfly_envs::replanner::{
     Decision, Relocator, ReplanOutcome, ReplannerConfig, ReplannerPreset, observation,
 };
-use knotfly_envs::tracker::{TrackerEnv, TrackerPreset};
+use knotfly_envs::tracker::{RigidBodyState, TrackerEnv, TrackerPreset, TrackerTrajectory};
 use knotfly_envs::{Env, seeding::derive};
 use knotfly_policies::tracker::Mpc;
-use knotfly_policies::{FastPolicy, Replanner, SearchSettings, Tracker, pretrained};
+use knotfly_policies::{Autopilot, FastPolicy, Replanner, SearchSettings, Tracker, pretrained};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use std::hint::black_box;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// A replan's inputs: the plan, the time and what the sensor has seen.
 struct Scenario {
@@ -279,7 +287,79 @@ fn tracker(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, inference, replan, tracker);
+/// `eval stack`'s default error budget, metres (docs/stack.md).
+const STACK_ERROR_BUDGET_M: f64 = 0.0205;
+
+/// The vehicle exactly on `plan` at normalised time `u`: (time, state, the plan as reference).
+fn on_plan(plan: &Trajectory, u: f64) -> Option<(f64, RigidBodyState, TrackerTrajectory)> {
+    let reference = TrackerTrajectory::shifted(plan, Point::zeros(), 1.0).ok()?;
+    let time = u * plan.duration();
+    let r = reference.reference(time).ok()?;
+    let mut body = RigidBodyState::at_rest(r.position);
+    body.body_velocity = r.velocity;
+    Some((time, body, reference))
+}
+
+fn autopilot(c: &mut Criterion) {
+    let (Ok(mut autopilot), Ok(mut tracker)) = (
+        Autopilot::shipped(STACK_ERROR_BUDGET_M),
+        Tracker::stack_policy(),
+    ) else {
+        return;
+    };
+    let Ok(mut replanner) = Replanner::default_policy_for(ReplannerPreset::Crazyflie)
+        .and_then(|r| r.with_error_budget(STACK_ERROR_BUDGET_M))
+    else {
+        return;
+    };
+    let scenarios: Vec<_> = scenarios(replanner.config(), 100)
+        .into_iter()
+        .filter_map(|s| on_plan(&s.plan, s.u0).map(|at| (s, at)))
+        .collect();
+    let Some((first, (time, body, reference))) = scenarios.first() else {
+        return;
+    };
+    if autopilot.begin(first.plan.clone(), Point::zeros()).is_err() {
+        return;
+    }
+    // The first step checks the (empty) known set; later ones have nothing new to check.
+    let _ = autopilot.step(*time, body, &[]);
+    c.bench_function("autopilot/step/no-replan", |b| {
+        b.iter(|| autopilot.step(*time, black_box(body), &[]))
+    });
+    c.bench_function("autopilot/parts/command", |b| {
+        b.iter(|| tracker.command(black_box(body), reference, *time))
+    });
+    c.bench_function("autopilot/step/replan", |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for (s, (time, body, _)) in scenarios.iter().cycle().take(iters as usize) {
+                let _ = autopilot.begin(s.plan.clone(), Point::zeros());
+                autopilot.reseed(1);
+                let started = Instant::now();
+                let _ = black_box(autopilot.step(*time, body, &s.sensed));
+                total += started.elapsed();
+            }
+            total
+        })
+    });
+    c.bench_function("autopilot/parts/replan+command", |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for (s, (time, body, reference)) in scenarios.iter().cycle().take(iters as usize) {
+                tracker.reset();
+                replanner.reseed(1);
+                let started = Instant::now();
+                let _ = black_box(replanner.replan(&s.plan, s.u0, &s.sensed));
+                let _ = black_box(tracker.command(body, reference, *time));
+                total += started.elapsed();
+            }
+            total
+        })
+    });
+}
+
+criterion_group!(benches, inference, replan, tracker, autopilot);
 
 /// `KNOTFLY_REPLAN_ROUNDS=N cargo bench --bench serving` replans every scenario N times and
 /// exits: a fixed amount of work, for `perf stat` (cycles and instructions are steadier than

@@ -20,6 +20,7 @@
 //!   [`tracker::TrackerController`], with their own Riccati solver ([`riccati`]: ZOH
 //!   discretisation, DARE and CARE by structure-preserving doubling).
 
+pub mod autopilot;
 pub mod checkpoint;
 pub mod checksum;
 pub mod fast_mlp;
@@ -30,6 +31,7 @@ pub mod replanner;
 pub mod riccati;
 pub mod tracker;
 
+pub use autopilot::{Autopilot, AutopilotError, AutopilotStep, PlanStatus};
 pub use checkpoint::{Checkpoint, CheckpointError, CheckpointMeta, PolicyRole, ResidualBase};
 pub use network::{ActionDistribution, NetworkConfig};
 pub use normalization::RunningMeanStd;

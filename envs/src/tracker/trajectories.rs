@@ -151,6 +151,18 @@ pub struct TrackerTrajectory {
 }
 
 impl TrackerTrajectory {
+    /// `plan` moved by `offset` (its control points shifted, its knots and duration kept) at
+    /// `altitude`: a plan of one frame as the reference of a vehicle flying in another.
+    pub fn shifted(plan: &Trajectory, offset: Point, altitude: f64) -> Result<Self, SplineError> {
+        let s = &plan.spline;
+        let points = s.control_points().iter().map(|p| p + offset).collect();
+        let spline = BSpline::new(s.degree(), s.knots().to_vec(), points)?;
+        Ok(Self {
+            path: Trajectory::new(spline, plan.duration())?,
+            altitude,
+        })
+    }
+
     /// Duration T, s.
     pub fn duration(&self) -> f64 {
         self.path.duration()

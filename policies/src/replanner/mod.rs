@@ -216,6 +216,22 @@ impl Replanner {
         self.with_search(settings.with_candidates(k))
     }
 
+    /// The same relocator with its replans held `budget_m` metres farther from every obstacle
+    /// than the preset's d_safe (the tracking error budget of docs/stack.md). A negative or
+    /// non-finite budget is a typed error.
+    pub fn with_error_budget(mut self, budget_m: f64) -> Result<Self, ReplannerError> {
+        if !(budget_m.is_finite() && budget_m >= 0.0) {
+            return Err(ReplannerError::Config(ConfigError {
+                field: "error_budget",
+                value: budget_m,
+                requirement: "must be finite and at least 0".into(),
+            }));
+        }
+        self.config.safety_margin += budget_m;
+        self.config.validate()?;
+        Ok(self)
+    }
+
     /// A policy's search settings (`None` for a baseline).
     pub fn search(&self) -> Option<&SearchSettings> {
         match &self.relocator {

@@ -228,6 +228,13 @@ impl Tracker {
         Self::from_policy(FastPolicy::new(&shipped.checkpoint()?), &shipped.dir())
     }
 
+    /// The shipped stack tracker (`policies/pretrained/tracker-stack`): a residual on the MPC
+    /// of the `default` preset, trained on the stack's crossings (docs/stack.md).
+    pub fn stack_policy() -> Result<Self, TrackerError> {
+        let shipped = pretrained::TRACKER_STACK;
+        Self::from_policy(FastPolicy::new(&shipped.checkpoint()?), &shipped.dir())
+    }
+
     /// The shipped direct tracker of the `default` preset (`policies/pretrained/tracker-direct`):
     /// the network alone, with no MPC in flight (docs/tracker.md, "The direct tracker").
     pub fn direct_policy() -> Result<Self, TrackerError> {

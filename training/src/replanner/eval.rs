@@ -69,6 +69,11 @@ pub fn episode_forest(cfg: &ReplannerConfig, seed: u64, episode: u64) -> Forest 
     cfg.sample_forest(&mut rng)
 }
 
+/// The seed of a trained policy's candidate samples in flight `episode` of run `seed`.
+pub fn search_seed(seed: u64, episode: u64) -> u64 {
+    derive(seed ^ 0xCA4D_1DA7, episode)
+}
+
 /// The seed of CL-RRT*'s samples in flight `episode` of run `seed`.
 pub fn cl_rrt_seed(seed: u64, episode: u64) -> u64 {
     derive(seed ^ 0xC1_22F5, episode)
@@ -118,7 +123,7 @@ pub fn with_replanning<T>(
         ReplannerAgent::SmoothHeuristic => fly(Replanning::Knot(&mut SmoothHeuristic)),
         ReplannerAgent::Trained(search) => {
             let mut search = search.clone();
-            search.reseed(derive(seed ^ 0xCA4D_1DA7, episode));
+            search.reseed(search_seed(seed, episode));
             fly(Replanning::Knot(&mut search))
         }
         ReplannerAgent::Oracle => fly(Replanning::Knot(&mut oracle(OracleObjective::Reward))),

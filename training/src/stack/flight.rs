@@ -20,7 +20,7 @@
 //! shifted by [`Arena::shift`]; the tracker's `default` observation has no absolute x, y, so
 //! the shift changes nothing the controller sees.
 
-use knotfly_envs::bspline::{BSpline, Point, SplineError, Trajectory};
+use knotfly_envs::bspline::{Point, SplineError, Trajectory};
 use knotfly_envs::env::{Env, EnvError};
 use knotfly_envs::forest::Forest;
 use knotfly_envs::replanner::flight::{Event, Flight};
@@ -120,13 +120,7 @@ impl Arena {
         plan: &Trajectory,
         altitude: f64,
     ) -> Result<TrackerTrajectory, SplineError> {
-        let s = &plan.spline;
-        let points = s.control_points().iter().map(|p| p + self.shift).collect();
-        let spline = BSpline::new(s.degree(), s.knots().to_vec(), points)?;
-        Ok(TrackerTrajectory {
-            path: Trajectory::new(spline, plan.duration())?,
-            altitude,
-        })
+        TrackerTrajectory::shifted(plan, self.shift, altitude)
     }
 }
 
