@@ -123,6 +123,17 @@ impl Autopilot {
         Self::new(replanner, Tracker::stack_policy()?, error_budget_m)
     }
 
+    /// The trained replanner in checkpoint directory `replanner_dir` and the trained tracker in
+    /// `tracker_dir`; a checkpoint of the wrong task, room or vehicle is a typed error naming it.
+    pub fn load(
+        replanner_dir: &std::path::Path,
+        tracker_dir: &std::path::Path,
+        error_budget_m: f64,
+    ) -> Result<Self, AutopilotError> {
+        let replanner = Replanner::load(replanner_dir)?;
+        Self::new(replanner, Tracker::load(tracker_dir)?, error_budget_m)
+    }
+
     /// Restarts the replanner's candidate streams from `seed` (for instance at each flight).
     pub fn reseed(&mut self, seed: u64) {
         self.replanner.reseed(seed);

@@ -165,4 +165,25 @@ fn impossible_states_and_mismatched_policies_are_typed_errors() {
     ));
     let error = Autopilot::new(crazyflie(), tracker(), -0.01).unwrap_err();
     assert!(error.to_string().contains("error_budget"), "{error}");
+    // The same from checkpoint directories: a tracker given as the replanner names its file.
+    let pretrained = |name: &str| {
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join(format!("../policies/pretrained/{name}"))
+    };
+    let (stack, room) = (
+        pretrained("tracker-stack"),
+        pretrained("replanner-crazyflie"),
+    );
+    let error = Autopilot::load(&stack, &stack, 0.0).unwrap_err();
+    assert!(matches!(error, AutopilotError::Replanner(_)), "{error}");
+    assert!(error.to_string().contains("policy.json"), "{error}");
+    assert!(matches!(
+        Autopilot::load(&pretrained("replanner-default"), &stack, 0.0),
+        Err(AutopilotError::ReplannerPreset(ReplannerPreset::Default))
+    ));
+    assert!(matches!(
+        Autopilot::load(&room, &pretrained("tracker-thesis"), 0.0),
+        Err(AutopilotError::TrackerPreset(_))
+    ));
+    assert!(Autopilot::load(&room, &stack, DEFAULT_ERROR_BUDGET_M).is_ok());
 }
