@@ -254,6 +254,22 @@ pub trait Env: Send {
     fn step(&mut self, action: &[f32], observation: &mut [f32]) -> Result<Step, EnvError>;
 }
 
+/// A boxed environment is one, so that one vector env can hold any task chosen at run time
+/// (the Python package's).
+impl<E: Env + ?Sized> Env for Box<E> {
+    fn spec(&self) -> EnvSpec {
+        (**self).spec()
+    }
+
+    fn reset(&mut self, seed: Option<u64>, observation: &mut [f32]) -> Result<(), EnvError> {
+        (**self).reset(seed, observation)
+    }
+
+    fn step(&mut self, action: &[f32], observation: &mut [f32]) -> Result<Step, EnvError> {
+        (**self).step(action, observation)
+    }
+}
+
 /// Checks a buffer's length.
 pub fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), EnvError> {
     if expected == got {

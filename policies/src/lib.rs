@@ -29,6 +29,7 @@ pub mod normalization;
 pub mod pretrained;
 pub mod replanner;
 pub mod riccati;
+pub mod task_envs;
 pub mod tracker;
 
 pub use autopilot::{Autopilot, AutopilotError, AutopilotStep, PlanStatus};

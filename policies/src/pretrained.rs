@@ -52,6 +52,18 @@ pub const TRACKER_THESIS: Shipped = shipped!("tracker-thesis", "tracker");
 /// network alone on its last three observations, no MPC in flight.
 pub const TRACKER_DIRECT: Shipped = shipped!("tracker-direct", "tracker");
 
+/// Every shipped policy.
+pub const ALL: [Shipped; 8] = [
+    REPLANNER_DEFAULT,
+    REPLANNER_THESIS,
+    REPLANNER_CRAZYFLIE,
+    REPLANNER_HORIZON,
+    TRACKER_DEFAULT,
+    TRACKER_STACK,
+    TRACKER_THESIS,
+    TRACKER_DIRECT,
+];
+
 /// The shipped replanner for a preset.
 pub fn replanner(preset: ReplannerPreset) -> Shipped {
     match preset {
