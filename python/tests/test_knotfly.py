@@ -61,9 +61,9 @@ def test_a_seed_gives_the_episode_rust_steps(episode):
         assert (terminated, truncated) == (step["terminated"], step["truncated"])
 
 
-@pytest.mark.parametrize("policy", REFERENCE["policies"], ids=lambda p: p["name"])
+@pytest.mark.parametrize("policy", REFERENCE["policies"], ids=lambda p: p["path"])
 def test_policy_act_is_eval_act(policy):
-    served = knotfly.Policy.load(ROOT / "policies" / "pretrained" / policy["name"], task=policy["task"])
+    served = knotfly.Policy.load(ROOT / policy["path"], task=policy["task"])
     assert served.task == policy["task"]
     action = served.act(policy["observation"])
     np.testing.assert_allclose(action, policy["action"], rtol=0, atol=1e-6)

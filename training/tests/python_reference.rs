@@ -1,6 +1,6 @@
 //! The reference the Python package's tests compare against (python/tests/fixtures/
 //! reference.json): one seeded episode of each task's training environment, as Rust steps it,
-//! and `eval act`'s action for every shipped policy. This test rebuilds the reference and
+//! and `eval act`'s action for every shipped policy and two fresh checkpoints. This test rebuilds the reference and
 //! checks it against the committed file; `KNOTFLY_WRITE_PYTHON_REFERENCE=1` rewrites the file.
 
 use knotfly_envs::env::{ActionSpace, Env};
@@ -55,13 +55,12 @@ fn episode(task: &str, preset: Option<&str>, mut env: impl Env) -> Value {
     json!({"task": task, "preset": preset, "seed": SEED, "reset": first, "steps": steps})
 }
 
-/// `eval act`'s action for `observation` with the shipped policy `name`.
-fn eval_act(name: &str, observation: &[f32]) -> Vec<f32> {
-    let dir = root().join("policies/pretrained").join(name);
+/// `eval act`'s action for `observation` with the checkpoint in `dir`.
+fn eval_act(dir: &std::path::Path, observation: &[f32]) -> Vec<f32> {
     let obs: Vec<String> = observation.iter().map(|x| x.to_string()).collect();
     let out = Command::new(EVAL)
         .args(["act", "--checkpoint"])
-        .arg(&dir)
+        .arg(dir)
         .arg("--obs")
         .arg(obs.join(","))
         .output()
@@ -90,19 +89,27 @@ fn reference() -> Value {
         episode("pendulum", None, env("pendulum", None)),
         episode("cartpole", None, env("cartpole", None)),
     ];
-    let policies: Vec<Value> = knotfly_policies::pretrained::ALL
+    // Every shipped policy, and two fresh checkpoints of `train` (`train pendulum|cartpole
+    // --steps 8192 --seed 1`, checkpoints/last) kept beside the reference.
+    let shipped = knotfly_policies::pretrained::ALL
         .iter()
-        .map(|shipped| {
-            let checkpoint = shipped.checkpoint().unwrap();
+        .map(|s| (format!("policies/pretrained/{}", s.name), s.task));
+    let fresh = ["pendulum", "cartpole"]
+        .into_iter()
+        .map(|task| (format!("python/tests/fixtures/checkpoints/{task}"), task));
+    let policies: Vec<Value> = shipped
+        .chain(fresh)
+        .map(|(dir, task)| {
+            let checkpoint = knotfly_policies::Checkpoint::load(&root().join(&dir)).unwrap();
             let dim = checkpoint.meta.env.observation_dim;
             let observation: Vec<f32> = (0..dim)
                 .map(|i| ((i as f32 * 0.731).sin() * 0.8).clamp(-1.0, 1.0))
                 .collect();
             json!({
-                "name": shipped.name,
-                "task": shipped.task,
+                "path": dir,
+                "task": task,
                 "observation": observation,
-                "action": eval_act(shipped.name, &observation),
+                "action": eval_act(&root().join(&dir), &observation),
             })
         })
         .collect();
