@@ -13,9 +13,17 @@ use knotfly_policies::{Checkpoint, FastPolicy};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use std::path::PathBuf;
+use std::sync::Mutex;
 
 fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
+}
+
+/// What a mutex holds, through `&mut` (no locking: Python's borrow of the object is exclusive);
+/// a mutex poisoned by a panic still gives its value.
+fn env_of<T>(slot: &mut Mutex<T>) -> &mut T {
+    slot.get_mut()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 /// What both env classes tell Python about their spaces.
@@ -27,9 +35,11 @@ fn spec_parts(spec: &EnvSpec) -> (usize, Option<usize>, Vec<f32>, Vec<f32>) {
 }
 
 /// One environment: `reset(seed)` and `step(action)` as Gymnasium calls them.
-#[pyclass(module = "knotfly._knotfly", unsendable)]
+#[pyclass(module = "knotfly._knotfly")]
 struct RustEnv {
-    env: Box<dyn Env>,
+    /// Behind a mutex so that the class is `Sync` and any Python thread may use it; the calls
+    /// take `&mut self` and so never wait on it.
+    env: Mutex<Box<dyn Env>>,
     spec: EnvSpec,
     observation: Vec<f32>,
 }
@@ -43,7 +53,7 @@ impl RustEnv {
         let spec = env.spec();
         Ok(Self {
             observation: vec![0.0; spec.observation_dim],
-            env,
+            env: Mutex::new(env),
             spec,
         })
     }
@@ -56,7 +66,7 @@ impl RustEnv {
     /// Starts an episode (`seed`: reseeded, as Rust's `reset(Some(seed))`); the observation.
     #[pyo3(signature = (seed=None))]
     fn reset(&mut self, seed: Option<u64>) -> PyResult<Vec<f32>> {
-        self.env
+        env_of(&mut self.env)
             .reset(seed, &mut self.observation)
             .map_err(value_error)?;
         Ok(self.observation.clone())
@@ -64,8 +74,7 @@ impl RustEnv {
 
     /// (observation, reward, terminated, truncated). A discrete action is its index.
     fn step(&mut self, action: Vec<f32>) -> PyResult<(Vec<f32>, f64, bool, bool)> {
-        let step = self
-            .env
+        let step = env_of(&mut self.env)
             .step(&action, &mut self.observation)
             .map_err(value_error)?;
         Ok((
@@ -79,9 +88,10 @@ impl RustEnv {
 
 /// `num_envs` environments stepped in parallel by rayon, each reset as it ends (its seed
 /// derived from the run seed and its index, as in training).
-#[pyclass(module = "knotfly._knotfly", unsendable)]
+#[pyclass(module = "knotfly._knotfly")]
 struct RustVecEnv {
-    envs: VecEnv<Box<dyn Env>>,
+    /// Behind a mutex for `Sync`, as [`RustEnv`]'s environment.
+    envs: Mutex<VecEnv<Box<dyn Env>>>,
 }
 
 #[pymethods]
@@ -100,26 +110,29 @@ impl RustVecEnv {
             .collect::<Result<Vec<_>, _>>()
             .map_err(value_error)?;
         let envs = VecEnv::new(envs, seed).map_err(value_error)?;
-        Ok(Self { envs })
+        Ok(Self {
+            envs: Mutex::new(envs),
+        })
     }
 
-    fn spaces(&self) -> (usize, Option<usize>, Vec<f32>, Vec<f32>) {
-        spec_parts(self.envs.spec())
+    fn spaces(&mut self) -> (usize, Option<usize>, Vec<f32>, Vec<f32>) {
+        spec_parts(env_of(&mut self.envs).spec())
     }
 
-    fn num_envs(&self) -> usize {
-        self.envs.num_envs()
+    fn num_envs(&mut self) -> usize {
+        env_of(&mut self.envs).num_envs()
     }
 
     /// The observations now, `num_envs × observation length`, row-major.
-    fn observations(&self) -> Vec<f32> {
-        self.envs.observations().to_vec()
+    fn observations(&mut self) -> Vec<f32> {
+        env_of(&mut self.envs).observations().to_vec()
     }
 
     /// Resets every environment; the observations, `num_envs × observation length`, row-major.
     fn reset(&mut self) -> PyResult<Vec<f32>> {
-        self.envs.reset_all().map_err(value_error)?;
-        Ok(self.envs.observations().to_vec())
+        let envs = env_of(&mut self.envs);
+        envs.reset_all().map_err(value_error)?;
+        Ok(envs.observations().to_vec())
     }
 
     /// Steps every environment with its row of `actions`, the GIL released meanwhile:
@@ -131,10 +144,9 @@ impl RustVecEnv {
         py: Python<'_>,
         actions: Vec<f32>,
     ) -> PyResult<(Vec<f32>, Vec<f64>, Vec<bool>, Vec<bool>)> {
-        let envs = &mut self.envs;
+        let envs = env_of(&mut self.envs);
         py.allow_threads(|| envs.step(&actions))
             .map_err(value_error)?;
-        let envs = &self.envs;
         Ok((
             envs.observations().to_vec(),
             envs.rewards().to_vec(),
@@ -144,13 +156,15 @@ impl RustVecEnv {
     }
 
     /// The last observation of environment `i`'s episode that ended at the last step.
-    fn final_observation(&self, i: usize) -> Option<Vec<f32>> {
-        self.envs.final_observation(i).map(<[f32]>::to_vec)
+    fn final_observation(&mut self, i: usize) -> Option<Vec<f32>> {
+        env_of(&mut self.envs)
+            .final_observation(i)
+            .map(<[f32]>::to_vec)
     }
 }
 
 /// A checkpoint on the fast inference path: `act` is `eval act`'s deterministic action.
-#[pyclass(module = "knotfly._knotfly", unsendable)]
+#[pyclass(module = "knotfly._knotfly")]
 struct Policy {
     policy: FastPolicy,
 }

@@ -121,3 +121,25 @@ def test_bad_arguments_raise_python_exceptions():
         envs.step(np.zeros(5, dtype=np.float32))
     with pytest.raises(ValueError):
         knotfly.VectorEnv("pendulum", num_envs=0)
+
+
+
+def test_the_environments_may_be_stepped_from_another_thread():
+    import threading
+
+    def run(envs, single):
+        envs.reset()
+        single.reset(seed=4)
+        out = []
+        for k in range(5):
+            out.append(envs.step(np.full((3, 1), 0.5 - 0.2 * k, dtype=np.float32))[0])
+            out.append(single.step(np.array([0.1 * k], dtype=np.float32))[0][None, :])
+        return np.concatenate(out)
+
+    here = run(knotfly.VectorEnv("pendulum", num_envs=3, seed=2), knotfly.PendulumEnv())
+    envs, single, there = knotfly.VectorEnv("pendulum", num_envs=3, seed=2), knotfly.PendulumEnv(), []
+    worker = threading.Thread(target=lambda: there.append(run(envs, single)))
+    worker.start()
+    worker.join()
+    assert there, "stepping from the worker thread raised"
+    np.testing.assert_array_equal(there[0], here)
