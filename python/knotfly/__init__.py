@@ -7,6 +7,7 @@ The environments are the ones ``train`` trains on, stepped in Rust::
     envs = knotfly.VectorEnv("tracker", num_envs=32, seed=1)   # the rayon vector env
     policy = knotfly.Policy.load("policies/pretrained/tracker-default")
     action = policy.act(observation)                          # what `eval act` prints
+    summary = knotfly.train("pendulum", {"ppo": {"total_steps": 50_000}}, out="runs/p")
 
 A seed gives the same episode as in Rust (``reset(seed=s)`` is Rust's ``reset(Some(s))``).
 Rust errors are raised as ``ValueError`` with the Rust message.
@@ -22,6 +23,7 @@ from gymnasium import spaces
 
 from ._knotfly import Policy as _Policy
 from ._knotfly import RustEnv, RustVecEnv
+from .training import train
 
 __all__ = [
     "KnotflyEnv",
@@ -31,6 +33,7 @@ __all__ = [
     "CartPoleEnv",
     "VectorEnv",
     "Policy",
+    "train",
 ]
 
 

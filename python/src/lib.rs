@@ -1,7 +1,8 @@
 //! `knotfly._knotfly`, the compiled half of the Python package (python/README.md): the
 //! environments `train` trains on, one at a time ([`RustEnv`]) or as the rayon vector env
 //! ([`RustVecEnv`], the GIL released while it steps), and checkpoints served on the fast path
-//! ([`Policy`], what `eval act` computes). The Gymnasium classes are Python (`knotfly/`).
+//! ([`Policy`], what `eval act` computes), and the `train` binary's trainer ([`train::train`]).
+//! The Gymnasium classes are Python (`knotfly/`).
 //!
 //! Every Rust error becomes a Python `ValueError` carrying the Rust message; nothing panics
 //! across the boundary.
@@ -14,6 +15,8 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use std::path::PathBuf;
 use std::sync::Mutex;
+
+mod train;
 
 fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -215,5 +218,6 @@ fn _knotfly(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<RustEnv>()?;
     m.add_class::<RustVecEnv>()?;
     m.add_class::<Policy>()?;
+    m.add_function(wrap_pyfunction!(train::train, m)?)?;
     Ok(())
 }

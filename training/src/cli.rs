@@ -9,6 +9,7 @@ use crate::registry::Registry;
 use crate::results::args::ReportArgs;
 use crate::task::CommandError;
 use crate::tracker::args::TrackerFloorArgs;
+use crate::train_flow::Launch;
 use crate::trainer::{Callbacks, TrainSummary};
 use clap::{ArgMatches, Command, FromArgMatches, Subcommand};
 use std::ffi::OsString;
@@ -63,7 +64,7 @@ pub fn eval_command(registry: &Registry) -> Command {
 pub fn train_matches(
     registry: &Registry,
     matches: &ArgMatches,
-    interrupt: Option<Arc<AtomicBool>>,
+    launch: &Launch,
     callbacks: &mut (dyn Callbacks + Send),
 ) -> Result<TrainSummary, CommandError> {
     let (name, task_matches) = matches
@@ -72,7 +73,7 @@ pub fn train_matches(
     let task = registry
         .find(name)
         .ok_or_else(|| CommandError::bad_input(format!("unknown task `{name}`")))?;
-    task.train(task_matches, interrupt, callbacks)
+    task.train(task_matches, launch, callbacks)
 }
 
 /// Runs `train` on `args` (the first is the program's name), with no Ctrl-C handler and no
@@ -82,10 +83,26 @@ where
     I: IntoIterator<Item = T>,
     T: Into<OsString> + Clone,
 {
+    train_launched(registry, args, &Launch::default(), &mut ())
+}
+
+/// Runs `train` on `args` (the first is the program's name) as a program launches it: with
+/// `launch`'s interrupt flag and configuration text, and `callbacks` (`knotfly.train` in
+/// Python).
+pub fn train_launched<I, T>(
+    registry: &Registry,
+    args: I,
+    launch: &Launch,
+    callbacks: &mut (dyn Callbacks + Send),
+) -> Result<TrainSummary, CommandError>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
     let matches = train_command(registry)
         .try_get_matches_from(args)
         .map_err(CommandError::bad_input)?;
-    train_matches(registry, &matches, None, &mut ())
+    train_matches(registry, &matches, launch, callbacks)
 }
 
 /// Runs `eval` on a parsed command line.
@@ -131,7 +148,11 @@ pub fn train_main(registry: &Registry) -> ExitCode {
         eprintln!("train: error: cannot install the Ctrl-C handler: {e}");
         return ExitCode::from(1);
     }
-    match train_matches(registry, &matches, Some(interrupt), &mut ()) {
+    let launch = Launch {
+        interrupt: Some(interrupt),
+        config: None,
+    };
+    match train_matches(registry, &matches, &launch, &mut ()) {
         Ok(summary) if summary.interrupted => ExitCode::from(130),
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {

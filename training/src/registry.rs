@@ -5,10 +5,9 @@
 
 use crate::sanity::SanityTask;
 use crate::task::{CommandError, Task};
+use crate::train_flow::Launch;
 use crate::trainer::{Callbacks, TrainSummary};
 use clap::{ArgMatches, Args, Command, FromArgMatches};
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 
 /// Names a task cannot take: `eval`'s commands that are no task.
 pub const RESERVED_NAMES: [&str; 4] = ["act", "report", "tracker-floor", "help"];
@@ -25,7 +24,7 @@ pub trait AnyTask: Sync {
     fn train(
         &self,
         matches: &ArgMatches,
-        interrupt: Option<Arc<AtomicBool>>,
+        launch: &Launch,
         callbacks: &mut (dyn Callbacks + Send),
     ) -> Result<TrainSummary, CommandError>;
     /// Runs `eval <name>` on its parsed command line.
@@ -49,10 +48,10 @@ impl<T: Task> AnyTask for T {
     fn train(
         &self,
         matches: &ArgMatches,
-        interrupt: Option<Arc<AtomicBool>>,
+        launch: &Launch,
         callbacks: &mut (dyn Callbacks + Send),
     ) -> Result<TrainSummary, CommandError> {
-        crate::train_flow::train(self, matches, interrupt, callbacks)
+        crate::train_flow::train(self, matches, launch, callbacks)
     }
 
     fn eval(&self, matches: &ArgMatches) -> Result<(), CommandError> {

@@ -98,6 +98,28 @@ enum FlowError {
         checkpoint.display()
     )]
     ResumeChangesConfig { field: String, checkpoint: PathBuf },
+    #[error("the configuration is given twice: as --config {} and as {origin}", path.display())]
+    ConfigTwice { path: PathBuf, origin: String },
+    #[error("{origin}: {message}")]
+    ConfigText { origin: String, message: String },
+}
+
+/// What a run is given besides its command line: by the `train` binary, its Ctrl-C flag; by a
+/// program (`knotfly.train` in Python), also the configuration as TOML text.
+#[derive(Debug, Clone, Default)]
+pub struct Launch {
+    /// Set to stop the run after the current update, with `checkpoints/last` written.
+    pub interrupt: Option<Arc<AtomicBool>>,
+    /// The configuration `--config` would read from a file, as text.
+    pub config: Option<ConfigText>,
+}
+
+/// A configuration given as TOML text, and what its errors call it.
+#[derive(Debug, Clone)]
+pub struct ConfigText {
+    /// The name errors give it (as they give `--config`'s path), e.g. `knotfly.train(config=)`.
+    pub origin: String,
+    pub text: String,
 }
 
 /// Runs `train <task>` from its parsed command line: resolves the run, refuses bad input with
@@ -105,11 +127,11 @@ enum FlowError {
 pub fn train<T: Task>(
     task: &T,
     matches: &ArgMatches,
-    interrupt: Option<Arc<AtomicBool>>,
+    launch: &Launch,
     callbacks: &mut (dyn Callbacks + Send),
 ) -> Result<TrainSummary, CommandError> {
     let args = TrainArgs::from_arg_matches(matches).map_err(CommandError::bad_input)?;
-    let run = resolve(task, &args, matches, interrupt)?;
+    let run = resolve(task, &args, matches, launch)?;
     task.check(&run).map_err(CommandError::bad_input)?;
     // Held until the run ends: another `train` into the same directory is refused meanwhile.
     let _claimed = claim(&run.out, run.resume.is_some(), args.overwrite)?;
@@ -197,7 +219,7 @@ pub fn resolve<T: Task>(
     task: &T,
     args: &TrainArgs,
     matches: &ArgMatches,
-    interrupt: Option<Arc<AtomicBool>>,
+    launch: &Launch,
 ) -> Result<RunOf<T>, CommandError> {
     let flags = T::TrainFlags::from_arg_matches(matches).map_err(CommandError::bad_input)?;
     // A device this build cannot use is refused before anything is read or written.
@@ -222,10 +244,27 @@ pub fn resolve<T: Task>(
         None => None,
     };
     let defaults = task.defaults(preset);
-    let mut config = match &args.config {
-        Some(path) => TrainConfig::from_file(&defaults, path).map_err(CommandError::bad_input)?,
-        None => defaults,
+    let mut config = match (&args.config, &launch.config) {
+        (Some(path), Some(given)) => {
+            return Err(CommandError::bad_input(FlowError::ConfigTwice {
+                path: path.clone(),
+                origin: given.origin.clone(),
+            }));
+        }
+        (Some(path), None) => {
+            TrainConfig::from_file(&defaults, path).map_err(CommandError::bad_input)?
+        }
+        (None, Some(given)) => {
+            TrainConfig::from_toml(&defaults, &given.text).map_err(|message| {
+                CommandError::bad_input(FlowError::ConfigText {
+                    origin: given.origin.clone(),
+                    message,
+                })
+            })?
+        }
+        (None, None) => defaults,
     };
+    let config_given = args.config.is_some() || launch.config.is_some();
     if let Some(steps) = args.steps {
         config.ppo.total_steps = steps;
     }
@@ -238,7 +277,7 @@ pub fn resolve<T: Task>(
     task.apply_flags(&flags, &mut config);
     validate(&config)?;
     if let Some(dir) = &args.resume {
-        config = resumed_config(task.name(), dir, &config, args.config.is_some())?;
+        config = resumed_config(task.name(), dir, &config, config_given)?;
         if let Some(steps) = args.steps {
             config.ppo.total_steps = steps;
         }
@@ -260,7 +299,7 @@ pub fn resolve<T: Task>(
         resume: args.resume.clone(),
         init,
         device: args.device,
-        interrupt,
+        interrupt: launch.interrupt.clone(),
     })
 }
 

@@ -6,6 +6,7 @@ use super::{Provenance, ResultsError};
 use crate::output::write_file;
 use crate::registry::Registry;
 use crate::sanity::{SanitySummary, SanityTask};
+use crate::train_flow::Launch;
 use knotfly_agents::Policy;
 use std::path::{Path, PathBuf};
 
@@ -113,7 +114,7 @@ fn sanity_training(
         .try_get_matches_from(args.into_iter().chain([out.clone().into_os_string()]))
         .map_err(|e| rerun_error(e.to_string()))?;
     let summary = task
-        .train(&matches, None, &mut ())
+        .train(&matches, &Launch::default(), &mut ())
         .map_err(|e| rerun_error(e.to_string()))?;
     let policy = Policy::load(&summary.checkpoints.join("best"), sanity.name())
         .map_err(|e| rerun_error(e.to_string()))?;
