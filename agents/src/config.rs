@@ -62,10 +62,31 @@ pub struct PpoConfig {
     /// is not moved by the advantages of an untrained critic. 0, the default, for a fresh policy.
     #[serde(skip_serializing_if = "is_zero")]
     pub value_warmup_updates: u64,
+    /// Generalized state-dependent exploration (gSDE, Stable-Baselines3's `use_sde`; box
+    /// actions only): the noise is zₜ·Eᵢ, the actor's last hidden features times a matrix
+    /// Eᵢ ~ N(0, σ²) per environment, redrawn every `sde_sample_freq` steps (docs/training.md,
+    /// "PPO"). Off by default.
+    #[serde(skip_serializing_if = "is_false")]
+    pub use_sde: bool,
+    /// With `use_sde`: the steps between two draws of the exploration matrices (≥ 1; a rollout
+    /// starts with a fresh draw, so `num_steps` or more draws once per rollout, SB3's −1).
+    #[serde(skip_serializing_if = "is_default_sde_sample_freq")]
+    pub sde_sample_freq: u64,
 }
 
 fn is_zero(n: &u64) -> bool {
     *n == 0
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
+}
+
+/// The exploration matrices' default lifetime in steps (the RL Zoo's Pendulum setting).
+pub const DEFAULT_SDE_SAMPLE_FREQ: u64 = 4;
+
+fn is_default_sde_sample_freq(n: &u64) -> bool {
+    *n == DEFAULT_SDE_SAMPLE_FREQ
 }
 
 impl Default for PpoConfig {
@@ -96,6 +117,8 @@ impl Default for PpoConfig {
             log_std_init: 0.0,
             seed: 1,
             value_warmup_updates: 0,
+            use_sde: false,
+            sde_sample_freq: DEFAULT_SDE_SAMPLE_FREQ,
         }
     }
 }
@@ -257,6 +280,12 @@ impl PpoConfig {
         }
         if !self.log_std_init.is_finite() {
             return err("log_std_init", "must be finite".into());
+        }
+        if self.sde_sample_freq == 0 {
+            return err(
+                "sde_sample_freq",
+                "0: the exploration matrices are redrawn every 1 or more steps".into(),
+            );
         }
         if self.value_warmup_updates > self.num_updates() {
             return err(

@@ -4,6 +4,10 @@
 //!
 //! * **Diagonal Gaussian** π(a|s) = N(μ(s), diag σ²) for a box action space (thesis §3.4, PPO
 //!   3.36): the actor outputs μ, σ is a state-independent parameter.
+//! * **gSDE** (generalized state-dependent exploration, Raffin et al. 2022; Stable-Baselines3's
+//!   `StateDependentNoiseDistribution` with `full_std`, no `expln`, features not learned): the
+//!   noise is z(s)·E with z(s) the actor's last hidden features (no gradient through them) and
+//!   E ~ N(0, σ²) entrywise, so π(a|s) = N(μ(s), diag σ(s)²), σⱼ(s)² = Σₖ zₖ(s)² σₖⱼ² + ε.
 //! * **Categorical** π(a|s) = softmax(ℓ(s))ₐ for a discrete one: the actor outputs one logit ℓₖ
 //!   per choice; log π(a|s) = ℓₐ − log Σₖ exp ℓₖ (Burn's `log_softmax`, which subtracts the
 //!   maximum first) and the entropy is −Σₖ πₖ log πₖ, per state. The deterministic action is the
@@ -29,6 +33,37 @@ pub fn gaussian_log_prob(actions: Tensor<2>, mean: Tensor<2>, log_std: Tensor<1>
 /// Entropy of the diagonal Gaussian: Σᵢ log σᵢ + ½(1 + ln 2π), a one-element tensor.
 pub fn gaussian_entropy(log_std: Tensor<1>) -> Tensor<1> {
     (log_std + 0.5 * (1.0 + LN_2PI)).sum()
+}
+
+/// gSDE's ε, added to the variance (SB3's `epsilon`).
+pub const SDE_EPSILON: f32 = 1e-6;
+
+/// gSDE's per-state σ(s) = √(z² · exp(2 log σ) + ε), `[batch, action_dim]`, for the features
+/// `latent` `[batch, latent_dim]` and `log_std` `[latent_dim, action_dim]` (SB3:
+/// `sqrt(mm(latent_sde², std²) + epsilon)`). The features are detached: the noise's scale is
+/// learned through σ alone.
+pub fn sde_std(latent: Tensor<2>, log_std: Tensor<2>) -> Tensor<2> {
+    let variance = latent
+        .detach()
+        .square()
+        .matmul(log_std.mul_scalar(2.0).exp());
+    variance.add_scalar(SDE_EPSILON).sqrt()
+}
+
+/// log N(a; μ, diag σ²) summed over action components for a σ per row, `[batch]`:
+/// Σᵢ −½((aᵢ − μᵢ)/σᵢ)² − log σᵢ − ½ ln 2π (gSDE's, with σ from [`sde_std`]).
+pub fn gaussian_log_prob_per_row(actions: Tensor<2>, mean: Tensor<2>, std: Tensor<2>) -> Tensor<1> {
+    let z = (actions - mean) / std.clone();
+    (z.square().mul_scalar(-0.5) - std.log() - 0.5 * LN_2PI)
+        .sum_dim(1)
+        .squeeze_dim::<1>(1)
+}
+
+/// The entropy of the diagonal Gaussian with a σ per row, `[batch]`: Σᵢ log σᵢ + ½(1 + ln 2π).
+pub fn gaussian_entropy_per_row(std: Tensor<2>) -> Tensor<1> {
+    (std.log() + 0.5 * (1.0 + LN_2PI))
+        .sum_dim(1)
+        .squeeze_dim::<1>(1)
 }
 
 /// log softmax(ℓ)ₐ per row, `[batch]`, for `logits` `[batch, n]` and the actions as a one-hot

@@ -9,7 +9,9 @@
 //! * Critic: a separate MLP of the same shape ending in one value.
 //! * Gaussian only: a state-independent log standard deviation, initialised to `log_std_init`
 //!   (0) and clamped to `[log_std_min, log_std_max]` ([−5, 2]) wherever it is used, so σ never
-//!   underflows.
+//!   underflows. With gSDE (`use_sde`) it is a `[latent_dim, action_dim]` matrix instead: the
+//!   σ of each entry of the exploration matrices ([`crate::distribution::sde_std`]), clamped the
+//!   same way.
 //! * Orthogonal initialisation with biases 0: gain √2 for hidden layers, 0.01 for the actor's
 //!   head (near-zero initial means), 1 for the critic's head. The weights are drawn from our own
 //!   seeded RNG, so a seed gives the same network on every machine.
@@ -37,11 +39,16 @@ pub struct Mlp {
 
 impl Mlp {
     pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
-        let last = self.layers.len() - 1;
-        self.layers.iter().enumerate().fold(x, |x, (i, layer)| {
-            let y = layer.forward(x);
-            if i < last { tanh(y) } else { y }
-        })
+        self.forward_with_features(x).1
+    }
+
+    /// The last hidden layer's output (the input when there is none) and the output.
+    pub fn forward_with_features(&self, x: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+        let Some((head, hidden)) = self.layers.split_last() else {
+            return (x.clone(), x);
+        };
+        let features = hidden.iter().fold(x, |x, layer| tanh(layer.forward(x)));
+        (features.clone(), head.forward(features))
     }
 }
 
@@ -67,8 +74,10 @@ pub const TANH_SATURATION: f32 = 15.0;
 pub struct ActorCritic {
     pub actor: Mlp,
     pub critic: Mlp,
-    /// Unclamped log σ, one per action component; `None` for a categorical policy.
+    /// Unclamped log σ, one per action component; `None` for a categorical or a gSDE policy.
     pub log_std: Option<Param<Tensor<1>>>,
+    /// gSDE's unclamped log σ, `[latent_dim, action_dim]`; `None` unless the policy is gSDE's.
+    pub sde_log_std: Option<Param<Tensor<2>>>,
     log_std_min: f32,
     log_std_max: f32,
 }
@@ -98,20 +107,14 @@ impl ActorCritic {
         };
         let actor = mlp(false, 0.01);
         let critic = mlp(true, 1.0);
-        let log_std = (!cfg.is_categorical()).then(|| {
-            let values = vec![cfg.log_std_init; cfg.action_dim];
-            Param::from_tensor(Tensor::from_data(
-                TensorData::new(values, [cfg.action_dim]),
-                device,
-            ))
-        });
-        Ok(Self::with_stable_ids(Self {
-            actor,
-            critic,
-            log_std,
-            log_std_min: cfg.log_std_min,
-            log_std_max: cfg.log_std_max,
-        }))
+        let log_std = match cfg.log_std_shape() {
+            Some(shape) => {
+                let values = vec![cfg.log_std_init; shape.iter().product()];
+                LogStd::from_values(values, &shape, device)
+            }
+            None => LogStd::None,
+        };
+        Ok(Self::from_parts(cfg, actor, critic, log_std))
     }
 
     /// Gives every parameter a fixed id by its place in the network (actor layers, critic layers,
@@ -136,24 +139,37 @@ impl ActorCritic {
         if let Some(log_std) = self.log_std.as_mut() {
             log_std.id = id();
         }
+        if let Some(log_std) = self.sde_log_std.as_mut() {
+            log_std.id = id();
+        }
         self
     }
 
-    /// Assembles a network from its parts (checkpoint loading): `log_std` for a Gaussian
-    /// policy, `None` for a categorical one.
-    pub fn from_parts(
-        cfg: &NetworkConfig,
-        actor: Mlp,
-        critic: Mlp,
-        log_std: impl Into<Option<Tensor<1>>>,
-    ) -> Self {
+    /// Assembles a network from its parts (checkpoint loading): the Gaussian's or gSDE's
+    /// `log_std`, none for a categorical policy.
+    pub fn from_parts(cfg: &NetworkConfig, actor: Mlp, critic: Mlp, log_std: LogStd) -> Self {
+        let (log_std, sde_log_std) = match log_std {
+            LogStd::Gaussian(t) => (Some(Param::from_tensor(t)), None),
+            LogStd::StateDependent(t) => (None, Some(Param::from_tensor(t))),
+            LogStd::None => (None, None),
+        };
         Self::with_stable_ids(Self {
             actor,
             critic,
-            log_std: log_std.into().map(Param::from_tensor),
+            log_std,
+            sde_log_std,
             log_std_min: cfg.log_std_min,
             log_std_max: cfg.log_std_max,
         })
+    }
+
+    /// The network's log σ parameter, whichever its distribution (for [`Self::from_parts`]).
+    pub fn log_std_parts(&self) -> LogStd {
+        match (&self.log_std, &self.sde_log_std) {
+            (Some(p), _) => LogStd::Gaussian(p.val()),
+            (None, Some(p)) => LogStd::StateDependent(p.val()),
+            (None, None) => LogStd::None,
+        }
     }
 
     /// The network a checkpoint holds, on `device`. Its tensors were validated against its
@@ -178,10 +194,10 @@ impl ActorCritic {
                 })
                 .collect(),
         };
-        let log_std = (!cfg.is_categorical()).then(|| {
-            let values = take("log_std".into());
-            Tensor::from_data(TensorData::new(values, [cfg.action_dim]), device)
-        });
+        let log_std = match cfg.log_std_shape() {
+            Some(shape) => LogStd::from_values(take("log_std".into()), &shape, device),
+            None => LogStd::None,
+        };
         Self::from_parts(cfg, mlp("actor", false), mlp("critic", true), log_std)
     }
 
@@ -214,6 +230,13 @@ impl ActorCritic {
                 values: values(log_std),
             });
         }
+        if let Some(log_std) = &self.sde_log_std {
+            out.push(NamedTensor {
+                name: "log_std".into(),
+                shape: log_std.val().dims().to_vec(),
+                values: values(log_std),
+            });
+        }
         out
     }
 
@@ -227,9 +250,22 @@ impl ActorCritic {
         self.actor.forward(observations)
     }
 
+    /// The actor's last hidden features z(s) (gSDE's noise is z·E) and its outputs (the means,
+    /// or the logits), from one forward pass.
+    pub fn features_and_mean(&self, observations: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+        self.actor.forward_with_features(observations)
+    }
+
     /// Whether the policy is categorical (it has no σ).
     pub fn is_categorical(&self) -> bool {
-        self.log_std.is_none()
+        self.log_std.is_none() && self.sde_log_std.is_none()
+    }
+
+    /// gSDE's log σ clamped to its bounds, `[latent_dim, action_dim]` (`None` unless the policy
+    /// is gSDE's).
+    pub fn clamped_sde_log_std(&self) -> Option<Tensor<2>> {
+        let log_std = self.sde_log_std.as_ref()?;
+        Some(log_std.val().clamp(self.log_std_min, self.log_std_max))
     }
 
     /// The state values, `[batch]`.
@@ -241,6 +277,32 @@ impl ActorCritic {
     pub fn clamped_log_std(&self) -> Option<Tensor<1>> {
         let log_std = self.log_std.as_ref()?;
         Some(log_std.val().clamp(self.log_std_min, self.log_std_max))
+    }
+}
+
+/// A network's log σ parameter, by its distribution.
+pub enum LogStd {
+    /// The Gaussian's, `[action_dim]`.
+    Gaussian(Tensor<1>),
+    /// gSDE's, `[latent_dim, action_dim]`.
+    StateDependent(Tensor<2>),
+    /// A categorical policy has none.
+    None,
+}
+
+impl LogStd {
+    /// `values` as the parameter of `shape` (one dimension: the Gaussian's; two: gSDE's).
+    fn from_values(values: Vec<f32>, shape: &[usize], device: &Device) -> Self {
+        match *shape {
+            [rows, cols] => Self::StateDependent(Tensor::from_data(
+                TensorData::new(values, [rows, cols]),
+                device,
+            )),
+            _ => Self::Gaussian(Tensor::from_data(
+                TensorData::new(values, [shape.iter().product::<usize>()]),
+                device,
+            )),
+        }
     }
 }
 

@@ -39,7 +39,7 @@ use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use knotfly_envs::{Env, EnvError, EpisodeStats, VecEnv};
 use knotfly_policies::checksum::{Checksums, seal};
-use knotfly_policies::network::{NetworkConfig, NetworkError};
+use knotfly_policies::network::{ActionDistribution, NetworkConfig, NetworkError};
 use knotfly_policies::{Checkpoint, CheckpointMeta, RunningMeanStd};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -157,6 +157,7 @@ impl<E: Env> Ppo<E> {
         device.seed(config.seed);
         let envs = VecEnv::new(envs, config.seed)?;
         let spec = envs.spec().clone();
+        check_sde(&config, &spec)?;
         let network = network_config(&config, &spec);
         let model = ActorCritic::new(&network, config.seed, &device)?;
         let optimizer = AdamConfig::new()
@@ -430,9 +431,14 @@ impl<E: Env> Ppo<E> {
         }
 
         // 5. Statistics.
-        let std = self.model.clamped_log_std().map_or(f32::NAN, |log_std| {
-            log_std.exp().mean().into_scalar::<f32>()
-        });
+        let std = match (
+            self.model.clamped_log_std(),
+            self.model.clamped_sde_log_std(),
+        ) {
+            (Some(log_std), _) => log_std.exp().mean().into_scalar::<f32>(),
+            (None, Some(log_std)) => log_std.exp().mean().into_scalar::<f32>(),
+            (None, None) => f32::NAN,
+        };
         self.updates += 1;
         let n = stats.n.max(1.0);
         Ok(UpdateReport {
@@ -465,7 +471,7 @@ impl<E: Env> Ppo<E> {
             self.rollout.observation_dim,
             self.rollout.action_dim,
         );
-        let sampler = Sampler::new(&policy);
+        let mut sampler = Sampler::new(&policy, self.config.sde_sample_freq);
         for t in 0..self.config.num_steps {
             let mut obs = self.envs.observations().to_vec();
             if self.config.normalize_observations {
@@ -473,9 +479,9 @@ impl<E: Env> Ppo<E> {
             }
             self.observation_stats.normalize_batch(&mut obs);
             let x = Tensor::<2>::from_data(TensorData::new(obs.clone(), [n, d]), &device);
-            let head = policy.mean(x.clone());
+            let (features, head) = policy.features_and_mean(x.clone());
             let values = to_vec(policy.value(x));
-            let (actions, log_probs) = sampler.sample(head, &mut self.rng, &device);
+            let (actions, log_probs) = sampler.sample(features, head, t, &mut self.rng, &device);
 
             self.envs.step(&actions)?;
             self.global_step += n as u64;
@@ -647,18 +653,35 @@ impl<E: Env> Ppo<E> {
 }
 
 /// The network PPO trains for `spec`: CleanRL's MLPs with the configured hidden layers, a
-/// Gaussian head for a box action space, a categorical one (one logit per choice) for a
-/// discrete one.
+/// Gaussian head (gSDE's with `use_sde`) for a box action space, a categorical one (one logit
+/// per choice) for a discrete one ([`check_sde`] refuses `use_sde` there first).
 fn network_config(config: &PpoConfig, spec: &knotfly_envs::EnvSpec) -> NetworkConfig {
     let (d, space) = (spec.observation_dim, &spec.action_space);
-    let base = match space.discrete_n() {
-        Some(n) => NetworkConfig::categorical(d, n),
-        None => NetworkConfig::cleanrl(d, space.dim()),
+    let base = match (space.discrete_n(), config.use_sde) {
+        (Some(n), _) => NetworkConfig::categorical(d, n),
+        (None, false) => NetworkConfig::cleanrl(d, space.dim()),
+        (None, true) => NetworkConfig {
+            distribution: ActionDistribution::StateDependent,
+            ..NetworkConfig::cleanrl(d, space.dim())
+        },
     };
     NetworkConfig {
         hidden: config.hidden.clone(),
         log_std_init: config.log_std_init,
         ..base
+    }
+}
+
+/// gSDE draws continuous noise: `use_sde` is refused for a discrete action space.
+fn check_sde(config: &PpoConfig, spec: &knotfly_envs::EnvSpec) -> Result<(), ConfigError> {
+    match (config.use_sde, spec.action_space.discrete_n()) {
+        (true, Some(n)) => Err(ConfigError {
+            field: "use_sde",
+            message: format!(
+                "gSDE needs a box action space; this environment's has {n} discrete choices"
+            ),
+        }),
+        _ => Ok(()),
     }
 }
 

@@ -2,7 +2,7 @@
 //! deterministic actions as Burn's forward ([`Policy`], the training side's) to 1e-6, on random networks, random normalisation statistics and random
 //! observations, and on every shipped policy; it rejects bad input with a typed error.
 
-use knotfly_agents::network::{Mlp, linear};
+use knotfly_agents::network::{LogStd, Mlp, linear};
 use knotfly_agents::{ActorCritic, Policy, inference_device};
 use knotfly_envs::EnvSpec;
 use knotfly_envs::seeding::derive;
@@ -48,7 +48,7 @@ fn random_checkpoint(seed: u64) -> Checkpoint {
         burn::tensor::TensorData::new(vec![0.0f32; act_dim], [act_dim]),
         &inference_device(),
     );
-    let model = ActorCritic::from_parts(&network, actor, critic, log_std);
+    let model = ActorCritic::from_parts(&network, actor, critic, LogStd::Gaussian(log_std));
     let bound: f32 = rng.random_range(0.5..3.0);
     let env = EnvSpec::continuous(obs_dim, vec![-bound; act_dim], vec![bound; act_dim]);
     let meta = CheckpointMeta::new("pendulum", env, network, stats);

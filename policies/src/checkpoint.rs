@@ -277,8 +277,8 @@ pub fn expected_tensors(cfg: &NetworkConfig) -> Vec<(String, Vec<usize>)> {
             out.push((format!("{part}.{i}.bias"), vec![w[1]]));
         }
     }
-    if !cfg.is_categorical() {
-        out.push(("log_std".to_string(), vec![cfg.action_dim]));
+    if let Some(shape) = cfg.log_std_shape() {
+        out.push(("log_std".to_string(), shape));
     }
     out
 }
@@ -498,7 +498,10 @@ pub fn parse_meta(path: &Path, text: &str) -> Result<CheckpointMeta, CheckpointE
         return Err(invalid("env.observation_dim", message));
     }
     match (&env.action_space, net.distribution) {
-        (ActionSpace::Box { .. }, ActionDistribution::Gaussian) => {
+        (
+            ActionSpace::Box { .. },
+            ActionDistribution::Gaussian | ActionDistribution::StateDependent,
+        ) => {
             if env.action_dim() != net.action_dim {
                 let message = format!(
                     "{} ≠ network.action_dim {}",

@@ -24,6 +24,7 @@
 //! ≈ 30 % less time on this project's machine.
 
 use crate::checkpoint::{Checkpoint, CheckpointError, CheckpointMeta};
+use crate::network::ActionDistribution;
 use knotfly_envs::ActionSpace;
 use std::path::Path;
 
@@ -219,8 +220,10 @@ impl FastPolicy {
             ActionSpace::Discrete { .. } => (Vec::new(), Vec::new()),
         };
         let net = &meta.network;
+        // σ of the state-independent Gaussian (policy-guided search draws from it); gSDE's σ
+        // depends on the state and is not served.
         let action_std = match checkpoint.tensor("log_std") {
-            Some(t) if !net.is_categorical() => t
+            Some(t) if net.distribution == ActionDistribution::Gaussian => t
                 .values
                 .iter()
                 .map(|l| l.clamp(net.log_std_min, net.log_std_max).exp())

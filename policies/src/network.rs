@@ -17,6 +17,12 @@ pub enum ActionDistribution {
     Gaussian,
     /// softmax of `action_dim` logits, one per choice (discrete action spaces); no `log_std`.
     Categorical,
+    /// Generalized state-dependent exploration (gSDE; Raffin et al. 2022, Stable-Baselines3's
+    /// `use_sde`): N(μ(s), diag σ(s)²) with σⱼ(s)² = Σₖ zₖ(s)² σₖⱼ² + ε, z(s) the actor's last
+    /// hidden features; `log_std` is `[latent_dim, action_dim]` (box action spaces). Served as
+    /// the Gaussian is: the deterministic action is μ(s).
+    #[serde(rename = "gsde")]
+    StateDependent,
 }
 
 impl ActionDistribution {
@@ -70,6 +76,22 @@ impl NetworkConfig {
         self.distribution == ActionDistribution::Categorical
     }
 
+    /// The features gSDE's noise is drawn from: the actor's last hidden layer (the observation
+    /// when there is none).
+    pub fn latent_dim(&self) -> usize {
+        self.hidden.last().copied().unwrap_or(self.observation_dim)
+    }
+
+    /// The shape of the `log_std` parameter: `[action_dim]` for the Gaussian, `[latent_dim,
+    /// action_dim]` for gSDE, none for the categorical.
+    pub fn log_std_shape(&self) -> Option<Vec<usize>> {
+        match self.distribution {
+            ActionDistribution::Gaussian => Some(vec![self.action_dim]),
+            ActionDistribution::StateDependent => Some(vec![self.latent_dim(), self.action_dim]),
+            ActionDistribution::Categorical => None,
+        }
+    }
+
     /// Checks the sizes and bounds.
     pub fn validate(&self) -> Result<(), NetworkError> {
         let bad =
@@ -116,11 +138,9 @@ impl NetworkConfig {
     /// Number of scalar parameters.
     pub fn parameter_count(&self) -> usize {
         let mlp = |sizes: Vec<usize>| sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum::<usize>();
-        let log_std = if self.is_categorical() {
-            0
-        } else {
-            self.action_dim
-        };
+        let log_std = self
+            .log_std_shape()
+            .map_or(0, |shape| shape.iter().product());
         mlp(self.layer_sizes(false)) + mlp(self.layer_sizes(true)) + log_std
     }
 }

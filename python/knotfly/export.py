@@ -3,8 +3,8 @@
 
 SB3's ``ActorCriticPolicy`` with its default ``MlpExtractor`` (tanh between layers, as knotfly's
 network) names its parameters ``mlp_extractor.policy_net.{0,2,…}``, ``action_net``,
-``mlp_extractor.value_net.{0,2,…}``, ``value_net`` and ``log_std`` (a Gaussian policy; a
-categorical one has none), with PyTorch's ``[out, in]`` weights. Pass them as numpy arrays —
+``mlp_extractor.value_net.{0,2,…}``, ``value_net`` and ``log_std`` (a Gaussian policy, or a
+``[latent, actions]`` matrix for one trained with gSDE, ``use_sde``; a categorical one has none), with PyTorch's ``[out, in]`` weights. Pass them as numpy arrays —
 ``{k: v.cpu().numpy() for k, v in model.policy.state_dict().items()}`` — with the observation
 normalisation of SB3's ``VecNormalize`` (``obs_rms.mean``, ``obs_rms.var``, ``clip_obs``,
 ``epsilon``), or the identity when there was none. No torch is needed here.
@@ -105,6 +105,9 @@ def export_sb3(
     }
     if "log_std" in parameters:
         tensors["log_std"] = parameters["log_std"]
+        if parameters["log_std"].ndim == 2:
+            # SB3's gSDE (`use_sde`): log σ of the exploration matrices, [latent_dim, actions].
+            network["distribution"] = "gsde"
         if action_low is None or action_high is None:
             raise ValueError("a Gaussian policy needs its action box: action_low and action_high")
         low = np.broadcast_to(np.asarray(action_low, dtype=np.float32), (outputs,))

@@ -16,7 +16,7 @@ ROOT = Path(__file__).parent.parent.parent
 EVAL = ROOT / "target" / "release" / "eval"
 
 
-def sb3_parameters(rng, observation_dim, hidden, outputs, gaussian):
+def sb3_parameters(rng, observation_dim, hidden, outputs, gaussian, sde=False):
     """Random weights named and shaped as SB3's ActorCriticPolicy holds them ([out, in])."""
     parameters = {}
     for net in ("policy_net", "value_net"):
@@ -30,7 +30,8 @@ def sb3_parameters(rng, observation_dim, hidden, outputs, gaussian):
     parameters["value_net.weight"] = rng.normal(0, 0.5, (1, hidden[-1]))
     parameters["value_net.bias"] = rng.normal(0, 0.1, 1)
     if gaussian:
-        parameters["log_std"] = np.full(outputs, -0.5)
+        # gSDE's (`use_sde`) is the σ of its exploration matrices: [latent, actions].
+        parameters["log_std"] = np.full((hidden[-1], outputs) if sde else outputs, -0.5)
     return parameters
 
 
@@ -42,12 +43,14 @@ def numpy_forward(parameters, hidden, x, mean, var, clip, epsilon):
     return parameters["action_net.weight"] @ z + parameters["action_net.bias"]
 
 
-@pytest.mark.parametrize("gaussian", [True, False], ids=["gaussian", "categorical"])
-def test_an_exported_policy_acts_as_its_numpy_forward(tmp_path, gaussian):
+@pytest.mark.parametrize(
+    "gaussian, sde", [(True, False), (True, True), (False, False)], ids=["gaussian", "gsde", "categorical"]
+)
+def test_an_exported_policy_acts_as_its_numpy_forward(tmp_path, gaussian, sde):
     rng = np.random.default_rng(3)
     observation_dim, hidden = 5, [16, 16]
     outputs = 2 if gaussian else 3
-    parameters = sb3_parameters(rng, observation_dim, hidden, outputs, gaussian)
+    parameters = sb3_parameters(rng, observation_dim, hidden, outputs, gaussian, sde)
     mean, var = rng.normal(0, 1, observation_dim), rng.uniform(0.5, 2.0, observation_dim)
     low, high = -np.ones(outputs), np.ones(outputs)
     task = "pendulum" if gaussian else "cartpole"
@@ -60,6 +63,8 @@ def test_an_exported_policy_acts_as_its_numpy_forward(tmp_path, gaussian):
         observation_mean=mean,
         observation_var=var,
     )
+    meta = json.loads((directory / "policy.json").read_text())
+    assert meta["network"].get("distribution") == ("gsde" if sde else None if gaussian else "categorical")
     policy = knotfly.Policy.load(directory, task=task)
     for _ in range(50):
         x = rng.normal(0, 2, observation_dim).astype(np.float32)

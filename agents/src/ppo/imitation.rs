@@ -174,8 +174,8 @@ impl<E: Env> Ppo<E> {
         }
         let actor = ActorCritic::from_checkpoint(checkpoint, &self.device).actor;
         let model = self.model.clone();
-        self.model =
-            ActorCritic::from_parts(&ours, actor, model.critic, model.log_std.map(|p| p.val()));
+        let log_std = model.log_std_parts();
+        self.model = ActorCritic::from_parts(&ours, actor, model.critic, log_std);
         self.observation_stats = checkpoint.meta.observation_normalization.clone();
         // Frozen: PPO's rollouts, noisier than the flights the policy was fitted on, would move
         // the normalisation of every input under it.

@@ -75,7 +75,9 @@ pub enum SearchError {
     Spread(f32),
     #[error("newton steps = {0}: a replan takes 0..={MAX_NEWTON_STEPS}")]
     NewtonSteps(usize),
-    #[error("candidates = {0}: sampling needs a Gaussian policy, this one has discrete actions")]
+    #[error(
+        "candidates = {0}: sampling needs a Gaussian policy with a state-independent σ, this one has discrete actions or gSDE's state-dependent σ"
+    )]
     NotGaussian(usize),
 }
 

@@ -42,6 +42,9 @@ impl Task for SanityTask {
     fn defaults(&self, _preset: NoPreset) -> TrainConfig<NoEnvOptions> {
         let evaluation = EvaluationConfig::default();
         let (ppo, evaluation) = match self {
+            // gSDE, its matrices redrawn every 32 steps, from log σ₀ −1: −200 in 25–37 k steps
+            // on seeds 1–3 against 66–78 k without it, and a final return of −153 to −156
+            // (docs/experiments.md).
             Self::Pendulum => (
                 PpoConfig {
                     total_steps: 200_000,
@@ -50,6 +53,9 @@ impl Task for SanityTask {
                     num_minibatches: 8,
                     learning_rate: 1e-3,
                     gamma: 0.95,
+                    use_sde: true,
+                    sde_sample_freq: 32,
+                    log_std_init: -1.0,
                     ..PpoConfig::default()
                 },
                 evaluation,
