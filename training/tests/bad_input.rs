@@ -263,9 +263,18 @@ fn config_values_train_cannot_use() {
             "pendulum:[env]\nreplanner_episodes = \"repair\"\n",
             &["unknown field `replanner_episodes`"],
         ),
+        // gSDE: a resampling interval of 0, and gSDE on discrete actions.
+        (
+            "pendulum:[ppo]\nsde_sample_freq = 0\n",
+            &["PPO config field `sde_sample_freq`: 0"],
+        ),
+        (
+            "cartpole:[ppo]\nuse_sde = true\n",
+            &["PPO config field `use_sde`: gSDE needs a box action space"],
+        ),
     ] {
         // "task:text" trains that task; a bare text trains the replanner.
-        let (task, toml) = ["tracker", "pendulum"]
+        let (task, toml) = ["tracker", "pendulum", "cartpole"]
             .into_iter()
             .find_map(|task| Some((task, toml.strip_prefix(task)?.strip_prefix(':')?)))
             .unwrap_or(("replanner", toml));
