@@ -223,18 +223,15 @@ impl ActorCritic {
                 });
             }
         }
-        if let Some(log_std) = &self.log_std {
+        // One of the two at most: the Gaussian's `[action_dim]` or gSDE's `[latent, action]`.
+        let log_std = (self.log_std.as_ref())
+            .map(|p| (p.val().dims().to_vec(), values(p)))
+            .or_else(|| (self.sde_log_std.as_ref()).map(|p| (p.val().dims().to_vec(), values(p))));
+        if let Some((shape, values)) = log_std {
             out.push(NamedTensor {
                 name: "log_std".into(),
-                shape: log_std.val().dims().to_vec(),
-                values: values(log_std),
-            });
-        }
-        if let Some(log_std) = &self.sde_log_std {
-            out.push(NamedTensor {
-                name: "log_std".into(),
-                shape: log_std.val().dims().to_vec(),
-                values: values(log_std),
+                shape,
+                values,
             });
         }
         out

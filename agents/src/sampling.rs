@@ -129,7 +129,8 @@ impl Sampler {
         let outputs = to_vec(head.clone());
         match self {
             Self::StateDependent(noise) => {
-                if step.is_multiple_of(noise.sample_freq) || noise.matrices.is_empty() {
+                // Step 0 of every rollout draws (a fresh sampler holds no matrices).
+                if step.is_multiple_of(noise.sample_freq) {
                     noise.draw(rows, rng);
                 }
                 let features_now = to_vec(features.clone());
