@@ -366,7 +366,7 @@ impl ReplannerConfig {
     pub fn action_dim(&self) -> usize {
         match self.decision {
             DecisionKind::Knot => 2 * self.relocated_points,
-            DecisionKind::Horizon => super::horizon::decision::STATIONS,
+            DecisionKind::Horizon => super::horizon::decision::ACTION_DIM,
         }
     }
 

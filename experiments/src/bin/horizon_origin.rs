@@ -3,7 +3,7 @@
 
 use knotfly_envs::bspline::Trajectory;
 use knotfly_envs::replanner::horizon::HorizonDecision;
-use knotfly_envs::replanner::horizon::decision::STATIONS;
+use knotfly_envs::replanner::horizon::decision::ACTION_DIM;
 use knotfly_envs::replanner::{
     Knowledge, Outcome, PlanRequest, Planner, ReplannerPreset, fly_planner,
 };
@@ -22,7 +22,7 @@ impl Planner for Origin {
         let d = HorizonDecision::new(request).ok();
         self.times[0] += t.elapsed().as_secs_f64();
         let t = std::time::Instant::now();
-        let plan = d.as_ref().and_then(|d| d.plan(&[0.0; STATIONS]).ok());
+        let plan = d.as_ref().and_then(|d| d.plan(&[0.0; ACTION_DIM]).ok());
         self.times[1] += t.elapsed().as_secs_f64();
         let t = std::time::Instant::now();
         if let (Some(d), Some(p)) = (&d, &plan) {
@@ -36,9 +36,6 @@ impl Planner for Origin {
 fn main() {
     if std::env::args().nth(1).as_deref() == Some("violations") {
         return violations();
-    }
-    if std::env::args().nth(1).as_deref() == Some("reach") {
-        return reach();
     }
     let arg = |i: usize, d: &str| std::env::args().nth(i).unwrap_or_else(|| d.to_string());
     let density: f64 = arg(1, "0.1").parse().unwrap_or(0.1);
@@ -110,7 +107,7 @@ fn violations() {
     let mut v = Vec::new();
     let mut verdicts = std::collections::BTreeMap::new();
     for _ in 0..300 {
-        if env.reset(None, &mut obs).is_err() || env.step(&[0.0; STATIONS], &mut obs).is_err() {
+        if env.reset(None, &mut obs).is_err() || env.step(&[0.0; ACTION_DIM], &mut obs).is_err() {
             continue;
         }
         if let Some(e) = env.last_evaluation() {
@@ -125,97 +122,5 @@ fn violations() {
         q(0.1),
         q(0.5),
         q(0.9)
-    );
-}
-
-/// How far (laterally, at the stations) the horizon optimizer's plan lies from the origin's on
-/// repair episodes, where it finds one (`horizon_origin reach`).
-fn reach() {
-    use knotfly_envs::Env;
-    use knotfly_envs::replanner::EpisodeKind;
-    use knotfly_envs::replanner::horizon::HorizonEnv;
-    use knotfly_envs::replanner::planner::check_plan_level;
-    use knotfly_policies::replanner::Horizon;
-    let cfg = ReplannerPreset::Default.config();
-    let mut env = HorizonEnv::new(cfg.clone(), EpisodeKind::Repair, 7);
-    let mut obs = vec![0.0; knotfly_envs::replanner::horizon::decision::observation_dim()];
-    let (mut solved, mut total, mut projected, mut learned) = (0, 0, 0, 0);
-    let mut policy = knotfly_policies::FastPolicy::new(
-        &knotfly_policies::pretrained::REPLANNER_HORIZON
-            .checkpoint()
-            .unwrap(),
-    );
-    let mut why = std::collections::BTreeMap::new();
-    let mut reach = Vec::new();
-    for _ in 0..300 {
-        if env.reset(None, &mut obs).is_err() {
-            continue;
-        }
-        let d = env.decision().unwrap().clone();
-        total += 1;
-        let request = PlanRequest {
-            cfg: &cfg,
-            plan: &d.before,
-            u0: d.u0,
-            known: d.known(),
-            group: &[],
-        };
-        let Some(plan) = Horizon::default().plans(&request).into_iter().next() else {
-            continue;
-        };
-        let passes = matches!(
-            check_plan_level(&cfg, &d.before, &plan, d.u0, d.known()),
-            Ok(Ok(_))
-        );
-        if !passes {
-            continue;
-        }
-        solved += 1;
-        let origin = d.plan(&[0.0; STATIONS]).unwrap();
-        let metres_per_u = d.velocity.norm() * d.before.duration();
-        let left = d.frame.left();
-        let diff: Vec<f64> = (0..STATIONS)
-            .map(|j| {
-                let u = (d.u0 + d.station(j) / metres_per_u).min(1.0);
-                let a = plan.spline.point(u).unwrap();
-                let b = origin.spline.point(u).unwrap();
-                (a - b).dot(&left)
-            })
-            .collect();
-        let far = diff.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        reach.push(far);
-        let action: Vec<f32> = diff.iter().map(|v| (v / 2.0) as f32).collect();
-        let mut o = vec![0.0; knotfly_envs::replanner::horizon::decision::observation_dim()];
-        d.observe(&mut o).unwrap();
-        let mean = policy.act(&o).unwrap();
-        if d.plan(&mean)
-            .ok()
-            .and_then(|p| d.evaluate(&p).ok())
-            .is_some_and(|e| e.is_feasible())
-        {
-            learned += 1;
-        }
-        if let Ok(p) = d.plan(&action)
-            && let Ok(e) = d.evaluate(&p)
-        {
-            *why.entry(e.verdict.name()).or_insert(0) += 1;
-            if e.is_feasible() {
-                projected += 1;
-            }
-        }
-    }
-    reach.sort_by(f64::total_cmp);
-    let q = |p: f64| reach[((reach.len() - 1) as f64 * p) as usize];
-    let over = |m: f64| reach.iter().filter(|&&r| r > m).count();
-    println!(
-        "its plan projected on the stations passes the check in {projected} of {solved}: {why:?}; the shipped policy's mean action passes in {learned}"
-    );
-    println!(
-        "horizon solves {solved} of {total} repair episodes; its largest lateral distance from the origin at a station: p50 {:.2} p90 {:.2} max {:.2} m; over 2 m: {}, over 4 m: {}",
-        q(0.5),
-        q(0.9),
-        q(1.0),
-        over(2.0),
-        over(4.0)
     );
 }

@@ -1,16 +1,16 @@
 //! A trained horizon-decision policy served in flight ([`HorizonPolicy`]): at each conflict it
 //! sets up the horizon decision (`knotfly_envs::replanner::horizon::HorizonDecision`), observes
-//! it, and proposes the plan of its action on the fast inference path. A *repair* policy
-//! (trained on repair episodes) proposes the decision's origin first and its own plan second:
-//! the replan flies the first that passes the exact check, so the policy acts only where the
-//! origin fails, as it was trained.
+//! it, chooses the clusters' sides on the fast inference path, and proposes the plan of that
+//! action (the sides' plan, polished where the exact check rejects it). A *repair* policy
+//! (trained on repair episodes) proposes the decision's origin where the exact check accepts
+//! it, and its own plan only where it does not, as it was trained.
 
 use crate::checkpoint::CheckpointError;
 use crate::{CheckpointMeta, FastPolicy, pretrained};
 use knotfly_envs::bspline::Trajectory;
 use knotfly_envs::forest::Obstacle;
 use knotfly_envs::replanner::horizon::HorizonDecision;
-use knotfly_envs::replanner::horizon::decision::{STATIONS, observation_dim};
+use knotfly_envs::replanner::horizon::decision::{ACTION_DIM, observation_dim};
 use knotfly_envs::replanner::{
     ConfigError, DecisionKind, PlanOutcome, PlanRequest, Planner, ReplanError, ReplannerConfig,
     ReplannerPreset, UnknownPreset, replan_with,
@@ -62,7 +62,7 @@ impl HorizonPolicy {
         }
         let dims = [
             ("observation", observation_dim(), policy.observation_dim()),
-            ("action", STATIONS, policy.action_dim()),
+            ("action", ACTION_DIM, policy.action_dim()),
         ];
         for (what, expected, found) in dims {
             if expected != found {
@@ -76,7 +76,7 @@ impl HorizonPolicy {
         Ok(Self {
             policy,
             observation: vec![0.0; observation_dim()],
-            action: vec![0.0; STATIONS],
+            action: vec![0.0; ACTION_DIM],
         })
     }
 
@@ -89,13 +89,20 @@ impl HorizonPolicy {
         self.policy.meta().repair
     }
 
-    /// The policy's plan for `decision` (its mean action).
-    fn propose(&mut self, decision: &HorizonDecision) -> Option<Trajectory> {
+    /// The policy's plan for `decision` (its mean action); `origin_rejected` when the exact
+    /// check has already rejected the origin, so that an action that flips no side goes
+    /// straight to the polish.
+    fn propose(&mut self, decision: &HorizonDecision, origin_rejected: bool) -> Option<Trajectory> {
         decision.observe(&mut self.observation).ok()?;
         self.policy
             .act_into(&self.observation, &mut self.action)
             .ok()?;
-        decision.plan(&self.action).ok()
+        let flips = HorizonDecision::flips(&self.action);
+        let decided = match origin_rejected && !flips.contains(&true) {
+            true => decision.polish(&decision.plan(&self.action).ok()?),
+            false => decision.decide(&self.action),
+        };
+        decided.ok().map(|(plan, _)| plan)
     }
 }
 
@@ -104,14 +111,18 @@ impl Planner for HorizonPolicy {
         let Ok(decision) = HorizonDecision::new(request) else {
             return Vec::new();
         };
-        let mut plans = Vec::with_capacity(2);
+        let mut origin_rejected = false;
         if self.repairs()
-            && let Ok(origin) = decision.plan(&[0.0; STATIONS])
+            && let Ok(origin) = decision.plan(&[0.0; ACTION_DIM])
         {
-            plans.push(origin);
+            match decision.evaluate(&origin) {
+                Ok(e) if e.is_feasible() => return vec![origin],
+                _ => origin_rejected = true,
+            }
         }
-        plans.extend(self.propose(&decision));
-        plans
+        self.propose(&decision, origin_rejected)
+            .into_iter()
+            .collect()
     }
 }
 

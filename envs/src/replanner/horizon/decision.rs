@@ -1,6 +1,7 @@
 //! The learned horizon decision (SPEC §13, docs/replanner.md "The horizon decision"): one
 //! decision that may change the plan across the whole sensed horizon, so that it can pass left
-//! or right of a whole cluster.
+//! or right of a whole cluster. The policy chooses the sides of the clusters; a short L-BFGS
+//! solve of the horizon optimizer's penalty problem gives the plan its shape.
 //!
 //! * **Knots.** One knot is inserted per conflict group that the remaining plan meets within the
 //!   sensed horizon (at the plan's closest point to the group's mean centre, as the knot
@@ -8,15 +9,21 @@
 //!   [`MAX_SPAN_M`] is halved ([`super::refine`]). Neither changes the curve.
 //! * **Free points.** Every control point whose support starts in [u0 + δ/T, horizon]
 //!   ([`super::free_points`]): the safety rule (3.33) holds by construction.
-//! * **Origin** (what a zero action flies). Greedy sides: the first cluster the plan still
-//!   enters gets the [`super::Bump`] of smaller shift, up to [`MAX_ORIGIN_CLUSTERS`] times.
-//! * **Action.** [`STATIONS`] lateral offsets in [−1, 1] × [`ACTION_BOUND_M`], at stations evenly
-//!   spaced over the sensor's range ahead; each free point moves along the vehicle frame's left
-//!   by the offset interpolated linearly at its Greville abscissa's distance ahead (zero at the
-//!   vehicle, the last station's beyond it), on top of its origin displacement.
+//! * **Sides.** The first cluster the plan still enters gets a [`super::Bump`] on one of its two
+//!   sides, then the first cluster the bumped plan still enters, up to [`MAX_CLUSTERS`] times.
+//! * **Action.** [`ACTION_DIM`] numbers in [−1, 1], one per cluster in that order: below
+//!   [`FLIP_BELOW`] the cluster is passed on the side of larger shift, otherwise on the side of
+//!   smaller shift. The zero action is the **origin**, greedy sides.
+//! * **Plan** ([`HorizonDecision::decide`]): the sides' plan when the exact check accepts it;
+//!   otherwise that plan polished by [`POLISH_ITERATIONS`] L-BFGS iterations on the horizon
+//!   optimizer's penalty problem ([`super::problem`]), continued up to [`CONTINUATIONS`] times
+//!   with the penalties stiffened, until the check accepts it.
 //! * **Observation** ([`HorizonDecision::observe`], [`observation_dim`]): the state, the plan and
-//!   the origin at the stations, and the known obstacles ahead.
+//!   the origin at the stations, the origin's clusters with both their sides, and the known
+//!   obstacles ahead.
 
+use super::lbfgs;
+use super::problem::{Penalties, SplineProblem};
 use super::{Bump, add_bumps, bumps_around, cluster_of, free_points, horizon_end, refine};
 use crate::bspline::{Point, SplineError, Trajectory};
 use crate::forest::Obstacle;
@@ -25,7 +32,8 @@ use crate::replanner::decision::{VehicleFrame, closest_parameter};
 use crate::replanner::planner::check_plan_level;
 use crate::replanner::{Evaluation, PlanRequest, ReplannerConfig};
 
-/// Lateral offsets the action sets, evenly spaced over the sensor's range ahead.
+/// Stations evenly spaced over the sensor's range ahead, at which the observation gives the
+/// plan and the origin.
 pub const STATIONS: usize = 8;
 /// Known obstacles ahead in the observation (padded and masked), nearest along the plan first.
 pub const OBSTACLE_SLOTS: usize = 16;
@@ -33,8 +41,25 @@ pub const OBSTACLE_SLOTS: usize = 16;
 pub const LATERAL_SCALE_M: f64 = 4.0;
 /// Obstacles farther to either side than this are left out of the observation, metres.
 pub const LATERAL_REACH_M: f64 = 8.0;
-/// Clusters the origin gives a side, at most.
-pub const MAX_ORIGIN_CLUSTERS: usize = 4;
+/// Clusters a decision gives a side, at most.
+pub const MAX_CLUSTERS: usize = 4;
+/// The action's length: one side per cluster.
+pub const ACTION_DIM: usize = MAX_CLUSTERS;
+/// An action component below this passes its cluster on the side of larger shift. Below zero,
+/// so that the zero action is the origin, and 1.5 σ of the replanner's initial exploration
+/// (σ = e⁻²) below it: a policy starting near the zero action tries the other side of a cluster
+/// now and then (7 % of the time) rather than at every other decision.
+pub const FLIP_BELOW: f32 = -0.2;
+/// L-BFGS iterations of one polish (`horizon_sides` in `knotfly-experiments`: 10 / 30 / 60
+/// iterations after greedy sides fly 91.5 / 96.5 / 97.5 % of 200 `default` crossings, at 330 /
+/// 340 / 430 µs per replan).
+pub const POLISH_ITERATIONS: usize = 60;
+/// Polishes that still break a constraint are continued this many times, each with the
+/// penalty weights multiplied by [`STIFFENING`] (as the horizon optimizer does).
+pub const CONTINUATIONS: usize = 2;
+pub const STIFFENING: f64 = 10.0;
+/// Cost samples per knot span of the polish's penalty problem.
+const POLISH_SAMPLES_PER_SPAN: usize = 6;
 /// Knot spans of the free interval longer than this are halved, metres (the horizon
 /// optimizer's `max_span_m`).
 pub const MAX_SPAN_M: f64 = 1.0;
@@ -42,15 +67,14 @@ pub const MAX_SPAN_M: f64 = 1.0;
 /// (the horizon optimizer's inflation).
 pub const ORIGIN_INFLATION_M: f64 = 0.08;
 
-/// The action's bound: each station's offset is in [−2, 2] metres around the origin's.
-pub const ACTION_BOUND_M: f64 = 2.0;
-
 /// Slots before the stations: speed, then the acceleration in the vehicle frame.
 const HEAD: usize = 3;
+/// Numbers per cluster of the origin in the observation.
+const CLUSTER_SLOT: usize = 5;
 
 /// The observation's length.
 pub fn observation_dim() -> usize {
-    HEAD + 2 * STATIONS + 4 * OBSTACLE_SLOTS
+    HEAD + 2 * STATIONS + CLUSTER_SLOT * MAX_CLUSTERS + 4 * OBSTACLE_SLOTS
 }
 
 /// Why a horizon decision could not be set up.
@@ -84,6 +108,9 @@ pub struct HorizonDecision {
     ahead: Vec<f64>,
     /// The origin's displacement of each free point (world).
     pub origin: Vec<Point>,
+    /// The origin's clusters in the order it gave them sides: each cluster's bumps, the side of
+    /// smaller shift first.
+    pub clusters: Vec<[Bump; 2]>,
     /// The known obstacles.
     known: Vec<Obstacle>,
     cfg: ReplannerConfig,
@@ -149,20 +176,24 @@ impl HorizonDecision {
             acceleration,
             ahead,
             origin: Vec::new(),
+            clusters: Vec::new(),
             known: known.to_vec(),
             cfg: cfg.clone(),
         };
-        decision.origin = decision.greedy_sides()?;
+        (decision.origin, decision.clusters) = decision.sides(&[false; MAX_CLUSTERS])?;
         Ok(decision)
     }
 
-    /// The origin (module docs): bumps added one cluster at a time, each on the side that needs
-    /// the smaller shift, while the plan still enters a cluster not yet given a side.
-    fn greedy_sides(&self) -> Result<Vec<Point>, SplineError> {
+    /// The sides (module docs): bumps added one cluster at a time while the plan still enters a
+    /// cluster not yet given a side, the k-th on its side of larger shift where `flips[k]`, of
+    /// smaller shift otherwise. The free points' displacements, and each cluster's two bumps (the
+    /// smaller shift first).
+    fn sides(&self, flips: &[bool]) -> Result<(Vec<Point>, Vec<[Bump; 2]>), SplineError> {
         let reach = self.cfg.clearance() + ORIGIN_INFLATION_M;
         let mut bumps: Vec<Bump> = Vec::new();
+        let mut clusters = Vec::new();
         let mut moved = vec![Point::zeros(); self.free.len()];
-        for _ in 0..MAX_ORIGIN_CLUSTERS {
+        for &flip in flips.iter().take(MAX_CLUSTERS) {
             let plan = self.displaced(&moved)?;
             let hits = conflicts(
                 &plan,
@@ -180,11 +211,12 @@ impl HorizonDecision {
             }
             let [left, right] =
                 bumps_around(&self.base, &self.known, &cluster, reach, self.earliest)?;
-            bumps.push(if left.shift.abs() <= right.shift.abs() {
-                left
-            } else {
-                right
-            });
+            let pair = match left.shift.abs() <= right.shift.abs() {
+                true => [left, right],
+                false => [right, left],
+            };
+            bumps.push(pair[usize::from(flip)]);
+            clusters.push(pair);
             moved.fill(Point::zeros());
             add_bumps(
                 &self.base,
@@ -194,7 +226,7 @@ impl HorizonDecision {
                 &mut moved,
             );
         }
-        Ok(moved)
+        Ok((moved, clusters))
     }
 
     /// `base` with each free point moved by `moved`.
@@ -216,42 +248,72 @@ impl HorizonDecision {
         self.cfg.sensor.range * (j + 1) as f64 / STATIONS as f64
     }
 
-    /// The lateral offset that station values `offsets` give at `ahead` metres: linear between
-    /// zero at the vehicle and the stations, the last station's beyond it.
-    fn interpolate(&self, offsets: &[f64], ahead: f64) -> f64 {
-        let mut previous = (0.0, 0.0);
-        for (j, &value) in offsets.iter().enumerate() {
-            let s = self.station(j);
-            if ahead <= s {
-                let w = ((ahead - previous.0) / (s - previous.0)).clamp(0.0, 1.0);
-                return previous.1 + w * (value - previous.1);
-            }
-            previous = (s, value);
-        }
-        previous.1
+    /// Which clusters `action` passes on their side of larger shift (module docs); a missing or
+    /// non-finite component flips nothing.
+    pub fn flips(action: &[f32]) -> [bool; MAX_CLUSTERS] {
+        std::array::from_fn(|k| action.get(k).is_some_and(|&a| a < FLIP_BELOW))
     }
 
-    /// The plan that `action` (length [`STATIONS`], clipped to [−1, 1]) flies.
+    /// The sides' plan of `action` (length [`ACTION_DIM`]), before any polish: the zero action
+    /// gives the origin.
     pub fn plan(&self, action: &[f32]) -> Result<Trajectory, SplineError> {
-        let offsets: Vec<f64> = (0..STATIONS)
-            .map(|j| {
-                let a = action.get(j).copied().unwrap_or(0.0);
-                let a = if a.is_finite() {
-                    a.clamp(-1.0, 1.0)
-                } else {
-                    0.0
-                };
-                f64::from(a) * ACTION_BOUND_M
-            })
-            .collect();
-        let left = self.frame.left();
-        let moved: Vec<Point> = self
-            .origin
+        let flips = Self::flips(action);
+        if !flips.contains(&true) {
+            return self.displaced(&self.origin);
+        }
+        self.displaced(&self.sides(&flips)?.0)
+    }
+
+    /// The plan `action` flies (module docs): its sides' plan where the exact check accepts it,
+    /// else the first polish of it that the check accepts, else the last polish; with its
+    /// evaluation.
+    pub fn decide(&self, action: &[f32]) -> Result<(Trajectory, Evaluation), SplineError> {
+        let plan = self.plan(action)?;
+        let evaluation = self.evaluate(&plan)?;
+        if evaluation.is_feasible() {
+            return Ok((plan, evaluation));
+        }
+        self.polish(&plan)
+    }
+
+    /// `plan` (with the decision's knots) polished (module docs), with its evaluation.
+    pub fn polish(&self, plan: &Trajectory) -> Result<(Trajectory, Evaluation), SplineError> {
+        self.polish_for(plan, POLISH_ITERATIONS)
+    }
+
+    /// [`HorizonDecision::polish`] with `iterations` L-BFGS iterations per round.
+    pub fn polish_for(
+        &self,
+        plan: &Trajectory,
+        iterations: usize,
+    ) -> Result<(Trajectory, Evaluation), SplineError> {
+        let mut problem = SplineProblem::new(
+            &self.base,
+            self.free.clone(),
+            self.known.clone(),
+            &self.cfg.limits(),
+            Penalties::default(),
+            POLISH_SAMPLES_PER_SPAN,
+        )?;
+        let points = plan.spline.control_points();
+        let mut x: Vec<f64> = self
+            .free
             .iter()
-            .zip(&self.ahead)
-            .map(|(&o, &ahead)| o + left * self.interpolate(&offsets, ahead))
+            .flat_map(|&i| [points[i].x, points[i].y])
             .collect();
-        self.displaced(&moved)
+        x = lbfgs::minimize(&mut problem, x, iterations, 1e-9).x;
+        let mut plan = problem.plan(&x)?;
+        let mut evaluation = self.evaluate(&plan)?;
+        for _ in 0..CONTINUATIONS {
+            if evaluation.is_feasible() {
+                break;
+            }
+            problem.stiffen(STIFFENING);
+            x = lbfgs::minimize(&mut problem, x, iterations, 1e-9).x;
+            plan = problem.plan(&x)?;
+            evaluation = self.evaluate(&plan)?;
+        }
+        Ok((plan, evaluation))
     }
 
     /// The exact plan-level check of `plan` ([`check_plan_level`]): accepted or not, the
@@ -271,6 +333,7 @@ impl HorizonDecision {
     /// | 0 | speed | / v_max |
     /// | 1–2 | acceleration | / a_max |
     /// | 3 + 2j, 4 + 2j | per station j: the plan's lateral position there, the origin's lateral offset there | / [`LATERAL_SCALE_M`] |
+    /// | then 5 per cluster | the origin's clusters in order: distance ahead of the bumps' centre, the lateral shift of its side of smaller shift, of its other side, its half width along the plan, mask (1 = present) | / range, / [`LATERAL_SCALE_M`] |
     /// | then 4 per slot | known obstacles ahead (x ≥ −1 m, \|y\| ≤ [`LATERAL_REACH_M`]), nearest along x first: x, y, radius + clearance, mask (1 = present) | / range, / [`LATERAL_SCALE_M`], / 1 m |
     pub fn observe(&self, out: &mut [f32]) -> Result<(), SplineError> {
         out.fill(0.0);
@@ -296,6 +359,20 @@ impl HorizonDecision {
             out[HEAD + 2 * j + 1] = (offset / LATERAL_SCALE_M) as f32;
         }
         let range = self.cfg.sensor.range;
+        let clusters =
+            &mut out[HEAD + 2 * STATIONS..HEAD + 2 * STATIONS + CLUSTER_SLOT * MAX_CLUSTERS];
+        for (pair, slot) in self
+            .clusters
+            .iter()
+            .zip(clusters.chunks_exact_mut(CLUSTER_SLOT))
+        {
+            let lateral = |b: &Bump| b.shift * b.normal.dot(&f.left()) / LATERAL_SCALE_M;
+            slot[0] = ((pair[0].at - self.u0) * metres_per_u / range) as f32;
+            slot[1] = lateral(&pair[0]) as f32;
+            slot[2] = lateral(&pair[1]) as f32;
+            slot[3] = (pair[0].half_width / LATERAL_SCALE_M) as f32;
+            slot[4] = 1.0;
+        }
         let mut ahead: Vec<(Point, f64)> = self
             .known
             .iter()
@@ -303,7 +380,7 @@ impl HorizonDecision {
             .filter(|(c, _)| c.x >= -1.0 && c.x <= range + 1.0 && c.y.abs() <= LATERAL_REACH_M)
             .collect();
         ahead.sort_by(|a, b| a.0.x.total_cmp(&b.0.x));
-        let slots = &mut out[HEAD + 2 * STATIONS..];
+        let slots = &mut out[HEAD + 2 * STATIONS + CLUSTER_SLOT * MAX_CLUSTERS..];
         for ((c, r), slot) in ahead.iter().zip(slots.chunks_exact_mut(4)) {
             slot[0] = (c.x / range) as f32;
             slot[1] = (c.y / LATERAL_SCALE_M) as f32;

@@ -6,12 +6,12 @@
 //!   it, and the first decision whose origin it rejects is the episode (forests the origin flies
 //!   through are passed over): the decisions a repair policy is asked in flight.
 //!
-//! `step` flies the action's plan through the exact check and ends the episode (terminated): the
-//! reward is −agility cost (3.39) when accepted, a shaped infeasible reward otherwise
-//! ([`shaped_reward`]).
+//! `step` flies the action's plan ([`HorizonDecision::decide`]: its sides, polished where the
+//! exact check rejects them) and ends the episode (terminated): the reward is −agility cost
+//! (3.39) when accepted, a shaped infeasible reward otherwise ([`shaped_reward`]).
 
 use super::HorizonDecision;
-use super::decision::{STATIONS, observation_dim};
+use super::decision::{ACTION_DIM, observation_dim};
 use crate::env::{Env, EnvError, EnvSpec, Step, check_len};
 use crate::forest::Forest;
 use crate::replanner::env::lone_obstacle_forest;
@@ -98,7 +98,7 @@ pub fn decision_in(
         if !repair {
             return Some(decision);
         }
-        let origin = decision.plan(&[0.0; STATIONS]).ok()?;
+        let origin = decision.plan(&[0.0; ACTION_DIM]).ok()?;
         match decision.evaluate(&origin) {
             Ok(e) if e.is_feasible() => flight.set_plan(origin),
             Ok(_) => return Some(decision),
@@ -130,8 +130,8 @@ impl Env for HorizonEnv {
     fn spec(&self) -> EnvSpec {
         EnvSpec::continuous(
             self.observation.len(),
-            vec![-1.0; STATIONS],
-            vec![1.0; STATIONS],
+            vec![-1.0; ACTION_DIM],
+            vec![1.0; ACTION_DIM],
         )
     }
 
@@ -152,11 +152,11 @@ impl Env for HorizonEnv {
     }
 
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Result<Step, EnvError> {
-        check_len("action", STATIONS, action.len())?;
+        check_len("action", ACTION_DIM, action.len())?;
         check_len("observation", self.observation.len(), obs.len())?;
         let d = self.decision.as_ref().ok_or(EnvError::NotReset)?;
-        let reward = match d.plan(action).and_then(|plan| d.evaluate(&plan)) {
-            Ok(e) => {
+        let reward = match d.decide(action) {
+            Ok((_, e)) => {
                 self.last = Some(e);
                 shaped_reward(&e, self.cfg.infeasible_reward)
             }

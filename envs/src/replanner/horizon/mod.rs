@@ -1,12 +1,15 @@
 //! What every plan-level decision over the sensed horizon shares (SPEC §13, docs/replanner.md
 //! "Planning past the knot decision's cap"): where the horizon ends, the plan refined to short
-//! knot spans there, the control points a replan may move, and the bumps that carry a plan past
-//! one side of an obstacle cluster ([`sides`]). The learned horizon decision ([`decision`]) and
-//! its training environment ([`env`]) build on them, as the horizon optimizer and the
-//! whole-forest ceiling of `knotfly-policies` do.
+//! knot spans there, the control points a replan may move, the bumps that carry a plan past one
+//! side of an obstacle cluster ([`sides`]), and the penalty problem ([`problem`]) with its L-BFGS
+//! solver ([`lbfgs`]) that smooths a plan past its obstacles. The learned horizon
+//! decision ([`decision`]) and its training environment ([`env`]) build on them, as the horizon
+//! optimizer and the whole-forest ceiling of `knotfly-policies` do.
 
 pub mod decision;
 pub mod env;
+pub mod lbfgs;
+pub mod problem;
 pub mod sides;
 
 pub use decision::{HorizonDecision, HorizonDecisionError};

@@ -5,13 +5,10 @@
 //! obstacle clusters ([`search_sides`]), each side solved by L-BFGS ([`lbfgs`]) on the penalty
 //! problem of [`problem`] and judged by the exact plan-level check.
 
-pub mod lbfgs;
-pub mod problem;
-
 use knotfly_envs::bspline::{Point, SplineError, Trajectory};
 use knotfly_envs::replanner::conflict::conflicts;
 pub use knotfly_envs::replanner::horizon::{
-    Bump, add_bumps, bumps_around, cluster_of, free_points, horizon_end, refine,
+    Bump, add_bumps, bumps_around, cluster_of, free_points, horizon_end, lbfgs, problem, refine,
 };
 use knotfly_envs::replanner::planner::check_plan_level;
 use knotfly_envs::replanner::{PlanRequest, Planner, ReplannerConfig};

@@ -17,9 +17,9 @@
 //!   at most the total tilt atan(‖a‖/g) (docs/replanner.md, "Horizon optimizer").
 
 use super::lbfgs::Objective;
-use knotfly_envs::bspline::{BSpline, MAX_DEGREE, Point, SplineError, Trajectory};
-use knotfly_envs::forest::Obstacle;
-use knotfly_envs::replanner::Limits;
+use crate::bspline::{BSpline, MAX_DEGREE, Point, SplineError, Trajectory};
+use crate::forest::Obstacle;
+use crate::replanner::Limits;
 
 /// The penalties' weights and margins.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -263,7 +263,7 @@ impl Objective for SplineProblem {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use knotfly_envs::replanner::ReplannerConfig;
+    use crate::replanner::ReplannerConfig;
 
     /// The analytic gradient matches central differences of the value.
     #[test]
