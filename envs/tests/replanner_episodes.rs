@@ -6,7 +6,7 @@
 //! replanner_episodes`), say why, and re-train the shipped policies.
 
 use knotfly_envs::env::Env;
-use knotfly_envs::replanner::{EpisodeKind, ReplannerEnv, ReplannerPreset};
+use knotfly_envs::replanner::{DecisionKind, EpisodeKind, ReplannerEnv, ReplannerPreset};
 use serde_json::{Value, json};
 
 const FIXTURE: &str = concat!(
@@ -21,7 +21,8 @@ fn episodes() -> Value {
     for preset in [ReplannerPreset::Default, ReplannerPreset::Thesis] {
         for kind in [EpisodeKind::Repair, EpisodeKind::OneDecision] {
             for seed in 0..20u64 {
-                let cfg = preset.config();
+                // The knot decision's environment, on either preset.
+                let cfg = preset.config().with_decision(DecisionKind::Knot);
                 let mut env = ReplannerEnv::with_episodes(cfg.clone(), kind, 0);
                 let mut obs = vec![0.0; kind.observation_dim(&cfg)];
                 let mut drawn = Vec::new();

@@ -7,7 +7,7 @@
 mod common;
 
 use knotfly_envs::replanner::{
-    ReplanOutcome, ReplannerConfig, ReplannerPreset, fly, observation, replan,
+    DecisionKind, ReplanOutcome, ReplannerConfig, ReplannerPreset, fly, observation, replan,
 };
 use knotfly_policies::replanner::ReplannerError;
 use knotfly_policies::{Checkpoint, CheckpointError, FastPolicy, Replanner, SmoothHeuristic};
@@ -17,12 +17,19 @@ use rand::rngs::StdRng;
 /// A `default`-preset replanner policy observing `observation_dim` numbers whose actor has
 /// weights ±0.3 and output weights ±`out` (0 makes the action exactly 0), marked `repair`.
 fn policy_checkpoint(observation_dim: usize, out: f32, repair: bool) -> Checkpoint {
-    let action_dim = ReplannerPreset::Default.config().action_dim();
+    let action_dim = knot_default().action_dim();
     let mut checkpoint =
         common::patterned_checkpoint("replanner", observation_dim, action_dim, 0.3, out);
     checkpoint.meta.preset = Some("default".into());
     checkpoint.meta.repair = repair;
     checkpoint
+}
+
+/// The `default` preset in the knot decision, which these policies act in.
+fn knot_default() -> ReplannerConfig {
+    ReplannerPreset::Default
+        .config()
+        .with_decision(DecisionKind::Knot)
 }
 
 /// The observation length of a repair policy on the `default` preset.
@@ -37,7 +44,7 @@ fn forests(cfg: &ReplannerConfig, n: u64) -> Vec<knotfly_envs::forest::Forest> {
 
 #[test]
 fn a_repair_policy_acts_only_where_the_smooth_push_is_rejected() {
-    let cfg = ReplannerPreset::Default.config();
+    let cfg = knot_default();
     let policy = FastPolicy::new(&policy_checkpoint(repair_dim(&cfg), 0.4, true));
     let (mut asked, mut flown) = (0, 0);
     for forest in forests(&cfg, 30) {
@@ -69,7 +76,7 @@ fn a_repair_policy_acts_only_where_the_smooth_push_is_rejected() {
 
 #[test]
 fn a_repair_policy_with_zero_output_flies_the_smooth_push() {
-    let cfg = ReplannerPreset::Default.config();
+    let cfg = knot_default();
     let policy = FastPolicy::new(&policy_checkpoint(repair_dim(&cfg), 0.0, true));
     for forest in forests(&cfg, 30) {
         let trained = fly(&cfg, &forest, &mut policy.clone()).unwrap();
@@ -82,7 +89,7 @@ fn a_repair_policy_with_zero_output_flies_the_smooth_push() {
 
 #[test]
 fn the_repair_flag_round_trips_and_is_checked() {
-    let cfg = ReplannerPreset::Default.config();
+    let cfg = knot_default();
     let dir = std::env::temp_dir().join(format!("knotfly-repair-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let checkpoint = policy_checkpoint(repair_dim(&cfg), 0.4, true);

@@ -84,14 +84,15 @@ fn a_quick_report_writes_its_tables_the_recorded_ones_and_the_readme_block() {
     assert_eq!(shipped["episodes"], 2);
     let rate = shipped["success_rate"].as_f64().unwrap();
     assert!(doc.contains(&format!(
-        "| default | 0.1 | 1 | shipped policy | {:.1} % |",
+        "| default | 0.1 | 1 | knot policy | {:.1} % |",
         100.0 * rate
     )));
     let new_readme = std::fs::read_to_string(&readme).unwrap();
     assert!(new_readme.starts_with(&format!("top\n{README_BEGIN}\n")));
     assert!(new_readme.ends_with(&format!("{README_END}\nbottom\n")));
     assert!(!new_readme.contains("stale"));
-    assert!(new_readme.contains("| shipped policy | (none) |"));
+    assert!(new_readme.contains("| horizon decision | (none) |"));
+    assert!(new_readme.contains("| knot policy | `--decision knot` |"));
     assert!(new_readme.contains("| `lqr-attitude` |"));
     // Each tracker preset's headline, with its shipped policy.
     assert!(new_readme.contains("Tracker, `default` preset"));

@@ -18,7 +18,7 @@
 //! it is first seen, so `reset` always returns a decision.
 
 use super::flight::{Event, Flight};
-use super::{Decision, Evaluation, ReplannerConfig, observation};
+use super::{Decision, DecisionKind, Evaluation, ReplannerConfig, observation};
 use crate::env::{Env, EnvError, EnvSpec, Step, check_len};
 use crate::forest::{Forest, Obstacle};
 use rand::rngs::StdRng;
@@ -63,6 +63,7 @@ impl ReplannerEnv {
 
     /// Episodes of the given kind.
     pub fn with_episodes(cfg: ReplannerConfig, kind: EpisodeKind, seed: u64) -> Self {
+        let cfg = cfg.with_decision(DecisionKind::Knot);
         Self {
             observation: vec![0.0; kind.observation_dim(&cfg)],
             cfg,

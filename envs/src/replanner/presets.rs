@@ -144,7 +144,9 @@ impl DecisionKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReplannerConfig {
     pub preset: ReplannerPreset,
-    /// What a replan's decision may change (the knot decision where a config does not say).
+    /// What a replan's decision may change (the knot decision where a config does not say). An
+    /// environment, a relocator or a policy of one decision acts in it whatever this says
+    /// ([`ReplannerConfig::with_decision`]); it sets what the preset trains and serves.
     #[serde(default)]
     pub decision: DecisionKind,
     /// Spline degree p (6: C⁴ and jerk continuity, §3.3.1).
@@ -243,10 +245,13 @@ impl ReplannerConfig {
     }
 
     /// The thesis preset with the changes that make the forest crossing most solvable
-    /// (docs/replanner.md, "Calibration": range 20 m, j_max 200 m/s³, 8 relocated points).
+    /// (docs/replanner.md, "Calibration": range 20 m, j_max 200 m/s³, 8 relocated points), and
+    /// the decision that flies it best: the horizon decision (docs/replanner.md, "The horizon
+    /// decision": 98.6 % of the crossings at ρ 0.1 against the knot decision's 76 %).
     pub fn default_preset() -> Self {
         let mut cfg = Self::thesis();
         cfg.preset = ReplannerPreset::Default;
+        cfg.decision = DecisionKind::Horizon;
         cfg.sensor.range = 20.0;
         cfg.j_max = 200.0;
         cfg.relocated_points = 8;
@@ -353,18 +358,35 @@ impl ReplannerConfig {
         self.forest.sample(rng)
     }
 
-    /// Observation length: see [`super::observation`].
+    /// This configuration in `decision`.
+    pub fn with_decision(mut self, decision: DecisionKind) -> Self {
+        self.decision = decision;
+        self
+    }
+
+    /// Observation length in this configuration's decision ([`ReplannerConfig::observation_dim_in`]).
     pub fn observation_dim(&self) -> usize {
-        match self.decision {
+        self.observation_dim_in(self.decision)
+    }
+
+    /// Observation length in `decision`: see [`super::observation`] and
+    /// [`super::horizon::HorizonDecision::observe`].
+    pub fn observation_dim_in(&self, decision: DecisionKind) -> usize {
+        match decision {
             DecisionKind::Knot => super::observation::dimension(self),
             DecisionKind::Horizon => super::horizon::decision::observation_dim(),
         }
     }
 
-    /// Action length: for the knot decision a 2-D displacement per relocated control point; for
-    /// the horizon decision one lateral offset per station.
+    /// Action length in this configuration's decision ([`ReplannerConfig::action_dim_in`]).
     pub fn action_dim(&self) -> usize {
-        match self.decision {
+        self.action_dim_in(self.decision)
+    }
+
+    /// Action length in `decision`: for the knot decision a 2-D displacement per relocated
+    /// control point; for the horizon decision one side per cluster.
+    pub fn action_dim_in(&self, decision: DecisionKind) -> usize {
+        match decision {
             DecisionKind::Knot => 2 * self.relocated_points,
             DecisionKind::Horizon => super::horizon::decision::ACTION_DIM,
         }
@@ -521,9 +543,11 @@ mod tests {
         // The run-up follows the sensor range (at least range + largest radius).
         d_as_t.forest.run_up = t.forest.run_up;
         d_as_t.forest.run_out = t.forest.run_out;
+        assert_eq!(d.decision, DecisionKind::Horizon);
+        d_as_t.decision = t.decision;
         assert_eq!(
             d_as_t, t,
-            "default may change only jerk, sensor range, relocated points, control-point density"
+            "default may change only jerk, sensor range, relocated points, control-point density and the decision"
         );
     }
 

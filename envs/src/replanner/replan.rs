@@ -15,7 +15,9 @@
 
 use super::conflict::{CONFLICT_GROUP_RADIUS, conflict_group_on};
 use super::relocator::{Candidates, Relocator};
-use super::{Decision, DecisionError, Evaluation, ReplannerConfig, Verdict, observation};
+use super::{
+    Decision, DecisionError, DecisionKind, Evaluation, ReplannerConfig, Verdict, observation,
+};
 use crate::bspline::{Point, SplineError, SplineEvaluator, Trajectory};
 use crate::forest::Obstacle;
 
@@ -166,10 +168,12 @@ pub fn replan(
     } else {
         None
     };
+    // The knot decision's lengths, whatever decision the preset trains and serves.
+    let knot = DecisionKind::Knot;
     let (action, new_plan, evaluation, candidates_checked) = match origin {
-        Some((plan, evaluation)) => (vec![0.0; cfg.action_dim()], plan, evaluation, 0),
+        Some((plan, evaluation)) => (vec![0.0; cfg.action_dim_in(knot)], plan, evaluation, 0),
         None => {
-            observation.resize(cfg.observation_dim(), 0.0);
+            observation.resize(cfg.observation_dim_in(knot), 0.0);
             observation::write(&decision, cfg, observation);
             let candidates = relocator.candidates(&decision, observation);
             check_candidates(&decision, candidates)?

@@ -134,7 +134,9 @@ impl Replanner {
         ))
     }
 
+    /// The knot decision's replanner: `config` in the knot decision, whatever its preset's.
     fn with_relocating(config: ReplannerConfig, relocator: Relocating, name: &str) -> Self {
+        let config = config.with_decision(DecisionKind::Knot);
         Self {
             observation: vec![0.0; config.observation_dim()],
             config,
@@ -173,7 +175,7 @@ impl Replanner {
                     path: dir.join("policy.json"),
                     source,
                 })?;
-        let config = preset.config();
+        let config = preset.config().with_decision(DecisionKind::Knot);
         // A repair policy also sees the repair block after the task's observation.
         let repair = if policy.meta().repair {
             observation::repair_dimension(config.action_dim())

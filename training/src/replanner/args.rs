@@ -39,6 +39,15 @@ impl ReplannerPolicy {
         self.agent().name()
     }
 
+    /// Whether it plans the whole remaining flight (`horizon`, `ceiling`, `cl-rrt`) rather
+    /// than relocating the knot decision's points.
+    pub fn plans_whole_horizon(self) -> bool {
+        matches!(
+            self,
+            ReplannerPolicy::Horizon | ReplannerPolicy::Ceiling | ReplannerPolicy::ClRrt
+        )
+    }
+
     pub fn agent(self) -> crate::replanner::eval::ReplannerAgent<'static> {
         match self {
             ReplannerPolicy::Heuristic => crate::replanner::eval::ReplannerAgent::Heuristic,

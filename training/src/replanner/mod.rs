@@ -263,12 +263,21 @@ pub fn run(args: ReplannerArgs) -> Result<(), ReplannerEvalError> {
     if let (Some(_), Some(baseline)) = (args.decision, args.policy) {
         return Err(ReplannerEvalError::DecisionNeedsPolicy(baseline.name()));
     }
-    cfg.decision = trained_decision.or(args.decision).unwrap_or(cfg.decision);
     let asked_search = args.candidates.is_some()
         || args.candidate_ranking.is_some()
         || args.candidate_spread.is_some()
         || args.candidate_stop_margin.is_some()
         || args.candidate_newton_steps.is_some();
+    // Policy-guided search and the knot decision's baselines act in the knot decision, whatever
+    // the preset's (`default`'s is the horizon decision); `--candidates 1` alone asks for no
+    // search and keeps the preset's.
+    let knot_relocator = matches!(args.policy, Some(b) if !b.plans_whole_horizon());
+    let search_only = asked_search && args.candidates != Some(1);
+    let unasked = match knot_relocator || search_only {
+        true => DecisionKind::Knot,
+        false => cfg.decision,
+    };
+    cfg.decision = trained_decision.or(args.decision).unwrap_or(unasked);
     let defaults = SearchSettings::default();
     let settings = SearchSettings {
         candidates: args.candidates.unwrap_or(defaults.candidates),

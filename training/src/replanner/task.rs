@@ -150,11 +150,11 @@ impl Task for ReplannerTask {
 
     fn defaults(&self, preset: ReplannerPreset) -> TrainConfig<ReplannerEnvOptions> {
         let ppo = PpoConfig {
-            // Length is the one setting that kept paying on `default`: 102,400 / 307,200 /
-            // 1,228,800 steps fly 67.2 / 72.4 / 75.0 % of the crossings (NdArray;
-            // docs/experiments.md); on 2 cores this is ≈ 12 min. `thesis`, where almost no
-            // conflict has a feasible relocation, keeps 307,200 (≈ 1 min); `crazyflie` takes
-            // `default`'s length (≈ 7 min).
+            // Length is the one setting that kept paying on `default`'s knot decision: 102,400
+            // / 307,200 / 1,228,800 steps fly 67.2 / 72.4 / 75.0 % of the crossings (NdArray;
+            // docs/experiments.md); on 2 cores this is ≈ 12 min (its horizon decision ≈ 13 min).
+            // `thesis`, where almost no conflict has a feasible relocation, keeps 307,200
+            // (≈ 1 min); `crazyflie` takes `default`'s length (≈ 7 min).
             total_steps: match preset {
                 ReplannerPreset::Thesis => 307_200,
                 ReplannerPreset::Default | ReplannerPreset::Crazyflie => 1_228_800,

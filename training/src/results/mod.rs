@@ -84,10 +84,11 @@ impl Who {
     /// What `eval replanner` is given to fly it.
     fn option(self) -> String {
         match self {
-            Who::Shipped(None) => "(none)".to_string(),
-            Who::Shipped(Some(k)) => format!("`--candidates {k}`"),
+            Who::Shipped(None) => "`--decision knot`".to_string(),
+            Who::Shipped(Some(k)) => format!("`--decision knot --candidates {k}`"),
             Who::Baseline(b) => format!("`--policy {}`", b.name()),
-            Who::HorizonDecision => "`--decision horizon --candidates 1`".to_string(),
+            // `default`'s own decision, which `eval replanner` flies with no option.
+            Who::HorizonDecision => "(none)".to_string(),
             Who::DoubledCeiling => {
                 let s = doubled_ceiling();
                 format!(
@@ -127,8 +128,8 @@ impl Who {
 
 /// Who relocates, by table name.
 const RELOCATORS: [(&str, Who); 8] = [
-    ("shipped policy", Who::Shipped(None)),
-    ("policy alone", Who::Shipped(Some(1))),
+    ("knot policy", Who::Shipped(None)),
+    ("knot policy alone", Who::Shipped(Some(1))),
     (
         "smooth push",
         Who::Baseline(ReplannerPolicy::SmoothHeuristic),
@@ -281,8 +282,8 @@ pub fn run(args: ReportArgs, registry: &Registry) -> Result<(), ResultsError> {
     write_file(&out, &document)?;
     println!("eval report: wrote {}", out.display());
     if let (Some(path), Some(text)) = (&readme, &readme_text) {
-        let policies: Vec<(&str, String)> = RELOCATORS
-            .iter()
+        let policies: Vec<(&str, String)> = std::iter::once(&HORIZON_DECISION)
+            .chain(&RELOCATORS)
             .map(|(name, who)| (*name, who.option()))
             .collect();
         let block = format!(
@@ -473,10 +474,12 @@ fn results_document(
          the share of flights that reach the goal with no collision and no accepted constraint \
          violation. A cell is `cargo run --release --bin eval -- replanner --preset <preset> \
          --density <ρ> --seed <seed> --episodes {episodes}`, with `--policy smooth-heuristic`, \
-         `heuristic` (the push-away), `oracle` or `margin-oracle` for the baselines and no \
-         `--policy` for the shipped policy, which searches {} candidates per replan \
-         (docs/replanner.md, \"Policy-guided search\"); `--candidates 1` flies the policy \
-         alone.\n\n",
+         `heuristic` (the push-away), `oracle` or `margin-oracle` for the baselines and \
+         `--decision knot` for the knot decision's shipped policy (`knot policy`), which searches \
+         {} candidates per replan (docs/replanner.md, \"Policy-guided search\"); `--decision knot \
+         --candidates 1` flies it alone. `default` flies the horizon decision with no option \
+         (its table is \"The learned horizon decision\" below); `thesis` and `crazyflie` keep \
+         the knot decision.\n\n",
         ReplannerPreset::Crazyflie.config().forest.density,
         SearchSettings::default().candidates
     );
@@ -520,10 +523,10 @@ fn results_document(
     let _ = write!(
         doc,
         "### The learned horizon decision (`default` preset)\n\n\
-         The shipped horizon-decision policy (`policies/pretrained/replanner-horizon`, alone: \
-         `cargo run --release --bin eval -- replanner --density <ρ> --seed <seed> --episodes \
-         {episodes} --decision horizon --candidates 1`; docs/replanner.md, \"The horizon \
-         decision\") in place of `horizon`.\n\n{}\n",
+         `default`'s shipped policy, the horizon decision's (`policies/pretrained/replanner-horizon`, \
+         alone: `cargo run --release --bin eval -- replanner --density <ρ> --seed <seed> --episodes \
+         {episodes}`, the same as with `--decision horizon --candidates 1`; docs/replanner.md, \"The \
+         horizon decision\") in place of `horizon`.\n\n{}\n",
         tables::beyond_the_cap(
             replanner,
             ReplannerPreset::Default.name(),

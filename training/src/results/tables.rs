@@ -11,7 +11,7 @@ pub struct ReplannerRow {
     pub preset: &'static str,
     pub density: f64,
     pub seed: u64,
-    /// The relocator's name in the tables (`shipped policy`, `smooth push`, ...).
+    /// The relocator's name in the tables (`knot policy`, `smooth push`, ...).
     pub relocator: &'static str,
     pub summary: ReplannerSummary,
     /// Per flight, in episode order: whether it succeeded.
@@ -112,11 +112,11 @@ fn worlds(rows: &[ReplannerRow], preset: &str) -> Vec<(f64, u64)> {
 }
 
 /// Success per world for one preset, one column per relocator, and the share of the gap
-/// between the smooth push and the oracle that the shipped policy closes.
+/// between the smooth push and the oracle that the knot decision's shipped policy closes.
 pub fn replanner_success(rows: &[ReplannerRow], preset: &str, relocators: &[&str]) -> String {
     let mut headers = vec!["ρ", "seed"];
     headers.extend_from_slice(relocators);
-    headers.push("gap closed (shipped − smooth push) / (oracle − smooth push)");
+    headers.push("gap closed (knot policy − smooth push) / (oracle − smooth push)");
     let mut table = Vec::new();
     let (mut closed, mut gap) = (0.0, 0.0);
     for (density, seed) in worlds(rows, preset) {
@@ -125,7 +125,7 @@ pub fn replanner_success(rows: &[ReplannerRow], preset: &str, relocators: &[&str
             row.push(success(rows, preset, density, seed, relocator).map_or("–".into(), percent));
         }
         let get = |name| success(rows, preset, density, seed, name);
-        let share = match (get("shipped policy"), get("smooth push"), get("oracle")) {
+        let share = match (get("knot policy"), get("smooth push"), get("oracle")) {
             (Some(shipped), Some(smooth), Some(oracle)) if oracle > smooth => {
                 closed += shipped - smooth;
                 gap += oracle - smooth;
@@ -140,7 +140,7 @@ pub fn replanner_success(rows: &[ReplannerRow], preset: &str, relocators: &[&str
     if gap > 0.0 {
         let _ = writeln!(
             out,
-            "\nSummed over these worlds, the shipped policy closes {:.0} % of the gap between the smooth push and the oracle.",
+            "\nSummed over these worlds, the knot policy closes {:.0} % of the gap between the smooth push and the oracle.",
             100.0 * closed / gap
         );
     }

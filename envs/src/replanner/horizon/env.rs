@@ -16,7 +16,7 @@ use crate::env::{Env, EnvError, EnvSpec, Step, check_len};
 use crate::forest::Forest;
 use crate::replanner::env::lone_obstacle_forest;
 use crate::replanner::flight::{Event, Flight};
-use crate::replanner::{EpisodeKind, Evaluation, PlanRequest, ReplannerConfig};
+use crate::replanner::{DecisionKind, EpisodeKind, Evaluation, PlanRequest, ReplannerConfig};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 
@@ -37,7 +37,7 @@ pub struct HorizonEnv {
 impl HorizonEnv {
     pub fn new(cfg: ReplannerConfig, kind: EpisodeKind, seed: u64) -> Self {
         Self {
-            cfg,
+            cfg: cfg.with_decision(DecisionKind::Horizon),
             kind,
             rng: StdRng::seed_from_u64(seed),
             decision: None,
