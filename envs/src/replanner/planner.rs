@@ -51,6 +51,13 @@ pub trait Planner {
     /// [`PlanRequest::earliest_change`]. An empty list means the planner found nothing.
     fn plans(&mut self, request: &PlanRequest<'_>) -> Vec<Trajectory>;
 
+    /// Candidate plans for the same request, checked only when every plan of the last
+    /// [`Planner::plans`] call was rejected: for a planner whose later candidates cost more than
+    /// a check, so that it builds them only where they are needed. None by default.
+    fn fallback(&mut self, _request: &PlanRequest<'_>) -> Vec<Trajectory> {
+        Vec::new()
+    }
+
     /// What the last [`Planner::plans`] call's search did, for a planner that counts it (a
     /// sampling planner's samples to its first feasible plan); `None` by default.
     fn last_search(&self) -> Option<PlanSearch> {
@@ -109,7 +116,8 @@ pub enum PlanOutcome {
 
 /// Replans `plan` at normalised time `u0` against the `known` obstacles with `planner`: detects
 /// the first conflict group on the remaining plan, asks the planner, and checks its candidates
-/// in order ([`check_plan_level`]).
+/// in order ([`check_plan_level`]), then its [`Planner::fallback`]'s when every one is
+/// rejected.
 pub fn replan_with(
     cfg: &ReplannerConfig,
     plan: &Trajectory,
@@ -136,30 +144,20 @@ pub fn replan_with(
         known,
         group: &group,
     };
-    let candidates = planner.plans(&request);
     let mut first: Option<(Rejection, PlanReplan)> = None;
-    for (checked, candidate) in candidates.into_iter().enumerate() {
-        let moved = changed_points(&plan.spline, &candidate.spline)?;
-        let (rejection, evaluation) = match check_changed(cfg, plan, &candidate, u0, known, &moved)?
-        {
-            Ok(evaluation) => (None, evaluation),
-            Err((rejection, evaluation)) => (Some(rejection), evaluation),
+    let mut checked = 0;
+    for round in 0..2 {
+        let candidates = match round {
+            0 => planner.plans(&request),
+            _ => planner.fallback(&request),
         };
-        let replan = PlanReplan {
-            inserted_knots: inserted_knots(&plan.spline, &candidate.spline),
-            moved,
-            evaluation,
-            candidates_checked: checked + 1,
-        };
-        match rejection {
-            None => {
-                return Ok(PlanOutcome::Replanned {
-                    plan: candidate,
-                    replan,
-                });
+        for candidate in candidates {
+            checked += 1;
+            if let Some(accepted) =
+                check_candidate(cfg, plan, u0, known, candidate, checked, &mut first)?
+            {
+                return Ok(accepted);
             }
-            Some(r) if first.is_none() => first = Some((r, replan)),
-            Some(_) => {}
         }
     }
     Ok(match first {
@@ -172,6 +170,41 @@ pub fn replan_with(
             replan: None,
         },
     })
+}
+
+/// Checks one of [`replan_with`]'s candidates (the `checked`-th): the replan when it passes,
+/// else `None`, keeping the first rejection in `first`.
+fn check_candidate(
+    cfg: &ReplannerConfig,
+    plan: &Trajectory,
+    u0: f64,
+    known: &[Obstacle],
+    candidate: Trajectory,
+    checked: usize,
+    first: &mut Option<(Rejection, PlanReplan)>,
+) -> Result<Option<PlanOutcome>, ReplanError> {
+    let moved = changed_points(&plan.spline, &candidate.spline)?;
+    let (rejection, evaluation) = match check_changed(cfg, plan, &candidate, u0, known, &moved)? {
+        Ok(evaluation) => (None, evaluation),
+        Err((rejection, evaluation)) => (Some(rejection), evaluation),
+    };
+    let replan = PlanReplan {
+        inserted_knots: inserted_knots(&plan.spline, &candidate.spline),
+        moved,
+        evaluation,
+        candidates_checked: checked,
+    };
+    match rejection {
+        None => {
+            return Ok(Some(PlanOutcome::Replanned {
+                plan: candidate,
+                replan,
+            }));
+        }
+        Some(r) if first.is_none() => *first = Some((r, replan)),
+        Some(_) => {}
+    }
+    Ok(None)
 }
 
 /// The exact check of a plan-level replan: `after` keeps `before`'s degree and duration and
@@ -383,6 +416,63 @@ mod tests {
         .unwrap();
         let plan = Trajectory::new(spline, 30.0 / cfg.v_cruise).unwrap();
         (cfg, plan, vec![Obstacle::new(15.0, 0.1, 0.3)], 0.1)
+    }
+
+    /// Proposes `first`, and `later` as its fallback, counting how often that is asked for.
+    struct WithFallback {
+        first: Vec<Trajectory>,
+        later: Vec<Trajectory>,
+        asked: usize,
+    }
+    impl Planner for WithFallback {
+        fn plans(&mut self, _: &PlanRequest<'_>) -> Vec<Trajectory> {
+            self.first.clone()
+        }
+        fn fallback(&mut self, _: &PlanRequest<'_>) -> Vec<Trajectory> {
+            self.asked += 1;
+            self.later.clone()
+        }
+    }
+
+    #[test]
+    fn the_fallback_is_asked_for_only_when_every_plan_is_rejected() {
+        use crate::replanner::horizon::HorizonDecision;
+        use crate::replanner::horizon::decision::ACTION_DIM;
+        let (cfg, plan, obstacles, u0) = scene();
+        let request = PlanRequest {
+            cfg: &cfg,
+            plan: &plan,
+            u0,
+            known: &obstacles,
+            group: &[0],
+        };
+        let (dodge, evaluation) = HorizonDecision::new(&request)
+            .unwrap()
+            .decide(&[0.0; ACTION_DIM])
+            .unwrap();
+        assert!(evaluation.is_feasible());
+        let replanned = |planner: &mut WithFallback| {
+            match replan_with(&cfg, &plan, u0, &obstacles, planner).unwrap() {
+                PlanOutcome::Replanned { plan, replan } => (plan, replan.candidates_checked),
+                other => panic!("expected a replan, got {other:?}"),
+            }
+        };
+        // The unchanged plan collides: the fallback's dodge flies, the second plan checked.
+        let mut rejected_first = WithFallback {
+            first: vec![plan.clone()],
+            later: vec![dodge.clone()],
+            asked: 0,
+        };
+        assert_eq!(replanned(&mut rejected_first), (dodge.clone(), 2));
+        assert_eq!(rejected_first.asked, 1);
+        // The dodge first: the fallback is never built.
+        let mut accepted_first = WithFallback {
+            first: vec![dodge.clone()],
+            later: vec![plan.clone()],
+            asked: 0,
+        };
+        assert_eq!(replanned(&mut accepted_first), (dodge, 1));
+        assert_eq!(accepted_first.asked, 0);
     }
 
     #[test]

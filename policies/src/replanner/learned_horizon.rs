@@ -2,8 +2,9 @@
 //! sets up the horizon decision (`knotfly_envs::replanner::horizon::HorizonDecision`), observes
 //! it, chooses the clusters' sides on the fast inference path, and proposes the plan of that
 //! action (the sides' plan, polished where the exact check rejects it). A *repair* policy
-//! (trained on repair episodes) proposes the decision's origin where the exact check accepts
-//! it, and its own plan only where it does not, as it was trained.
+//! (trained on repair episodes) proposes the decision's origin, and its own plan as the
+//! [`Planner::fallback`] that the replan asks for only where the exact check rejects the
+//! origin, as it was trained: the replan's own check is the only one the origin gets.
 
 use crate::checkpoint::CheckpointError;
 use crate::{CheckpointMeta, FastPolicy, pretrained};
@@ -46,6 +47,8 @@ pub struct HorizonPolicy {
     policy: FastPolicy,
     observation: Vec<f32>,
     action: Vec<f32>,
+    /// The decision whose origin the last [`Planner::plans`] proposed, for its fallback.
+    pending: Option<HorizonDecision>,
 }
 
 impl HorizonPolicy {
@@ -77,6 +80,7 @@ impl HorizonPolicy {
             policy,
             observation: vec![0.0; observation_dim()],
             action: vec![0.0; ACTION_DIM],
+            pending: None,
         })
     }
 
@@ -108,21 +112,23 @@ impl HorizonPolicy {
 
 impl Planner for HorizonPolicy {
     fn plans(&mut self, request: &PlanRequest<'_>) -> Vec<Trajectory> {
+        self.pending = None;
         let Ok(decision) = HorizonDecision::new(request) else {
             return Vec::new();
         };
-        let mut origin_rejected = false;
-        if self.repairs()
-            && let Ok(origin) = decision.plan(&[0.0; ACTION_DIM])
-        {
-            match decision.evaluate(&origin) {
-                Ok(e) if e.is_feasible() => return vec![origin],
-                _ => origin_rejected = true,
-            }
+        if !self.repairs() {
+            return self.propose(&decision, false).into_iter().collect();
         }
-        self.propose(&decision, origin_rejected)
-            .into_iter()
-            .collect()
+        let origin = decision.plan(&[0.0; ACTION_DIM]);
+        self.pending = Some(decision);
+        origin.into_iter().collect()
+    }
+
+    fn fallback(&mut self, _request: &PlanRequest<'_>) -> Vec<Trajectory> {
+        match self.pending.take() {
+            Some(decision) => self.propose(&decision, true).into_iter().collect(),
+            None => Vec::new(),
+        }
     }
 }
 
