@@ -3,7 +3,10 @@
 //! the GIL released; that thread takes the GIL back every few milliseconds to run Python's
 //! signal handlers, so that Ctrl-C (KeyboardInterrupt) stops the run as it stops `train`: the
 //! current update finishes, `checkpoints/last` is written, and the exception is raised. The
-//! callback runs with the GIL held, on the training thread, after each held-out evaluation.
+//! callback runs with the GIL held, on the training thread, after each held-out evaluation;
+//! then the training thread waits until the calling thread has looked at the signals, so that
+//! a Ctrl-C pressed before or by the callback stops the run there, however late the scheduler
+//! wakes the calling thread.
 
 use knotfly_training::cli::train_launched;
 use knotfly_training::registry::Registry;
@@ -14,6 +17,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, sync_channel};
 use std::time::Duration;
 
 /// How often the waiting thread looks at Python's signals.
@@ -27,10 +31,24 @@ const CONFIG_ORIGIN: &str = "knotfly.train(config=...)";
 struct PythonCallback {
     callback: Option<Py<PyAny>>,
     error: Option<PyErr>,
+    /// To the calling thread: an evaluation is done; from it: the signals were looked at.
+    evaluated: SyncSender<()>,
+    signals_seen: Receiver<()>,
 }
 
 impl Callbacks for PythonCallback {
     fn after_evaluation(&mut self, evaluation: &Evaluation) -> Flow {
+        let flow = self.call(evaluation);
+        if self.evaluated.send(()).is_ok() {
+            let _ = self.signals_seen.recv();
+        }
+        flow
+    }
+}
+
+impl PythonCallback {
+    /// The Python callback's answer to `evaluation` (continue when there is none).
+    fn call(&mut self, evaluation: &Evaluation) -> Flow {
         let Some(callback) = &self.callback else {
             return Flow::Continue;
         };
@@ -118,24 +136,39 @@ pub fn train(
         interrupt: Some(interrupt.clone()),
         config,
     };
+    let (evaluated, mut evaluations) = sync_channel(0);
+    let (seen, signals_seen) = sync_channel(1);
     let mut callbacks = PythonCallback {
         callback,
         error: None,
+        evaluated,
+        signals_seen,
     };
     let argv = std::iter::once("train".to_string()).chain(args);
     let mut signal = None;
     let result = std::thread::scope(|scope| {
         let run =
             scope.spawn(|| train_launched(&Registry::builtin(), argv, &launch, &mut callbacks));
-        while !py.allow_threads(|| {
-            std::thread::sleep(SIGNAL_POLL);
-            run.is_finished()
-        }) {
+        loop {
+            // The receiver goes to the GIL-free wait and comes back (it is `Send`, not `Sync`).
+            let (event, receiver) = py.allow_threads(move || {
+                let event = evaluations.recv_timeout(SIGNAL_POLL);
+                (event, evaluations)
+            });
+            evaluations = receiver;
             if signal.is_none()
                 && let Err(error) = py.check_signals()
             {
                 interrupt.store(true, Ordering::SeqCst);
                 signal = Some(error);
+            }
+            match event {
+                // The training thread waits for this after each evaluation.
+                Ok(()) => {
+                    let _ = seen.send(());
+                }
+                Err(RecvTimeoutError::Timeout) if !run.is_finished() => {}
+                Err(_) => break,
             }
         }
         run.join()

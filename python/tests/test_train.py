@@ -55,8 +55,14 @@ def test_keyboard_interrupt_writes_the_last_checkpoint_and_raises(tmp_path):
         if evaluation["step"] == 2048:
             os.kill(os.getpid(), signal.SIGINT)
 
-    with pytest.raises(KeyboardInterrupt):
-        knotfly.train("pendulum", SHORT, out=out, seed=3, callback=press_ctrl_c)
+    # Python's own Ctrl-C handler, whatever the test runner inherited: a process started in the
+    # background of a non-interactive shell ignores SIGINT, and Python then installs none.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            knotfly.train("pendulum", SHORT, out=out, seed=3, callback=press_ctrl_c)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     step = trained_step(out / "checkpoints" / "last")
     assert 2048 <= step < 8192
     resumed = knotfly.train("pendulum", resume=out / "checkpoints" / "last")
