@@ -13,8 +13,10 @@ use knotfly_envs::tracker::{TrackerEnv, TrackerPreset};
 /// The bound of `train tracker`'s residual on its base controller, radians (both presets).
 pub const TRACKER_RESIDUAL_BOUND: f64 = 0.1;
 
-/// The environment `train <task>` trains on with its defaults: `replanner` (repair episodes of the preset's
-/// crossing, at `density` obstacles/m² if given), `tracker` (the residual on the preset's base
+/// The environment `train <task>` trains on with its defaults: `replanner` (the knot decision's
+/// repair episodes of the preset's crossing, at `density` obstacles/m² if given: what `train
+/// replanner --decision knot` trains on; `default`'s own decision, the horizon decision, has no
+/// environment here yet), `tracker` (the residual on the preset's base
 /// controller: the MPC on `default`, the attitude-model LQR on `thesis`), `pendulum`,
 /// `cartpole`. `preset` and `density` are refused where the task has none.
 pub fn training_env(

@@ -80,7 +80,8 @@ class KnotflyEnv(gymnasium.Env):
 
 
 class ReplannerEnv(KnotflyEnv):
-    """``train replanner``'s episodes: one decision each, in the repair manner of training."""
+    """The knot decision's episodes (``train replanner --decision knot``): one decision each, in
+    the repair manner of training."""
 
     def __init__(self, preset: str = "default", density: float | None = None):
         super().__init__("replanner", preset, density)
