@@ -451,12 +451,13 @@ mod tests {
             .decide(&[0.0; ACTION_DIM])
             .unwrap();
         assert!(evaluation.is_feasible());
-        let replanned = |planner: &mut WithFallback| {
-            match replan_with(&cfg, &plan, u0, &obstacles, planner).unwrap() {
+        let replanned =
+            |planner: &mut WithFallback| match replan_with(&cfg, &plan, u0, &obstacles, planner)
+                .unwrap()
+            {
                 PlanOutcome::Replanned { plan, replan } => (plan, replan.candidates_checked),
                 other => panic!("expected a replan, got {other:?}"),
-            }
-        };
+            };
         // The unchanged plan collides: the fallback's dodge flies, the second plan checked.
         let mut rejected_first = WithFallback {
             first: vec![plan.clone()],
