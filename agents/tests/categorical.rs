@@ -11,12 +11,8 @@ use knotfly_envs::{ActionSpace, CartPole};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
-fn pool(threads: usize) -> rayon::ThreadPool {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .expect("rayon pool")
-}
+mod common;
+use common::pool;
 
 fn cartpoles(n: usize) -> Vec<CartPole> {
     (0..n).map(|_| CartPole::new(0)).collect()

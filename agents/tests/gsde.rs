@@ -15,12 +15,8 @@ use knotfly_policies::FastPolicy;
 use knotfly_policies::network::ActionDistribution;
 use serde_json::Value;
 
-fn pool(threads: usize) -> rayon::ThreadPool {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .expect("rayon pool")
-}
+mod common;
+use common::pool;
 
 fn fixture() -> Value {
     let text = std::fs::read_to_string(concat!(

@@ -19,12 +19,8 @@ use knotfly_envs::seeding::derive;
 use knotfly_policies::{NetworkConfig, RunningMeanStd};
 use std::time::Instant;
 
-fn pool(threads: usize) -> rayon::ThreadPool {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .expect("rayon pool")
-}
+mod common;
+use common::pool;
 
 fn cpu() -> Device {
     knotfly_agents::inference_device()
