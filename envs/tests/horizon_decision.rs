@@ -131,6 +131,9 @@ fn the_polish_turns_rejected_origins_into_accepted_plans() {
         );
         let (plan, evaluation) = d.decide(&[0.0; ACTION_DIM]).unwrap();
         assert_ne!(plan, origin);
+        // Knowing the origin rejected skips its check and decides the same.
+        let knowing = d.decide_knowing(&[0.0; ACTION_DIM], true).unwrap();
+        assert_eq!(knowing, (plan.clone(), evaluation));
         if evaluation.is_feasible() {
             accepted += 1;
         }

@@ -101,12 +101,10 @@ impl HorizonPolicy {
         self.policy
             .act_into(&self.observation, &mut self.action)
             .ok()?;
-        let flips = HorizonDecision::flips(&self.action);
-        let decided = match origin_rejected && !flips.contains(&true) {
-            true => decision.polish(&decision.plan(&self.action).ok()?),
-            false => decision.decide(&self.action),
-        };
-        decided.ok().map(|(plan, _)| plan)
+        decision
+            .decide_knowing(&self.action, origin_rejected)
+            .ok()
+            .map(|(plan, _)| plan)
     }
 }
 

@@ -268,7 +268,21 @@ impl HorizonDecision {
     /// else the first polish of it that the check accepts, else the last polish; with its
     /// evaluation.
     pub fn decide(&self, action: &[f32]) -> Result<(Trajectory, Evaluation), SplineError> {
+        self.decide_knowing(action, false)
+    }
+
+    /// [`HorizonDecision::decide`] when `origin_rejected` says whether the exact check has
+    /// already rejected the origin: an action that keeps every origin side then goes straight
+    /// to the polish, without checking the origin again.
+    pub fn decide_knowing(
+        &self,
+        action: &[f32],
+        origin_rejected: bool,
+    ) -> Result<(Trajectory, Evaluation), SplineError> {
         let plan = self.plan(action)?;
+        if origin_rejected && !Self::flips(action).contains(&true) {
+            return self.polish(&plan);
+        }
         let evaluation = self.evaluate(&plan)?;
         if evaluation.is_feasible() {
             return Ok((plan, evaluation));

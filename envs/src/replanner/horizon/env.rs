@@ -30,6 +30,8 @@ pub struct HorizonEnv {
     kind: EpisodeKind,
     rng: StdRng,
     decision: Option<HorizonDecision>,
+    /// Whether the episode's decision was drawn as a repair one: its origin already rejected.
+    origin_rejected: bool,
     last: Option<Evaluation>,
     observation: Vec<f32>,
 }
@@ -41,6 +43,7 @@ impl HorizonEnv {
             kind,
             rng: StdRng::seed_from_u64(seed),
             decision: None,
+            origin_rejected: false,
             last: None,
             observation: vec![0.0; observation_dim()],
         }
@@ -56,8 +59,9 @@ impl HorizonEnv {
         self.last.as_ref()
     }
 
-    /// A decision of the episode kind (module docs).
-    fn draw(&mut self) -> HorizonDecision {
+    /// A decision of the episode kind (module docs), and whether its origin was rejected (a
+    /// repair decision; after too many draws a first decision stands in).
+    fn draw(&mut self) -> (HorizonDecision, bool) {
         let repair = self.kind == EpisodeKind::Repair;
         let mut draws = 0;
         loop {
@@ -68,7 +72,7 @@ impl HorizonEnv {
             };
             let wanted = repair && draws <= REPAIR_DRAWS;
             if let Some(d) = decision_in(&self.cfg, &forest, wanted) {
-                return d;
+                return (d, wanted);
             }
         }
     }
@@ -141,10 +145,11 @@ impl Env for HorizonEnv {
             self.rng = StdRng::seed_from_u64(seed);
         }
         loop {
-            let d = self.draw();
+            let (d, origin_rejected) = self.draw();
             if d.observe(&mut self.observation).is_ok() {
                 obs.copy_from_slice(&self.observation);
                 self.decision = Some(d);
+                self.origin_rejected = origin_rejected;
                 self.last = None;
                 return Ok(());
             }
@@ -155,7 +160,7 @@ impl Env for HorizonEnv {
         check_len("action", ACTION_DIM, action.len())?;
         check_len("observation", self.observation.len(), obs.len())?;
         let d = self.decision.as_ref().ok_or(EnvError::NotReset)?;
-        let reward = match d.decide(action) {
+        let reward = match d.decide_knowing(action, self.origin_rejected) {
             Ok((_, e)) => {
                 self.last = Some(e);
                 shaped_reward(&e, self.cfg.infeasible_reward)
