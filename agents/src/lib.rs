@@ -2,13 +2,14 @@
 //!
 //! PPO with the clipped objective (thesis eq. 3.36) in Burn, CleanRL's `ppo_continuous_action`
 //! detail for detail (and CleanRL's `ppo` for discrete actions): [`ppo`] is the algorithm,
-//! readable top to bottom; [`network`] the Burn actor-critic and [`distribution`] its Gaussian
+//! readable top to bottom; [`network`] the Burn actor-critic, [`activation`] its tanh (one fused Burn operation on the CPU), and [`distribution`] its Gaussian
 //! and categorical log-probabilities and entropies; [`policy`] a trained network acting on Burn's
 //! path (the reference for the fast path serving runs); [`sampling`] drawing actions;
 //! [`rollout`] the storage and GAE; [`grad_clip`] the global gradient-norm clip; [`normalize`]
 //! reward scaling; [`config`] the hyper-parameters; [`device`] the CPU or GPU it runs on; [`resume`] the training state a checkpoint keeps for an
 //! exact resume.
 
+pub mod activation;
 pub mod config;
 pub mod device;
 pub mod distribution;

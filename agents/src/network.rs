@@ -21,6 +21,7 @@
 //! ([`knotfly_policies::network::ActionDistribution`]);
 //! their closed forms are in [`crate::distribution`].
 
+pub use crate::activation::{TANH_SATURATION, tanh};
 use burn::module::{Module, Param, ParamId};
 use burn::nn::Linear;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -51,23 +52,6 @@ impl Mlp {
         (features.clone(), head.forward(features))
     }
 }
-
-/// tanh(x) = 1 − 2/(exp(2x) + 1), written with f32 `exp`: burn-ndarray evaluates `Tensor::tanh`
-/// element by element in f64 (≈ 10 ns each, most of a PPO minibatch's forward pass), `exp` in
-/// f32 (≈ 2 ns). x is clamped to ±[`TANH_SATURATION`] first, where tanh is ±1 in f32 anyway:
-/// beyond x ≈ 44, exp(2x) = ∞ and the backward pass would multiply 0 by ∞ (a NaN gradient).
-pub fn tanh(x: Tensor<2>) -> Tensor<2> {
-    (x.clamp(-TANH_SATURATION, TANH_SATURATION)
-        .mul_scalar(2.0)
-        .exp()
-        .add_scalar(1.0)
-        .recip()
-        .mul_scalar(-2.0))
-    .add_scalar(1.0)
-}
-
-/// Where [`tanh`] saturates: tanh(15) = 1 − 1.9·10⁻¹³, 1 in f32.
-pub const TANH_SATURATION: f32 = 15.0;
 
 /// The actor-critic of docs/training.md, "PPO".
 #[derive(Module, Debug)]
@@ -345,50 +329,4 @@ fn orthogonal(d_in: usize, d_out: usize, gain: f64, rng: &mut StdRng) -> Vec<f32
         }
     }
     w
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn tanh_matches_the_f64_reference_and_saturates() {
-        let device = crate::policy::inference_device();
-        let xs: Vec<f32> = (0..2001)
-            .map(|i| (i as f32 - 1000.0) / 100.0)
-            .chain([-1e30, -100.0, 100.0, 1e30, 0.0])
-            .collect();
-        let n = xs.len();
-        let t = Tensor::<2>::from_data(TensorData::new(xs.clone(), [1, n]), &device);
-        let ys = tanh(t).into_data().try_to_vec::<f32>().unwrap();
-        for (x, y) in xs.iter().zip(ys) {
-            let want = f64::from(*x).tanh();
-            assert!(
-                (f64::from(y) - want).abs() < 1e-6,
-                "tanh({x}) = {y}, want {want}"
-            );
-        }
-    }
-
-    /// Far in saturation the gradient is 0, not NaN (exp(2x) overflows beyond x ≈ 44).
-    #[test]
-    fn tanh_has_a_finite_gradient_in_saturation() {
-        let device = crate::policy::inference_device().autodiff();
-        let xs = vec![-1e4f32, -60.0, -16.0, 0.0, 0.5, 16.0, 60.0, 1e4];
-        let n = xs.len();
-        let x = Tensor::<2>::from_data(TensorData::new(xs.clone(), [1, n]), &device).require_grad();
-        let grads = tanh(x.clone()).sum().backward();
-        let g = x
-            .grad(&grads)
-            .map(|g| g.into_data().try_to_vec::<f32>().unwrap_or_default())
-            .unwrap_or_default();
-        assert_eq!(g.len(), n);
-        for (x, g) in xs.iter().zip(g) {
-            let want = 1.0 - f64::from(*x).tanh().powi(2);
-            assert!(
-                g.is_finite() && (f64::from(g) - want).abs() < 1e-5,
-                "tanh'({x}) = {g}, want {want}"
-            );
-        }
-    }
 }
