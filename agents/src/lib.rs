@@ -5,11 +5,12 @@
 //! readable top to bottom; [`network`] the Burn actor-critic, [`activation`] its tanh (one fused Burn operation on the CPU), and [`distribution`] its Gaussian
 //! and categorical log-probabilities and entropies; [`policy`] a trained network acting on Burn's
 //! path (the reference for the fast path serving runs); [`sampling`] drawing actions;
-//! [`rollout`] the storage and GAE; [`grad_clip`] the global gradient-norm clip; [`normalize`]
+//! [`rollout`] the storage and GAE; [`grad_clip`] the global gradient-norm clip; [`adam`] Burn's Adam in one pass per parameter; [`normalize`]
 //! reward scaling; [`config`] the hyper-parameters; [`device`] the CPU or GPU it runs on; [`resume`] the training state a checkpoint keeps for an
 //! exact resume.
 
 pub mod activation;
+pub mod adam;
 pub mod config;
 pub mod device;
 pub mod distribution;

@@ -24,6 +24,7 @@ mod imitation;
 
 pub use imitation::{ImitationSettings, WarmStartError};
 
+use crate::adam::FusedAdam;
 use crate::config::{ConfigError, PpoConfig};
 use crate::grad_clip::clip_global_norm;
 use crate::network::ActorCritic;
@@ -35,7 +36,7 @@ use crate::resume::{
 use crate::rollout::{Rollout, explained_variance, gae};
 use crate::sampling::{Sampler, Scored};
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use knotfly_envs::{Env, EnvError, EpisodeStats, VecEnv};
 use knotfly_policies::checksum::{Checksums, seal};
@@ -160,9 +161,7 @@ impl<E: Env> Ppo<E> {
         check_sde(&config, &spec)?;
         let network = network_config(&config, &spec);
         let model = ActorCritic::new(&network, config.seed, &device)?;
-        let optimizer = AdamConfig::new()
-            .with_epsilon(config.adam_eps as f32)
-            .init();
+        let optimizer = FusedAdam::init(config.adam_eps as f32);
         let observation_stats = if config.normalize_observations {
             RunningMeanStd::new(spec.observation_dim, config.observation_clip)
         } else {
@@ -334,10 +333,7 @@ impl<E: Env> Ppo<E> {
                     path: optimizer_path,
                     message: format!("{e:?}"),
                 })?;
-        let optimizer = AdamConfig::new()
-            .with_epsilon(config.adam_eps as f32)
-            .init()
-            .load_record(record);
+        let optimizer = FusedAdam::init(config.adam_eps as f32).load_record(record);
         let envs = VecEnv::restore(envs, config.seed, state.envs)?;
         let spec = envs.spec().clone();
         if spec != checkpoint.meta.env {
@@ -402,9 +398,7 @@ impl<E: Env> Ppo<E> {
         // first steps several times the learning rate (m warms up faster than v with no bias
         // correction left).
         if self.updates > 0 && self.updates == self.config.value_warmup_updates {
-            self.optimizer = AdamConfig::new()
-                .with_epsilon(self.config.adam_eps as f32)
-                .init();
+            self.optimizer = FusedAdam::init(self.config.adam_eps as f32);
         }
         let mut stats = LossStats::default();
         let mut order: Vec<usize> = (0..self.rollout.len()).collect();
