@@ -36,10 +36,7 @@ pub const TANH_SATURATION: f32 = 15.0;
 
 /// tanh of every element (module docs): fused on `flex`, Burn's operations elsewhere.
 pub fn tanh(x: Tensor<2>) -> Tensor<2> {
-    match tanh_fused(x.clone()) {
-        Some(y) => y,
-        None => tanh_by_operations(x),
-    }
+    tanh_fused(x.clone()).unwrap_or_else(|| tanh_by_operations(x))
 }
 
 /// The fused tanh, or `None` where it does not apply: a tensor on another backend than `flex`
@@ -109,6 +106,7 @@ fn backward(x: &FlexTensor, e: &FlexTensor, grad: FlexTensor) -> FlexTensor {
         e.as_slice::<f32>(),
         grad.as_slice::<f32>(),
     ) else {
+        // Unreachable: the forward pass ran only on f32, so its state and gradient are f32.
         return grad;
     };
     let out: Vec<f32> = (x.iter().zip(e).zip(g))

@@ -21,7 +21,7 @@
 //! ([`knotfly_policies::network::ActionDistribution`]);
 //! their closed forms are in [`crate::distribution`].
 
-pub use crate::activation::{TANH_SATURATION, tanh};
+use crate::activation::tanh;
 use burn::module::{Module, Param, ParamId};
 use burn::nn::Linear;
 use burn::tensor::{Device, Tensor, TensorData};

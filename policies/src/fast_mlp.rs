@@ -8,7 +8,7 @@
 //! 1. normalise the observation with the checkpoint's frozen statistics, in f64 as
 //!    [`crate::RunningMeanStd::normalize`] does: clip((x − mean)/√(var + ε), ±clip);
 //! 2. each hidden layer y = tanh(x·W + b), with tanh(x) = 1 − 2/(exp(2x) + 1) in f32 as
-//!    `knotfly_agents::network::tanh` computes it (the exponential by a polynomial that vectorises,
+//!    `knotfly_agents::activation::tanh` computes it (the exponential by a polynomial that vectorises,
 //!    within 2e-7 of f32's);
 //! 3. the linear head gives the Gaussian's mean μ(s) (thesis §3.4), clipped to the action bounds;
 //!    for a categorical policy it gives the logits, and the action is the index of the largest
@@ -127,7 +127,7 @@ fn run_layers_on_this_cpu(layers: &[Dense], scratch: &mut [Vec<f32>; 2], portabl
     run_layers(layers, scratch)
 }
 
-/// tanh(x) = 1 − 2/(exp(2x) + 1), the network's own formula ([`crate::network::tanh`]), with
+/// tanh(x) = 1 − 2/(exp(2x) + 1), the training network's own formula (`knotfly_agents::activation::tanh`), with
 /// [`exp`] for the exponential.
 #[inline(always)]
 fn tanh(x: f32) -> f32 {
