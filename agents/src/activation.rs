@@ -18,6 +18,8 @@
 //!   flex's `powi(−2)` is `1/(p·p)`; add: unchanged; exp: ·e (its backward recomputes exp(a),
 //!   the same e); mul by 2: ·2; the clamp: 0 where x > 15 or x < −15 (burn-autodiff's mask fills, +0).
 //!
+//! e = exp(a) is [`crate::exponential::exp_in_place`]: `f32::exp`'s bits, several lanes at a time.
+//!
 //! So a training run writes the same weights with either, which a test checks on the values and
 //! gradients and the shipped policies' training commands rely on. Any other backend (NdArray, the
 //! GPUs) and any other dtype take [`tanh_by_operations`].
@@ -29,6 +31,8 @@ use burn::backend::autodiff::ops::{Backward, Ops, OpsKind, unary};
 use burn::backend::flex::FlexTensor;
 use burn::backend::{Autodiff, Flex};
 use burn::tensor::{Tensor, TensorData};
+
+use crate::exponential::exp_in_place;
 
 /// Where [`tanh`] saturates: tanh(15) = 1 − 1.9·10⁻¹³, 1 in f32. Beyond x ≈ 44, exp(2x) = ∞ and
 /// the unclamped chain's backward would multiply 0 by ∞ (a NaN gradient).
@@ -62,8 +66,8 @@ pub fn tanh_by_operations(x: Tensor<2>) -> Tensor<2> {
     .add_scalar(1.0)
 }
 
-/// The clamp, then the exponential of the chain: e = exp(2c).
-fn exponential(x: f32) -> f32 {
+/// The clamp, then the doubling of the chain: a = 2c, whose exponential is e.
+fn clamped_double(x: f32) -> f32 {
     let c = if x > TANH_SATURATION {
         TANH_SATURATION
     } else {
@@ -74,7 +78,7 @@ fn exponential(x: f32) -> f32 {
     } else {
         c
     };
-    (c * 2.0).exp()
+    c * 2.0
 }
 
 /// The rest of the chain: y = −2/(e + 1) + 1, as flex rounds it (r = 1/p, then r·(−2), then + 1).
@@ -88,7 +92,8 @@ fn forward(x: &FlexTensor) -> Option<(FlexTensor, FlexTensor)> {
     let x = x.to_contiguous();
     let values = x.as_slice::<f32>()?;
     let shape = x.layout().shape().clone();
-    let e: Vec<f32> = values.iter().map(|&x| exponential(x)).collect();
+    let mut e: Vec<f32> = values.iter().map(|&x| clamped_double(x)).collect();
+    exp_in_place(&mut e);
     let y: Vec<f32> = e.iter().map(|&e| from_exponential(e)).collect();
     Some((
         FlexTensor::from_data(TensorData::new(y, shape.clone())),
