@@ -12,8 +12,10 @@
 //!    + γ·V(final observation).
 //! 3. **GAE** over the rollout ([`crate::rollout::gae`]).
 //! 4. **Epochs** over shuffled minibatches; per minibatch: advantage normalisation, the clipped
-//!    surrogate, the clipped value loss, the entropy bonus, backward, the *global* gradient-norm
-//!    clip, an Adam step. Optional early stop when the approximate KL exceeds `target_kl`.
+//!    surrogate and the entropy bonus, the clipped value loss (the two halves of the loss, side
+//!    by side on two threads with the same bits as one backward pass: `ppo/losses.rs`), the *global*
+//!    gradient-norm clip, an Adam step. Optional early stop when the approximate KL exceeds
+//!    `target_kl`.
 //! 5. **Statistics** CleanRL logs: losses, entropy, approximate KL (both estimators), clip
 //!    fraction, explained variance, σ (Gaussian), and the episodes that finished.
 //!
@@ -21,6 +23,7 @@
 //! Burn hands every small op to rayon, and calls from outside the pool block on each.
 
 mod imitation;
+mod losses;
 
 pub use imitation::{ImitationSettings, WarmStartError};
 
@@ -34,14 +37,15 @@ use crate::resume::{
     TrainerState,
 };
 use crate::rollout::{Rollout, explained_variance, gae};
-use crate::sampling::{Sampler, Scored};
+use crate::sampling::Sampler;
 use burn::module::Module;
-use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::optim::ModuleOptimizer;
 use burn::tensor::{Device, Tensor, TensorData};
 use knotfly_envs::{Env, EnvError, EpisodeStats, VecEnv};
 use knotfly_policies::checksum::{Checksums, seal};
 use knotfly_policies::network::{ActionDistribution, NetworkConfig, NetworkError};
 use knotfly_policies::{Checkpoint, CheckpointMeta, RunningMeanStd};
+use losses::Minibatch;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
@@ -473,8 +477,11 @@ impl<E: Env> Ppo<E> {
             }
             self.observation_stats.normalize_batch(&mut obs);
             let x = Tensor::<2>::from_data(TensorData::new(obs.clone(), [n, d]), &device);
-            let (features, head) = policy.features_and_mean(x.clone());
-            let values = to_vec(policy.value(x));
+            // The actor's and the critic's forward passes share no parameter: side by side.
+            let ((features, head), values) = rayon::join(
+                || policy.features_and_mean(x.clone()),
+                || to_vec(policy.value(x.clone())),
+            );
             let (actions, log_probs) = sampler.sample(features, head, t, &mut self.rng, &device);
 
             self.envs.step(&actions)?;
@@ -570,59 +577,20 @@ impl<E: Env> Ppo<E> {
         if self.config.norm_adv {
             normalize_advantages(&mut adv);
         }
-        let dev = &self.device;
-        let tensor1 = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [m]), dev);
-        let observations =
-            Tensor::<2>::from_data(TensorData::new(rows(&r.observations, d), [m, d]), dev);
-        let actions = rows(&r.actions, a);
-        let old_log_probs = tensor1(rows(&r.log_probs, 1));
-        let old_values = tensor1(rows(&r.values, 1));
-        let returns = tensor1(rows(returns, 1));
-        let adv = tensor1(adv);
-
-        let model = &self.model;
-        let scored = Scored::new(model, observations.clone(), actions, dev);
-        let new_log_probs = scored.log_probs.clone();
-        let new_values = model.value(observations);
-        let entropy = scored.entropy();
-
-        let log_ratio = new_log_probs - old_log_probs;
-        let ratio = log_ratio.clone().exp();
-        let log_ratio_values = to_vec(log_ratio);
-        let (old_approx_kl, approx_kl, clip_fraction) =
-            kl_and_clip_fraction(&log_ratio_values, self.config.clip_coef);
-        let ratio_error = log_ratio_values
-            .iter()
-            .map(|&x| (f64::from(x).exp() - 1.0).abs())
-            .fold(0.0, f64::max);
-
-        // Clipped surrogate (3.36): max(−Â·ρ, −Â·clip(ρ, 1 − ε, 1 + ε)), averaged.
-        let eps = self.config.clip_coef as f32;
-        let pg_loss1 = adv.clone().neg() * ratio.clone();
-        let pg_loss2 = adv.neg() * ratio.clamp(1.0 - eps, 1.0 + eps);
-        let policy_loss = pg_loss1.max_pair(pg_loss2).mean();
-
-        // Value loss, clipped around the rollout's values: ½·max((V − R)², (V_clip − R)²).
-        let value_loss = if self.config.clip_vloss {
-            let unclipped = (new_values.clone() - returns.clone()).square();
-            let clipped = old_values.clone() + (new_values - old_values).clamp(-eps, eps);
-            let clipped = (clipped - returns).square();
-            unclipped.max_pair(clipped).mean().mul_scalar(0.5)
-        } else {
-            (new_values - returns).square().mean().mul_scalar(0.5)
+        let batch = Minibatch {
+            rows: m,
+            observation_dim: d,
+            observations: rows(&r.observations, d),
+            actions: rows(&r.actions, a),
+            old_log_probs: rows(&r.log_probs, 1),
+            old_values: rows(&r.values, 1),
+            returns: rows(returns, 1),
+            advantages: adv,
         };
-
-        let mut policy_term =
-            policy_loss.clone() - entropy.clone().mul_scalar(self.config.ent_coef);
-        if self.updates < self.config.value_warmup_updates {
-            // The value warm-up trains the critic alone (`PpoConfig::value_warmup_updates`).
-            // The policy's term stays in the graph with weight 0: a branch left out of the
-            // backward pass is never freed by Burn's autodiff (measured: memory grew and each
-            // update slowed several-fold).
-            policy_term = policy_term.mul_scalar(0.0);
-        }
-        let loss = policy_term + value_loss.clone().mul_scalar(self.config.vf_coef);
-        let mut grads = GradientsParams::from_grads(loss.backward(), model);
+        let model = &self.model;
+        let value_warmup = self.updates < self.config.value_warmup_updates;
+        let (mut grads, figures) =
+            losses::gradients(model, &batch, &self.config, value_warmup, &self.device);
         let grad_norm = clip_global_norm(model, &mut grads, self.config.max_grad_norm);
         if !grad_norm.is_finite() {
             return Err(PpoError::NonFinite(format!(
@@ -634,15 +602,16 @@ impl<E: Env> Ppo<E> {
         let model = self.model.clone();
         self.model = self.optimizer.step(learning_rate, model, grads);
 
+        let policy = figures.policy;
         stats.n += 1.0;
-        stats.policy_loss += f64::from(policy_loss.into_scalar::<f32>());
-        stats.value_loss += f64::from(value_loss.into_scalar::<f32>());
-        stats.entropy += f64::from(entropy.into_scalar::<f32>());
-        stats.old_approx_kl += old_approx_kl;
-        stats.approx_kl += approx_kl;
-        stats.clip_fraction += clip_fraction;
+        stats.policy_loss += f64::from(policy.policy_loss);
+        stats.value_loss += f64::from(figures.value_loss);
+        stats.entropy += f64::from(policy.entropy);
+        stats.old_approx_kl += policy.old_approx_kl;
+        stats.approx_kl += policy.approx_kl;
+        stats.clip_fraction += policy.clip_fraction;
         stats.grad_norm += grad_norm;
-        Ok((approx_kl, ratio_error))
+        Ok((policy.approx_kl, policy.ratio_error))
     }
 }
 
