@@ -93,10 +93,20 @@ fn policy_half(
 ) -> (Gradients, PolicyFigures) {
     let (term, parts) = policy_term(model, batch, config, value_warmup, device);
     let grads = term.backward();
+    let (old_approx_kl, approx_kl, clip_fraction) =
+        kl_and_clip_fraction(&parts.log_ratio, config.clip_coef);
+    let ratio_error = parts
+        .log_ratio
+        .iter()
+        .map(|&x| (f64::from(x).exp() - 1.0).abs())
+        .fold(0.0, f64::max);
     let figures = PolicyFigures {
         policy_loss: parts.policy_loss.into_scalar::<f32>(),
         entropy: parts.entropy.into_scalar::<f32>(),
-        ..parts.figures
+        old_approx_kl,
+        approx_kl,
+        clip_fraction,
+        ratio_error,
     };
     (grads, figures)
 }
@@ -112,11 +122,11 @@ fn value_half(
     (term.backward(), value_loss.into_scalar::<f32>())
 }
 
-/// The policy half's loss terms, and its figures from log ρ (the losses' fields still 0).
+/// What the policy half's figures are read from: its two terms and log ρ.
 struct PolicyParts {
     policy_loss: Tensor<1>,
     entropy: Tensor<1>,
-    figures: PolicyFigures,
+    log_ratio: Vec<f32>,
 }
 
 /// L_clip − c_ent·H: the clipped surrogate (3.36), max(−Â·ρ, −Â·clip(ρ, 1 − ε, 1 + ε)) averaged,
@@ -140,12 +150,6 @@ fn policy_term(
     let log_ratio = new_log_probs - batch.column(&batch.old_log_probs, device);
     let ratio = log_ratio.clone().exp();
     let log_ratio_values = to_vec(log_ratio);
-    let (old_approx_kl, approx_kl, clip_fraction) =
-        kl_and_clip_fraction(&log_ratio_values, config.clip_coef);
-    let ratio_error = log_ratio_values
-        .iter()
-        .map(|&x| (f64::from(x).exp() - 1.0).abs())
-        .fold(0.0, f64::max);
 
     let eps = config.clip_coef as f32;
     let adv = batch.column(&batch.advantages, device);
@@ -159,20 +163,12 @@ fn policy_term(
         // by Burn's autodiff (measured: memory grew and each update slowed several-fold).
         term = term.mul_scalar(0.0);
     }
-    let figures = PolicyFigures {
-        policy_loss: 0.0,
-        entropy: 0.0,
-        old_approx_kl,
-        approx_kl,
-        clip_fraction,
-        ratio_error,
-    };
     (
         term,
         PolicyParts {
             policy_loss,
             entropy,
-            figures,
+            log_ratio: log_ratio_values,
         },
     )
 }
